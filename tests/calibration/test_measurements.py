@@ -57,7 +57,6 @@ def test_bad_rows_are_all_reported_with_their_lines():
     [
         ("q1,q2,x,y\n", "missing position"),
         ("q1,q3,x,y,z\n", "without gaps"),
-        ("q1,x,y,z,speed\n", "unknown column"),
         ("q1,x,y,z,qw,qx\n", "incomplete quaternion"),
         ("x,y,z\n", "no joint columns"),
     ],

@@ -19,16 +19,28 @@ is an error that names the file and the line of every bad row; nothing is skippe
 from __future__ import annotations
 
 import csv
+import difflib
 import io
+import math
 import os
 import re
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from kinchain._table import (
+    SEPARATOR_NAMES,
+    TableError,
+    detect_separator,
+    joint_columns,
+    open_table,
+    parse_float,
+    split_fields,
+    table_lines,
+)
 from kinchain._validation import FloatArray, KinchainError, check_array
 from kinchain.lie.coords import matrix_from_quat, quat_from_matrix
 from kinchain.lie.so3 import normalize
@@ -49,12 +61,8 @@ CMD_POS = ("cmd_x", "cmd_y", "cmd_z")
 CMD_QUAT = ("cmd_qw", "cmd_qx", "cmd_qy", "cmd_qz")
 
 
-class MeasurementError(KinchainError):
+class MeasurementError(TableError):
     """A measurement file is malformed; ``errors`` lists ``(line, message)`` of every bad row."""
-
-    def __init__(self, message: str, errors: Sequence[tuple[int, str]] = ()) -> None:
-        super().__init__(message)
-        self.errors = list(errors)
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,6 +86,12 @@ class Measurements:
     lines : ndarray (l,) of int
         The source line of each row (1-based; row numbers when built in memory).
     source : str
+    unused_columns : tuple of str
+        Columns of the file that nothing was read from (listed in reports).
+    units : dict
+        Column -> the quantity and unit it was read in (e.g. ``{"x1": "x [mm]"}``).
+    separator : str
+        The separator detected in the file ("comma", "semicolon", "tab", "white space").
     """
 
     q: FloatArray
@@ -90,6 +104,9 @@ class Measurements:
     cmd_rotation: FloatArray | None = None
     lines: Any = None
     source: str = "<memory>"
+    unused_columns: tuple[str, ...] = ()
+    units: dict[str, str] = field(default_factory=dict)
+    separator: str = ""
 
     def __post_init__(self) -> None:
         q = check_array(self.q, "q", (None,))
@@ -153,6 +170,9 @@ class Measurements:
             cmd_rotation=pick(self.cmd_rotation),
             lines=self.lines[idx],
             source=self.source,
+            unused_columns=self.unused_columns,
+            units=self.units,
+            separator=self.separator,
         )
 
     def position_only(self) -> Measurements:
@@ -165,37 +185,130 @@ class Measurements:
             cmd_position=self.cmd_position,
             lines=self.lines,
             source=self.source,
+            unused_columns=self.unused_columns,
+            units=self.units,
+            separator=self.separator,
         )
 
 
 _QCOL = re.compile(r"^q(\d+)$")
 
+#: Length and angle units a table can be read in, with their factor to SI.
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
+ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
+#: Measured quantities (roles) a column can be mapped to, besides the joints.
+LENGTH_ROLES = ("x", "y", "z", "sigma_pos", *CMD_POS)
+ANGLE_ROLES = ("sigma_rot",)
+UNITLESS_ROLES = (*QUAT_COLS, *ROT_COLS, *CMD_QUAT)
+ROLES = (*LENGTH_ROLES, *ANGLE_ROLES, *UNITLESS_ROLES, "pose_id")
+#: Most data rows a measurement file may have (a calibration uses tens to thousands).
+MAX_ROWS = 1_000_000
 
-def read_measurements(path: str | os.PathLike[str], *, n_joints: int | None = None) -> Measurements:
-    """Read a measurement CSV file (schema in the module docstring and docs/calibration.md).
+
+def parse_column_map(spec: str | Mapping[str, str] | None) -> dict[str, tuple[str, str | None]]:
+    """``{role: (column, unit or None)}`` from ``"x=x1,y=y1,z=z1,sigma_pos=std:mm"`` or a dict.
+
+    A role is a measured quantity (``x``, ``y``, ``z``, ``qw`` …, ``sigma_pos``, ``sigma_rot``,
+    ``pose_id``, ``cmd_x`` …) or a joint (its name or ``q1`` …); ``:unit`` after the column
+    name gives that column's own unit (``m``, ``mm``, ``cm``, ``in``, ``rad``, ``deg``).
+    """
+    if spec is None:
+        return {}
+    if isinstance(spec, str):
+        items: list[tuple[str, str]] = []
+        for part in (p.strip() for p in spec.split(",")):
+            if not part:
+                continue
+            if "=" not in part:
+                raise KinchainError(
+                    f"`columns`: expected ROLE=COLUMN[:UNIT] items separated by commas, got {part!r}"
+                )
+            role, col = part.split("=", 1)
+            items.append((role.strip(), col.strip()))
+    elif isinstance(spec, Mapping):
+        items = [(str(k), str(v)) for k, v in spec.items()]
+    else:
+        raise KinchainError(f"expected `columns` as 'role=column,...' or a dict, got {type(spec).__name__}")
+    out: dict[str, tuple[str, str | None]] = {}
+    for role, col in items:
+        unit: str | None = None
+        if ":" in col:
+            col, unit = (t.strip() for t in col.rsplit(":", 1))
+            if unit not in LENGTH_UNITS and unit not in ANGLE_UNITS:
+                raise KinchainError(
+                    f"`columns`: unknown unit {unit!r} for {role}; expected one of "
+                    f"{', '.join([*LENGTH_UNITS, *ANGLE_UNITS])}"
+                )
+        if not role or not col:
+            raise KinchainError(f"`columns`: empty role or column in {role}={col}")
+        if role in out:
+            raise KinchainError(f"`columns`: {role!r} is mapped twice")
+        out[role] = (col, unit)
+    return out
+
+
+def read_measurements(
+    path: str | os.PathLike[str],
+    robot: Any = None,
+    *,
+    n_joints: int | None = None,
+    columns: str | Mapping[str, str] | None = None,
+    length_unit: str = "m",
+    angle_unit: str = "rad",
+) -> Measurements:
+    """Read a measurement table (schema in the module docstring and docs/calibration.md).
+
+    Parameters
+    ----------
+    path : path
+        The file; comma, semicolon, tab or white-space separated, UTF-8 with or without BOM.
+    robot : Chain, DHRobot or KinematicModel, optional
+        Gives the joint names (the joint columns may carry them, in any order, or be
+        ``q1..qn``) and the joint types (for the units of joint values).
+    n_joints : int, optional
+        Without `robot`: the number of joint columns ``q1..qn`` expected.
+    columns : str or dict, optional
+        Which column holds which quantity, e.g. ``"x=x1,y=y1,z=z1,sigma_pos=marker_std_mm:mm"``
+        (see `parse_column_map`). Columns that nothing uses are listed in
+        ``Measurements.unused_columns`` and otherwise ignored.
+    length_unit : {"m", "mm", "cm", "in"}
+        Unit of positions, ``sigma_pos`` and prismatic joint values in the file.
+    angle_unit : {"rad", "deg"}
+        Unit of revolute joint values and ``sigma_rot`` in the file.
 
     Raises `MeasurementError` naming the file and the line of every bad row.
     """
     p = str(path)
-    return parse_measurements(_read_text(p), p, n_joints=n_joints)
-
-
-def _read_text(p: str) -> str:
-    """The UTF-8 text of file `p`; `MeasurementError` naming it when it cannot be read."""
+    with _as_measurement_error():
+        fh = open_table(p)
     try:
-        return Path(p).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MeasurementError(f"{p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MeasurementError(f"{p}: cannot read: {exc}") from None
+        with _as_measurement_error():
+            return _parse(
+                table_lines(fh, p), p, robot=robot, n_joints=n_joints, columns=columns,
+                length_unit=length_unit, angle_unit=angle_unit,
+            )
+    finally:
+        fh.close()
 
 
-def _csv_rows(text: str) -> Iterator[tuple[int, list[str]]]:
-    """``(line number, stripped fields)`` of every line that is not blank or a ``#`` comment."""
-    for lineno, raw in enumerate(io.StringIO(text), start=1):
-        s = raw.strip()
-        if s and not s.startswith("#"):
-            yield lineno, [f.strip() for f in next(csv.reader([s]))]
+@contextmanager
+def _as_measurement_error() -> Iterator[None]:
+    """Table errors of the shared reader become `MeasurementError` (same text and rows)."""
+    try:
+        yield
+    except MeasurementError:
+        raise
+    except TableError as exc:
+        raise MeasurementError(str(exc), exc.errors) from None
+
+
+def parse_measurements(
+    text: str, source: str = "<string>", *, n_joints: int | None = None, **options: Any
+) -> Measurements:
+    """Parse measurement table text; `source` names it in messages (options as for
+    `read_measurements`)."""
+    with _as_measurement_error():
+        return _parse(table_lines(io.StringIO(text), source), source, n_joints=n_joints, **options)
 
 
 def _bad_rows(source: str, errors: list[tuple[int, str]]) -> MeasurementError:
@@ -206,231 +319,317 @@ def _bad_rows(source: str, errors: list[tuple[int, str]]) -> MeasurementError:
     return MeasurementError(f"{source}: {len(errors)} bad row(s): {shown}{more}", errors)
 
 
-def parse_measurements(
-    text: str, source: str = "<string>", *, n_joints: int | None = None
-) -> Measurements:
-    """Parse measurement CSV text; `source` names it in messages."""
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[tuple[int, list[str]]] = []
-    for lineno, fields in _csv_rows(text):
-        if header is None:
-            header, header_line = fields, lineno
-        else:
-            rows.append((lineno, fields))
-    if header is None:
-        raise MeasurementError(f"{source}: no header line (expected columns q1..qn, x, y, z, ...)")
-    cols = _check_header(header, source, header_line, n_joints)
-    errors: list[tuple[int, str]] = []
-    ncol = len(header)
-    vals = np.full((len(rows), ncol), np.nan)
-    pose_ids: list[str] = []
-    text_cols = {header.index("pose_id")} if "pose_id" in header else set()
-    for k, (lineno, fields) in enumerate(rows):
-        if len(fields) != ncol:
-            errors.append((lineno, f"expected {ncol} columns, got {len(fields)}"))
-            pose_ids.append("")
-            continue
-        bad = None
-        for c, f in enumerate(fields):
-            if c in text_cols:
-                continue
-            try:
-                x = float(f)
-            except ValueError:
-                bad = f"column {header[c]!r}: not a number: {f!r}"
-                break
-            if not np.isfinite(x):
-                bad = f"column {header[c]!r}: expected a finite number, got {f!r}"
-                break
-            vals[k, c] = x
-        if bad:
-            errors.append((lineno, bad))
-        pose_ids.append(fields[header.index("pose_id")] if text_cols else "")
-    idx = {name: i for i, name in enumerate(header)}
-    lines = np.array([ln for ln, _ in rows], dtype=int)
-    ok_rows = np.isfinite(vals[:, [idx[c] for c in header if c != "pose_id"]]).all(axis=1)
-
-    def take(names: Sequence[str]) -> FloatArray:
-        return vals[:, [idx[c] for c in names]]
-
-    rotation = None
-    if cols["rot"] == "quat":
-        quat = take(QUAT_COLS)
-        norm = np.linalg.norm(quat, axis=1)
-        for kk in np.flatnonzero(ok_rows & (np.abs(norm - 1.0) > UNIT_TOL)):
-            errors.append(
-                (
-                    int(lines[kk]),
-                    f"quaternion (qw, qx, qy, qz) has norm {norm[kk]:.9g}, expected 1 "
-                    f"(within {UNIT_TOL:g})",
-                )
-            )
-        quat = np.where(
-            ok_rows[:, None] & (norm[:, None] > 0),
-            quat / np.where(norm > 0, norm, 1)[:, None],
-            [1.0, 0, 0, 0],
-        )
-        rotation = matrix_from_quat(quat, normalize=True)
-    elif cols["rot"] == "matrix":
-        R = take(ROT_COLS).reshape(-1, 3, 3)
-        R = np.where(ok_rows[:, None, None], R, np.eye(3))
-        err = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-        det = np.linalg.det(R)
-        for kk in np.flatnonzero(ok_rows & ((err > UNIT_TOL) | (det < 0))):
-            errors.append(
-                (
-                    int(lines[kk]),
-                    f"R11..R33 is not a rotation matrix (|RᵀR − I| = {err[kk]:.3g}, "
-                    f"det = {det[kk]:.6g})",
-                )
-            )
-        rotation = normalize(R)
-    for key in ("sigma_pos", "sigma_rot"):
-        if key in idx:
-            v = vals[:, idx[key]]
-            for kk in np.flatnonzero(ok_rows & ~(v > 0)):
-                errors.append(
-                    (
-                        int(lines[kk]),
-                        f"column {key!r}: expected a standard deviation > 0, got {v[kk]:g}",
-                    )
-                )
-    if errors:
-        raise _bad_rows(source, errors)
-    if not rows:
-        raise MeasurementError(f"{source}: no data rows after the header (line {header_line})")
-    cmd_rot = None
-    if cols["cmd_rot"]:
-        cq = take(CMD_QUAT)
-        cn = np.linalg.norm(cq, axis=1)
-        bad_c = np.flatnonzero(np.abs(cn - 1.0) > UNIT_TOL)
-        if bad_c.size:
+def _joint_info(robot: Any, n_joints: int | None, header: Sequence[str], where: str) -> tuple[list[str], list[str]]:
+    """Joint names and types: from the robot, or ``q1..qn`` (revolute) without one."""
+    if robot is not None:
+        names = list(robot.joint_names)
+        types = list(robot.joint_types)
+        if n_joints is not None and n_joints != len(names):
+            raise KinchainError(f"`n_joints` = {n_joints} but the robot has {len(names)} joints")
+        return names, types
+    if n_joints is None:
+        qnums = sorted(int(m.group(1)) for h in header if (m := _QCOL.match(h)))
+        if not qnums:
+            raise MeasurementError(f"{where}: no joint columns; expected q1, q2, ..., qn")
+        n = len(qnums)
+        if qnums != list(range(1, n + 1)):
             raise MeasurementError(
-                f"{source}: commanded quaternion has norm {cn[bad_c[0]]:.9g} "
-                f"on line {lines[bad_c[0]]}",
-                [(int(lines[k]), "non-unit commanded quaternion") for k in bad_c],
+                f"{where}: joint columns must be q1..q{n} without gaps, got {[f'q{k}' for k in qnums]}"
             )
-        cmd_rot = matrix_from_quat(cq, normalize=True)
-    return Measurements(
-        q=take(cols["q"]),
-        position=take(("x", "y", "z")),
-        rotation=rotation,
-        sigma_pos=vals[:, idx["sigma_pos"]] if "sigma_pos" in idx else None,
-        sigma_rot=vals[:, idx["sigma_rot"]] if "sigma_rot" in idx else None,
-        pose_id=tuple(pose_ids) if "pose_id" in idx else None,
-        cmd_position=take(CMD_POS) if cols["cmd_pos"] else None,
-        cmd_rotation=cmd_rot,
-        lines=lines,
-        source=source,
-    )
+        n_joints = n
+    else:
+        n = sum(1 for h in header if _QCOL.match(h))
+        if n and n != n_joints:
+            raise MeasurementError(
+                f"{where}: {n} joint columns (q1..q{n}), but the robot has {n_joints} joints"
+            )
+    return [f"q{k}" for k in range(1, n_joints + 1)], ["revolute"] * n_joints
 
 
-def _check_header(
-    header: list[str], source: str, line: int, n_joints: int | None
-) -> dict[str, Any]:
-    where = f"{source}: line {line} (header)"
+def _parse(
+    lines: Iterator[tuple[int, str]],
+    source: str,
+    *,
+    robot: Any = None,
+    n_joints: int | None = None,
+    columns: str | Mapping[str, str] | None = None,
+    length_unit: str = "m",
+    angle_unit: str = "rad",
+) -> Measurements:
+    if length_unit not in LENGTH_UNITS:
+        raise KinchainError(f"expected `length_unit` in {', '.join(LENGTH_UNITS)}, got {length_unit!r}")
+    if angle_unit not in ANGLE_UNITS:
+        raise KinchainError(f"expected `angle_unit` in {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
+    mapping = parse_column_map(columns)
+    first = next(lines, None)
+    if first is None:
+        raise MeasurementError(f"{source}: no header line (expected columns q1..qn, x, y, z, ...)")
+    header_line, htext = first
+    sep = detect_separator(htext)
+    try:
+        header = split_fields(htext, sep)
+    except KinchainError as exc:
+        raise MeasurementError(f"{source}: line {header_line} (header): {exc}") from None
+    where = f"{source}: line {header_line} (header)"
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
         raise MeasurementError(f"{where}: duplicate column(s) {dup}")
-    qnums = sorted(int(m.group(1)) for h in header if (m := _QCOL.match(h)))
-    if not qnums:
-        raise MeasurementError(f"{where}: no joint columns; expected q1, q2, ..., qn")
-    n = len(qnums)
-    if qnums != list(range(1, n + 1)):
-        raise MeasurementError(
-            f"{where}: joint columns must be q1..q{n} without gaps, got {[f'q{k}' for k in qnums]}"
-        )
-    if n_joints is not None and n != n_joints:
-        raise MeasurementError(
-            f"{where}: {n} joint columns (q1..q{n}), but the robot has {n_joints} joints"
-        )
-    missing = [c for c in ("x", "y", "z") if c not in header]
+    jnames, jtypes = _joint_info(robot, n_joints, header, where)
+    # role -> (column index, unit)
+    used: dict[str, tuple[int, str | None]] = {}
+    for role, (col, unit) in mapping.items():
+        if role not in ROLES and role not in jnames and not _QCOL.match(role):
+            raise MeasurementError(
+                f"{where}: `columns` maps unknown quantity {role!r}; known: "
+                f"{', '.join(ROLES)} and the joints ({', '.join(jnames)} or q1..q{len(jnames)})"
+            )
+        if col not in header:
+            close = difflib.get_close_matches(col, header, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise MeasurementError(
+                f"{where}: `columns` names column {col!r} for {role}, which is not in the file{hint}"
+            )
+        key = role
+        if _QCOL.match(role) and role not in jnames:
+            k = int(role[1:])
+            if not 1 <= k <= len(jnames):
+                raise MeasurementError(f"{where}: `columns` maps {role}, but the robot has {len(jnames)} joints")
+            key = jnames[k - 1]
+        used[key] = (header.index(col), unit)
+    mapped_cols = {c for c, _ in used.values()}
+    # Joints: mapped ones, else by name or q1..qn.
+    if not all(j in used for j in jnames):
+        free_header = [h if i not in mapped_cols else "\0" for i, h in enumerate(header)]
+        idx = joint_columns(free_header, jnames, where)
+        for j, c in zip(jnames, idx, strict=True):
+            used.setdefault(j, (c, None))
+    for role in ROLES:
+        if role not in used and role in header and header.index(role) not in mapped_cols:
+            used[role] = (header.index(role), None)
+    _check_roles(used, where)
+    taken = {c for c, _ in used.values()}
+    unused = tuple(h for i, h in enumerate(header) if i not in taken)
+
+    # The factor and unit of each used column.
+    factors: dict[str, float] = {}
+    units: dict[str, str] = {}
+
+    def unit_of(role: str, unit: str | None) -> tuple[float, str]:
+        if role in jnames:
+            kind = "length" if jtypes[jnames.index(role)] == "prismatic" else "angle"
+        elif role in LENGTH_ROLES:
+            kind = "length"
+        elif role in ANGLE_ROLES:
+            kind = "angle"
+        else:
+            if unit is not None:
+                raise MeasurementError(f"{where}: {role} has no unit (got :{unit})")
+            return 1.0, "1"
+        u = unit or (length_unit if kind == "length" else angle_unit)
+        table = LENGTH_UNITS if kind == "length" else ANGLE_UNITS
+        if u not in table:
+            raise MeasurementError(f"{where}: {role} is a {kind}; {u!r} is not a {kind} unit")
+        return table[u], u
+
+    for role, (c, unit) in used.items():
+        if role == "pose_id":
+            continue
+        factors[role], u = unit_of(role, unit)
+        units[header[c]] = f"{role} [{u}]" if role != header[c] else f"[{u}]"
+
+    ncol = len(header)
+    numeric = [(role, c) for role, (c, _) in used.items() if role != "pose_id"]
+    rows: list[list[float]] = []
+    line_nos: list[int] = []
+    pose_ids: list[str] = []
+    errors: list[tuple[int, str]] = []
+    pid_col = used["pose_id"][0] if "pose_id" in used else None
+    for lineno, text in lines:
+        if len(line_nos) + len(errors) >= MAX_ROWS:
+            raise MeasurementError(f"{source}: more than {MAX_ROWS:,} data rows (the limit of a measurement file)")
+        try:
+            fields = split_fields(text, sep)
+        except KinchainError as exc:
+            errors.append((lineno, str(exc)))
+            continue
+        if len(fields) != ncol:
+            errors.append((lineno, f"expected {ncol} columns, got {len(fields)}"))
+            continue
+        vals = []
+        bad = None
+        for _role, c in numeric:
+            f = fields[c]
+            try:
+                vals.append(parse_float(f, sep))
+            except ValueError:
+                bad = f"column {header[c]!r}: " + (
+                    "empty"
+                    if not f
+                    else f"expected a finite number, got {f[:40]!r}"
+                    if f.lower().lstrip("+-") in ("nan", "inf", "infinity")
+                    else f"not a number: {f[:40]!r}"
+                )
+                break
+        if bad:
+            errors.append((lineno, bad))
+            continue
+        rows.append(vals)
+        line_nos.append(lineno)
+        if pid_col is not None:
+            pose_ids.append(fields[pid_col])
+    if not rows and not errors:
+        raise MeasurementError(f"{source}: no data rows after the header (line {header_line})")
+    vals_arr = np.array(rows, dtype=float).reshape(len(rows), len(numeric)) * np.array(
+        [factors[r] for r, _ in numeric]
+    )
+    pos_of = {role: k for k, (role, _) in enumerate(numeric)}
+    lines_arr = np.array(line_nos, dtype=int)
+
+    def take(names: Sequence[str]) -> FloatArray:
+        return vals_arr[:, [pos_of[c] for c in names]]
+
+    rotation = None
+    if all(c in used for c in QUAT_COLS):
+        quat = take(QUAT_COLS)
+        norm = np.linalg.norm(quat, axis=1)
+        for kk in np.flatnonzero(np.abs(norm - 1.0) > UNIT_TOL):
+            errors.append(
+                (
+                    int(lines_arr[kk]),
+                    f"quaternion (qw, qx, qy, qz) has norm {norm[kk]:.9g}, expected 1 (within {UNIT_TOL:g})",
+                )
+            )
+        quat = np.where(norm[:, None] > 0, quat / np.where(norm > 0, norm, 1)[:, None], [1.0, 0, 0, 0])
+        rotation = matrix_from_quat(quat, normalize=True)
+    elif all(c in used for c in ROT_COLS):
+        R = take(ROT_COLS).reshape(-1, 3, 3)
+        err = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(R)
+        for kk in np.flatnonzero((err > UNIT_TOL) | (det < 0)):
+            errors.append(
+                (
+                    int(lines_arr[kk]),
+                    f"R11..R33 is not a rotation matrix (|RᵀR − I| = {err[kk]:.3g}, det = {det[kk]:.6g})",
+                )
+            )
+        rotation = normalize(np.where((det > 0)[:, None, None], R, np.eye(3)))
+    for key in ("sigma_pos", "sigma_rot"):
+        if key in used:
+            v = vals_arr[:, pos_of[key]]
+            for kk in np.flatnonzero(~(v > 0)):
+                errors.append(
+                    (int(lines_arr[kk]), f"column {header[used[key][0]]!r}: expected a standard deviation > 0, "
+                     f"got {v[kk]:g}")
+                )
+    cmd_rot = None
+    if all(c in used for c in CMD_QUAT):
+        cq = take(CMD_QUAT)
+        cn = np.linalg.norm(cq, axis=1)
+        for kk in np.flatnonzero(np.abs(cn - 1.0) > UNIT_TOL):
+            errors.append((int(lines_arr[kk]), f"commanded quaternion has norm {cn[kk]:.9g}, expected 1"))
+        cmd_rot = matrix_from_quat(np.where(cn[:, None] > 0, cq, [1.0, 0, 0, 0]), normalize=True)
+    if errors:
+        raise _bad_rows(source, errors)
+    return Measurements(
+        q=take(jnames),
+        position=take(("x", "y", "z")),
+        rotation=rotation,
+        sigma_pos=vals_arr[:, pos_of["sigma_pos"]] if "sigma_pos" in used else None,
+        sigma_rot=vals_arr[:, pos_of["sigma_rot"]] if "sigma_rot" in used else None,
+        pose_id=tuple(pose_ids) if pid_col is not None else None,
+        cmd_position=take(CMD_POS) if all(c in used for c in CMD_POS) else None,
+        cmd_rotation=cmd_rot,
+        lines=lines_arr,
+        source=source,
+        unused_columns=unused,
+        units=units,
+        separator=SEPARATOR_NAMES[sep],
+    )
+
+
+def _check_roles(used: Mapping[str, Any], where: str) -> None:
+    missing = [c for c in ("x", "y", "z") if c not in used]
     if missing:
-        raise MeasurementError(f"{where}: missing position column(s) {missing}")
-    has_q = [c in header for c in QUAT_COLS]
-    has_R = [c in header for c in ROT_COLS]
+        raise MeasurementError(
+            f"{where}: missing position column(s) {missing}; name them with a column map, "
+            "e.g. --columns x=x1,y=y1,z=z1"
+        )
+    has_q = [c in used for c in QUAT_COLS]
+    has_R = [c in used for c in ROT_COLS]
     if any(has_q) and not all(has_q):
         raise MeasurementError(f"{where}: incomplete quaternion; expected all of {list(QUAT_COLS)}")
     if any(has_R) and not all(has_R):
         raise MeasurementError(f"{where}: incomplete rotation matrix; expected all of R11..R33")
     if all(has_q) and all(has_R):
-        raise MeasurementError(
-            f"{where}: give the orientation as a quaternion or a matrix, not both"
-        )
-    cmd_pos = [c in header for c in CMD_POS]
-    cmd_rot = [c in header for c in CMD_QUAT]
+        raise MeasurementError(f"{where}: give the orientation as a quaternion or a matrix, not both")
+    cmd_pos = [c in used for c in CMD_POS]
+    cmd_rot = [c in used for c in CMD_QUAT]
     if any(cmd_pos) and not all(cmd_pos):
         raise MeasurementError(f"{where}: incomplete commanded position; expected {list(CMD_POS)}")
     if any(cmd_rot) and not all(cmd_pos + cmd_rot):
-        raise MeasurementError(
-            f"{where}: commanded orientation needs all of {list(CMD_POS + CMD_QUAT)}"
-        )
-    known = {f"q{k}" for k in qnums} | {
-        "x",
-        "y",
-        "z",
-        "sigma_pos",
-        "sigma_rot",
-        "pose_id",
-        *QUAT_COLS,
-        *ROT_COLS,
-        *CMD_POS,
-        *CMD_QUAT,
-    }
-    unknown = [h for h in header if h not in known]
-    if unknown:
-        raise MeasurementError(
-            f"{where}: unknown column(s) {unknown}; known: q1..qn, x, y, z, "
-            "qw, qx, qy, qz or R11..R33, "
-            "sigma_pos, sigma_rot, pose_id, cmd_x, cmd_y, cmd_z, cmd_qw..cmd_qz"
-        )
-    rot = "quat" if all(has_q) else "matrix" if all(has_R) else None
-    return {
-        "q": [f"q{k}" for k in range(1, n + 1)],
-        "rot": rot,
-        "cmd_pos": all(cmd_pos),
-        "cmd_rot": all(cmd_rot),
-    }
+        raise MeasurementError(f"{where}: commanded orientation needs all of {list(CMD_POS + CMD_QUAT)}")
 
 
-def read_configurations(path: str | os.PathLike[str], n_joints: int) -> FloatArray:
-    """Joint configurations (K, n) from a CSV file with a header naming q1..qn (other columns,
-    such as those of a measurement file, are allowed and not used)."""
+def read_configurations(
+    path: str | os.PathLike[str],
+    n_joints: int | None = None,
+    *,
+    robot: Any = None,
+    angle_unit: str = "rad",
+    length_unit: str = "m",
+) -> FloatArray:
+    """Joint configurations (K, n) from a table whose header names the joints (``q1..qn`` or
+    the robot's joint names, any order); other columns, such as those of a measurement file,
+    are allowed and not used. Values are converted from the given units to SI."""
     p = str(path)
-    text = _read_text(p)
-    header: list[str] | None = None
-    qcols: list[int] = []
+    if robot is None and n_joints is None:
+        raise KinchainError("read_configurations needs `n_joints` or `robot`")
+    if angle_unit not in ANGLE_UNITS or length_unit not in LENGTH_UNITS:
+        raise KinchainError(
+            f"expected units in {', '.join(ANGLE_UNITS)} and {', '.join(LENGTH_UNITS)}, "
+            f"got {angle_unit!r} and {length_unit!r}"
+        )
+    with _as_measurement_error():
+        fh = open_table(p)
+        try:
+            out, jtypes = _configuration_rows(table_lines(fh, p), p, robot, n_joints)
+        finally:
+            fh.close()
+    scale = np.array(
+        [LENGTH_UNITS[length_unit] if t == "prismatic" else ANGLE_UNITS[angle_unit] for t in jtypes]
+    )
+    return out * scale
+
+
+def _configuration_rows(
+    lines: Iterator[tuple[int, str]], p: str, robot: Any, n_joints: int | None
+) -> tuple[FloatArray, list[str]]:
+    first = next(lines, None)
+    if first is None:
+        raise MeasurementError(f"{p}: no configurations")
+    hl, htext = first
+    sep = detect_separator(htext)
+    header = split_fields(htext, sep)
+    jnames, jtypes = _joint_info(robot, n_joints, header, f"{p}: line {hl} (header)")
+    idx = joint_columns(header, jnames, f"{p}: line {hl} (header)")
     out: list[list[float]] = []
     errors: list[tuple[int, str]] = []
-    for lineno, fields in _csv_rows(text):
-        if header is None:
-            header = fields
-            want = [f"q{k}" for k in range(1, n_joints + 1)]
-            missing = [c for c in want if c not in header]
-            if missing:
-                raise MeasurementError(
-                    f"{p}: line {lineno} (header): missing joint column(s) {missing}"
-                )
-            qcols = [header.index(c) for c in want]
-            continue
+    for lineno, text in lines:
+        if len(out) + len(errors) >= MAX_ROWS:
+            raise MeasurementError(f"{p}: more than {MAX_ROWS:,} rows (the limit of a configuration table)")
+        fields = split_fields(text, sep)
         if len(fields) != len(header):
             errors.append((lineno, f"expected {len(header)} columns, got {len(fields)}"))
             continue
         try:
-            row = [float(fields[c]) for c in qcols]
+            out.append([parse_float(fields[c], sep) for c in idx])
         except ValueError:
             errors.append((lineno, "a joint value is not a number"))
-            continue
-        if not all(np.isfinite(row)):
-            errors.append((lineno, "a joint value is not finite"))
-            continue
-        out.append(row)
     if errors:
         raise _bad_rows(p, errors)
     if not out:
         raise MeasurementError(f"{p}: no configurations")
-    return np.array(out)
+    return np.array(out), jtypes
 
 
 def _f(x: float) -> str:
