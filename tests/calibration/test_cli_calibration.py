@@ -207,8 +207,9 @@ def test_too_few_poses(cli, tmp_path, capsys):
     cli(["simulate", "panda", "-o", str(meas), "-n", "3"])
     assert cli(["calibrate", "panda", str(meas), "-q", "--holdout", "0.9"]) == 2
     assert "leaves none of the 3 poses" in capsys.readouterr().err
-    assert cli(["calibrate", "panda", str(meas), "-q", "--holdout", "0"]) == 0
-    assert "the rank is limited by the data" in capsys.readouterr().out
+    # 3 full poses: 18 equations for the 34 parameters generic poses identify: refused
+    assert cli(["calibrate", "panda", str(meas), "-q", "--holdout", "0"]) == 2
+    assert "give 18 equations for the 34 parameters" in capsys.readouterr().err
 
 
 def test_simulate_writes_every_file_or_none(cli, tmp_path, robot_file, capsys):

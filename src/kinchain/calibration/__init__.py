@@ -5,6 +5,7 @@ style accuracy/repeatability. See ``docs/calibration.md``.
 """
 
 from kinchain.calibration.accuracy import AccuracyReport, accuracy_repeatability
+from kinchain.calibration.evaluate import Evaluation, evaluate
 from kinchain.calibration.identifiability import (
     Identifiability,
     identifiability,
@@ -18,9 +19,13 @@ from kinchain.calibration.measurements import (
 )
 from kinchain.calibration.model import KinematicModel, as_model
 from kinchain.calibration.planning import PosePlan, plan_poses
+from kinchain.calibration.prediction import predicted_error
+from kinchain.calibration.priors import DEFAULT_PRIOR
+from kinchain.calibration.registration import Registration, register
 from kinchain.calibration.regressor import calibration_matrix, pose_error
 from kinchain.calibration.simulate import Simulation, perturb, random_configurations, simulate
 from kinchain.calibration.solver import (
+    LEVELS,
     CalibrationResult,
     ErrorStats,
     calibrate,
@@ -29,28 +34,35 @@ from kinchain.calibration.solver import (
 )
 
 __all__ = [
+    "DEFAULT_PRIOR",
+    "LEVELS",
     "AccuracyReport",
     "CalibrationResult",
     "ErrorStats",
+    "Evaluation",
     "Identifiability",
     "KinematicModel",
     "MeasurementError",
     "Measurements",
     "PosePlan",
+    "Registration",
     "Simulation",
     "accuracy_repeatability",
     "as_model",
     "calibrate",
     "calibration_matrix",
     "error_stats",
+    "evaluate",
     "identifiability",
     "observability_indices",
     "perturb",
     "plan_poses",
     "pose_error",
     "pose_errors",
+    "predicted_error",
     "random_configurations",
     "read_measurements",
+    "register",
     "simulate",
     "write_measurements",
 ]

@@ -62,6 +62,12 @@ def accuracy_repeatability(meas: Measurements, model: Any = None) -> AccuracyRep
             f"{meas.source}: accuracy/repeatability needs a `pose_id` column that groups "
             "repeated measurements of one commanded pose"
         )
+    if meas.cmd_position is not None and model is not None:
+        raise KinchainError(
+            f"{meas.source}: the file gives the commanded poses (cmd_* columns), so a robot model "
+            "would not be used: leave out the model (--robot), or drop the cmd_* columns to take the "
+            "commanded poses from its FK"
+        )
     if meas.cmd_position is None and model is None:
         raise KinchainError(
             f"{meas.source}: no commanded pose: give cmd_x, cmd_y, cmd_z (and cmd_qw..cmd_qz) "

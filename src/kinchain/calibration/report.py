@@ -10,6 +10,7 @@ import numpy as np
 
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.solver import CalibrationResult, ErrorStats, pose_errors
+from kinchain.lie.so3 import _log as _log3
 
 __all__ = ["plot_report", "report_dict", "text_report"]
 
@@ -37,6 +38,8 @@ def text_report(
     n_fit: int | None = None,
     n_holdout: int = 0,
     sigma: tuple[float, float | None] | None = None,
+    unused: tuple[str, ...] = (),
+    units: dict[str, str] | None = None,
 ) -> str:
     """A plain-text report of a calibration (lengths in mm, angles in degrees)."""
     m = res.nominal
@@ -60,8 +63,23 @@ def text_report(
         if sr is not None and idf.r == 6:
             s += f", σ_rot = {sr * _DEG:.4g} deg"
         L.append(s)
+    if unused:
+        L.append(f"columns not used: {', '.join(unused)}")
+    if units:
+        L.append("read as: " + ", ".join(f"{c} {u}" for c, u in units.items()))
+    reg = res.registration
+    if reg is not None:
+        p = reg.base[:3, 3]
+        ang = math.degrees(float(np.linalg.norm(_log3(reg.base[:3, :3]))))
+        L.append(
+            f"measurement frame (closed-form registration, {reg.method}): frame {{0}} of the robot at "
+            f"[{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}] m, rotated {ang:.3f} deg; residual pos RMS "
+            f"{reg.pos_rms * 1e3:.4g} mm"
+            + (f", rot RMS {reg.rot_rms * _DEG:.4g} deg" if reg.rot_rms is not None else "")
+        )
+    L.append(f"level: {res.level}")
     L.append("")
-    L.append("Identifiability (at the nominal model, fitting poses, columns scaled to unit norm)")
+    L.append("Identifiability (at the model the last stage started from, fitting poses, columns scaled to unit norm)")
     L.append(
         f"  {len(idf.names)} parameters, {len(idf.fixed_by_user)} fixed by you, "
         f"{len(idf.fixed_by_model)} held by the Hayati convention, "
@@ -104,10 +122,24 @@ def text_report(
             f"  {h.iteration:4d} {h.cost:13.6g} {h.pos_rms * 1e3:14.6f}{rot} "
             f"{h.step:11.3g} {h.damping:10.3g}{mark}"
         )
+    sh = (
+        f"σ̂ = {res.sigma_hat:.4g} (≈ 1 when the stated noise fits)"
+        if res.sigma_hat is not None
+        else "σ̂ unavailable (no more equations than parameters)"
+    )
     L.append(
         f"  {'converged' if res.converged else 'NOT converged'}: {res.reason} "
-        f"({res.iterations} iterations); σ̂ = {res.sigma_hat:.4g} (≈ 1 when the stated noise fits)"
+        f"({res.iterations} iterations); {sh}"
     )
+    if res.stages:
+        L.append(
+            "  stages: "
+            + "; ".join(
+                f"{st['level']} ({st['n_estimated']} parameters, {st['iterations']} iterations, "
+                f"pos RMS {st['fit_pos_rms'] * 1e3:.4g} mm)"
+                for st in res.stages
+            )
+        )
     L.append("")
     L.append("Parameters (estimated ones; change ± standard error)")
     L.append(
@@ -142,7 +174,7 @@ def text_report(
     L.append("")
     rot_hdr = "   rot mean   rot RMS   rot max [deg]" if idf.r == 6 else ""
     L.append(f"Errors              pos mean   pos RMS   pos max [mm]{rot_hdr}")
-    L.append(_fmt_stats("fit, before", res.fit_before))
+    L.append(_fmt_stats("fit, before", res.fit_before) + ("  (nominal, registered)" if res.registration else ""))
     L.append(_fmt_stats("fit, after", res.fit_after))
     if res.fit_after_inliers is not None:
         L.append(_fmt_stats("  w/o outliers", res.fit_after_inliers))
@@ -160,6 +192,11 @@ def text_report(
         if sr is not None and idf.r == 6:
             floor += f", rotation RMS √3 σ_rot = {math.sqrt(3) * sr * _DEG:.4g} deg"
         L.append(floor)
+    if res.warnings:
+        L.append("")
+        for wmsg in res.warnings:
+            if wmsg not in idf.warnings:
+                L.append(f"warning: {wmsg}")
     if res.outliers:
         shown = ", ".join(map(str, res.outliers[:20])) + (" …" if len(res.outliers) > 20 else "")
         L.append("")
@@ -222,7 +259,7 @@ def plot_report(
     sets = [("fit", fit)] + ([("held out", holdout)] if holdout is not None else [])
     colors = iter(style.SERIES_COLORS)
     for label, ms in sets:
-        pb, rb = pose_errors(res.nominal, ms)
+        pb, rb = pose_errors(res.registered or res.nominal, ms)
         pa, ra = pose_errors(res.model, ms)
         x = np.arange(ms.n_poses)
         c_before, c_after = next(colors), next(colors)

@@ -18,7 +18,7 @@ Standard errors come from ``σ̂² (Φ̄ᵀΦ̄)⁻¹`` at the solution, ``σ̂�
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -29,11 +29,12 @@ from kinchain.calibration.identifiability import (
     DEFAULT_RANK_TOL,
     Identifiability,
     identifiability,
+    resolve_fixed,
     weighted_matrix,
     whitening,
 )
 from kinchain.calibration.measurements import Measurements
-from kinchain.calibration.model import DEFAULT_HAYATI_THRESHOLD, KinematicModel, as_model
+from kinchain.calibration.model import DEFAULT_HAYATI_THRESHOLD, FRAME_PARAMS, KinematicModel, as_model
 from kinchain.calibration.regressor import pose_error
 from kinchain.lie.se3 import _inv, _log
 
@@ -123,8 +124,9 @@ class CalibrationResult:
     encoder_offsets : dict
         joint name -> the change of its offset (rad for θ of a revolute joint, m for d of a
         prismatic one); 0 where the offset was not identifiable (see `identifiability`).
-    sigma_hat : float
-        √(reduced χ²): about 1 when the given standard deviations match the residuals.
+    sigma_hat : float or None
+        √(reduced χ²): about 1 when the given standard deviations match the residuals; None
+        when there are no more equations than parameters (it is then undefined).
     outliers : list of int
         Source lines (rows) of poses whose residual is far beyond the rest.
     fit_before, fit_after : ErrorStats
@@ -145,7 +147,7 @@ class CalibrationResult:
     history: list[IterationRecord]
     parameters: list[dict[str, Any]]
     encoder_offsets: dict[str, float]
-    sigma_hat: float
+    sigma_hat: float | None
     outliers: list[int]
     fit_before: ErrorStats
     fit_after: ErrorStats
@@ -158,6 +160,34 @@ class CalibrationResult:
     loss: str = "linear"
     method: str = "lm"
     covariance: FloatArray | None = field(default=None, repr=False)
+    level: str = "full"
+    registration: Any = None
+    registered: KinematicModel | None = None
+    stages: list[dict[str, Any]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    selection: dict[str, str] = field(default_factory=dict)
+    prior: dict[str, float] | None = None
+    cross_validation: Any = None
+
+    def __repr__(self) -> str:
+        ho = (
+            f", held-out pos RMS {self.holdout_after.pos_rms * 1e3:.4g} mm"
+            if self.holdout_after is not None
+            else ""
+        )
+        n_est = sum(1 for p in self.parameters if p["status"] == "estimated")
+        return (
+            f"<CalibrationResult of {self.nominal.name!r}: level {self.level}, "
+            f"{'converged' if self.converged else 'NOT converged'} in {self.iterations} iterations, "
+            f"{n_est} parameters estimated, fit pos RMS {self.fit_before.pos_rms * 1e3:.4g} → "
+            f"{self.fit_after.pos_rms * 1e3:.4g} mm{ho}>"
+        )
+
+    def summary(self, **kwargs: Any) -> str:
+        """The text report that ``kinchain calibrate`` prints (see `report.text_report`)."""
+        from kinchain.calibration.report import text_report
+
+        return text_report(self, **kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -167,6 +197,21 @@ class CalibrationResult:
             "method": self.method,
             "loss": self.loss,
             "sigma_hat": self.sigma_hat,
+            "level": self.level,
+            "stages": self.stages,
+            "warnings": self.warnings,
+            "selection": self.selection,
+            "prior": self.prior,
+            "registration": None
+            if self.registration is None
+            else {
+                "T_m0": self.registration.base.tolist(),
+                "tool": self.registration.tool.tolist(),
+                "pos_rms": self.registration.pos_rms,
+                "rot_rms": self.registration.rot_rms,
+                "method": self.registration.method,
+            },
+            "measurement_frame": {"T_m0": self.model.base.tolist()},
             "hayati_rows": self.model.hayati_rows,
             "identifiability": self.identifiability.to_dict(),
             "identifiability_at_calibrated_model": None
@@ -223,77 +268,36 @@ def _robust_scale(d: FloatArray, r: int) -> float:
     return float(np.median(d) / np.sqrt(chi2.ppf(0.5, r)))
 
 
-def calibrate(
-    robot: Any,
-    measurements: Measurements,
+def _solve(
+    nominal: KinematicModel,
+    meas: Measurements,
     *,
-    fixed: Iterable[str] | str | None = None,
-    method: str = "lm",
-    loss: str = "linear",
-    f_scale: float | None = None,
-    max_iter: int = 50,
-    tol: float = 1e-12,
-    xtol: float = 1e-10,
-    ftol: float = 1e-12,
-    sigma_pos: float | None = None,
-    sigma_rot: float | None = None,
-    hayati: Any = "auto",
-    hayati_threshold: float = DEFAULT_HAYATI_THRESHOLD,
-    rank_tol: float = DEFAULT_RANK_TOL,
-    position_only: bool = False,
-    holdout: Measurements | None = None,
-    callback: Callable[[IterationRecord], None] | None = None,
+    fixed: list[str],
+    method: str,
+    loss: str,
+    f_scale: float | None,
+    max_iter: int,
+    tol: float,
+    xtol: float,
+    ftol: float,
+    sigma_pos: float | None,
+    sigma_rot: float | None,
+    rank_tol: float,
+    holdout: Measurements | None,
+    callback: Callable[[IterationRecord], None] | None,
+    prior: FloatArray | None = None,
+    prior_center: FloatArray | None = None,
 ) -> CalibrationResult:
-    """Calibrate the kinematic parameters of `robot` from measured poses.
+    """One Levenberg-Marquardt / Gauss-Newton solve from `nominal` (see `calibrate`).
 
-    Parameters
-    ----------
-    robot : KinematicModel, DHRobot, Chain, built-in name or description file
-        The nominal model (modified DH; Hayati's β added on nearly parallel axes, see
-        `kinchain.calibration.KinematicModel`).
-    measurements : Measurements
-        Joint values and measured tool poses (see `read_measurements`).
-    fixed : names or shell patterns
-        Parameters held at their nominal values, e.g. ``["base.*", "tool.r?"]``.
-    method : {"lm", "gn"}
-        Levenberg-Marquardt (default: damped, monotone, more reliable far from the solution)
-        or plain Gauss-Newton (``Δζ = Φ̄⁺ Δx̄``, every step taken).
-    loss : {"linear", "huber", "soft_l1", "cauchy"}
-        Robust loss on each pose's weighted residual norm (IRLS); "cauchy" resists gross outliers.
-    f_scale : float, optional
-        Loss threshold in units of the robust residual scale; default ``√χ²_r(0.99)``.
-    max_iter, tol, xtol, ftol
-        Iteration limit; residual (m/rad), scaled-step and relative-cost tolerances.
-    sigma_pos, sigma_rot : float, optional
-        Standard deviations (m, rad) where the file has no ``sigma_pos``/``sigma_rot``
-        columns; default 1e-4 each.
-    hayati, hayati_threshold
-        Which rows get Hayati's β (see `KinematicModel.from_dh`).
-    rank_tol : float
-        Rank tolerance of the identifiability step.
-    position_only : bool
-        Use only the positions of full-pose data.
-    holdout : Measurements, optional
-        Held-out poses for the before/after validation errors.
-    callback : callable, optional
-        Called with each `IterationRecord` (progress display).
-
-    Returns
-    -------
-    CalibrationResult
+    `prior` (N,) holds the standard deviation of a Gaussian prior on each parameter centred
+    on `prior_center` (the values of `param_vector`; inf: none); it adds the rows
+    ``(ζ_j − ζ0_j) / σ_j`` to the residual (a MAP estimate). Base and tool take no prior.
     """
     if method not in ("lm", "gn"):
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
     if loss not in LOSSES:
         raise KinchainError(f"expected `loss` to be one of {LOSSES}, got {loss!r}")
-    if not isinstance(measurements, Measurements):
-        raise KinchainError(
-            f"expected `measurements` to be Measurements, got {type(measurements).__name__}"
-        )
-    if int(max_iter) < 0:
-        raise KinchainError(f"expected `max_iter` >= 0, got {max_iter}")
-    nominal = as_model(robot, hayati=hayati, threshold=hayati_threshold)
-    meas = measurements.position_only() if position_only else measurements
     if meas.q.shape[1] != nominal.dof:
         raise KinchainError(
             f"{meas.source}: {meas.q.shape[1]} joint values per row, but {nominal.name!r} "
@@ -339,11 +343,24 @@ def calibrate(
         s = max(_robust_scale(d, r), 1e-300)
         return _loss_weights(loss, d / s, c)
 
+    center = nominal.param_vector() if prior_center is None else np.asarray(prior_center, dtype=float)
+    psig = np.full(N, np.inf) if prior is None else np.asarray(prior, dtype=float)
+    psig[:12] = np.inf  # base and tool: no prior (the measurement frame may be anywhere)
+
+    def prior_residual(m: KinematicModel, cols: Any) -> FloatArray:
+        """``(ζ_j − ζ0_j) / σ_j`` of the parameters `cols` (0 where no prior)."""
+        sig = psig[cols]
+        has = np.isfinite(sig)
+        return np.where(has, (m.param_vector()[cols] - center[cols]) / np.where(has, sig, 1.0), 0.0)
+
+    def prior_cost(m: KinematicModel) -> float:
+        return 0.5 * float(np.sum(prior_residual(m, free) ** 2)) if prior is not None else 0.0
+
     model = nominal
     e, _ = residual(model)
     ew = e * W
     w = weights(ew)
-    cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1)))
+    cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1))) + prior_cost(model)
     lam = 1e-3 if method == "lm" else 0.0
     history = [IterationRecord(0, cost, *rms(e), 0.0, lam, True)]
     if callback:
@@ -361,6 +378,11 @@ def calibrate(
             sw = np.sqrt(np.repeat(w, r))
             J = A[:, free] / D * sw[:, None]
             b = ew.reshape(-1) * sw
+            if prior is not None:
+                # Prior rows: minimise ‖r_p + Δζ/σ‖² with Δζ = δ/D (see the docstring).
+                sig = psig[free]
+                J = np.concatenate([J, np.diag(np.where(np.isfinite(sig), 1.0 / (sig * D), 0.0))])
+                b = np.concatenate([b, -prior_residual(model, free)])
             accepted = False
             step = 0.0
             # One SVD per iteration; every damping trial is then a cheap filter of it:
@@ -377,7 +399,7 @@ def calibrate(
                 trial = model.updated(full)
                 e_t, _ = residual(trial)
                 ew_t = e_t * W
-                cost_t = 0.5 * float(np.sum(w * np.sum(ew_t * ew_t, axis=1)))
+                cost_t = 0.5 * float(np.sum(w * np.sum(ew_t * ew_t, axis=1))) + prior_cost(trial)
                 if method == "gn" or cost_t <= cost or step < xtol:
                     accepted = True
                     break
@@ -398,7 +420,7 @@ def calibrate(
             w_new = weights(ew)
             cost_same_w = cost_t
             w = w_new
-            cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1)))
+            cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1))) + prior_cost(model)
             if method == "lm":
                 lam = max(lam / 10.0, 1e-12)
             history.append(IterationRecord(it, cost, *rms(e), step, lam, True))
@@ -441,13 +463,25 @@ def calibrate(
     A, _ = weighted_matrix(model, meas.q, r, sp, sr, rot_err=e[:, :3] if r == 6 else None)
     sw = np.sqrt(np.repeat(w, r))
     J = A[:, free] / D * sw[:, None]
-    dof_res = l * r - len(free)
+    Jp = (
+        np.diag(np.where(np.isfinite(psig[free]), 1.0 / (psig[free] * D), 0.0))
+        if prior is not None
+        else np.zeros((0, len(free)))
+    )
     ssr = float(np.sum(w * np.sum(ew * ew, axis=1)))
-    s2 = ssr / dof_res if dof_res > 0 else float("nan")
     try:
-        JtJ_inv = np.linalg.inv(J.T @ J)
-        cov = s2 * JtJ_inv / np.outer(D, D)
+        H_inv = np.linalg.inv(J.T @ J + Jp.T @ Jp)
+        # Effective number of parameters (the trace of the hat matrix; len(free) without a
+        # prior): the residual degrees of freedom that σ̂ divides by.
+        p_eff = float(np.trace(J @ H_inv @ J.T)) if len(free) else 0.0
     except np.linalg.LinAlgError:
+        H_inv, p_eff = None, float(len(free))
+    dof_res = l * r - p_eff
+    s2 = ssr / dof_res if dof_res > 0.5 else None
+    if H_inv is not None and s2 is not None:
+        # Data rows scaled by 1/σ̂ (the noise the residuals show), prior rows as stated.
+        cov = np.linalg.inv(J.T @ J / s2 + Jp.T @ Jp) / np.outer(D, D)
+    else:
         cov = np.full((len(free), len(free)), np.nan)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     # Outliers: poses far beyond the robust scale (and beyond the stated σ).
@@ -459,7 +493,19 @@ def calibrate(
     fit_inl = (
         error_stats(model, meas.subset(~out_mask)) if out_mask.any() and (~out_mask).any() else None
     )
-    params = _parameter_table(nominal, model, final_ident, free, stderr)
+    names_all = final_ident.names
+    se_by: dict[str, float | None] = {names_all[j]: float(stderr[k]) for k, j in enumerate(free)}
+    status_by = {
+        nm: "fixed by user"
+        if nm in final_ident.fixed_by_user
+        else "held (Hayati)"
+        if nm in final_ident.fixed_by_model
+        else "estimated"
+        if nm in se_by
+        else "not identifiable"
+        for nm in names_all
+    }
+    params = _parameter_table(nominal, model, names_all, se_by, status_by)
     offsets = {}
     for i, jn in enumerate(nominal.joint_names):
         key = "theta" if nominal.joint_types[i] == "revolute" else "d"
@@ -467,7 +513,7 @@ def calibrate(
     ho_b = ho_a = ho_inl = None
     ho_outliers: list[int] = []
     if holdout is not None:
-        ho = holdout.position_only() if position_only else holdout
+        ho = holdout.position_only() if meas.rotation is None else holdout
         ho_b, ho_a = error_stats(nominal, ho), error_stats(model, ho)
         lh = ho.n_poses
         sph = (
@@ -496,7 +542,7 @@ def calibrate(
         history=history,
         parameters=params,
         encoder_offsets=offsets,
-        sigma_hat=float(np.sqrt(s2)),
+        sigma_hat=None if s2 is None else float(np.sqrt(s2)),
         outliers=outliers,
         fit_before=error_stats(nominal, meas),
         fit_after=error_stats(model, meas),
@@ -511,15 +557,292 @@ def calibrate(
     )
 
 
+LEVELS = ("registration", "offsets", "full")
+
+
+def offset_names(model: KinematicModel) -> list[str]:
+    """The encoder-offset parameters: θ of revolute joints, d of prismatic ones."""
+    return [
+        f"theta{i + 1}" if t == "revolute" else f"d{i + 1}" for i, t in enumerate(model.joint_types)
+    ]
+
+
+def level_fixed(model: KinematicModel, level: str) -> list[str]:
+    """Parameters that `level` holds at nominal: every joint parameter at ``registration``
+    (base and tool only), all but the encoder offsets at ``offsets``, none at ``full``."""
+    if level not in LEVELS:
+        raise KinchainError(f"expected `level` to be one of {', '.join(LEVELS)}, got {level!r}")
+    if level == "full":
+        return []
+    keep = set(offset_names(model)) if level == "offsets" else set()
+    return [n for n in model.param_names() if not n.startswith(("base.", "tool.")) and n not in keep]
+
+
+def generic_count(model: KinematicModel, r: int, fixed: list[str]) -> int:
+    """How many parameters not in `fixed` are identifiable from generic poses (200 random
+    configurations within the limits): the most that any set of measurements can identify."""
+    from kinchain.calibration.simulate import random_configurations
+
+    q = random_configurations(model, 200, np.random.default_rng(0))
+    return identifiability(model, q, r=r, fixed=sorted(set(fixed))).n_identifiable
+
+
+def calibrate(
+    robot: Any,
+    measurements: Measurements,
+    *,
+    level: str = "full",
+    register: bool = True,
+    fixed: Iterable[str] | str | None = None,
+    prior: Any = None,
+    method: str = "lm",
+    loss: str = "linear",
+    f_scale: float | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-12,
+    xtol: float = 1e-10,
+    ftol: float = 1e-12,
+    sigma_pos: float | None = None,
+    sigma_rot: float | None = None,
+    hayati: Any = "auto",
+    hayati_threshold: float = DEFAULT_HAYATI_THRESHOLD,
+    rank_tol: float = DEFAULT_RANK_TOL,
+    position_only: bool = False,
+    holdout: Measurements | None = None,
+    checks: bool = True,
+    callback: Callable[[IterationRecord], None] | None = None,
+) -> CalibrationResult:
+    """Calibrate the kinematic parameters of `robot` from measured poses.
+
+    The fit runs in stages so that its result never depends on where the measurement frame
+    is: a closed-form registration (`kinchain.calibration.registration`: the measurement
+    frame ``T_m0`` and the tool point or frame), then Levenberg-Marquardt on base and tool,
+    then on base, tool and the encoder offsets, then on every identifiable parameter, each
+    stage starting where the previous one ended and stopping at `level`.
+
+    Parameters
+    ----------
+    robot : KinematicModel, DHRobot, Chain, built-in name or description file
+        The nominal model (modified DH; Hayati's β added on nearly parallel axes, see
+        `kinchain.calibration.KinematicModel`).
+    measurements : Measurements
+        Joint values and measured tool poses (see `read_measurements`).
+    level : {"registration", "offsets", "full"}
+        What to estimate: base and tool only; plus the encoder offsets (θ of revolute, d of
+        prismatic joints); or every identifiable parameter. (``"auto"`` is
+        `kinchain.calibration.select_model`.)
+    register : bool
+        Start from the closed-form registration (default). False starts from the nominal
+        base and tool, which must then be close to the truth.
+    fixed : names or shell patterns
+        Parameters held at their nominal values, e.g. ``["base.*", "tool.r?"]``, on top of
+        those the level holds.
+    prior : None, "default", float or dict
+        A Gaussian prior on the joint parameters (a MAP estimate, see `priors`): "default"
+        (the manufacturing-tolerance defaults of `DEFAULT_PRIOR`), a float (those defaults
+        times it), or a dict of group or parameter names to standard deviations (m, rad).
+    method : {"lm", "gn"}
+        Levenberg-Marquardt (default: damped, monotone, more reliable far from the solution)
+        or plain Gauss-Newton (``Δζ = Φ̄⁺ Δx̄``, every step taken).
+    loss : {"linear", "huber", "soft_l1", "cauchy"}
+        Robust loss on each pose's weighted residual norm (IRLS); "cauchy" resists gross outliers.
+    f_scale : float, optional
+        Loss threshold in units of the robust residual scale; default ``√χ²_r(0.99)``.
+    max_iter, tol, xtol, ftol
+        Iteration limit (per stage); residual (m/rad), scaled-step and relative-cost tolerances.
+    sigma_pos, sigma_rot : float, optional
+        Standard deviations (m, rad) where the file has no ``sigma_pos``/``sigma_rot``
+        columns; default 1e-4 each.
+    hayati, hayati_threshold
+        Which rows get Hayati's β (see `KinematicModel.from_dh`).
+    rank_tol : float
+        Rank tolerance of the identifiability step.
+    position_only : bool
+        Use only the positions of full-pose data.
+    holdout : Measurements, optional
+        Held-out poses (in the same measurement frame) for the before/after validation errors.
+    checks : bool
+        Stop before solving on likely unit or data mistakes (see
+        `kinchain.calibration.sanity.check_measurements`).
+    callback : callable, optional
+        Called with each `IterationRecord` (progress display).
+
+    Returns
+    -------
+    CalibrationResult
+        ``fit_before``/``holdout_before`` are the errors of the nominal model placed by the
+        registration (of the nominal as given with ``register=False``).
+    """
+    from kinchain.calibration.priors import prior_sigmas
+    from kinchain.calibration.registration import register as register_frames
+    from kinchain.calibration.sanity import check_measurements
+
+    if method not in ("lm", "gn"):
+        raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
+    if loss not in LOSSES:
+        raise KinchainError(f"expected `loss` to be one of {LOSSES}, got {loss!r}")
+    if not isinstance(measurements, Measurements):
+        raise KinchainError(
+            f"expected `measurements` to be Measurements, got {type(measurements).__name__}"
+        )
+    if isinstance(max_iter, bool) or int(max_iter) < 0:
+        raise KinchainError(f"expected `max_iter` >= 0, got {max_iter}")
+    if level not in LEVELS:
+        raise KinchainError(f"expected `level` to be one of {', '.join(LEVELS)}, got {level!r}")
+    for nm, v in (("sigma_pos", sigma_pos), ("sigma_rot", sigma_rot)):
+        if v is not None and not v > 0:
+            raise KinchainError(f"expected `{nm}` > 0, got {v}")
+    nominal = as_model(robot, hayati=hayati, threshold=hayati_threshold)
+    meas = measurements.position_only() if position_only else measurements
+    if meas.q.shape[1] != nominal.dof:
+        raise KinchainError(
+            f"{meas.source}: {meas.q.shape[1]} joint values per row, but {nominal.name!r} "
+            f"has {nominal.dof} joints"
+        )
+    if holdout is not None and holdout.q.shape[1] != nominal.dof:
+        raise KinchainError(
+            f"{holdout.source}: {holdout.q.shape[1]} joint values per row, but {nominal.name!r} "
+            f"has {nominal.dof} joints"
+        )
+    names = nominal.param_names()
+    user_fixed = resolve_fixed(names, fixed)
+    psig = None if prior is None else prior_sigmas(nominal, prior)
+    if checks:
+        check_measurements(
+            nominal, meas, n_params=generic_count(nominal, meas.r, user_fixed + level_fixed(nominal, level)),
+            level=level,
+        )
+    reg = None
+    start = nominal
+    if register:
+        # A frame the user holds (any of its components) keeps its nominal value.
+        tool_comps = ("tool.x", "tool.y", "tool.z") if meas.r == 3 else tuple(f"tool.{c}" for c in FRAME_PARAMS)
+        reg = register_frames(
+            nominal,
+            meas,
+            base=not any(n.startswith("base.") for n in user_fixed),
+            tool=not any(n in tool_comps for n in user_fixed),
+        )
+        start = reg.model
+    ho = None if holdout is None else holdout.position_only() if position_only else holdout
+    common: dict[str, Any] = dict(
+        method=method, loss=loss, f_scale=f_scale, max_iter=max_iter, tol=tol, xtol=xtol,
+        ftol=ftol, sigma_pos=sigma_pos, sigma_rot=sigma_rot, rank_tol=rank_tol,
+        holdout=ho, callback=callback,
+    )
+    stages: list[dict[str, Any]] = []
+    history: list[IterationRecord] = []
+    res: CalibrationResult | None = None
+    for stage in LEVELS[: LEVELS.index(level) + 1]:
+        held = sorted(set(user_fixed) | set(level_fixed(nominal, stage)), key=names.index)
+        res = _solve(
+            start,
+            meas,
+            fixed=held,
+            prior=psig if stage != "registration" else None,
+            prior_center=nominal.param_vector(),
+            **common,
+        )
+        offset = history[-1].iteration if history else 0
+        history += [
+            IterationRecord(h.iteration + offset, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping, h.accepted)
+            for h in (res.history if not history else res.history[1:])
+        ]
+        stages.append(
+            {
+                "level": stage,
+                "iterations": res.iterations,
+                "converged": res.converged,
+                "reason": res.reason,
+                "n_estimated": sum(1 for p in res.parameters if p["status"] == "estimated"),
+                "fit_pos_rms": res.fit_after.pos_rms,
+                "fit_rot_rms": res.fit_after.rot_rms,
+            }
+        )
+        start = res.model
+    assert res is not None
+    # A parameter the last stage cannot identify stays at its nominal value, as the report says,
+    # although an earlier, smaller stage may have moved it: reset those and solve the stage again.
+    vec = res.model.param_vector()
+    nom_vec = nominal.param_vector()
+    moved = [
+        p["name"]
+        for j, p in enumerate(res.parameters)
+        if p["status"] == "not identifiable" and j >= 12 and vec[j] != nom_vec[j]
+    ]
+    if moved and len(stages) > 1:
+        delta = np.zeros(len(names))
+        for nm in moved:
+            j = names.index(nm)
+            delta[j] = nom_vec[j] - vec[j]
+        res = _solve(
+            res.model.updated(delta), meas, fixed=held, prior=psig, prior_center=nominal.param_vector(), **common
+        )
+        stages[-1].update(iterations=stages[-1]["iterations"] + res.iterations, converged=res.converged,
+                          reason=res.reason, fit_pos_rms=res.fit_after.pos_rms, fit_rot_rms=res.fit_after.rot_rms)
+        history += [
+            IterationRecord(h.iteration + history[-1].iteration, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping,
+                            h.accepted)
+            for h in res.history[1:]
+        ]
+    model = res.model
+    # The parameter table against the nominal as given (the stages each start elsewhere).
+    se = {p["name"]: p["stderr"] for p in res.parameters}
+    status = {p["name"]: p["status"] for p in res.parameters}
+    for nm in user_fixed:
+        status[nm] = "fixed by user"
+    lvl_held = set(level_fixed(nominal, level)) - set(user_fixed)
+    for nm in lvl_held:
+        status[nm] = f"held ({level} level)"
+    params = _parameter_table(nominal, model, names, se, status)
+    offsets = {}
+    for i, jn in enumerate(nominal.joint_names):
+        key = "theta" if nominal.joint_types[i] == "revolute" else "d"
+        offsets[jn] = float(getattr(model, key)[i] - getattr(nominal, key)[i])
+    before = reg.model if reg is not None else nominal
+    warnings = list(res.identifiability.warnings)
+    sp_stated = (
+        float(np.median(meas.sigma_pos)) if meas.sigma_pos is not None else (sigma_pos or DEFAULT_SIGMA_POS)
+    )
+    if res.sigma_hat is not None and res.sigma_hat > 10.0:
+        warnings.append(
+            f"the residual (position RMS {res.fit_after.pos_rms * 1e3:.4g} mm) is "
+            f"{res.sigma_hat:.3g} times the stated measurement noise (σ_pos = {sp_stated * 1e3:.4g} mm): "
+            "wrong units or frame, outliers, unmodelled effects, or a noise level stated too low?"
+        )
+    if res.sigma_hat is None:
+        warnings.append(
+            f"{meas.n_poses} poses give no more equations than parameters: σ̂ and standard errors "
+            "are unavailable; measure more poses"
+        )
+    return replace(
+        res,
+        nominal=nominal,
+        registered=before,
+        iterations=sum(st["iterations"] for st in stages),
+        history=history,
+        converged=all(st["converged"] for st in stages),
+        reason=res.reason if res.converged else f"{stages[-1]['level']} stage: {res.reason}",
+        parameters=params,
+        encoder_offsets=offsets,
+        fit_before=error_stats(before, meas),
+        holdout_before=None if ho is None else error_stats(before, ho),
+        level=level,
+        registration=reg,
+        stages=stages,
+        warnings=warnings,
+        prior=None if psig is None else {n: float(v) for n, v in zip(names, psig, strict=True) if np.isfinite(v)},
+    )
+
+
 def _parameter_table(
     nominal: KinematicModel,
     model: KinematicModel,
-    ident: Identifiability,
-    free: Any,
-    stderr: FloatArray,
+    names: list[str],
+    stderr: dict[str, float | None],
+    status: dict[str, str],
 ) -> list[dict[str, Any]]:
-    names = ident.names
-    se = dict(zip([names[j] for j in free], stderr, strict=True))
+    """One row per parameter: nominal, estimate, change (against `nominal`), stderr, status."""
     xi = {
         "base": _log(_inv(nominal.base) @ model.base),
         "tool": _log(_inv(nominal.tool) @ model.tool),
@@ -534,23 +857,15 @@ def _parameter_table(
             nomv, change = 0.0, float(xi[frame][k])
         else:
             nomv, change = float(vals_nom[j]), float(vals_new[j] - vals_nom[j])
-        status = (
-            "fixed by user"
-            if nm in ident.fixed_by_user
-            else "held (Hayati)"
-            if nm in ident.fixed_by_model
-            else "estimated"
-            if nm in se
-            else "not identifiable"
-        )
+        se = stderr.get(nm)
         rows.append(
             {
                 "name": nm,
                 "nominal": nomv,
                 "estimate": nomv + change,
                 "change": change,
-                "stderr": float(se[nm]) if nm in se else None,
-                "status": status,
+                "stderr": None if se is None or not np.isfinite(se) else float(se),
+                "status": status.get(nm, "not identifiable"),
                 "unit": "rad"
                 if nm.split(".")[-1] in ("rx", "ry", "rz")
                 or nm.startswith(("alpha", "beta", "theta"))

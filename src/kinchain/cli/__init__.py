@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "simulate_cmd",
     "plan_poses_cmd",
     "accuracy_cmd",
+    "evaluate_cmd",
     "plot_cmd",
     "view_cmd",
 )

@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from kinchain.cli._common import check_outputs, write_output
+from kinchain.cli._measure import add_measurement_options, read_measurement_file
 
 
 def register(sub: Any) -> None:
@@ -25,17 +26,17 @@ def register(sub: Any) -> None:
         "--robot", help="model whose FK gives the commanded pose (when no cmd_* columns)"
     )
     p.add_argument("--json", metavar="PATH", help="write the report as JSON ('-' for stdout)")
+    add_measurement_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from kinchain.calibration.accuracy import accuracy_repeatability
-    from kinchain.calibration.measurements import read_measurements
     from kinchain.calibration.model import as_model
 
     check_outputs({"--json": args.json}, [args.measurements, args.robot])
     model = as_model(args.robot) if args.robot else None
-    meas = read_measurements(args.measurements, n_joints=None if model is None else model.dof)
+    meas = read_measurement_file(args, args.measurements, model)
     rep = accuracy_repeatability(meas, model)
     deg = 180 / math.pi
     lines = [

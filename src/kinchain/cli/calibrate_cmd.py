@@ -7,6 +7,7 @@ import importlib.util
 import json
 import math
 import sys
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ from kinchain.cli._common import (
     split_names,
     write_output,
 )
+from kinchain.cli._measure import add_measurement_options, read_measurement_file
 
 
 def register(sub: Any) -> None:
@@ -33,7 +35,34 @@ def register(sub: Any) -> None:
         "before/after on the fitting and held-out poses).",
     )
     add_robot_argument(p)
-    p.add_argument("measurements", help="measurement CSV file")
+    p.add_argument("measurements", help="measurement table (CSV, semicolon, tab or space separated)")
+    add_measurement_options(p)
+    p.add_argument(
+        "--level",
+        choices=("registration", "offsets", "full", "auto"),
+        default="full",
+        help="what to estimate: base and tool only; plus the encoder offsets; every identifiable "
+        "parameter (default); or auto: the level and prior with the lowest cross-validated error",
+    )
+    p.add_argument(
+        "--prior",
+        metavar="SPEC",
+        help="Gaussian prior on the joint parameters (MAP): 'default' (manufacturing tolerances), "
+        "a factor of the defaults (e.g. 0.5), or GROUP=SIGMA,... with groups length (m), angle, "
+        "offset (rad), offset_prismatic (m) or parameter names (a3=0.002)",
+    )
+    p.add_argument(
+        "--no-register",
+        action="store_true",
+        help="start from the nominal base and tool instead of the closed-form registration "
+        "of the measurement frame",
+    )
+    p.add_argument(
+        "--no-checks",
+        action="store_true",
+        help="skip the unit and data checks before solving (joint values vs limits, spread vs reach, "
+        "equation count, duplicates)",
+    )
     p.add_argument("-o", "--output", help="write the calibrated model here (.toml or .yaml description)")
     p.add_argument(
         "--force",
@@ -117,7 +146,7 @@ def split_holdout(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.nd
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinchain.calibration import calibrate, read_measurements
+    from kinchain.calibration import calibrate
     from kinchain.calibration.model import as_model
     from kinchain.calibration.report import plot_report, report_dict, text_report
     from kinchain.calibration.solver import DEFAULT_SIGMA_POS, DEFAULT_SIGMA_ROT
@@ -151,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     nominal = as_model(
         load_robot_model(args), hayati=hayati, threshold=math.radians(args.hayati_threshold)
     )
-    meas = read_measurements(args.measurements, n_joints=nominal.dof)
+    meas = read_measurement_file(args, args.measurements, nominal)
     if args.position_only:
         meas = meas.position_only()
     fit_idx, ho_idx = split_holdout(meas.n_poses, args.holdout, args.seed)
@@ -175,9 +204,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
 
-    res = calibrate(
-        nominal,
-        fit,
+    common = dict(
         fixed=fixed,
         method=args.method,
         loss=args.loss,
@@ -185,9 +212,20 @@ def run(args: argparse.Namespace) -> int:
         max_iter=args.max_iter,
         sigma_pos=args.sigma_pos,
         sigma_rot=args.sigma_rot,
-        holdout=holdout,
-        callback=progress,
+        register=not args.no_register,
+        checks=not args.no_checks,
     )
+    if args.level == "auto":
+        from kinchain.calibration.selection import select_model
+
+        sel = select_model(nominal, fit, **common)
+        res = calibrate(nominal, fit, holdout=holdout, callback=progress, **sel.choice, **common)
+        res = replace(res, cross_validation=sel)
+    else:
+        res = calibrate(
+            nominal, fit, level=args.level, prior=parse_prior(args.prior), holdout=holdout,
+            callback=progress, **common,
+        )
     sp = (
         float(np.median(fit.sigma_pos))
         if fit.sigma_pos is not None
@@ -204,6 +242,8 @@ def run(args: argparse.Namespace) -> int:
         n_fit=fit.n_poses,
         n_holdout=0 if holdout is None else holdout.n_poses,
         sigma=(sp, sr),
+        unused=meas.unused_columns,
+        units=meas.units,
     )
     if args.output:
         robot = res.model.to_robot()
@@ -249,4 +289,37 @@ def run(args: argparse.Namespace) -> int:
         write_output(args.report, text)
     elif args.json != "-":
         sys.stdout.write(text)
+    for wmsg in res.warnings:
+        print(f"kinchain: warning: {wmsg}", file=sys.stderr)
+    if not res.converged:
+        print(f"kinchain: the fit did NOT converge ({res.reason}); exit status {NOT_CONVERGED}", file=sys.stderr)
+        return NOT_CONVERGED
     return 0
+
+
+#: Exit status of a calibration that did not converge (2 is bad input).
+NOT_CONVERGED = 3
+
+
+def parse_prior(spec: str | None) -> Any:
+    """`--prior` as `calibrate` takes it: None, "default", a factor, or a dict."""
+    if spec is None:
+        return None
+    spec = spec.strip()
+    if spec == "default":
+        return spec
+    if "=" not in spec:
+        try:
+            return float(spec)
+        except ValueError:
+            raise KinchainError(
+                f"--prior expects 'default', a factor or GROUP=SIGMA,..., got {spec!r}"
+            ) from None
+    out: dict[str, float] = {}
+    for part in (x.strip() for x in spec.split(",") if x.strip()):
+        key, _, val = part.partition("=")
+        try:
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise KinchainError(f"--prior: {part!r} is not GROUP=SIGMA (a number in m or rad)") from None
+    return out

@@ -1,0 +1,200 @@
+"""Scoring a model on measurements it was not fitted on (how calibration is judged).
+
+``evaluate(model, meas)`` compares the model's tool poses at the measured joint values with
+the measured ones, row by row, in the measurement frame. The model's base must then already
+be the pose of the robot in that frame (a calibrated model is, for data of the same setup);
+``register="base"`` estimates the measurement frame first (closed form,
+`kinchain.calibration.registration`), ``"base+tool"`` the tool point too (a nominal model,
+or a file recorded in another frame with another marker).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError
+from kinchain.calibration.measurements import Measurements
+from kinchain.calibration.model import KinematicModel, as_model
+from kinchain.calibration.regressor import pose_error
+
+__all__ = ["REGISTER_CHOICES", "Evaluation", "evaluate"]
+
+REGISTER_CHOICES = (None, "base", "base+tool")
+
+
+def _stats(x: FloatArray) -> dict[str, float]:
+    return {
+        "rms": float(np.sqrt(np.mean(x * x))),
+        "mean": float(np.mean(x)),
+        "max": float(np.max(x)),
+        "p95": float(np.percentile(x, 95)),
+        "median": float(np.median(x)),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Errors of a model on a set of measurements (SI units: m, rad).
+
+    Attributes
+    ----------
+    position_error : ndarray (l, 3)
+        ``p_measured − p_model`` per row, in the measurement frame.
+    rotation_error : ndarray (l, 3) or None
+        ``log(R_measured R_modelᵀ)`` per row (rotation vectors), for full-pose data.
+    position : dict
+        rms, mean, max, p95, median of the position error norms (m).
+    position_axis_rms : ndarray (3,)
+        RMS of the x, y, z error components (m).
+    rotation : dict or None
+        The same statistics of the rotation error angles (rad).
+    predicted : ndarray (l,) or None
+        The position error RMS that the model's covariance predicts at each row (m), where the
+        model comes with one (a `CalibrationResult`), without measurement noise.
+    lines : ndarray (l,)
+        Source lines of the rows.
+    registered : str or None
+        What was registered on these data before scoring.
+    base : ndarray (4, 4)
+        The measurement frame used (``T_m0``).
+    """
+
+    position_error: FloatArray
+    rotation_error: FloatArray | None
+    position: dict[str, float]
+    position_axis_rms: FloatArray
+    rotation: dict[str, float] | None
+    lines: Any
+    source: str
+    registered: str | None
+    base: FloatArray
+    predicted: FloatArray | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return int(self.position_error.shape[0])
+
+    def __repr__(self) -> str:
+        rot = "" if self.rotation is None else f", rot RMS {np.degrees(self.rotation['rms']):.4g} deg"
+        return (
+            f"<Evaluation on {self.source}: {self.n} rows, pos RMS {self.position['rms'] * 1e3:.4g} mm, "
+            f"max {self.position['max'] * 1e3:.4g} mm{rot}>"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        norms = np.linalg.norm(self.position_error, axis=1)
+        rows = []
+        for k in range(self.n):
+            row: dict[str, Any] = {
+                "line": int(self.lines[k]),
+                "position_error": norms[k].item(),
+                "dx": self.position_error[k, 0].item(),
+                "dy": self.position_error[k, 1].item(),
+                "dz": self.position_error[k, 2].item(),
+            }
+            if self.rotation_error is not None:
+                row["rotation_error"] = float(np.linalg.norm(self.rotation_error[k]))
+            if self.predicted is not None:
+                row["predicted_position_rms"] = float(self.predicted[k])
+            rows.append(row)
+        return {
+            "measurements": self.source,
+            "n": self.n,
+            "registered": self.registered,
+            "units": "m, rad",
+            "position": self.position,
+            "position_axis_rms": {"x": float(self.position_axis_rms[0]), "y": float(self.position_axis_rms[1]),
+                                  "z": float(self.position_axis_rms[2])},
+            "rotation": self.rotation,
+            "predicted_position_rms": None
+            if self.predicted is None
+            else float(np.sqrt(np.mean(self.predicted**2))),
+            "measurement_frame": self.base.tolist(),
+            "notes": self.notes,
+            "rows": rows,
+        }
+
+    def summary(self) -> str:
+        """The text that ``kinchain evaluate`` prints (mm and degrees)."""
+        L = [f"kinchain evaluate: {self.source}: {self.n} rows"
+             + (f", after registering the {self.registered} on these rows" if self.registered else "")]
+        p = self.position
+        L.append(
+            f"  position error [mm]: RMS {p['rms'] * 1e3:.4f}  mean {p['mean'] * 1e3:.4f}  "
+            f"median {p['median'] * 1e3:.4f}  95% {p['p95'] * 1e3:.4f}  max {p['max'] * 1e3:.4f}"
+        )
+        a = self.position_axis_rms * 1e3
+        L.append(f"  per-axis RMS [mm]: x {a[0]:.4f}  y {a[1]:.4f}  z {a[2]:.4f}")
+        if self.rotation is not None:
+            r = {k: np.degrees(v) for k, v in self.rotation.items()}
+            L.append(
+                f"  rotation error [deg]: RMS {r['rms']:.5f}  mean {r['mean']:.5f}  "
+                f"median {r['median']:.5f}  95% {r['p95']:.5f}  max {r['max']:.5f}"
+            )
+        if self.predicted is not None:
+            L.append(
+                f"  predicted by the calibration's covariance (model error, no measurement noise): "
+                f"position RMS {np.sqrt(np.mean(self.predicted ** 2)) * 1e3:.4f} mm"
+            )
+        for n in self.notes:
+            L.append(f"  note: {n}")
+        return "\n".join(L) + "\n"
+
+
+def evaluate(model: Any, meas: Measurements, *, register: str | None = None) -> Evaluation:
+    """Score `model` on `meas`: per-row errors and their statistics.
+
+    Parameters
+    ----------
+    model : CalibrationResult, KinematicModel, DHRobot, Chain, name or file
+        A `CalibrationResult` also gives the predicted error per row (its covariance).
+    meas : Measurements
+    register : {None, "base", "base+tool"}
+        Estimate the measurement frame (and the tool) on `meas` before scoring.
+    """
+    from kinchain.calibration.solver import CalibrationResult
+
+    result = model if isinstance(model, CalibrationResult) else None
+    km: KinematicModel = result.model if result is not None else as_model(model)
+    if not isinstance(meas, Measurements):
+        raise KinchainError(f"expected `meas` to be Measurements, got {type(meas).__name__}")
+    if register not in REGISTER_CHOICES:
+        raise KinchainError(f"expected `register` to be None, 'base' or 'base+tool', got {register!r}")
+    if meas.q.shape[1] != km.dof:
+        raise KinchainError(
+            f"{meas.source}: {meas.q.shape[1]} joint values per row, but {km.name!r} has {km.dof} joints"
+        )
+    notes: list[str] = []
+    if register is not None:
+        from kinchain.calibration.registration import register as reg_frames
+
+        km = reg_frames(km, meas, base=True, tool=register == "base+tool").model
+    T = km.fk(meas.q)
+    dp = meas.position - T[:, :3, 3]
+    er = None
+    rot = None
+    if meas.rotation is not None:
+        er = pose_error(meas.poses, meas.position, T, 6)[:, :3]
+        rot = _stats(np.linalg.norm(er, axis=1))
+    pred = None
+    if result is not None and register is None:
+        from kinchain.calibration.prediction import predicted_error
+
+        pred = predicted_error(result, meas.q)
+    return Evaluation(
+        position_error=dp,
+        rotation_error=er,
+        position=_stats(np.linalg.norm(dp, axis=1)),
+        position_axis_rms=np.sqrt(np.mean(dp * dp, axis=0)),
+        rotation=rot,
+        lines=meas.lines,
+        source=meas.source,
+        registered=register,
+        base=np.array(km.base),
+        predicted=pred,
+        notes=notes,
+    )

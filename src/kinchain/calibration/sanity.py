@@ -1,0 +1,104 @@
+"""Checks before a calibration: the mistakes that run to the end with kilometre errors.
+
+Each check stops with one line that says what looks wrong and which option fixes it:
+joint values far outside the joint limits (degrees read as radians), measured points whose
+spread differs from the robot's reach by a unit factor (millimetres read as metres), too few
+equations for the parameters, and rows that repeat exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from kinchain._validation import KinchainError
+from kinchain.calibration.measurements import Measurements
+from kinchain.calibration.model import KinematicModel
+
+__all__ = ["check_measurements"]
+
+#: Unit factors a length can be off by, with the option that fixes each.
+_LENGTH_HINTS = ((1000.0, "millimetres", "mm"), (100.0, "centimetres", "cm"), (1 / 0.0254, "inches", "in"))
+
+
+def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: int, level: str = "full") -> None:
+    """Raise `KinchainError` (one line) on a likely unit or data mistake in `meas`."""
+    src = meas.source
+    q = meas.q
+    deg = math.pi / 180.0
+    # 1. Joint values against the limits (or, without limits, against a few turns).
+    for i, (name, kind) in enumerate(zip(model.joint_names, model.joint_types, strict=True)):
+        v = q[:, i]
+        lo, hi = (model.limits[i] if model.limits is not None else (-np.inf, np.inf))
+        finite = math.isfinite(lo) and math.isfinite(hi)
+        if kind == "revolute":
+            span = (hi - lo) if finite else 4 * math.pi
+            lo_, hi_ = (lo, hi) if finite else (-2 * math.pi, 2 * math.pi)
+            margin = max(0.25 * span, 0.2)
+            if np.any(v < lo_ - margin) or np.any(v > hi_ + margin):
+                looks_deg = np.all((v * deg >= lo_ - margin) & (v * deg <= hi_ + margin))
+                what = (
+                    f"limits [{lo:.4g}, {hi:.4g}] rad" if finite else "a few turns (|q| ≤ 2π rad)"
+                )
+                hint = (
+                    "these look like degrees: --angle-unit deg (Python: angle_unit='deg')"
+                    if looks_deg
+                    else "wrong joint columns or units?"
+                )
+                raise KinchainError(
+                    f"{src}: joint {name!r} takes values in [{v.min():.4g}, {v.max():.4g}], far outside "
+                    f"{what}: {hint}"
+                )
+        elif finite:
+            span = hi - lo
+            margin = max(0.25 * span, 0.01)
+            if np.any(v < lo - margin) or np.any(v > hi + margin):
+                looks_mm = np.all((v * 1e-3 >= lo - margin) & (v * 1e-3 <= hi + margin))
+                hint = (
+                    f"these look like millimetres: give the column its unit, e.g. --columns {name}={name}:mm"
+                    if looks_mm
+                    else "wrong joint columns or units?"
+                )
+                raise KinchainError(
+                    f"{src}: prismatic joint {name!r} takes values in [{v.min():.4g}, {v.max():.4g}] m, far "
+                    f"outside its limits [{lo:.4g}, {hi:.4g}] m: {hint}"
+                )
+    # 2. The spread of the measured points against the spread the model predicts.
+    if meas.n_poses >= 3:
+        p_nom = model.fk(q)[:, :3, 3]
+        s_nom = float(np.sqrt(np.mean(np.sum((p_nom - p_nom.mean(axis=0)) ** 2, axis=1))))
+        s_meas = float(np.sqrt(np.mean(np.sum((meas.position - meas.position.mean(axis=0)) ** 2, axis=1))))
+        if s_nom > 1e-6 and s_meas > 0:
+            ratio = s_meas / s_nom
+            if not 1 / 3 < ratio < 3:
+                hint = "wrong length unit, or the wrong robot or columns?"
+                for f, unit, opt in _LENGTH_HINTS:
+                    if f / 2 < ratio < f * 2:
+                        hint = f"{unit}? --length-unit {opt} (Python: length_unit={opt!r})"
+                        break
+                raise KinchainError(
+                    f"{src}: the measured points spread {s_meas:.4g} (file units read as m), the robot's "
+                    f"tool {s_nom:.4g} m over these joint values ({ratio:.3g}x): {hint}"
+                )
+    # 3. Enough equations for the parameters.
+    eq = meas.n_poses * meas.r
+    if eq <= n_params:
+        need = n_params // meas.r + 1
+        raise KinchainError(
+            f"{src}: {meas.n_poses} poses give {eq} equations for the {n_params} parameters of the "
+            f"{level} level: measure at least {need} poses (several times that for a useful fit), "
+            "or choose a lower --level"
+        )
+    # 4. Rows that repeat exactly (a copy-paste or export mistake).
+    parts = [q, meas.position] + ([meas.rotation.reshape(-1, 9)] if meas.rotation is not None else [])
+    data = np.concatenate(parts, axis=1)
+    _, first, counts = np.unique(data, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        dup_rows = [k for k in range(meas.n_poses) if k not in set(first.tolist())]
+        lines = sorted(int(meas.lines[k]) for k in dup_rows)
+        shown = ", ".join(map(str, lines[:10])) + (" …" if len(lines) > 10 else "")
+        raise KinchainError(
+            f"{src}: {len(lines)} row(s) repeat an earlier row exactly (lines {shown}): remove the "
+            "duplicates (a repeated measurement has its own values)"
+        )

@@ -1,0 +1,158 @@
+"""Choosing the model from the training data alone: k-fold cross-validation over the levels
+(registration, offsets, full) and the prior strength, and ``level="auto"``.
+
+Each candidate is calibrated k times, each time without one fold of the poses, and scored on
+the poses it left out (in the same measurement frame, no re-registration): the
+cross-validated RMS position error (and rotation error for full poses, combined with the
+stated noise as weights) estimates how the candidate predicts poses it was not fitted on.
+The candidate with the lowest cross-validated error is chosen. Held-out sessions are never
+used in the choice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import KinchainError
+from kinchain.calibration.measurements import Measurements
+from kinchain.calibration.model import KinematicModel, as_model
+
+__all__ = ["DEFAULT_CANDIDATES", "Selection", "cross_validate", "select_model"]
+
+#: (level, prior) pairs tried by ``level="auto"``: the three levels by least squares, and the
+#: full model with the default prior at several strengths (factors of `DEFAULT_PRIOR`).
+DEFAULT_CANDIDATES: tuple[tuple[str, Any], ...] = (
+    ("registration", None),
+    ("offsets", None),
+    ("full", None),
+    ("full", 0.25),
+    ("full", 0.5),
+    ("full", 1.0),
+    ("full", 2.0),
+    ("full", 4.0),
+)
+
+
+def _label(level: str, prior: Any) -> str:
+    if prior is None:
+        return level
+    return f"{level}, prior x{prior:g}" if isinstance(prior, (int, float)) else f"{level}, prior {prior}"
+
+
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """Cross-validated errors of each candidate and the choice.
+
+    Attributes
+    ----------
+    table : list of dict
+        One row per candidate: level, prior, label, cv_pos_rms (m), cv_rot_rms (rad or None),
+        folds.
+    choice : dict
+        The chosen candidate as `calibrate` keywords: ``{"level": ..., "prior": ...}``.
+    k : int
+        Number of folds.
+    """
+
+    table: list[dict[str, Any]]
+    choice: dict[str, Any]
+    k: int
+    notes: list[str] = field(default_factory=list)
+
+    def __repr__(self) -> str:
+        best = _label(self.choice["level"], self.choice["prior"])
+        return f"<Selection ({self.k}-fold CV over {len(self.table)} candidates): {best}>"
+
+    def summary(self) -> str:
+        L = [f"Model choice by {self.k}-fold cross-validation on the fitting poses (held-out sessions unused)"]
+        L.append(f"  {'candidate':<22} {'CV pos RMS [mm]':>16}")
+        for row in self.table:
+            mark = "  <- chosen" if row["label"] == _label(self.choice["level"], self.choice["prior"]) else ""
+            val = f"{row['cv_pos_rms'] * 1e3:16.4f}" if np.isfinite(row["cv_pos_rms"]) else f"{'failed':>16}"
+            L.append(f"  {row['label']:<22} {val}{mark}")
+        return "\n".join(L) + "\n"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"k": self.k, "table": self.table, "choice": self.choice, "notes": self.notes}
+
+
+def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
+    perm = np.random.default_rng(seed).permutation(n)
+    return [np.sort(perm[i::k]) for i in range(k)]
+
+
+def cross_validate(
+    robot: Any,
+    meas: Measurements,
+    *,
+    level: str = "full",
+    prior: Any = None,
+    k: int = 10,
+    seed: int = 0,
+    **options: Any,
+) -> tuple[float, float | None]:
+    """k-fold cross-validated RMS position (m) and rotation (rad) error of one candidate."""
+    from kinchain.calibration.solver import calibrate
+
+    nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
+    n = meas.n_poses
+    k = int(k)
+    if not 2 <= k <= n:
+        raise KinchainError(f"expected 2 <= k <= {n} (the number of poses), got {k}")
+    options = {**options, "checks": False, "callback": None}
+    sq_p: list[float] = []
+    sq_r: list[float] = []
+    for idx in _folds(n, k, seed):
+        keep = np.ones(n, dtype=bool)
+        keep[idx] = False
+        res = calibrate(nominal, meas.subset(keep), level=level, prior=prior, **options)
+        left = meas.subset(idx)
+        T = res.model.fk(left.q)
+        sq_p += list(np.sum((left.position - T[:, :3, 3]) ** 2, axis=1))
+        if left.rotation is not None and not options.get("position_only"):
+            from kinchain.calibration.regressor import pose_error
+
+            e = pose_error(left.poses, left.position, T, 6)
+            sq_r += list(np.sum(e[:, :3] ** 2, axis=1))
+    pos = float(np.sqrt(np.mean(sq_p)))
+    rot = float(np.sqrt(np.mean(sq_r))) if sq_r else None
+    return pos, rot
+
+
+def select_model(
+    robot: Any,
+    meas: Measurements,
+    *,
+    candidates: Any = DEFAULT_CANDIDATES,
+    k: int = 10,
+    seed: int = 0,
+    **options: Any,
+) -> Selection:
+    """Cross-validate each (level, prior) candidate on `meas` and choose the lowest error.
+
+    `options` go to `calibrate` (fixed, loss, sigma_pos, …). With fewer than 2k poses the
+    folds are leave-one-out-like (k = number of poses, at least 3 needed).
+    """
+    nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
+    options = {key: v for key, v in options.items() if key not in ("level", "prior", "holdout", "callback")}
+    k = min(int(k), meas.n_poses)
+    if k < 3:
+        raise KinchainError(f"{meas.source}: model choice by cross-validation needs at least 3 poses")
+    table: list[dict[str, Any]] = []
+    notes: list[str] = []
+    for level, prior in candidates:
+        try:
+            pos, rot = cross_validate(nominal, meas, level=level, prior=prior, k=k, seed=seed, **options)
+        except KinchainError as exc:
+            pos, rot = float("inf"), None
+            notes.append(f"{_label(level, prior)}: {exc}")
+        table.append(
+            {"level": level, "prior": prior, "label": _label(level, prior), "cv_pos_rms": pos, "cv_rot_rms": rot}
+        )
+    best = min(table, key=lambda row: row["cv_pos_rms"])
+    if not np.isfinite(best["cv_pos_rms"]):
+        raise KinchainError(f"{meas.source}: no candidate model could be cross-validated: {'; '.join(notes)}")
+    return Selection(table=table, choice={"level": best["level"], "prior": best["prior"]}, k=k, notes=notes)

@@ -1,0 +1,43 @@
+"""Options shared by the commands that read measurement tables (calibrate, evaluate,
+accuracy): the column map and the units, applied on reading."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from kinchain.calibration.measurements import ANGLE_UNITS, LENGTH_UNITS, Measurements, read_measurements
+
+
+def add_measurement_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("reading the measurement table")
+    g.add_argument(
+        "--columns",
+        metavar="MAP",
+        help="which column holds which quantity, e.g. 'x=x1,y=y1,z=z1,sigma_pos=marker_std_mm:mm' "
+        "(ROLE=COLUMN[:UNIT]; roles: x y z qw qx qy qz R11..R33 sigma_pos sigma_rot pose_id, "
+        "or a joint name / q1..qn); other columns are listed and ignored",
+    )
+    g.add_argument(
+        "--length-unit",
+        choices=tuple(LENGTH_UNITS),
+        default="m",
+        help="unit of positions, sigma_pos and prismatic joint values in the file (default m)",
+    )
+    g.add_argument(
+        "--angle-unit",
+        choices=tuple(ANGLE_UNITS),
+        default="rad",
+        help="unit of revolute joint values and sigma_rot in the file (default rad)",
+    )
+
+
+def read_measurement_file(args: argparse.Namespace, path: str, robot: Any) -> Measurements:
+    """The measurements of `path`, read with the options of `add_measurement_options`."""
+    return read_measurements(
+        path,
+        robot,
+        columns=args.columns,
+        length_unit=args.length_unit,
+        angle_unit=args.angle_unit,
+    )

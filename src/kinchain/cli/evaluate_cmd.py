@@ -1,0 +1,91 @@
+"""``kinchain evaluate MODEL measurements.csv``: score a model on measurements it was not
+fitted on (per-row errors, RMS / mean / max / 95th percentile, per-axis RMS)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from kinchain.cli._common import add_robot_argument, check_outputs, load_robot_model, write_output
+from kinchain.cli._measure import add_measurement_options, read_measurement_file
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="score a model (nominal or calibrated) on a measurement file",
+        description="Compare MODEL's tool positions (and orientations) at the measured joint values "
+        "with the measured ones, in the measurement frame: MODEL's base must be the robot's pose "
+        "in that frame (a model calibrated on data of the same setup is), or use --register.",
+    )
+    add_robot_argument(p)
+    p.add_argument("measurements", help="measurement table (same format and options as calibrate)")
+    add_measurement_options(p)
+    p.add_argument(
+        "--register",
+        nargs="?",
+        const="base",
+        choices=("base", "base+tool"),
+        help="estimate the measurement frame on these rows first (closed form); 'base+tool' also the "
+        "tool point (for a nominal model or another marker)",
+    )
+    p.add_argument("--rows", action="store_true", help="print the error of every row")
+    p.add_argument("--json", metavar="PATH", help="write the scores and per-row errors as JSON ('-': stdout)")
+    p.add_argument("--plot", metavar="PNG", help="draw the per-row errors (needs matplotlib)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kinchain.calibration.evaluate import evaluate
+    from kinchain.calibration.model import as_model
+    from kinchain.calibration.report import _clean
+
+    check_outputs({"--json": args.json, "--plot": args.plot}, [args.robot, args.measurements])
+    if args.plot:
+        from kinchain.plot.style import check_output_path
+
+        check_output_path(args.plot)
+    model = as_model(load_robot_model(args))
+    meas = read_measurement_file(args, args.measurements, model)
+    ev = evaluate(model, meas, register=args.register)
+    text = ev.summary()
+    if meas.unused_columns:
+        text += f"  columns not used: {', '.join(meas.unused_columns)}\n"
+    if args.rows:
+        text += "  line  |dp| [mm]    dx [mm]    dy [mm]    dz [mm]\n"
+        for k in range(ev.n):
+            d = ev.position_error[k] * 1e3
+            text += f"  {int(ev.lines[k]):4d} {float((d @ d) ** 0.5):10.4f} {d[0]:10.4f} {d[1]:10.4f} {d[2]:10.4f}\n"
+    if args.plot:
+        _plot(ev, args.plot)
+        text += f"figure written to {args.plot}\n"
+    if args.json:
+        payload = json.dumps(_clean(ev.to_dict()), indent=2, allow_nan=False)
+        if not write_output(args.json, payload + "\n"):
+            return 0
+    sys.stdout.write(text)
+    return 0
+
+
+def _plot(ev: Any, path: str) -> None:
+    import numpy as np
+
+    from kinchain.plot import style
+
+    target = style.check_output_path(path)
+    fig, ax = style.new_figure("2d", size=(8.0, 3.6), dpi=110.0)
+    ax = style.apply(ax)
+    x = np.arange(ev.n)
+    norms = np.linalg.norm(ev.position_error, axis=1) * 1e3
+    ax.plot(x, norms, "o", ms=3, color=style.SERIES_COLORS[0], label="measured error")
+    if ev.predicted is not None:
+        ax.plot(x, ev.predicted * 1e3, "_", ms=8, color=style.SERIES_COLORS[1], label="predicted model error (RMS)")
+    ax.axhline(ev.position["rms"] * 1e3, color="grey", ls="--", lw=0.8, label=f"RMS {ev.position['rms'] * 1e3:.3g} mm")
+    ax.set_xlabel("row")
+    ax.set_ylabel("position error [mm]")
+    ax.legend(fontsize=style.FONT_SIZE - 2)
+    ax.set_title(f"kinchain evaluate: {ev.source}", fontsize=style.TITLE_SIZE)
+    fig.tight_layout()
+    style.save_figure(fig, target)
