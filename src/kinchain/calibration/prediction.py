@@ -16,7 +16,7 @@ import numpy as np
 from kinchain._validation import FloatArray, KinchainError, check_array
 from kinchain.calibration.regressor import calibration_matrix
 
-__all__ = ["predicted_error", "predicted_error_components"]
+__all__ = ["predicted_error", "predicted_error_components", "predicted_summary"]
 
 
 def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatArray | None]:
@@ -48,3 +48,26 @@ def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatAr
 def predicted_error(result: Any, q: Any) -> FloatArray:
     """Predicted position error RMS (m) of the calibrated model at each configuration."""
     return predicted_error_components(result, q)[0]
+
+
+def predicted_summary(result: Any, q_fit: Any, n_range: int = 2000) -> dict[str, float | None] | None:
+    """Predicted RMS model errors over the fitting configurations and over the joint ranges
+    (`n_range` random configurations within the limits, seeded); None without a finite
+    covariance."""
+    from kinchain.calibration.simulate import random_configurations
+
+    if result.covariance is None or not np.all(np.isfinite(result.covariance)):
+        return None
+    q_range = random_configurations(result.model, n_range, np.random.default_rng(0))
+    pf, rf = predicted_error_components(result, q_fit)
+    pr, rr = predicted_error_components(result, q_range)
+
+    def rms(x: FloatArray | None) -> float | None:
+        return None if x is None else float(np.sqrt(np.mean(x * x)))
+
+    return {
+        "fit_pos_rms": rms(pf),
+        "range_pos_rms": rms(pr),
+        "fit_rot_rms": rms(rf),
+        "range_rot_rms": rms(rr),
+    }

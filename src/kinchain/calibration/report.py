@@ -77,7 +77,10 @@ def text_report(
             f"{reg.pos_rms * 1e3:.4g} mm"
             + (f", rot RMS {reg.rot_rms * _DEG:.4g} deg" if reg.rot_rms is not None else "")
         )
-    L.append(f"level: {res.level}")
+    L.append(f"level: {res.level}" + (f", prior ({len(res.prior)} joint parameters)" if res.prior else ""))
+    if res.cross_validation is not None:
+        L.append("")
+        L.append(res.cross_validation.summary().rstrip("\n"))
     L.append("")
     L.append("Identifiability (at the model the last stage started from, fitting poses, columns scaled to unit norm)")
     L.append(
@@ -154,6 +157,35 @@ def text_report(
         se, _ = _display(p["stderr"] if p["stderr"] is not None else float("nan"), p["unit"])
         L.append(f"  {p['name']:<10} {nom:14.6f} {est:14.6f} {ch:+12.6f} {se:11.3g}  {unit}")
     L.append("  (base.* and tool.* are corrections T ← T exp([ξ]) in the frame itself)")
+    if res.selection:
+        L.append("")
+        L.append("Held by parameter selection (not resolved by these poses):")
+        for nm, why in res.selection.items():
+            L.append(f"  {nm}: {why}")
+    if res.prior:
+        L.append("")
+        L.append(
+            "Prior (MAP): standard deviations of the joint parameters about nominal: "
+            + ", ".join(
+                f"{g} {v * 1e3:.3g} mm" if g in ("length", "offset_prismatic") else f"{g} {math.degrees(v):.3g} deg"
+                for g, v in _prior_groups(res).items()
+            )
+        )
+    pred = res.predicted
+    if pred:
+        L.append("")
+        v = {k: float("nan") if x is None else float(x) for k, x in pred.items()}
+        rot = ""
+        if pred.get("fit_rot_rms") is not None:
+            rot = (
+                f"; rotation RMS {math.degrees(v['fit_rot_rms']):.4g} deg / "
+                f"{math.degrees(v['range_rot_rms']):.4g} deg"
+            )
+        L.append(
+            "Predicted model error (the estimate's covariance propagated, without measurement noise): "
+            f"position RMS {v['fit_pos_rms'] * 1e3:.4g} mm over the fitting poses, "
+            f"{v['range_pos_rms'] * 1e3:.4g} mm over the joint ranges{rot}"
+        )
     L.append("")
     fin = res.identifiability_refined or idf
     L.append(
@@ -213,6 +245,17 @@ def text_report(
             f"({len(res.holdout_outliers)}), at lines: {shown}"
         )
     return "\n".join(L) + "\n"
+
+
+def _prior_groups(res: CalibrationResult) -> dict[str, float]:
+    from kinchain.calibration.priors import parameter_group
+
+    out: dict[str, float] = {}
+    for nm, v in (res.prior or {}).items():
+        g = parameter_group(res.nominal, nm)
+        if g is not None:
+            out.setdefault(g, v)
+    return out
 
 
 def report_dict(

@@ -22,24 +22,26 @@ from kinchain.calibration.model import KinematicModel, as_model
 
 __all__ = ["DEFAULT_CANDIDATES", "Selection", "cross_validate", "select_model"]
 
-#: (level, prior) pairs tried by ``level="auto"``: the three levels by least squares, and the
-#: full model with the default prior at several strengths (factors of `DEFAULT_PRIOR`).
-DEFAULT_CANDIDATES: tuple[tuple[str, Any], ...] = (
-    ("registration", None),
-    ("offsets", None),
-    ("full", None),
-    ("full", 0.25),
-    ("full", 0.5),
-    ("full", 1.0),
-    ("full", 2.0),
-    ("full", 4.0),
+#: Candidates tried by ``level="auto"`` (keywords of `calibrate`): the three levels by least
+#: squares, the full model with parameter selection (t thresholds), and the full model with
+#: the default prior at strengths a factor √2 apart (factors of `DEFAULT_PRIOR`).
+DEFAULT_CANDIDATES: tuple[dict[str, Any], ...] = (
+    {"level": "registration"},
+    {"level": "offsets"},
+    {"level": "full"},
+    {"level": "full", "select": 2.0},
+    *({"level": "full", "prior": round(2.0 ** (k / 2), 3)} for k in range(-2, 4)),
 )
 
 
-def _label(level: str, prior: Any) -> str:
-    if prior is None:
-        return level
-    return f"{level}, prior x{prior:g}" if isinstance(prior, (int, float)) else f"{level}, prior {prior}"
+def _label(c: dict[str, Any]) -> str:
+    out = c["level"]
+    if c.get("prior") is not None:
+        pr = c["prior"]
+        out += f", prior x{pr:g}" if isinstance(pr, (int, float)) else f", prior {pr}"
+    if c.get("select") is not None:
+        out += f", select t<{c['select']:g}"
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,23 +62,27 @@ class Selection:
     table: list[dict[str, Any]]
     choice: dict[str, Any]
     k: int
+    repeats: int = 1
     notes: list[str] = field(default_factory=list)
 
     def __repr__(self) -> str:
-        best = _label(self.choice["level"], self.choice["prior"])
+        best = _label(self.choice)
         return f"<Selection ({self.k}-fold CV over {len(self.table)} candidates): {best}>"
 
     def summary(self) -> str:
-        L = [f"Model choice by {self.k}-fold cross-validation on the fitting poses (held-out sessions unused)"]
-        L.append(f"  {'candidate':<22} {'CV pos RMS [mm]':>16}")
+        L = [
+            f"Model choice by {self.k}-fold cross-validation ({self.repeats} repeat(s)) on the fitting poses "
+            "(held-out sessions unused)"
+        ]
+        L.append(f"  {'candidate':<32} {'CV pos RMS [mm]':>16}")
         for row in self.table:
-            mark = "  <- chosen" if row["label"] == _label(self.choice["level"], self.choice["prior"]) else ""
+            mark = "  <- chosen" if row["label"] == _label(self.choice) else ""
             val = f"{row['cv_pos_rms'] * 1e3:16.4f}" if np.isfinite(row["cv_pos_rms"]) else f"{'failed':>16}"
-            L.append(f"  {row['label']:<22} {val}{mark}")
+            L.append(f"  {row['label']:<32} {val}{mark}")
         return "\n".join(L) + "\n"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"k": self.k, "table": self.table, "choice": self.choice, "notes": self.notes}
+        return {"k": self.k, "repeats": self.repeats, "table": self.table, "choice": self.choice, "notes": self.notes}
 
 
 def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
@@ -88,13 +94,14 @@ def cross_validate(
     robot: Any,
     meas: Measurements,
     *,
-    level: str = "full",
-    prior: Any = None,
     k: int = 10,
     seed: int = 0,
+    repeats: int = 1,
     **options: Any,
 ) -> tuple[float, float | None]:
-    """k-fold cross-validated RMS position (m) and rotation (rad) error of one candidate."""
+    """k-fold cross-validated RMS position (m) and rotation (rad) error of one candidate
+    (`options`: `calibrate` keywords such as level, prior, select), over `repeats` random
+    fold assignments (seeds ``seed, seed + 1, …``)."""
     from kinchain.calibration.solver import calibrate
 
     nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
@@ -105,10 +112,11 @@ def cross_validate(
     options = {**options, "checks": False, "callback": None}
     sq_p: list[float] = []
     sq_r: list[float] = []
-    for idx in _folds(n, k, seed):
+    folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
+    for idx in folds:
         keep = np.ones(n, dtype=bool)
         keep[idx] = False
-        res = calibrate(nominal, meas.subset(keep), level=level, prior=prior, **options)
+        res = calibrate(nominal, meas.subset(keep), **options)
         left = meas.subset(idx)
         T = res.model.fk(left.q)
         sq_p += list(np.sum((left.position - T[:, :3, 3]) ** 2, axis=1))
@@ -129,30 +137,37 @@ def select_model(
     candidates: Any = DEFAULT_CANDIDATES,
     k: int = 10,
     seed: int = 0,
+    repeats: int = 3,
+    progress: Any = None,
     **options: Any,
 ) -> Selection:
-    """Cross-validate each (level, prior) candidate on `meas` and choose the lowest error.
+    """Cross-validate each candidate (`calibrate` keywords) on `meas` and choose the lowest error.
 
     `options` go to `calibrate` (fixed, loss, sigma_pos, …). With fewer than 2k poses the
     folds are leave-one-out-like (k = number of poses, at least 3 needed).
     """
     nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
-    options = {key: v for key, v in options.items() if key not in ("level", "prior", "holdout", "callback")}
+    options = {
+        key: v for key, v in options.items() if key not in ("level", "prior", "select", "holdout", "callback")
+    }
     k = min(int(k), meas.n_poses)
     if k < 3:
         raise KinchainError(f"{meas.source}: model choice by cross-validation needs at least 3 poses")
     table: list[dict[str, Any]] = []
     notes: list[str] = []
-    for level, prior in candidates:
+    for cand in candidates:
+        c = {"level": "full", **dict(cand)}
         try:
-            pos, rot = cross_validate(nominal, meas, level=level, prior=prior, k=k, seed=seed, **options)
+            pos, rot = cross_validate(nominal, meas, k=k, seed=seed, repeats=repeats, **options, **c)
         except KinchainError as exc:
             pos, rot = float("inf"), None
-            notes.append(f"{_label(level, prior)}: {exc}")
-        table.append(
-            {"level": level, "prior": prior, "label": _label(level, prior), "cv_pos_rms": pos, "cv_rot_rms": rot}
-        )
+            notes.append(f"{_label(c)}: {exc}")
+        table.append({**c, "label": _label(c), "cv_pos_rms": pos, "cv_rot_rms": rot})
+        if progress is not None:
+            progress(table[-1])
     best = min(table, key=lambda row: row["cv_pos_rms"])
     if not np.isfinite(best["cv_pos_rms"]):
         raise KinchainError(f"{meas.source}: no candidate model could be cross-validated: {'; '.join(notes)}")
-    return Selection(table=table, choice={"level": best["level"], "prior": best["prior"]}, k=k, notes=notes)
+    choice = {key: best[key] for key in ("level", "prior", "select") if best.get(key) is not None}
+    choice.setdefault("level", "full")
+    return Selection(table=table, choice=choice, k=k, repeats=int(repeats), notes=notes)

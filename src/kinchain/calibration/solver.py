@@ -17,6 +17,7 @@ Standard errors come from ``σ̂² (Φ̄ᵀΦ̄)⁻¹`` at the solution, ``σ̂�
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -168,6 +169,7 @@ class CalibrationResult:
     selection: dict[str, str] = field(default_factory=dict)
     prior: dict[str, float] | None = None
     cross_validation: Any = None
+    predicted: dict[str, float | None] | None = None
 
     def __repr__(self) -> str:
         ho = (
@@ -202,6 +204,8 @@ class CalibrationResult:
             "warnings": self.warnings,
             "selection": self.selection,
             "prior": self.prior,
+            "predicted_model_error": self.predicted,
+            "cross_validation": None if self.cross_validation is None else self.cross_validation.to_dict(),
             "registration": None
             if self.registration is None
             else {
@@ -610,6 +614,7 @@ def calibrate(
     position_only: bool = False,
     holdout: Measurements | None = None,
     checks: bool = True,
+    select: float | None = None,
     callback: Callable[[IterationRecord], None] | None = None,
 ) -> CalibrationResult:
     """Calibrate the kinematic parameters of `robot` from measured poses.
@@ -661,6 +666,11 @@ def calibrate(
         Use only the positions of full-pose data.
     holdout : Measurements, optional
         Held-out poses (in the same measurement frame) for the before/after validation errors.
+    select : float, optional
+        Parameter selection for prediction: joint parameters whose estimate is below `select`
+        standard errors from nominal are held at nominal (backward elimination, the rest
+        re-estimated each round); ``CalibrationResult.selection`` says why for each, with its
+        effect on these poses. 2 is a usual threshold; None (default) keeps every one.
     checks : bool
         Stop before solving on likely unit or data mistakes (see
         `kinchain.calibration.sanity.check_measurements`).
@@ -761,30 +771,73 @@ def calibrate(
         )
         start = res.model
     assert res is not None
+    nom_vec = nominal.param_vector()
+
+    def again(res: CalibrationResult, reset: list[str], held: list[str]) -> CalibrationResult:
+        """Reset `reset` to nominal and solve the last stage again from there, holding `held`."""
+        vec = res.model.param_vector()
+        delta = np.zeros(len(names))
+        for nm in reset:
+            j = names.index(nm)
+            delta[j] = nom_vec[j] - vec[j]
+        out = _solve(
+            res.model.updated(delta), meas, fixed=held, prior=psig, prior_center=nom_vec, **common
+        )
+        stages[-1].update(
+            iterations=stages[-1]["iterations"] + out.iterations,
+            converged=out.converged,
+            reason=out.reason,
+            n_estimated=sum(1 for p in out.parameters if p["status"] == "estimated"),
+            fit_pos_rms=out.fit_after.pos_rms,
+            fit_rot_rms=out.fit_after.rot_rms,
+        )
+        history.extend(
+            IterationRecord(h.iteration + history[-1].iteration, h.cost, h.pos_rms, h.rot_rms, h.step,
+                            h.damping, h.accepted)
+            for h in out.history[1:]
+        )
+        return out
+
     # A parameter the last stage cannot identify stays at its nominal value, as the report says,
     # although an earlier, smaller stage may have moved it: reset those and solve the stage again.
     vec = res.model.param_vector()
-    nom_vec = nominal.param_vector()
     moved = [
         p["name"]
         for j, p in enumerate(res.parameters)
         if p["status"] == "not identifiable" and j >= 12 and vec[j] != nom_vec[j]
     ]
     if moved and len(stages) > 1:
-        delta = np.zeros(len(names))
-        for nm in moved:
-            j = names.index(nm)
-            delta[j] = nom_vec[j] - vec[j]
-        res = _solve(
-            res.model.updated(delta), meas, fixed=held, prior=psig, prior_center=nominal.param_vector(), **common
-        )
-        stages[-1].update(iterations=stages[-1]["iterations"] + res.iterations, converged=res.converged,
-                          reason=res.reason, fit_pos_rms=res.fit_after.pos_rms, fit_rot_rms=res.fit_after.rot_rms)
-        history += [
-            IterationRecord(h.iteration + history[-1].iteration, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping,
-                            h.accepted)
-            for h in res.history[1:]
-        ]
+        res = again(res, moved, held)
+    # Parameter selection for prediction: backward elimination of the joint parameters whose
+    # estimate the data do not resolve (|change| / standard error below `select`), a few at a
+    # time, each round re-estimating the rest.
+    selection: dict[str, str] = {}
+    if select is not None and level != "registration":
+        if not (isinstance(select, (int, float)) and select > 0):
+            raise KinchainError(f"expected `select` (a t threshold) > 0, got {select}")
+        for _ in range(len(names)):
+            vec = res.model.param_vector()
+            weak: list[tuple[float, str, float, float]] = []
+            for j, p in enumerate(res.parameters):
+                if j < 12 or p["status"] != "estimated":
+                    continue
+                change, se_j = vec[j] - nom_vec[j], p["stderr"]
+                t = abs(change) / se_j if se_j else math.inf
+                if t < select:
+                    weak.append((t, p["name"], change, se_j or 0.0))
+            if not weak:
+                break
+            weak.sort()
+            drop = weak[: max(1, len(weak) // 3)]
+            eff = _effects(res.model, meas, [nm for _, nm, _, _ in drop], {nm: ch for _, nm, ch, _ in drop})
+            for t, nm, ch, se_j in drop:
+                unit, f = ("mrad", 1e3) if _is_angle(nm) else ("mm", 1e3)
+                selection[nm] = (
+                    f"change {ch * f:+.3g} ± {se_j * f:.3g} {unit} (t = {t:.2f} < {select:g}): its effect over "
+                    f"these poses is {eff[nm] * 1e3:.3g} mm RMS, below what the data resolve; held at nominal"
+                )
+            held = sorted(set(held) | {nm for _, nm, _, _ in drop}, key=names.index)
+            res = again(res, [nm for _, nm, _, _ in drop], held)
     model = res.model
     # The parameter table against the nominal as given (the stages each start elsewhere).
     se = {p["name"]: p["stderr"] for p in res.parameters}
@@ -794,6 +847,8 @@ def calibrate(
     lvl_held = set(level_fixed(nominal, level)) - set(user_fixed)
     for nm in lvl_held:
         status[nm] = f"held ({level} level)"
+    for nm in selection:
+        status[nm] = "held (selection)"
     params = _parameter_table(nominal, model, names, se, status)
     offsets = {}
     for i, jn in enumerate(nominal.joint_names):
@@ -815,7 +870,7 @@ def calibrate(
             f"{meas.n_poses} poses give no more equations than parameters: σ̂ and standard errors "
             "are unavailable; measure more poses"
         )
-    return replace(
+    out = replace(
         res,
         nominal=nominal,
         registered=before,
@@ -831,8 +886,28 @@ def calibrate(
         registration=reg,
         stages=stages,
         warnings=warnings,
+        selection=selection,
         prior=None if psig is None else {n: float(v) for n, v in zip(names, psig, strict=True) if np.isfinite(v)},
     )
+    from kinchain.calibration.prediction import predicted_summary
+
+    return replace(out, predicted=predicted_summary(out, meas.q))
+
+
+def _is_angle(name: str) -> bool:
+    return name.split(".")[-1] in ("rx", "ry", "rz") or name.startswith(("alpha", "beta", "theta"))
+
+
+def _effects(model: KinematicModel, meas: Measurements, names: list[str], change: dict[str, float]) -> dict[str, float]:
+    """RMS over the poses of the tool-point displacement (m) that each parameter's change makes."""
+    from kinchain.calibration.regressor import calibration_matrix
+
+    Phi, _ = calibration_matrix(model, meas.q, r=3)
+    allnames = model.param_names()
+    return {
+        nm: float(np.sqrt(np.mean(np.sum((Phi[:, :, allnames.index(nm)] * change[nm]) ** 2, axis=1))))
+        for nm in names
+    }
 
 
 def _parameter_table(

@@ -218,7 +218,12 @@ def run(args: argparse.Namespace) -> int:
     if args.level == "auto":
         from kinchain.calibration.selection import select_model
 
-        sel = select_model(nominal, fit, **common)
+        def cv_progress(row: dict[str, Any]) -> None:
+            if not args.quiet:
+                print(f"kinchain: cross-validated {row['label']}: position RMS {row['cv_pos_rms'] * 1e3:.4f} mm",
+                      file=sys.stderr)
+
+        sel = select_model(nominal, fit, progress=cv_progress, **common)
         res = calibrate(nominal, fit, holdout=holdout, callback=progress, **sel.choice, **common)
         res = replace(res, cross_validation=sel)
     else:
