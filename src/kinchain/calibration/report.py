@@ -174,17 +174,17 @@ def text_report(
     pred = res.predicted
     if pred:
         L.append("")
-        v = {k: float("nan") if x is None else float(x) for k, x in pred.items()}
+        pv = {k: float("nan") if x is None else float(x) for k, x in pred.items()}
         rot = ""
         if pred.get("fit_rot_rms") is not None:
             rot = (
-                f"; rotation RMS {math.degrees(v['fit_rot_rms']):.4g} deg / "
-                f"{math.degrees(v['range_rot_rms']):.4g} deg"
+                f"; rotation RMS {math.degrees(pv['fit_rot_rms']):.4g} deg / "
+                f"{math.degrees(pv['range_rot_rms']):.4g} deg"
             )
         L.append(
             "Predicted model error (the estimate's covariance propagated, without measurement noise): "
-            f"position RMS {v['fit_pos_rms'] * 1e3:.4g} mm over the fitting poses, "
-            f"{v['range_pos_rms'] * 1e3:.4g} mm over the joint ranges{rot}"
+            f"position RMS {pv['fit_pos_rms'] * 1e3:.4g} mm over the fitting poses, "
+            f"{pv['range_pos_rms'] * 1e3:.4g} mm over the joint ranges{rot}"
         )
     L.append("")
     fin = res.identifiability_refined or idf
