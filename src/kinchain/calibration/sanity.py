@@ -16,10 +16,19 @@ from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel
 
-__all__ = ["check_measurements"]
+__all__ = ["check_duplicates", "check_measurements"]
 
 #: Unit factors a length can be off by, with the option that fixes each.
 _LENGTH_HINTS = ((1000.0, "millimetres", "mm"), (100.0, "centimetres", "cm"), (1 / 0.0254, "inches", "in"))
+
+
+def _spread_ratio(model: KinematicModel, q: np.ndarray, p: np.ndarray) -> float | None:
+    """RMS spread of the measured points over that of the model's tool points (None when the
+    model's points hardly move)."""
+    p_nom = model.fk(q)[:, :3, 3]
+    s_nom = float(np.sqrt(np.mean(np.sum((p_nom - p_nom.mean(axis=0)) ** 2, axis=1))))
+    s_meas = float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
+    return s_meas / s_nom if s_nom > 1e-6 and s_meas > 0 else None
 
 
 def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: int, level: str = "full") -> None:
@@ -55,22 +64,25 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
             margin = max(0.25 * span, 0.01)
             if np.any(v < lo - margin) or np.any(v > hi + margin):
                 looks_mm = np.all((v * 1e-3 >= lo - margin) & (v * 1e-3 <= hi + margin))
-                hint = (
-                    f"these look like millimetres: give the column its unit, e.g. --columns {name}={name}:mm"
-                    if looks_mm
-                    else "wrong joint columns or units?"
-                )
+                hint = "wrong joint columns or units?"
+                if looks_mm:
+                    q_si = q.copy()
+                    q_si[:, i] *= 1e-3
+                    ratio = _spread_ratio(model, q_si, meas.position)
+                    hint = (
+                        "millimetres? --length-unit mm (Python: length_unit='mm'): the positions look like "
+                        "millimetres too"
+                        if ratio is not None and 500 < ratio < 2000
+                        else f"these look like millimetres: give the column its unit, e.g. --columns {name}={name}:mm"
+                    )
                 raise KinchainError(
                     f"{src}: prismatic joint {name!r} takes values in [{v.min():.4g}, {v.max():.4g}] m, far "
                     f"outside its limits [{lo:.4g}, {hi:.4g}] m: {hint}"
                 )
     # 2. The spread of the measured points against the spread the model predicts.
     if meas.n_poses >= 3:
-        p_nom = model.fk(q)[:, :3, 3]
-        s_nom = float(np.sqrt(np.mean(np.sum((p_nom - p_nom.mean(axis=0)) ** 2, axis=1))))
-        s_meas = float(np.sqrt(np.mean(np.sum((meas.position - meas.position.mean(axis=0)) ** 2, axis=1))))
-        if s_nom > 1e-6 and s_meas > 0:
-            ratio = s_meas / s_nom
+        ratio = _spread_ratio(model, q, meas.position)
+        if ratio is not None:
             if not 1 / 3 < ratio < 3:
                 hint = "wrong length unit, or the wrong robot or columns?"
                 for f, unit, opt in _LENGTH_HINTS:
@@ -78,8 +90,8 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
                         hint = f"{unit}? --length-unit {opt} (Python: length_unit={opt!r})"
                         break
                 raise KinchainError(
-                    f"{src}: the measured points spread {s_meas:.4g} (file units read as m), the robot's "
-                    f"tool {s_nom:.4g} m over these joint values ({ratio:.3g}x): {hint}"
+                    f"{src}: the measured points spread {ratio:.3g} times as far as the robot's tool over "
+                    f"these joint values (file units read as m): {hint}"
                 )
     # 3. Enough equations for the parameters.
     eq = meas.n_poses * meas.r
@@ -90,7 +102,13 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
             f"{level} level: measure at least {need} poses (several times that for a useful fit), "
             "or choose a lower --level"
         )
-    # 4. Rows that repeat exactly (a copy-paste or export mistake).
+    check_duplicates(meas)
+
+
+def check_duplicates(meas: Measurements) -> None:
+    """Raise `KinchainError` when rows repeat an earlier row exactly (a copy-paste or export
+    mistake; a repeated measurement has values of its own)."""
+    q = meas.q
     parts = [q, meas.position] + ([meas.rotation.reshape(-1, 9)] if meas.rotation is not None else [])
     data = np.concatenate(parts, axis=1)
     _, first, counts = np.unique(data, axis=0, return_index=True, return_counts=True)
@@ -99,6 +117,6 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
         lines = sorted(int(meas.lines[k]) for k in dup_rows)
         shown = ", ".join(map(str, lines[:10])) + (" …" if len(lines) > 10 else "")
         raise KinchainError(
-            f"{src}: {len(lines)} row(s) repeat an earlier row exactly (lines {shown}): remove the "
+            f"{meas.source}: {len(lines)} row(s) repeat an earlier row exactly (lines {shown}): remove the "
             "duplicates (a repeated measurement has its own values)"
         )

@@ -588,7 +588,12 @@ def generic_count(model: KinematicModel, r: int, fixed: list[str]) -> int:
     from kinchain.calibration.simulate import random_configurations
 
     q = random_configurations(model, 200, np.random.default_rng(0))
-    return identifiability(model, q, r=r, fixed=sorted(set(fixed))).n_identifiable
+    # A tool point exactly on the last joint axis (a flange origin) hides parameters that a real
+    # marker shows: count with the point moved off it.
+    off = np.eye(4)
+    off[:3, 3] = [0.011, 0.013, 0.017]
+    generic = model.replace(tool=model.tool @ off)
+    return identifiability(generic, q, r=r, fixed=sorted(set(fixed))).n_identifiable
 
 
 def calibrate(
@@ -859,7 +864,7 @@ def calibrate(
     sp_stated = (
         float(np.median(meas.sigma_pos)) if meas.sigma_pos is not None else (sigma_pos or DEFAULT_SIGMA_POS)
     )
-    if res.sigma_hat is not None and res.sigma_hat > 10.0:
+    if res.sigma_hat is not None and res.sigma_hat > 3.0:
         warnings.append(
             f"the residual (position RMS {res.fit_after.pos_rms * 1e3:.4g} mm) is "
             f"{res.sigma_hat:.3g} times the stated measurement noise (σ_pos = {sp_stated * 1e3:.4g} mm): "

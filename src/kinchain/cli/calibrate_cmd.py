@@ -181,6 +181,10 @@ def run(args: argparse.Namespace) -> int:
         load_robot_model(args), hayati=hayati, threshold=math.radians(args.hayati_threshold)
     )
     meas = read_measurement_file(args, args.measurements, nominal)
+    if not args.no_checks:
+        from kinchain.calibration.sanity import check_duplicates
+
+        check_duplicates(meas)  # on the whole file, before the held-out split
     if args.position_only:
         meas = meas.position_only()
     fit_idx, ho_idx = split_holdout(meas.n_poses, args.holdout, args.seed)
