@@ -185,7 +185,7 @@ def test_batch_degrees_and_whitespace(tmp_path: Path, capsys: pytest.CaptureFixt
         ("0,0,0\n0,0\n0,0,0\n", "line 2: expected 3 values, got 2"),
         ("0,0,0\n0,0,0\n0,abc,0\n", "line 3: not a number: 'abc'"),
         ("0,0,0\nnan,0,0\n", "line 2: non-finite"),
-        ("a,b,c\n0,0,0\n", "line 1: header"),
+        ("a,b,c\n0,0,0\n", "line 1 (header): no joint columns"),
         ("", "no configurations"),
     ],
 )

@@ -77,7 +77,8 @@ def table_lines(fh: TextIO, source: str, *, max_line: int = MAX_LINE) -> Iterato
         try:
             raw = fh.readline(max_line + 1)
         except UnicodeDecodeError as exc:
-            raise TableError(f"{source}: cannot read: line {lineno + 1} is not UTF-8 text ({exc.reason})") from None
+            after = f" after line {lineno}" if lineno else ""
+            raise TableError(f"{source}: cannot read: not UTF-8 text ({exc.reason}){after}") from None
         if not raw:
             return
         lineno += 1

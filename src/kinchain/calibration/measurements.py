@@ -330,7 +330,12 @@ def _joint_info(robot: Any, n_joints: int | None, header: Sequence[str], where: 
     if n_joints is None:
         qnums = sorted(int(m.group(1)) for h in header if (m := _QCOL.match(h)))
         if not qnums:
-            raise MeasurementError(f"{where}: no joint columns; expected q1, q2, ..., qn")
+            # No robot to name the joints: the columns that are no measured quantity, in file
+            # order (a file written by kinchain simulate / plan-poses has only those).
+            other = [h for h in header if h not in ROLES]
+            if not other:
+                raise MeasurementError(f"{where}: no joint columns; expected q1, q2, ..., qn")
+            return other, ["revolute"] * len(other)
         n = len(qnums)
         if qnums != list(range(1, n + 1)):
             raise MeasurementError(
@@ -636,10 +641,16 @@ def _f(x: float) -> str:
     return repr(float(x))
 
 
-def dumps_measurements(meas: Measurements, *, comment: str | None = None) -> str:
-    """CSV text of `meas` (orientation as a quaternion; floats written exactly with repr)."""
+def dumps_measurements(
+    meas: Measurements, *, comment: str | None = None, joint_names: Sequence[str] | None = None
+) -> str:
+    """CSV text of `meas` (orientation as a quaternion; floats written exactly with repr); the
+    joint columns carry `joint_names` (the robot's) or ``q1..qn``."""
     n = meas.q.shape[1]
-    header = [f"q{k}" for k in range(1, n + 1)] + ["x", "y", "z"]
+    if joint_names is not None and len(joint_names) != n:
+        raise KinchainError(f"expected {n} `joint_names`, got {len(joint_names)}")
+    names = list(joint_names) if joint_names is not None else [f"q{k}" for k in range(1, n + 1)]
+    header = [*names, "x", "y", "z"]
     quat = None
     if meas.rotation is not None:
         header += list(QUAT_COLS)
@@ -693,8 +704,9 @@ def write_measurements(
     *,
     comment: str | None = None,
     overwrite: bool = True,
+    joint_names: Sequence[str] | None = None,
 ) -> None:
     """Write `meas` as a CSV file, atomically (complete or not at all)."""
     from kinchain.description import write_atomic
 
-    write_atomic(path, dumps_measurements(meas, comment=comment), overwrite=overwrite)
+    write_atomic(path, dumps_measurements(meas, comment=comment, joint_names=joint_names), overwrite=overwrite)

@@ -14,18 +14,24 @@ import itertools
 import json
 import math
 import os
+import re
+import shutil
 import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Iterator
-from typing import Any, NoReturn, TextIO
+from typing import IO, Any, TextIO
 
 import numpy as np
 
 from kinchain._atomic import atomic_output
+from kinchain._table import MAX_LINE, detect_separator, joint_columns, open_table, parse_float, split_fields
 from kinchain._validation import KinchainError
+from kinchain.calibration.measurements import LENGTH_UNITS
 from kinchain.cli._common import (
     add_robot_argument,
+    check_outputs,
     load_robot,
     load_robot_model,
     parse_q,
@@ -57,6 +63,10 @@ def register(sub: Any) -> None:
     src.add_argument("--q", nargs="+", metavar="Q", help="joint values, one per joint coordinate")
     src.add_argument("--q-file", metavar="CSV", help="file with one configuration per row ('-' for stdin)")
     p.add_argument("--degrees", action="store_true", help="revolute joint values (and printed angles) in degrees")
+    p.add_argument("--angle-unit", choices=("rad", "deg"), default="rad",
+                   help="unit of revolute joint values in --q-file (deg: as --degrees)")
+    p.add_argument("--length-unit", choices=tuple(LENGTH_UNITS), default="m",
+                   help="unit of prismatic joint values in --q-file (default m)")
     p.add_argument("--method", choices=("space", "body", "dh"), default="space",
                    help="PoE space form, PoE body form, or the DH table (DH robots only)")
     p.add_argument("--euler", default="ZYX", metavar="SEQ",
@@ -178,93 +188,110 @@ def _vec(v: Any) -> str:
 
 
 # ------------------------------------------------------------------------------ batch mode
+#: Characters a chunk of rows may hold before it is converted (bounds the memory of a chunk).
+_STRICT_NUMBERS = re.compile(r"[0-9eE+\-.,;\t \n]*")
+
+
 def _open_input(path: str) -> TextIO:
-    if path == "-":
-        return sys.stdin
-    try:
-        return open(path, encoding="utf-8", newline="")
-    except FileNotFoundError:
-        raise KinchainError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise KinchainError(f"{path}: is a directory") from None
+    return open_table(path)
 
 
-def _header_order(line: str, chain: Chain, path: str) -> list[int] | None:
-    """Column order from a header line of joint names, or None if the line is data."""
-    fields = [f.strip() for f in (line.split(",") if "," in line else line.split())]
+def _header_order(
+    fields: list[str], chain: Chain, path: str, lineno: int
+) -> tuple[list[int], int] | None:
+    """(column of each joint, number of columns) from a header line, or None if it is data.
+
+    The header names the joints by the robot's names (any order) or ``q1..qn``; other columns
+    (a measurement file's, a planner's) are allowed and not used.
+    """
     try:
-        [float(f) for f in fields]
+        [parse_float(f) for f in fields]
         return None
     except ValueError:
         pass
-    names = list(chain.coordinate_names)
-    if sorted(fields) != sorted(names):
-        raise KinchainError(
-            f"{path}: line 1: header {fields} does not name the joints of {chain.name} ({', '.join(names)})"
-        )
-    return [fields.index(n) for n in names]
+    idx = joint_columns(fields, list(chain.coordinate_names), f"{path}: line {lineno} (header)")
+    return idx, len(fields)
+
+
+def _lines(fh: TextIO, path: str) -> Iterator[tuple[int, int, str]]:
+    """``(line number, characters read so far, stripped text)`` of every data line."""
+    consumed = 0
+    lineno = 0
+    while True:
+        try:
+            raw = fh.readline(MAX_LINE + 1)
+        except UnicodeDecodeError as exc:
+            after = f" after line {lineno}" if lineno else ""
+            raise KinchainError(f"{path}: not UTF-8 text ({exc.reason}){after}") from None
+        if not raw:
+            return
+        lineno += 1
+        consumed += len(raw)
+        if len(raw) > MAX_LINE and not raw.endswith("\n"):
+            raise KinchainError(f"{path}: line {lineno}: longer than {MAX_LINE:,} characters (the limit of a line)")
+        s = raw.strip().lstrip("\ufeff")
+        if s and not s.startswith("#"):
+            yield lineno, consumed, s
 
 
 def _chunks(fh: TextIO, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]]:
     """Yield (characters read so far, q array (rows, dof)) chunks; bad rows raise with their line."""
     n = chain.dof
-    lineno = 0
     order: list[int] | None = None
-    first = True
+    ncol = n
     sep: str | None = None
-    consumed = 0
+    first = True
+    lines = _lines(fh, path)
     while True:
-        try:
-            lines = list(itertools.islice(fh, CHUNK_ROWS))
-        except UnicodeDecodeError as exc:
-            after = f" after line {lineno}" if lineno else ""
-            raise KinchainError(f"{path}: not UTF-8 text ({exc.reason}){after}") from None
-        if not lines:
-            return
         numbered = []
-        for line in lines:
-            lineno += 1
-            consumed += len(line)
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
+        consumed = 0
+        for lineno, pos, s in itertools.islice(lines, CHUNK_ROWS):
+            consumed = pos
             if first:
                 first = False
-                sep = "," if "," in s else None
-                order = _header_order(s, chain, path)
-                if order is not None:
+                sep = detect_separator(s)
+                head = _header_order(split_fields(s, sep), chain, path, lineno)
+                if head is not None:
+                    order, ncol = head
                     continue
             numbered.append((lineno, s))
         if not numbered:
-            continue
-        text = "\n".join(s for _, s in numbered)
-        try:
-            tokens = text.replace("\n", ",").split(",") if sep else text.split()
-            if len(tokens) != len(numbered) * n:
-                raise ValueError
-            arr = np.array(tokens, dtype=np.float64).reshape(len(numbered), n)
-        except ValueError:
-            _raise_bad_row(numbered, n, sep, path)
-        bad = ~np.isfinite(arr).all(axis=1)
-        if bad.any():
-            ln = numbered[int(np.argmax(bad))][0]
-            raise KinchainError(f"{path}: line {ln}: non-finite joint value (NaN or inf)")
+            return
+        text = "\n".join(t for _, t in numbered)
+        arr = None
+        if _STRICT_NUMBERS.fullmatch(text) and ((sep != ";" and sep != "\t") or "," not in text):
+            # Fast path: every character is an ASCII digit, sign, point, exponent or separator.
+            tokens = text.replace("\n", sep).split(sep) if sep else text.split()
+            if len(tokens) == len(numbered) * ncol and "" not in tokens:
+                try:
+                    arr = np.array(tokens, dtype=np.float64).reshape(len(numbered), ncol)
+                except ValueError:
+                    arr = None
+        if arr is None:
+            arr = _slow_rows(numbered, ncol, sep, path)
         if order is not None:
             arr = arr[:, order]
-        yield consumed, arr
+        yield consumed, np.ascontiguousarray(arr)
 
 
-def _raise_bad_row(numbered: list[tuple[int, str]], n: int, sep: str | None, path: str) -> NoReturn:
-    for ln, s in numbered:
-        fields = s.split(sep) if sep else s.split()
-        if len(fields) != n:
-            raise KinchainError(f"{path}: line {ln}: expected {n} values, got {len(fields)}")
-        for f in fields:
+def _slow_rows(numbered: list[tuple[int, str]], ncol: int, sep: str | None, path: str) -> np.ndarray:
+    """Row by row with the strict number reader: the values, or an error naming the line."""
+    out = np.empty((len(numbered), ncol))
+    for k, (ln, s) in enumerate(numbered):
+        try:
+            fields = split_fields(s, sep)
+        except KinchainError as exc:
+            raise KinchainError(f"{path}: line {ln}: {exc}") from None
+        if len(fields) != ncol:
+            raise KinchainError(f"{path}: line {ln}: expected {ncol} values, got {len(fields)}")
+        for c, f in enumerate(fields):
             try:
-                float(f)
+                out[k, c] = parse_float(f, sep)
             except ValueError:
-                raise KinchainError(f"{path}: line {ln}: not a number: {f.strip()!r}") from None
-    raise KinchainError(f"{path}: unreadable rows")  # pragma: no cover
+                what = "non-finite joint value (NaN or inf)" if f.lower().lstrip("+-") in ("nan", "inf", "infinity") \
+                    else f"not a number: {f[:40]!r}"
+                raise KinchainError(f"{path}: line {ln}: {what}") from None
+    return out
 
 
 class _Progress:
@@ -304,6 +331,7 @@ def _format_rows(out: np.ndarray) -> str:
 
 def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
     path = args.q_file
+    check_outputs({"--out": args.out}, [path, args.robot])
     fh = _open_input(path)
     total = None
     if path != "-":
@@ -318,7 +346,12 @@ def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
             with atomic_output(args.out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
                 rows = _stream(args, fh, path, chain, fk, out_fh, progress)
         else:
-            rows = _stream(args, fh, path, chain, fk, sys.stdout, progress)
+            # Nothing reaches stdout before the whole input is read and valid: the poses are kept
+            # (in memory up to 64 MB, then in a temporary file) and copied out at the end.
+            with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+                rows = _stream(args, fh, path, chain, fk, buf, progress)
+                buf.seek(0)
+                shutil.copyfileobj(buf, sys.stdout)
     finally:
         progress.close()
         if fh is not sys.stdin:
@@ -329,14 +362,16 @@ def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
     return 0
 
 
-def _stream(args: argparse.Namespace, fh: TextIO, path: str, chain: Chain, fk: Any, out_fh: TextIO,
+def _stream(args: argparse.Namespace, fh: TextIO, path: str, chain: Chain, fk: Any, out_fh: IO[str],
             progress: _Progress) -> int:
     """Read q chunks from `fh`, write their poses to `out_fh`; return the number of rows."""
     rows = 0
     out_fh.write(",".join(OUT_COLUMNS[args.out_format]) + "\n")
     for consumed, q in _chunks(fh, path, chain):
-        if args.degrees:
+        if args.degrees or args.angle_unit == "deg":
             q = to_radians(q, chain)
+        if args.length_unit != "m":
+            q = np.where(revolute_mask(chain), q, q * LENGTH_UNITS[args.length_unit])
         T = fk(q)
         if args.out_format == "pose":
             data = np.concatenate([T[:, :3, 3], coords.quat_from_matrix(T[:, :3, :3])], axis=1)

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     model = as_model(load_robot_model(args))
     cand: Any = args.candidates
     if args.candidates_file:
-        cand = read_configurations(args.candidates_file, model.dof)
+        cand = read_configurations(args.candidates_file, robot=model)
     if args.k < 1:
         raise KinchainError(f"-k expects >= 1, got {args.k}")
     fixed = split_names(args.fix)
@@ -74,11 +74,18 @@ def run(args: argparse.Namespace) -> int:
     )
     out.write("# " + ", ".join(f"{k} = {v:.4g}" for k, v in plan.indices.items()) + "\n")
     w = csv.writer(out, lineterminator="\n")
-    w.writerow([f"q{i + 1}" for i in range(model.dof)])
+    w.writerow(model.joint_names)  # the header every command reads (fk --q-file, simulate, ...)
     for row in plan.q:
         w.writerow([repr(float(x)) for x in row])
     write_output(args.output or "-", out.getvalue())
     idf = plan.identifiability
+    r = 3 if args.position_only else 6
+    if args.k * r <= idf.n_identifiable:
+        raise KinchainError(
+            f"-k {args.k}: {args.k} poses give {args.k * r} equations for the {idf.n_identifiable} "
+            f"identifiable parameters: choose -k {idf.n_identifiable // r + 1} or more (several times that "
+            "for a useful calibration)"
+        )
     sel, rnd = plan.indices, plan.random_indices
     msg = (
         f"kinchain: {idf.n_identifiable} identifiable parameters; selected {args.index} = "

@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     )
     rng = np.random.default_rng(args.seed + 2)
     if args.configurations:
-        q = read_configurations(args.configurations, nominal.dof)
+        q = read_configurations(args.configurations, robot=nominal)
     else:
         q = random_configurations(nominal, args.poses, rng)
     pose_id = None
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         if args.true_model
         else None
     )
-    write_measurements(args.output, meas, comment=comment)
+    write_measurements(args.output, meas, comment=comment, joint_names=nominal.joint_names)
     print(f"wrote {meas.n_poses} measurements of a perturbed {nominal.name} to {args.output}")
     if true_text is not None:
         write_atomic(args.true_model, true_text)
