@@ -122,7 +122,7 @@ def test_plan_poses_and_simulate_write_joint_names_that_fk_and_calibrate_read(tm
     plan = tmp_path / "plan.csv"
     code, _, err = run(capsys, "plan-poses", "ur5", "-k", "20", "-o", plan)
     assert code == 0, err
-    header = [ln for ln in plan.read_text().splitlines() if not ln.startswith("#")][0]
+    header = next(ln for ln in plan.read_text().splitlines() if not ln.startswith("#"))
     assert header.split(",") == list(kinchain.load("ur5").joint_names)
     code, out, err = run(capsys, "fk", "ur5", "--q-file", plan)
     assert code == 0, err
@@ -130,7 +130,7 @@ def test_plan_poses_and_simulate_write_joint_names_that_fk_and_calibrate_read(tm
     meas = tmp_path / "m.csv"
     code, _, err = run(capsys, "simulate", "ur5", "-o", meas, "--configurations", plan, "--sigma-pos", "1e-5")
     assert code == 0, err
-    assert [ln for ln in meas.read_text().splitlines() if not ln.startswith("#")][0].startswith("shoulder_pan,")
+    assert next(ln for ln in meas.read_text().splitlines() if not ln.startswith("#")).startswith("shoulder_pan,")
     code, _, err = run(capsys, "calibrate", "ur5", meas, "-q", "--holdout", "0", "--sigma-pos", "1e-5",
                        "--level", "offsets")
     assert code == 0, err
