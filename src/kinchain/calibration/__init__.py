@@ -23,6 +23,7 @@ from kinchain.calibration.prediction import predicted_error
 from kinchain.calibration.priors import DEFAULT_PRIOR
 from kinchain.calibration.registration import Registration, register
 from kinchain.calibration.regressor import calibration_matrix, pose_error
+from kinchain.calibration.selection import Selection, cross_validate, select_model
 from kinchain.calibration.simulate import Simulation, perturb, random_configurations, simulate
 from kinchain.calibration.solver import (
     LEVELS,
@@ -46,11 +47,13 @@ __all__ = [
     "Measurements",
     "PosePlan",
     "Registration",
+    "Selection",
     "Simulation",
     "accuracy_repeatability",
     "as_model",
     "calibrate",
     "calibration_matrix",
+    "cross_validate",
     "error_stats",
     "evaluate",
     "identifiability",
@@ -63,6 +66,7 @@ __all__ = [
     "random_configurations",
     "read_measurements",
     "register",
+    "select_model",
     "simulate",
     "write_measurements",
 ]
