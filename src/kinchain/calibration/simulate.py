@@ -160,3 +160,132 @@ def simulate(
         true, qs, sigma_pos=sigma_pos, sigma_rot=sigma_rot, position_only=position_only, seed=seed
     )
     return Simulation(nominal=model, true_model=true, measurements=meas, deviation=dev)
+
+
+def _joint_columns(model: KinematicModel) -> list[int]:
+    """Indices (in `param_names`) of the parameters that move like the joints: θ of a revolute
+    joint, d of a prismatic one (their Φ columns are the joint's tool velocity)."""
+    names = model.param_names()
+    return [
+        names.index(f"theta{i + 1}" if t == "revolute" else f"d{i + 1}") for i, t in enumerate(model.joint_types)
+    ]
+
+
+def reach_points(
+    model: KinematicModel, q0: FloatArray, target: FloatArray, *, select: Any = None, iters: int = 100
+) -> tuple[FloatArray, FloatArray]:
+    """Joint values near `q0` (m, n) whose tool point reaches `target`: (m, 3) points, or with
+    `select` (m, 3) unit normals the planes ``selectᵀ p = target`` (target (m,)). Damped least
+    squares on the joints; returns q and the remaining error (m)."""
+    from kinchain.calibration.general import tool_points
+
+    cols = _joint_columns(model)
+    q = np.array(q0, dtype=float, copy=True)
+    err = np.full(len(q), np.inf)
+    for _ in range(iters):
+        p, Phi, _ = tool_points(model, q, np.zeros(3))
+        J = Phi[:, :, cols]  # (m, 3, n): ∂p/∂q
+        if select is None:
+            r = target - p
+        else:
+            r = (target - np.einsum("mi,mi->m", select, p))[:, None]
+            J = np.einsum("mi,min->mn", select, J)[:, None, :]
+        err = np.linalg.norm(r, axis=1)
+        if np.all(err < 1e-13):
+            break
+        JJt = J @ np.swapaxes(J, 1, 2) + 1e-9 * np.eye(J.shape[1])
+        q += np.einsum("mni,mi->mn", np.swapaxes(J, 1, 2), np.linalg.solve(JJt, r[..., None])[..., 0])
+    return q, err
+
+
+def simulate_observations(
+    true_model: Any,
+    *,
+    points: int = 0,
+    markers: Any = None,
+    distances: int = 0,
+    unknown_scale: float | None = None,
+    planes: Any = None,
+    plane_contacts: int = 0,
+    fixed_points: Any = None,
+    fixed_contacts: int = 0,
+    sigma: float = 0.0,
+    seed: int = 0,
+) -> Any:
+    """Observations of `true_model` of every type (see `kinchain.calibration.observations`).
+
+    Parameters
+    ----------
+    points : int
+        Rows of marker points; `markers` (K, 3) are the markers in the tool frame (marker 1 at
+        the origin), default one marker.
+    distances : int
+        Pairs of random configurations with their tool-point distance; with `unknown_scale`
+        s the file holds ``d / s`` (a ballbar of unknown length).
+    planes, plane_contacts
+        Planes ``{id: (n, c)}`` in the measurement frame and contacts per plane (configurations
+        whose tool point lies on it, found from random ones by damped least squares).
+    fixed_points, fixed_contacts
+        Points ``{id: (3,)}`` and configurations per point whose tool point is there.
+    sigma : float
+        Gaussian noise (m) on every measured coordinate, distance and contact.
+    """
+    from kinchain.calibration.observations import (
+        DistanceRows,
+        FixedPointRows,
+        Observations,
+        PlaneRows,
+        PointRows,
+    )
+
+    model = as_model(true_model)
+    rng = np.random.default_rng(seed)
+    noise = float(sigma)
+    parts: dict[str, Any] = {}
+    sig = max(noise, 1e-6)
+    if points:
+        U = np.zeros((1, 3)) if markers is None else np.asarray(markers, dtype=float)
+        if U.ndim != 2 or U.shape[1] != 3 or np.any(U[0] != 0):
+            raise KinchainError("expected `markers` (K, 3) with marker 1 at the tool origin [0, 0, 0]")
+        q = random_configurations(model, points, rng, margin=0.05)
+        T = model.fk(q)
+        P = np.einsum("lij,kj->lki", T[:, :3, :3], U) + T[:, None, :3, 3]
+        parts["points"] = PointRows(q=q, points=P + rng.normal(0, 1, P.shape) * noise, sigma=sig)
+    if distances:
+        qa = random_configurations(model, distances, rng, margin=0.05)
+        qb = random_configurations(model, distances, rng, margin=0.05)
+        L = np.linalg.norm(model.fk(qa)[:, :3, 3] - model.fk(qb)[:, :3, 3], axis=1)
+        s = 1.0 if unknown_scale is None else float(unknown_scale)
+        parts["distances"] = DistanceRows(
+            q_a=qa, q_b=qb, distance=(L + rng.normal(0, 1, L.shape) * noise) / s, sigma=sig / s,
+            unknown_scale=unknown_scale is not None,
+        )
+    if planes:
+        qs, ids = [], []
+        for pid, (n, c) in dict(planes).items():
+            # the plane nᵀ p = c, as `PlaneRows.known` takes it (n need not be unit)
+            n_norm = float(np.linalg.norm(n))
+            n = np.asarray(n, dtype=float) / n_norm
+            q0 = random_configurations(model, plane_contacts * 3, rng, margin=0.1)
+            q, err = reach_points(model, q0, np.full(len(q0), float(c) / n_norm), select=np.tile(n, (len(q0), 1)))
+            ok = np.flatnonzero(err < 1e-10)[:plane_contacts]
+            if len(ok) < plane_contacts:
+                raise KinchainError(f"plane {pid!r}: only {len(ok)} of {plane_contacts} contacts reachable")
+            qs.append(q[ok])
+            ids += [str(pid)] * len(ok)
+        qq = np.concatenate(qs)
+        parts["planes"] = PlaneRows(q=qq, plane=tuple(ids), sigma=sig)
+    if fixed_points:
+        qs, ids = [], []
+        for g, P in dict(fixed_points).items():
+            q0 = random_configurations(model, fixed_contacts * 3, rng, margin=0.1)
+            q, err = reach_points(model, q0, np.tile(np.asarray(P, dtype=float), (len(q0), 1)))
+            ok = np.flatnonzero(err < 1e-10)[:fixed_contacts]
+            if len(ok) < fixed_contacts:
+                raise KinchainError(f"fixed point {g!r}: only {len(ok)} of {fixed_contacts} configurations reachable")
+            qs.append(q[ok])
+            ids += [str(g)] * len(ok)
+        parts["fixed"] = FixedPointRows(q=np.concatenate(qs), group=tuple(ids), sigma=sig)
+    if not parts:
+        raise KinchainError("simulate_observations: ask for at least one kind of observation")
+    return Observations(**parts, source="<simulated>")
