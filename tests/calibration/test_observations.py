@@ -186,10 +186,9 @@ def test_what_each_type_identifies():
     model_names = set(nominal.param_names())
     on_planes = with_known_planes(kinds_obs(true, "planes"))
     pl = calibrate_observations(nominal, on_planes, max_iter=0).identifiability
-    pt = calibrate_observations(
-        nominal, Observations(points=PointRows(q=on_planes.planes.q, points=true.fk(on_planes.planes.q)[:, None, :3, 3])),
-        max_iter=0,
-    ).identifiability
+    q_pl = on_planes.planes.q
+    as_points = Observations(points=PointRows(q=q_pl, points=true.fk(q_pl)[:, None, :3, 3]))
+    pt = calibrate_observations(nominal, as_points, max_iter=0).identifiability
     assert len(model_names & set(pl.identifiable)) <= len(model_names & set(pt.identifiable)) == 27
     # unknown planes and sockets trade with the base: the analysis says which are dropped
     assert any(nm.startswith("plane") for nm in n["planes"].unidentifiable) or any(
