@@ -225,3 +225,77 @@ def test_four_markers_beat_marker_one_on_the_real_data():
         e4 = evaluate(four.model, valid).position["rms"]
         e1 = evaluate(one.model, valid).position["rms"]
         assert e4 < e1, (level, e4, e1)
+
+
+def _write_mixed(path, obs, names):
+    """A mixed observation table as a user would write it (type, pair, plane, group columns)."""
+    head = [*names, "type", "x1", "y1", "z1", "pair", "distance", "plane", "group"]
+    lines = [",".join(head)]
+
+    def row(q, typ, p=("", "", ""), pair="", dist="", plane="", group=""):
+        vals = [repr(float(v)) for v in q] + [typ, *[v if isinstance(v, str) else repr(float(v)) for v in p]]
+        return ",".join([*vals, pair, dist, plane, group])
+
+    pr = obs.points
+    for i in range(len(pr.q)):
+        lines.append(row(pr.q[i], "point", pr.points[i, 0]))
+    dr = obs.distances
+    for j in range(len(dr.distance)):
+        lines.append(row(dr.q_a[j], "distance", pair=f"p{j}", dist=repr(float(dr.distance[j]))))
+        lines.append(row(dr.q_b[j], "distance", pair=f"p{j}"))
+    for i, pid in enumerate(obs.planes.plane):
+        lines.append(row(obs.planes.q[i], "plane", plane=pid))
+    for i, g in enumerate(obs.fixed.group):
+        lines.append(row(obs.fixed.q[i], "fixed", group=g))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_mixed_file_through_the_command_line(tmp_path, capsys):
+    import kinchain
+    from kinchain.cli import main
+    from kinchain.description import save_description
+
+    nominal, true = truth()
+    obs = kinds_obs(true, "mixed")
+    robot = tmp_path / "nominal.toml"
+    save_description(nominal.to_robot(), robot)
+    f = tmp_path / "mixed.csv"
+    _write_mixed(f, obs, nominal.joint_names)
+    args = ["calibrate", robot, f, "-q", "-o", tmp_path / "cal.toml"]
+    for pid, (n, c) in PLANES.items():
+        args += ["--plane", f"{pid}={n[0]},{n[1]},{n[2]},{c}"]
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "points, distances, planes, fixed" in out
+    cal = kinchain.load(tmp_path / "cal.toml")
+    q = random_configurations(nominal, 100, np.random.default_rng(3), margin=0.05)
+    assert np.abs(cal.fk(q)[:, :3, 3] - true.fk(q)[:, :3, 3]).max() < 1e-6
+    # a bad row is reported with its line
+    f.write_text(f.read_text().replace("\nx", "\n") + ",".join(["0"] * 6) + ",cube,,,,,,,\n")
+    assert main(["calibrate", str(robot), str(f), "-q"]) == 2
+    assert "type 'cube'" in capsys.readouterr().err
+
+
+def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from kc_helpers import example_robots_dir
+    from kinchain.cli import main
+
+    data = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+    robots = example_robots_dir()
+    if robots is None or not data.exists():
+        pytest.skip("real data or example-robot-data missing")
+    urdf = robots / "tiago_description/robots/tiago.urdf"
+    model = tmp_path / "four.toml"
+    code = main([str(a) for a in ["calibrate", urdf, "--tip", "wrist_ft_tool_link", data / "training_2021-11-30.csv",
+                                  "--level", "offsets", "--sigma-pos", "1e-3", "-q", "-o", model]])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "points (37 rows, 444 equations)" in out
+    code = main([str(a) for a in ["evaluate", model, data / "validation_2021-11-26.csv", "--columns", "x=x1,y=y1,z=z1",
+                                  "--json", "-"]])
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["position"]["rms"] * 1e3 < 4.125 - 0.1  # marker 1 alone at this level: 4.125 mm

@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import KinchainError
+from kinchain.calibration.measurements import parse_column_map
+from kinchain.calibration.solver import DEFAULT_SIGMA_POS
 from kinchain.cli._common import (
     add_robot_argument,
     check_description_output,
@@ -50,6 +52,24 @@ def register(sub: Any) -> None:
         help="Gaussian prior on the joint parameters (MAP): 'default' (manufacturing tolerances), "
         "a factor of the defaults (e.g. 0.5), or GROUP=SIGMA,... with groups length (m), angle, "
         "offset (rad), offset_prismatic (m) or parameter names (a3=0.002)",
+    )
+    p.add_argument(
+        "--frame-from-points",
+        action="store_true",
+        help="with 3 or more markers per row: fit a frame to them (full poses) instead of using the points",
+    )
+    p.add_argument(
+        "--plane",
+        action="append",
+        default=[],
+        metavar="ID=NX,NY,NZ,C",
+        help="a known plane n·p = c of the plane rows (measurement frame, file length unit); repeatable; "
+        "planes not given are estimated",
+    )
+    p.add_argument(
+        "--unknown-scale",
+        action="store_true",
+        help="the distances of distance rows have an unknown scale (a ballbar of unknown length)",
     )
     p.add_argument(
         "--no-register",
@@ -149,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     from kinchain.calibration import calibrate
     from kinchain.calibration.model import as_model
     from kinchain.calibration.report import plot_report, report_dict, text_report
-    from kinchain.calibration.solver import DEFAULT_SIGMA_POS, DEFAULT_SIGMA_ROT
+    from kinchain.calibration.solver import DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
 
     if args.output:
@@ -180,7 +200,23 @@ def run(args: argparse.Namespace) -> int:
     nominal = as_model(
         load_robot_model(args), hayati=hayati, threshold=math.radians(args.hayati_threshold)
     )
-    meas = read_measurement_file(args, args.measurements, nominal)
+    from kinchain.calibration.observations import frames_from_points, is_observation_table, read_observations
+
+    if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
+        obs = read_observations(
+            args.measurements, nominal, columns=args.columns, length_unit=args.length_unit,
+            angle_unit=args.angle_unit, planes=_planes(args.plane), sigma=args.sigma_pos or DEFAULT_SIGMA_POS,
+            unknown_scale=args.unknown_scale,
+        )
+        if not args.frame_from_points:
+            return _run_observations(args, nominal, obs)
+        if obs.points is None:
+            raise KinchainError("--frame-from-points needs marker rows (x1, y1, z1, ...)")
+        meas = frames_from_points(obs.points)
+    elif args.frame_from_points:
+        raise KinchainError("--frame-from-points needs several markers per row (x1, y1, z1, x2, ...)")
+    else:
+        meas = read_measurement_file(args, args.measurements, nominal)
     if not args.no_checks:
         from kinchain.calibration.sanity import check_duplicates
 
@@ -308,6 +344,76 @@ def run(args: argparse.Namespace) -> int:
 
 #: Exit status of a calibration that did not converge (2 is bad input).
 NOT_CONVERGED = 3
+
+
+def _header(path: str) -> list[str]:
+    """The header fields of a table (for choosing its reader)."""
+    from kinchain._table import detect_separator, open_table, split_fields, table_lines
+
+    fh = open_table(path)
+    try:
+        first = next(table_lines(fh, path), None)
+    finally:
+        fh.close()
+    return [] if first is None else split_fields(first[1], detect_separator(first[1]))
+
+
+def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
+    """--plane ID=nx,ny,nz,c (file length unit) as `read_observations` takes them."""
+    out: dict[str, tuple[list[float], float]] = {}
+    for spec in specs:
+        pid, _, vals = spec.partition("=")
+        try:
+            v = [float(x) for x in vals.split(",")]
+        except ValueError:
+            v = []
+        if not pid or len(v) != 4:
+            raise KinchainError(f"--plane expects ID=nx,ny,nz,c, got {spec!r}")
+        out[pid.strip()] = (v[:3], v[3])
+    return out
+
+
+def _run_observations(args: argparse.Namespace, nominal: Any, obs: Any) -> int:
+    """Calibration from several markers, distances, planes or fixed points (one residual)."""
+    from kinchain.calibration.general import calibrate_observations
+    from kinchain.calibration.report import _clean
+    from kinchain.description import description_format, dumps_description
+
+    if args.level == "auto":
+        raise KinchainError(
+            "--level auto is for one measured point or frame per row; with several markers, distances, "
+            "planes or fixed points choose --level registration, offsets or full"
+        )
+    res = calibrate_observations(nominal, obs, level=args.level, fixed=split_names(args.fix), max_iter=args.max_iter)
+    text = (
+        f"kinchain calibration of {nominal.name!r} from {args.measurements}: "
+        f"{', '.join(obs.kinds)} ({obs.n_rows} rows, {obs.n_equations} equations)\n"
+        "(no held-out split for these observation types: score the model with `kinchain evaluate`)\n"
+        + res.summary()
+    )
+    for kind, v in res.errors.items():
+        text += (
+            f"  {kind}: residual RMS {v['before'] * 1e3:.4f} mm (nominal, registered) -> "
+            f"{v['after'] * 1e3:.4f} mm\n"
+        )
+    if args.output:
+        write_output(args.output, dumps_description(res.model.to_robot(), description_format(args.output)))
+        text += f"calibrated model written to {args.output}\n"
+    if args.json:
+        payload = {
+            "converged": res.converged, "reason": res.reason, "level": res.level, "kinds": obs.kinds,
+            "identifiability": res.identifiability.to_dict(), "parameters": res.parameters,
+            "extras": res.extras, "errors": res.errors, "sigma_hat": res.sigma_hat,
+        }
+        write_output(args.json, json.dumps(_clean(payload), indent=2) + "\n")
+    if args.report:
+        write_output(args.report, text)
+    elif args.json != "-":
+        sys.stdout.write(text)
+    if not res.converged:
+        print(f"kinchain: the fit did NOT converge ({res.reason}); exit status {NOT_CONVERGED}", file=sys.stderr)
+        return NOT_CONVERGED
+    return 0
 
 
 def parse_prior(spec: str | None) -> Any:
