@@ -19,6 +19,15 @@ told apart by ``kind``; the schema is documented in the README. A DH file in TOM
     theta = 0.0                      # rad, offset added to the joint variable
     limits = [-2.9, 2.9]             # optional, rad or m
 
+Units: SI (m, rad) unless the file says otherwise at the top level, for the whole file:
+``length_unit = "mm"`` (or ``"m"``, ``"cm"``, ``"in"``) and ``angle_unit = "deg"`` (or
+``"rad"``), e.g. for a datasheet table. Lengths are a, d, the translations of base, tool, M and
+link_home, the PoE ``point``, the v part of a revolute ``screw`` and the limits of prismatic
+joints; angles are alpha, theta and the limits of revolute joints; ``pitch`` is in length per
+angle unit; directions (``axis``, the ω of a screw, a prismatic screw) and rotation blocks have
+none. Values are converted to m and rad on reading (`UNIT_FIELDS` lists them), so a `Chain` or
+`DHRobot` is always SI; `read_units` tells the units a file states.
+
 A PoE file has ``kind = "poe"``, ``M = [[...4 rows...]]`` and per joint either
 ``screw = [wx, wy, wz, vx, vy, vz]`` or ``axis = [...]`` with ``point = [...]`` (and optional
 ``pitch``) for a revolute joint / ``axis`` alone for a prismatic one, plus optional
@@ -62,14 +71,31 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["YAML_SUFFIXES", "dumps_description", "load_description", "loads_description", "save_description"]
+__all__ = [
+    "ANGLE_UNITS",
+    "LENGTH_UNITS",
+    "YAML_SUFFIXES",
+    "dumps_description",
+    "load_description",
+    "loads_description",
+    "read_units",
+    "save_description",
+]
 
 #: Suffixes read and written as YAML; every other description file is TOML.
 YAML_SUFFIXES = (".yaml", ".yml")
 
 _DH_FIELDS = {"name", "type", "a", "alpha", "d", "theta", "limits"}
 _POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home"}
-_TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format"}
+_TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit"}
+
+#: Length units a description may state (``length_unit``) and their size in metres.
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
+#: Angle units a description may state (``angle_unit``) and their size in radians.
+ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
+#: Which joint fields are lengths and which angles (limits: by the joint type; pitch: length
+#: per angle; base, tool, M, link_home: their translation column).
+UNIT_FIELDS = {"length": ("a", "d", "point"), "angle": ("alpha", "theta")}
 
 
 class DescriptionError(KinchainError):
@@ -171,6 +197,46 @@ def _limits(v: Any, where: str) -> list[float]:
     return [lo, hi]
 
 
+def _units(data: dict[str, Any], path: str) -> tuple[str, str]:
+    """The (length, angle) units a parsed description states (SI where it says nothing)."""
+    out = []
+    for key, table, default in (("length_unit", LENGTH_UNITS, "m"), ("angle_unit", ANGLE_UNITS, "rad")):
+        u = data.get(key, default)
+        if u not in table:
+            raise DescriptionError(
+                f"{_where(path, field=key)}: expected one of {', '.join(map(repr, table))}, got {u!r}"
+            )
+        out.append(u)
+    return out[0], out[1]
+
+
+def read_units(path: str | os.PathLike[str]) -> tuple[str, str]:
+    """The units ``(length_unit, angle_unit)`` that a description file states, e.g.
+    ``("mm", "deg")``; ``("m", "rad")`` where it states none."""
+    p = str(path)
+    try:
+        text = Path(p).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DescriptionError(f"{p}: cannot read: {exc}") from None
+    if description_format(p) == "toml":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise DescriptionError(f"{p}: invalid TOML: {exc}") from None
+        src = _Source(p, text)
+    else:
+        data, lines = _parse_yaml(text, p)
+        src = _Source(p, text, lines)
+    return _units(data if isinstance(data, dict) else {}, src)
+
+
+def _scale_translation(T: np.ndarray, factor: float) -> np.ndarray:
+    if factor != 1.0:
+        T = T.copy()
+        T[:3, 3] *= factor
+    return T
+
+
 def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
     (kind "dh") or a `Chain` (kind "poe")."""
@@ -203,6 +269,8 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
     unknown = set(data) - _TOP
     if unknown:
         raise DescriptionError(f"{path}: unknown top-level field(s) {sorted(unknown)}; allowed: {sorted(_TOP)}")
+    lunit, aunit = _units(data, path)
+    lf, af = LENGTH_UNITS[lunit], ANGLE_UNITS[aunit]
     kind = data.get("kind")
     if kind not in ("dh", "poe"):
         raise DescriptionError(f"{_where(path, field='kind')}: expected \"dh\" or \"poe\", got {kind!r}")
@@ -236,11 +304,13 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
             limits.append([-math.inf, math.inf])
     if len(set(names)) != len(names):
         raise DescriptionError(f"{path}: duplicate joint names {sorted({n for n in names if names.count(n) > 1})}")
-    lim = np.array(limits) if any_limits else None
+    lim = None
+    if any_limits:  # revolute limits are angles, prismatic ones lengths
+        lim = np.array(limits) * np.where(np.array(types) == "revolute", af, lf)[:, None]
     try:
         if kind == "dh":
-            return _load_dh(data, joints, names, types, lim, name, path)
-        return _load_poe(data, joints, names, types, lim, name, path)
+            return _load_dh(data, joints, names, types, lim, name, path, lf, af)
+        return _load_poe(data, joints, names, types, lim, name, path, lf, af)
     except DescriptionError:
         raise
     except KinchainError as exc:
@@ -248,7 +318,7 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
 
 
 def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str], types: list[str],
-             lim: np.ndarray | None, name: str, path: str) -> DHRobot:
+             lim: np.ndarray | None, name: str, path: str, lf: float = 1.0, af: float = 1.0) -> DHRobot:
     extra = {"M"} & set(data)
     if extra:
         raise DescriptionError(f"{path}: field 'M' belongs to kind = \"poe\", not \"dh\"")
@@ -262,9 +332,11 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
         for k in cols:
             if k not in j:
                 raise DescriptionError(f"{_where(path, i, names[i], k)}: missing (a, alpha, d and theta are required)")
-            cols[k].append(_number(j[k], _where(path, i, names[i], k)))
+            unit = lf if k in UNIT_FIELDS["length"] else af
+            cols[k].append(_number(j[k], _where(path, i, names[i], k)) * unit)
     base = _matrix(data["base"], _where(path, field="base")) if "base" in data else np.eye(4)
     tool = _matrix(data["tool"], _where(path, field="tool")) if "tool" in data else np.eye(4)
+    base, tool = _scale_translation(base, lf), _scale_translation(tool, lf)
     return DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), d=np.array(cols["d"]),
                    theta=np.array(cols["theta"]),
                    joint_types=tuple(types), joint_names=tuple(names), limits=lim,
@@ -272,13 +344,13 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
 
 
 def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str], types: list[str],
-              lim: np.ndarray | None, name: str, path: str) -> Chain:
+              lim: np.ndarray | None, name: str, path: str, lf: float = 1.0, af: float = 1.0) -> Chain:
     extra = {"convention", "base", "tool"} & set(data)
     if extra:
         raise DescriptionError(f"{path}: field(s) {sorted(extra)} belong to kind = \"dh\", not \"poe\"")
     if "M" not in data:
         raise DescriptionError(f"{_where(path, field='M')}: required for kind = \"poe\" (home pose T_sb(0))")
-    M = _matrix(data["M"], _where(path, field="M"))
+    M = _scale_translation(_matrix(data["M"], _where(path, field="M")), lf)
     S = np.zeros((len(joints), 6))
     homes = []
     for i, j in enumerate(joints):
@@ -287,6 +359,8 @@ def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[st
             if {"axis", "point", "pitch"} & set(j):
                 raise DescriptionError(f"{w('screw')}: give either 'screw' or 'axis'/'point', not both")
             S[i] = _vector(j["screw"], 6, w("screw"))
+            if types[i] == "revolute":  # v = -ω × p (+ h ω) is a length; a slide's v a direction
+                S[i, 3:] *= lf
             wn, vn = np.linalg.norm(S[i, :3]), np.linalg.norm(S[i, 3:])
             if types[i] == "revolute" and wn < 1e-12:
                 raise DescriptionError(
@@ -304,8 +378,8 @@ def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[st
             if types[i] == "revolute":
                 if "point" not in j:
                     raise DescriptionError(f"{w('point')}: a revolute joint given by 'axis' needs a 'point' on it")
-                point = _vector(j["point"], 3, w("point"))
-                pitch = _number(j.get("pitch", 0.0), w("pitch"))
+                point = _vector(j["point"], 3, w("point")) * lf
+                pitch = _number(j.get("pitch", 0.0), w("pitch")) * lf / af
                 S[i] = screw_axis(axis, point, pitch)
             else:
                 if "point" in j or "pitch" in j:
@@ -314,7 +388,7 @@ def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[st
         else:
             raise DescriptionError(f"{_where(path, i, names[i])}: needs 'screw' or 'axis' (with 'point')")
         if "link_home" in j:
-            homes.append(_matrix(j["link_home"], w("link_home")))
+            homes.append(_scale_translation(_matrix(j["link_home"], w("link_home")), lf))
         elif homes:
             raise DescriptionError(f"{w('link_home')}: give 'link_home' for every joint or for none")
     if homes and len(homes) != len(joints):
@@ -443,16 +517,68 @@ def _value_text(v: Value, yaml: bool) -> str:
     return _number_text(v, yaml)
 
 
-_HEADER = "# kinchain robot description (units: m, rad); schema in the kinchain README"
+_HEADER = "# kinchain robot description (units: {units}); schema in the kinchain README"
+
+_TRANSFORMS = ("base", "tool", "M", "link_home")
 
 
-def dumps_description(robot: Chain | DHRobot, fmt: str = "toml") -> str:
+def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]], lunit: str, aunit: str
+              ) -> tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]:
+    """The fields of `_document` (SI) in other units, with the unit fields added at the top.
+
+    Values are rounded to 12 significant digits (a relative change below 5e-13, far below any
+    tolerance of kinchain), so that 0.4318 m is written 431.8, not 431.79999999999995."""
+    lf, af = LENGTH_UNITS[lunit], ANGLE_UNITS[aunit]
+
+    def conv(x: float, factor: float) -> float:
+        x = float(x)
+        if factor == 1.0 or not math.isfinite(x):
+            return x
+        y = math.degrees(x) if factor == ANGLE_UNITS["deg"] else x / factor
+        return float(f"{y:.12g}") + 0.0
+
+    def value(key: str, v: Value, jtype: str | None) -> Value:
+        if key in UNIT_FIELDS["length"] and isinstance(v, float):
+            return conv(v, lf)
+        if key in UNIT_FIELDS["angle"] and isinstance(v, float):
+            return conv(v, af)
+        if key in _TRANSFORMS and isinstance(v, list):
+            return [[*row[:3], conv(row[3], lf)] if k < 3 else row  # type: ignore[index, list-item]
+                    for k, row in enumerate(v)]
+        if key == "limits" and isinstance(v, list):
+            f = af if jtype == "revolute" else lf
+            return [conv(x, f) for x in v]  # type: ignore[arg-type]
+        if key == "screw" and isinstance(v, list) and jtype == "revolute":
+            return [*v[:3], *(conv(x, lf) for x in v[3:])]  # type: ignore[list-item, arg-type]
+        return v
+
+    top, joints = doc
+    new_top = [(k, value(k, v, None)) for k, v in top]
+    at = next(i for i, (k, _) in enumerate(new_top) if k == "name") + 1
+    new_top[at:at] = [("length_unit", lunit), ("angle_unit", aunit)]
+    new_joints = []
+    for j in joints:
+        jtype = str(dict(j).get("type", "revolute"))
+        new_joints.append([(k, value(k, v, jtype)) for k, v in j])
+    return new_top, new_joints
+
+
+def dumps_description(robot: Chain | DHRobot, fmt: str = "toml", *, length_unit: str = "m",
+                      angle_unit: str = "rad") -> str:
     """Description text (``fmt`` "toml" or "yaml") for a `DHRobot` or a PoE `Chain`; the
-    inverse of `loads_description`, exact for every float."""
+    inverse of `loads_description`, exact for every float in SI units (the default). Other
+    `length_unit` ("mm", "cm", "in") or `angle_unit` ("deg") values are written with the unit
+    fields, to 12 significant digits."""
     if fmt not in ("toml", "yaml"):
         raise KinchainError(f"expected `fmt` to be 'toml' or 'yaml', got {fmt!r}")
+    if length_unit not in LENGTH_UNITS:
+        raise KinchainError(f"expected `length_unit` to be one of {list(LENGTH_UNITS)}, got {length_unit!r}")
+    if angle_unit not in ANGLE_UNITS:
+        raise KinchainError(f"expected `angle_unit` to be one of {list(ANGLE_UNITS)}, got {angle_unit!r}")
     top, joints = _document(robot)
-    lines = [_HEADER, ""]
+    if (length_unit, angle_unit) != ("m", "rad"):
+        top, joints = _in_units((top, joints), length_unit, angle_unit)
+    lines = [_HEADER.format(units=f"{length_unit}, {angle_unit}"), ""]
     if fmt == "toml":
         lines += [f"{k} = {_value_text(v, False)}" for k, v in top]
         for j in joints:
@@ -472,7 +598,10 @@ def description_format(path: str | os.PathLike[str]) -> str:
     return "yaml" if os.fspath(path).lower().endswith(YAML_SUFFIXES) else "toml"
 
 
-def save_description(robot: Chain | DHRobot, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
-    """Write `robot` as a description (YAML for ``.yaml``/``.yml``, else TOML), atomically."""
-    text = dumps_description(robot, description_format(path))
+def save_description(robot: Chain | DHRobot, path: str | os.PathLike[str], *, overwrite: bool = True,
+                     length_unit: str = "m", angle_unit: str = "rad") -> None:
+    """Write `robot` as a description (YAML for ``.yaml``/``.yml``, else TOML), atomically, in
+    SI units or the given ones (see `dumps_description`)."""
+    text = dumps_description(robot, description_format(path), length_unit=length_unit,
+                             angle_unit=angle_unit)
     write_atomic(path, text, overwrite=overwrite)

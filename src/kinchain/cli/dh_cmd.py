@@ -10,9 +10,14 @@ from typing import Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, check_description_output, load_robot
+from kinchain.cli._common import add_robot_argument, check_description_output, load_robot, positive_float
 from kinchain.description import save_description
-from kinchain.kinematics.derive import DerivedDH, derive_dh
+from kinchain.kinematics.derive import GEOM_TOL, DerivedDH, derive_dh
+
+#: Text output shows values within this of 0 (m, rad) as 0 and angles within it of a multiple of
+#: π/2 by their symbol: real URDF files round (π/2 written as 1.5708 leaves 5e-12 m offsets
+#: after the derivation), while JSON, YAML, CSV and -o files keep every digit.
+DISPLAY_TOL = 1e-9
 
 FORMATS = ("table", "csv", "json", "yaml")
 
@@ -23,7 +28,8 @@ def register(sub: Any) -> None:
         help="derive the DH table (with base/tool transforms and a self-check) of a robot",
         description="Derive the Denavit-Hartenberg table of ROBOT by the link-frame rules, with "
         "the base and tool transforms that make T_sb = T_s0 T_0n(q) T_nb reproduce the robot, the "
-        "joint offsets and the self-check error. Units: m and rad (or degrees with --degrees).",
+        "joint offsets and the self-check error. Units: m and rad (degrees with --degrees, "
+        "millimetres with --mm, in every format and in the -o description, which states them).",
     )
     add_robot_argument(p)
     p.add_argument(
@@ -35,9 +41,16 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--format", choices=FORMATS, default="table", help="output format (default: table)"
     )
-    p.add_argument("--degrees", action="store_true", help="print angles in degrees (table and csv)")
+    p.add_argument("--degrees", action="store_true", help="angles in degrees (output and -o file)")
+    p.add_argument("--mm", action="store_true", help="lengths in millimetres (output and -o file)")
     p.add_argument(
         "--tol", type=float, default=1e-9, help="self-check tolerance, m and rad (default 1e-9)"
+    )
+    p.add_argument(
+        "--geom-tol", type=positive_float, default=GEOM_TOL, metavar="RAD",
+        help="tolerance of the special cases: axes within it of parallel are parallel, closer "
+        f"than it times the robot's size intersecting (default {GEOM_TOL:g}; kept only when "
+        "the self-check passes)",
     )
     p.add_argument(
         "--samples",
@@ -62,16 +75,28 @@ def _headers(conv: str) -> tuple[str, str, str, str]:
 
 
 def _angle_text(x: float, degrees: bool) -> str:
-    if degrees:
-        return f"{math.degrees(x):.6g}"
     for k, sym in ((0, "0"), (1, "π/2"), (-1, "-π/2"), (2, "π"), (-2, "-π")):
-        if abs(x - k * math.pi / 2) < 1e-12:
-            return sym
-    return f"{x:.6g}"
+        if abs(x - k * math.pi / 2) < DISPLAY_TOL:
+            return f"{k * 90:g}" if degrees else sym
+    return f"{math.degrees(x):.6g}" if degrees else f"{x:.6g}"
 
 
-def _rows(res: DerivedDH) -> list[dict[str, Any]]:
+def _length_text(x: float, mm: bool = False) -> str:
+    """A length for text output: 0 within `DISPLAY_TOL` m, else 6 significant digits."""
+    if abs(x) < DISPLAY_TOL:
+        return "0"
+    return f"{x * 1000:.6g}" if mm else f"{x:.6g}"
+
+
+def _rows(res: DerivedDH, degrees: bool = False, mm: bool = False) -> list[dict[str, Any]]:
+    """One dict per row: the plain keys a, alpha, d, theta and the convention's indexed ones
+    (modified: a_{i-1}, alpha_{i-1}, d_i, phi_i; standard: a_i, alpha_i, d_i, theta_i), in m
+    and rad (or mm, deg)."""
     r = res.robot
+    lf = 1000.0 if mm else 1.0
+    ang = math.degrees if degrees else float
+    ia, ial, _, ith = (("a_{i-1}", "alpha_{i-1}", "d_i", "phi_i") if r.convention == "modified"
+                       else ("a_i", "alpha_i", "d_i", "theta_i"))
     rows = []
     for i in range(r.dof):
         var = (
@@ -84,39 +109,52 @@ def _rows(res: DerivedDH) -> list[dict[str, Any]]:
                 "i": i + 1,
                 "joint": r.joint_names[i],
                 "type": r.joint_types[i],
-                "a": float(r.a[i]),
-                "alpha": float(r.alpha[i]),
-                "d": float(r.d[i]),
-                "theta": float(r.theta[i]),
+                "a": float(r.a[i]) * lf,
+                "alpha": ang(float(r.alpha[i])),
+                "d": float(r.d[i]) * lf,
+                "theta": ang(float(r.theta[i])),
+                ia: float(r.a[i]) * lf,
+                ial: ang(float(r.alpha[i])),
+                "d_i": float(r.d[i]) * lf,
+                ith: ang(float(r.theta[i])),
                 "variable": f"{var}_{i + 1}",
             }
         )
     return rows
 
 
-def _matrix_lines(T: np.ndarray, indent: str = "  ") -> list[str]:
+def _matrix_lines(T: np.ndarray, indent: str = "  ", mm: bool = False) -> list[str]:
+    T = np.where(np.abs(T) < DISPLAY_TOL, 0.0, T)  # rounding in the source: -4.9e-12 -> 0
+    if mm:
+        T = T.copy()
+        T[:3, 3] *= 1000.0
     return [indent + "[" + ", ".join(f"{x: .6g}" for x in row) + "]" for row in T]
 
 
-def format_table(res: DerivedDH, degrees: bool = False) -> str:
+def format_table(res: DerivedDH, degrees: bool = False, mm: bool = False) -> str:
     r = res.robot
     unit = "deg" if degrees else "rad"
+    lu = "mm" if mm else "m"
     if r.convention == "modified":
         title = ("modified (Craig): T_{i-1,i} = "
                  "Rot(x, α_{i-1}) Trans(x, a_{i-1}) Trans(z, d_i) Rot(z, φ_i)")
-        cols = [f"α_{{i-1}} [{unit}]", "a_{i-1} [m]", "d_i [m]", f"φ_i [{unit}]"]
+        cols = [f"α_{{i-1}} [{unit}]", f"a_{{i-1}} [{lu}]", f"d_i [{lu}]", f"φ_i [{unit}]"]
         keys = ["alpha", "a", "d", "theta"]
     else:
         title = "standard (DH): T_{i-1,i} = Rot(z, θ_i) Trans(z, d_i) Trans(x, a_i) Rot(x, α_i)"
-        cols = [f"θ_i [{unit}]", "d_i [m]", "a_i [m]", f"α_i [{unit}]"]
+        cols = [f"θ_i [{unit}]", f"d_i [{lu}]", f"a_i [{lu}]", f"α_i [{unit}]"]
         keys = ["theta", "d", "a", "alpha"]
-    rows = _rows(res)
+    rows = _rows(res)  # m and rad: the units are applied by the text functions
     body = []
     for row in rows:
         cells = [str(row["i"]), row["joint"], row["type"]]
         for k in keys:
             v = row[k]
-            text = _angle_text(v, degrees) if k in ("alpha", "theta") else f"{v:.6g}"
+            text = _angle_text(v, False) if k in ("alpha", "theta") else _length_text(v)
+            if k in ("alpha", "theta") and degrees:
+                text = _angle_text(v, True)
+            elif mm and k in ("a", "d"):
+                text = _length_text(v, True)
             if (k == "theta" and row["type"] == "revolute") or (
                 k == "d" and row["type"] == "prismatic"
             ):
@@ -135,14 +173,14 @@ def format_table(res: DerivedDH, degrees: bool = False) -> str:
     offs = ", ".join(
         (_angle_text(float(o), degrees) + (f" {unit}" if t == "revolute" else ""))
         if t == "revolute"
-        else f"{float(o):.6g} m"
+        else f"{_length_text(float(o), mm)} {lu}"
         for o, t in zip(res.offsets, r.joint_types, strict=True)
     )
     out.append(f"joint offsets (DH joint value at q = 0): {offs}")
-    out.append("T_s0 (base, frame {0} in {s}):")
-    out += _matrix_lines(r.base)
-    out.append(f"T_nb (tool, {{b}} in frame {{{r.dof}}}):")
-    out += _matrix_lines(r.tool)
+    out.append(f"T_s0 (base, frame {{0}} in {{s}}; translation in {lu}):")
+    out += _matrix_lines(r.base, mm=mm)
+    out.append(f"T_nb (tool, {{b}} in frame {{{r.dof}}}; translation in {lu}):")
+    out += _matrix_lines(r.tool, mm=mm)
     out.append(_check_line(res))
     out.append("notes:")
     out += [f"  - {n}" for n in res.notes]
@@ -159,18 +197,18 @@ def _check_line(res: DerivedDH) -> str:
     )
 
 
-def format_csv(res: DerivedDH, degrees: bool = False) -> str:
+def format_csv(res: DerivedDH, degrees: bool = False, mm: bool = False) -> str:
     conv = res.robot.convention
     unit = "deg" if degrees else "rad"
+    lu = "mm" if mm else "m"
     h = _headers(conv)
     keys = ["alpha", "a", "d", "theta"] if conv == "modified" else ["theta", "d", "a", "alpha"]
-    names = [f"{h[0]}_{unit}", f"{h[1]}_m", f"{h[2]}_m", f"{h[3]}_{unit}"]
+    names = [f"{h[0]}_{unit}", f"{h[1]}_{lu}", f"{h[2]}_{lu}", f"{h[3]}_{unit}"]
     lines = ["i,joint,type," + ",".join(names) + ",variable"]
-    for row in _rows(res):
+    for row in _rows(res, degrees, mm):
         vals = []
         for k in keys:
-            v = row[k]
-            vals.append(repr(math.degrees(v) if degrees and k in ("alpha", "theta") else v))
+            vals.append(repr(row[k]))
         lines.append(
             f"{row['i']},{_csv(row['joint'])},{row['type']},"
             + ",".join(vals)
@@ -183,17 +221,25 @@ def _csv(text: str) -> str:
     return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
 
 
-def as_dict(res: DerivedDH) -> dict[str, Any]:
-    """Everything `kinchain dh` reports, as plain data (m, rad)."""
+def as_dict(res: DerivedDH, degrees: bool = False, mm: bool = False) -> dict[str, Any]:
+    """Everything `kinchain dh` reports, as plain data, full precision: m and rad, or mm and
+    deg where asked (``units`` says which; the self-check errors stay in m and rad)."""
     r = res.robot
+    lf = 1000.0 if mm else 1.0
+    offsets = [float(x) * (lf if t == "prismatic" else 1.0) for x, t in zip(res.offsets, r.joint_types, strict=True)]
+    if degrees:
+        offsets = [math.degrees(x) if t == "revolute" else x for x, t in zip(offsets, r.joint_types, strict=True)]
+    base, tool = r.base.copy(), r.tool.copy()
+    base[:3, 3] *= lf
+    tool[:3, 3] *= lf
     return {
         "name": r.name,
         "convention": r.convention,
-        "units": {"length": "m", "angle": "rad"},
-        "rows": _rows(res),
-        "offsets": [float(x) for x in res.offsets],
-        "base": r.base.tolist(),
-        "tool": r.tool.tolist(),
+        "units": {"length": "mm" if mm else "m", "angle": "deg" if degrees else "rad"},
+        "rows": _rows(res, degrees, mm),
+        "offsets": offsets,
+        "base": base.tolist(),
+        "tool": tool.tolist(),
         "self_check": {
             "samples": res.samples,
             "position_error_m": res.position_error,
@@ -255,17 +301,18 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         check_description_output(args.output, [args.robot], force=args.force)
     chain = load_robot(args)
-    res = derive_dh(chain, args.convention, tol=args.tol, samples=args.samples)
+    res = derive_dh(chain, args.convention, tol=args.tol, geom_tol=args.geom_tol, samples=args.samples)
     if args.format == "table":
-        text = format_table(res, args.degrees)
+        text = format_table(res, args.degrees, args.mm)
     elif args.format == "csv":
-        text = format_csv(res, args.degrees)
+        text = format_csv(res, args.degrees, args.mm)
     elif args.format == "json":
-        text = json.dumps(as_dict(res), indent=2, ensure_ascii=False)
+        text = json.dumps(as_dict(res, args.degrees, args.mm), indent=2, ensure_ascii=False)
     else:
-        text = format_yaml(as_dict(res))
+        text = format_yaml(as_dict(res, args.degrees, args.mm))
     if args.output:
-        save_description(res.robot, args.output)
+        save_description(res.robot, args.output, length_unit="mm" if args.mm else "m",
+                         angle_unit="deg" if args.degrees else "rad")
     print(text)
     if args.output:
         print(f"kinchain: wrote {args.output}", file=sys.stderr)

@@ -1,6 +1,7 @@
 """Redundancy analysis and kinematic classification of a serial chain.
 
-Dimensions follow the course chapter ("Intrinsic and Kinematic Redundancy"): ``n`` is the
+Dimensions follow Siciliano et al., *Robotics: Modelling, Planning and Control* (2009), §2.10
+("Kinematic Redundancy"): ``n`` is the
 dimension of the joint space (the number of joint coordinates, mimic joints excluded), ``m``
 that of the operational space (3 for a chain whose motions all stay in one plane, 6 for a
 spatial one) and ``r`` that of the task space (the components of the end-effector motion the
@@ -67,14 +68,26 @@ _GROUPS = {
 }
 _CANON = {"roll": "wx", "pitch": "wy", "yaw": "wz", "φ": "phi"}
 RANK_RTOL = 1e-8
-#: Tolerances of the geometric tests of `classify`: sine of an angle for "parallel" and cosine
-#: for "perpendicular", and distance / L for "intersecting".
-GEOM_TOL = 1e-6
+#: Default tolerance of the geometric tests of `classify` and of the planarity test: an angle
+#: (rad) for "parallel" (sine of the angle) and "perpendicular" (cosine), and a distance relative
+#: to the robot's size L for "intersecting" (distance < tol * L). 1e-5 rad accepts the rounding
+#: of real files (π/2 written as 1.5708 is 3.7e-6 rad off; URDFs of the xArm do this) while a
+#: deliberate angle or offset of a real arm is far larger.
+GEOM_TOL = 1e-5
+
+
+def _check_tol(tol: Any) -> float:
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not (
+        np.isfinite(tol) and 0 < tol < 0.1
+    ):
+        raise KinchainError(f"expected `tol` to be a number in (0, 0.1) (rad), got {tol!r}")
+    return float(tol)
 
 
 # ------------------------------------------------------------------------------ planarity
-def _plane_normal(chain: Chain) -> FloatArray | None:
-    """Unit normal u of the plane of motion if every revolute axis ∥ u and every slide ⊥ u."""
+def _plane_normal(chain: Chain, tol: float = GEOM_TOL) -> FloatArray | None:
+    """Unit normal u of the plane of motion if every revolute axis ∥ u and every slide ⊥ u
+    (within `tol` rad)."""
     S = chain.screws
     rev = [i for i, t in enumerate(chain.joint_types) if t == "revolute"]
     pri = [i for i, t in enumerate(chain.joint_types) if t == "prismatic"]
@@ -85,14 +98,14 @@ def _plane_normal(chain: Chain) -> FloatArray | None:
     else:
         V = S[pri, 3:]
         _, s, vt = np.linalg.svd(V)
-        if len(s) >= 3 and s[2] > GEOM_TOL * s[0]:
+        if len(s) >= 3 and s[2] > tol * s[0]:
             return None
         u = vt[-1] if V.shape[0] >= 2 else _any_perp(V[0])
     for i in rev:
-        if np.linalg.norm(np.cross(S[i, :3], u)) > GEOM_TOL:
+        if np.linalg.norm(np.cross(S[i, :3], u)) > tol:
             return None
     for i in pri:
-        if abs(np.dot(S[i, 3:], u)) > GEOM_TOL:
+        if abs(np.dot(S[i, 3:], u)) > tol:
             return None
     # canonical sign: the largest component positive
     return u if u[np.argmax(np.abs(u))] > 0 else -u
@@ -121,13 +134,16 @@ def _plane_task(u: FloatArray) -> tuple[list[str], FloatArray]:
     return ["u1", "u2", "phi"], rows
 
 
-def parse_task(task: str | Sequence[str] | None, chain: Chain) -> tuple[list[str], FloatArray]:
+def parse_task(
+    task: str | Sequence[str] | None, chain: Chain, *, tol: float = GEOM_TOL
+) -> tuple[list[str], FloatArray]:
     """Task component names and their rows (r, 6) of ``[ṗ; ω]``.
 
     `task` is None (the whole operational space), a string like ``"xy,yaw"`` or a sequence
-    of component names. See the module docstring for the vocabulary.
+    of component names. See the module docstring for the vocabulary. `tol` (rad) is the
+    tolerance of the planarity test (see `GEOM_TOL`).
     """
-    u = _plane_normal(chain)
+    u = _plane_normal(chain, _check_tol(tol))
     if task is None:
         return _plane_task(u) if u is not None else (["x", "y", "z", "wx", "wy", "wz"], np.eye(6))
     if isinstance(task, str):
@@ -240,8 +256,8 @@ class RedundancyReport:
     task_rank : int
         Generic rank of the task Jacobian (at most min(n, r)).
     intrinsically_redundant, kinematically_redundant, deficient : bool
-        ``n > m``; ``n > r``; ``n < r`` (fewer joints than task components), as the course
-        chapter defines them (dimensions only).
+        ``n > m``; ``n > r``; ``n < r`` (fewer joints than task components), by the
+        dimensions only (see the module docstring).
     rank_deficient : bool
         ``task_rank < min(n, r)``: the joints do not act independently on the task, e.g. when
         the tool point lies on a joint axis, or a component cannot be moved at all (z of a
@@ -331,6 +347,7 @@ def redundancy(
     *,
     samples: int = 200,
     seed: int = 0,
+    tol: float = GEOM_TOL,
 ) -> RedundancyReport:
     """Redundancy of a chain for a task, from its screws and sampled Jacobians.
 
@@ -342,6 +359,9 @@ def redundancy(
         docstring); None is the whole operational space (r = m).
     samples, seed : int
         Random configurations (besides θ = 0) and the seed of their generator.
+    tol : float
+        Angle tolerance (rad) of the planarity test (every revolute axis parallel to one
+        normal, every slide perpendicular to it); default `GEOM_TOL`.
 
     Examples
     --------
@@ -357,8 +377,9 @@ def redundancy(
     if not isinstance(chain, Chain):
         raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
     _check_sampling(samples, seed, 1)
-    names, A = parse_task(task, chain)
-    u = _plane_normal(chain)
+    tol = _check_tol(tol)
+    names, A = parse_task(task, chain, tol=tol)
+    u = _plane_normal(chain, tol)
     n = chain.dof
     m = 3 if u is not None else 6
     r = len(names)
@@ -414,6 +435,8 @@ class Classification:
     wrist_center : ndarray (3,) or None
         The common point of the last three axes at θ = 0, in {s}.
     wrist_reason : str
+    tol : float
+        The angle tolerance (rad) of the tests (distances: ``tol * L``).
     """
 
     arm_type: str
@@ -423,6 +446,7 @@ class Classification:
     spherical_wrist: bool
     wrist_center: FloatArray | None
     wrist_reason: str
+    tol: float = GEOM_TOL
 
     def summary(self) -> str:
         label = {
@@ -441,27 +465,28 @@ class Classification:
 
 
 class _Geom:
-    def __init__(self, chain: Chain) -> None:
+    def __init__(self, chain: Chain, tol: float = GEOM_TOL) -> None:
         self.Z, self.P, _ = _joint_lines(chain)
         self.L = _chain_scale(chain)
         self.types = chain.joint_types
+        self.tol = tol
 
     def parallel(self, i: int, j: int) -> bool:
-        return float(np.linalg.norm(np.cross(self.Z[i], self.Z[j]))) < GEOM_TOL
+        return float(np.linalg.norm(np.cross(self.Z[i], self.Z[j]))) < self.tol
 
     def perpendicular(self, i: int, j: int) -> bool:
-        return abs(float(np.dot(self.Z[i], self.Z[j]))) < GEOM_TOL
+        return abs(float(np.dot(self.Z[i], self.Z[j]))) < self.tol
 
     def distance(self, i: int, j: int) -> float:
         """Distance between the two axis lines."""
         w = self.P[j] - self.P[i]
         c = np.cross(self.Z[i], self.Z[j])
-        if np.linalg.norm(c) < GEOM_TOL:
+        if np.linalg.norm(c) < self.tol:
             return float(np.linalg.norm(np.cross(w, self.Z[i])))
         return float(abs(np.dot(w, c)) / np.linalg.norm(c))
 
     def intersect(self, i: int, j: int) -> bool:
-        return self.distance(i, j) < GEOM_TOL * self.L
+        return self.distance(i, j) < self.tol * self.L
 
     def common_point(self, idx: Sequence[int]) -> FloatArray | None:
         """The point nearest (least squares) to the axes idx, if all pass through it."""
@@ -471,11 +496,11 @@ class _Geom:
             Pm = np.eye(3) - np.outer(self.Z[i], self.Z[i])
             A += Pm
             b += Pm @ self.P[i]
-        if np.linalg.matrix_rank(A, tol=GEOM_TOL * 3) < 3:
+        if np.linalg.matrix_rank(A, tol=self.tol * 3) < 3:
             return None
         c = np.linalg.solve(A, b)
         for i in idx:
-            if np.linalg.norm(np.cross(c - self.P[i], self.Z[i])) > GEOM_TOL * self.L:
+            if np.linalg.norm(np.cross(c - self.P[i], self.Z[i])) > self.tol * self.L:
                 return None
         return c
 
@@ -489,7 +514,11 @@ def _relation(g: _Geom, i: int, j: int) -> str:
     if g.perpendicular(i, j):
         return f"{name} perpendicular ({where})"
     ang = np.degrees(np.arccos(np.clip(abs(float(np.dot(g.Z[i], g.Z[j]))), 0.0, 1.0)))
-    return f"{name} at {ang:.4g}° ({where})"
+    text = f"{ang:.4g}"
+    if float(text) in (0.0, 90.0):  # say how far off, so that "90°" never reads as perpendicular
+        dev = abs(np.radians(ang - float(text)))
+        return f"{name} at {text}° ± {dev:.2g} rad, outside the tolerance {g.tol:g} rad ({where})"
+    return f"{name} at {text}° ({where})"
 
 
 def _arm_type(g: _Geom, j: tuple[int, int, int]) -> tuple[str, str]:
@@ -544,7 +573,7 @@ def _arm_type(g: _Geom, j: tuple[int, int, int]) -> tuple[str, str]:
     )
 
 
-def classify(chain: Chain) -> Classification:
+def classify(chain: Chain, *, tol: float = GEOM_TOL) -> Classification:
     """Kinematic type of the arm and spherical-wrist test, from the joint axes at θ = 0.
 
     The type is decided by the first three joints: Cartesian (PPP, mutually perpendicular
@@ -556,8 +585,10 @@ def classify(chain: Chain) -> Classification:
     such as the Panda or the iiwa), or a 7+-DOF arm whose third axis is an upper-arm roll
     meeting axis 2, is typed by joints 1, 2 and 4 when that makes it articulated. The wrist is
     spherical when the last three joints (of at least six) are revolute, consecutive ones not
-    parallel, and their axes pass through one point. Tolerances: `GEOM_TOL` (angles) and
-    ``GEOM_TOL * L`` (distances).
+    parallel, and their axes pass through one point. Tolerances: `tol` for angles (rad; sine of
+    the angle for parallel, cosine for perpendicular) and ``tol * L`` for distances (L the
+    robot's size); the default `GEOM_TOL` = 1e-5 accepts the rounding of real files (π/2
+    written as 1.5708).
 
     Examples
     --------
@@ -569,7 +600,7 @@ def classify(chain: Chain) -> Classification:
     """
     if not isinstance(chain, Chain):
         raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
-    g = _Geom(chain)
+    g = _Geom(chain, _check_tol(tol))
     n = chain.n_joints
     if n < 3:
         arm, kinds, joints, reason = (
@@ -636,4 +667,5 @@ def classify(chain: Chain) -> Classification:
         spherical_wrist=wrist,
         wrist_center=center,
         wrist_reason=wreason,
+        tol=g.tol,
     )

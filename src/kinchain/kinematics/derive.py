@@ -1,8 +1,8 @@
 """Derive Denavit-Hartenberg tables from any `Chain`, and convert between the two conventions.
 
-The modified (Craig) table follows the link-frame rules of the course chapter
-(``forward-kinematics.md``, "Assigning Link Frames" and "Special Cases"), applied to the joint
-axes of the chain at its home configuration θ = 0:
+The modified (Craig) table follows Craig's link-frame rules (*Introduction to Robotics*, 3rd
+ed., §3.4, with its special cases), applied to the joint axes of the chain at its home
+configuration θ = 0:
 
 - ẑ_i lies on joint axis i, pointing in the positive direction of motion (the right-hand rule
   for a revolute joint, the direction of translation for a prismatic one);
@@ -11,11 +11,11 @@ axes of the chain at its home configuration θ = 0:
 
 Special cases (each recorded in `DerivedDH.notes`):
 
-- **intersecting axes** (distance below ``tol / 100``): a_i = 0, the origin is the intersection
+- **intersecting axes** (distance below ``geom_tol * L``, see `derive_dh`): a_i = 0, the origin is the intersection
   point and x̂_i = ±(ẑ_i × ẑ_{i+1}) / |ẑ_i × ẑ_{i+1}|. The sign is the one that makes x̂_i
   closest to x̂_{i-1} (so the joint offset satisfies |φ_i| <= π/2); for i = 1 the one closest to
   x̂_s (then ŷ_s, ẑ_s); on a tie (perpendicular) the plus sign, which gives α_i in (0, π).
-- **parallel axes** (|ẑ_i × ẑ_{i+1}| below ``tol / (100 L)``, L the size of the robot): the
+- **parallel axes** (|ẑ_i × ẑ_{i+1}| below ``geom_tol``): the
   common normal is chosen through the origin of frame {i+1}, so d_{i+1} = 0, and α_i is 0
   (parallel) or π (antiparallel). A run of parallel axes that ends at the last joint has one
   free height along the axes; it is chosen so that the d of the run's first joint is zero too
@@ -67,6 +67,10 @@ __all__ = [
     "pose_errors",
     "standard_to_modified",
 ]
+
+#: Default tolerance of the special cases (rad, and relative to the robot's size L for
+#: distances); see `derive_dh`.
+GEOM_TOL = 1e-5
 
 #: Values within this of 0, ±π/2, π (angles) or 0 (lengths, relative to the robot size) are
 #: snapped to them, so that canonical zeros are exact zeros.
@@ -233,6 +237,7 @@ def derive_dh(
     *,
     check: bool = True,
     tol: float = 1e-9,
+    geom_tol: float = GEOM_TOL,
     samples: int = 64,
     seed: int = 0,
 ) -> DerivedDH:
@@ -250,10 +255,16 @@ def derive_dh(
         `samples` random configurations within the limits, and raise `KinchainError` if the
         position (m) or rotation (rad) error exceeds `tol`.
     tol : float
-        The self-check tolerance; also sets the tolerances of the geometric decisions
-        (intersecting: distance < tol / 100; parallel: sine of the angle < tol / (100 L), L the
-        robot's size), which keep the error of treating an almost-degenerate pair as exact
-        below tol / 10.
+        The self-check tolerance (m and rad).
+    geom_tol : float
+        Tolerance of the special cases (rad; distances ``geom_tol * L``, L the robot's size):
+        axes within it of parallel are taken as parallel, axes closer than ``geom_tol * L`` as
+        intersecting, so that the rounding of real files (π written as 3.141592653, π/2 as
+        1.5708) gives the special-case rows. The table so made is kept when it passes the
+        self-check at `tol`; otherwise (a real small misalignment, e.g. of a calibrated
+        robot) the decisions are made again exactly (distance < tol / 100, sine of the angle
+        < tol / (100 L)), which keeps the error of treating an almost-degenerate pair as exact
+        below tol / 10. Default `GEOM_TOL` (1e-5).
     samples, seed : int
         Number of random configurations of the self-check and the seed of their generator.
 
@@ -285,6 +296,8 @@ def derive_dh(
         )
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
         raise KinchainError(f"expected `tol` to be a positive number, got {tol!r}")
+    if not (isinstance(geom_tol, (int, float)) and np.isfinite(geom_tol) and 0 < geom_tol < 0.1):
+        raise KinchainError(f"expected `geom_tol` to be a number in (0, 0.1) (rad), got {geom_tol!r}")
     _check_sampling(samples, seed, 0)
     if chain.coupling is not None:
         raise KinchainError(
@@ -299,8 +312,60 @@ def derive_dh(
         )
     standard = convention == "standard"
     L = _chain_scale(chain)
-    tol_int = tol / 100.0
-    tol_par = tol / (100.0 * L)
+    strict = (tol / 100.0, tol / (100.0 * L))  # (intersecting: m, parallel: sine)
+    loose = (max(geom_tol * L, strict[0]), max(geom_tol, strict[1]))
+    q = _sample_q(chain, samples, seed, L)
+    robot, notes, kind, Z = _build(chain, standard, L, loose, strict)
+    pos_err, rot_err = pose_errors(robot.fk(q), chain.fk(q))
+    if loose != strict and not (pos_err <= tol and rot_err <= tol):
+        # the pairs taken as parallel or intersecting within geom_tol move the FK by more than
+        # tol: derive again with the exact decisions (tol / 100), as for a calibrated robot
+        robot, notes, kind, Z = _build(chain, standard, L, strict, strict)
+        pos_err, rot_err = pose_errors(robot.fk(q), chain.fk(q))
+    count = q.shape[0]
+    if not check:
+        pos_err = rot_err = float("nan")
+        count = 0
+    elif not (pos_err <= tol and rot_err <= tol):
+        worst = [
+            f"joints {i + 1}-{i + 2}"
+            for i in range(n - 1)
+            if kind[i] in ("skew", "intersecting")
+            and np.linalg.norm(np.cross(Z[i], Z[i + 1])) < 1e-6
+        ]
+        hint = (
+            (
+                f"; nearly parallel axes at {', '.join(worst)} (the DH singularity): use the "
+                "PoE chain or a Hayati-parameterised model"
+            )
+            if worst
+            else ""
+        )
+        raise KinchainError(
+            f"the derived DH table of {chain.name!r} does not reproduce its FK: position error "
+            f"{pos_err:.3g} m, rotation error {rot_err:.3g} rad > tol {tol:g}{hint}"
+        )
+    return DerivedDH(
+        robot=robot,
+        position_error=pos_err,
+        rotation_error=rot_err,
+        notes=tuple(notes),
+        samples=count,
+    )
+
+
+def _build(
+    chain: Chain,
+    standard: bool,
+    L: float,
+    tols: tuple[float, float],
+    strict: tuple[float, float],
+) -> tuple[DHRobot, list[str], list[str], FloatArray]:
+    """The table by the link-frame rules with the decisions `tols` (intersecting: distance in m,
+    parallel: sine of the angle); pairs that only `tols`, not `strict`, call special are noted.
+    Returns the table, the notes, the kind of each pair and the axis directions."""
+    n = chain.n_joints
+    tol_int, tol_par = tols
     Z, P, notes = _joint_lines(chain)
     pair_notes: list[str] = []
 
@@ -316,9 +381,20 @@ def derive_dh(
             dist = float(np.linalg.norm(np.cross(P[i + 1] - P[i], z1)))
             kind.append("collinear" if dist < tol_int else "parallel")
             meet.append(None)
+            if sin >= strict[1]:
+                pair_notes.append(
+                    f"joints {i + 1}-{i + 2}: axes {np.degrees(np.arcsin(min(sin, 1.0))):.2g}° "
+                    f"({sin:.2g} rad) from parallel, within the geometric tolerance: taken as "
+                    "parallel (rounding in the source)"
+                )
         else:
             c1, c2 = _closest(P[i], z1, P[i + 1], z2)
             if np.linalg.norm(c2 - c1) < tol_int:
+                if np.linalg.norm(c2 - c1) >= strict[0]:
+                    pair_notes.append(
+                        f"joints {i + 1}-{i + 2}: axes {np.linalg.norm(c2 - c1):.2g} m apart, "
+                        "within the geometric tolerance: taken as intersecting"
+                    )
                 kind.append("intersecting")
                 mid = 0.5 * (c1 + c2)
                 O[i], m2 = mid, mid
@@ -453,41 +529,11 @@ def derive_dh(
         tool=tool,
         name=chain.name,
     )
-    if convention == "standard":
+    if standard:
         robot = modified_to_standard(robot)
         notes.append("standard table: frame {i} = modified frame {i} · Trans(x, a_i) Rot(x, α_i)")
-    pos_err = rot_err = float("nan")
-    count = 0
-    if check:
-        q = _sample_q(chain, samples, seed, L)
-        count = q.shape[0]
-        pos_err, rot_err = pose_errors(robot.fk(q), chain.fk(q))
-        if not (pos_err <= tol and rot_err <= tol):
-            worst = [
-                f"joints {i + 1}-{i + 2}"
-                for i in range(n - 1)
-                if kind[i] in ("skew", "intersecting")
-                and np.linalg.norm(np.cross(Z[i], Z[i + 1])) < 1e-6
-            ]
-            hint = (
-                (
-                    f"; nearly parallel axes at {', '.join(worst)} (the DH singularity): use the "
-                    "PoE chain or a Hayati-parameterised model"
-                )
-                if worst
-                else ""
-            )
-            raise KinchainError(
-                f"the derived DH table of {chain.name!r} does not reproduce its FK: position error "
-                f"{pos_err:.3g} m, rotation error {rot_err:.3g} rad > tol {tol:g}{hint}"
-            )
-    return DerivedDH(
-        robot=robot,
-        position_error=pos_err,
-        rotation_error=rot_err,
-        notes=tuple(notes),
-        samples=count,
-    )
+    return robot, notes, kind, Z
+
 
 
 def _check_sampling(samples: Any, seed: Any, minimum: int) -> None:
