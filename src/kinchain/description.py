@@ -526,8 +526,8 @@ def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]
               ) -> tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]:
     """The fields of `_document` (SI) in other units, with the unit fields added at the top.
 
-    Values are rounded to 12 significant digits (a relative change below 5e-13, far below any
-    tolerance of kinchain), so that 0.4318 m is written 431.8, not 431.79999999999995."""
+    Values are rounded to 15 significant digits (a relative change below 5e-15), so that
+    0.4318 m is written 431.8, not 431.79999999999995."""
     lf, af = LENGTH_UNITS[lunit], ANGLE_UNITS[aunit]
 
     def conv(x: float, factor: float) -> float:
@@ -535,7 +535,7 @@ def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]
         if factor == 1.0 or not math.isfinite(x):
             return x
         y = math.degrees(x) if factor == ANGLE_UNITS["deg"] else x / factor
-        return float(f"{y:.12g}") + 0.0
+        return float(f"{y:.15g}") + 0.0
 
     def value(key: str, v: Value, jtype: str | None) -> Value:
         if key in UNIT_FIELDS["length"] and isinstance(v, float):
@@ -568,7 +568,7 @@ def dumps_description(robot: Chain | DHRobot, fmt: str = "toml", *, length_unit:
     """Description text (``fmt`` "toml" or "yaml") for a `DHRobot` or a PoE `Chain`; the
     inverse of `loads_description`, exact for every float in SI units (the default). Other
     `length_unit` ("mm", "cm", "in") or `angle_unit` ("deg") values are written with the unit
-    fields, to 12 significant digits."""
+    fields, to 15 significant digits."""
     if fmt not in ("toml", "yaml"):
         raise KinchainError(f"expected `fmt` to be 'toml' or 'yaml', got {fmt!r}")
     if length_unit not in LENGTH_UNITS:
