@@ -292,7 +292,8 @@ def test_mimic_coupling_fk_and_jacobian():
 # ----------------------------------------------------------------------------- from_poe
 def test_from_poe_defaults_and_normalisation():
     S = np.array([[0, 0, 2.0, 0, -2.0, 0], [0, 0, 0, 0, 0, 3.0]])
-    chain = Chain.from_poe(S, np.eye(4))
+    with pytest.warns(UserWarning, match="normalised"):
+        chain = Chain.from_poe(S, np.eye(4))
     assert chain.joint_types == ("revolute", "prismatic")
     assert chain.joint_names == ("joint1", "joint2")
     np.testing.assert_array_equal(chain.screws, [[0, 0, 1, 0, -1, 0], [0, 0, 0, 0, 0, 1]])

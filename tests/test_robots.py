@@ -224,7 +224,7 @@ def test_panda_limits_published():
 @pytest.mark.parametrize("name", robots.names())
 def test_every_robot_has_a_source_and_builds(name):
     doc = robots.ROBOTS[name].__doc__ or ""
-    assert any(s in doc for s in ("Modern Robotics", "Corke", "Franka", "course chapter")), doc
+    assert any(s in doc for s in ("Modern Robotics", "Corke", "Franka")), doc
     assert robots.summary(name)
     model = robots.get(name)
     assert isinstance(model, Chain | DHRobot)

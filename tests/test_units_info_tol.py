@@ -12,11 +12,12 @@ import pytest
 
 import kinchain
 import kinchain.cli as cli
+from kc_helpers import example_robots_dir
 from kinchain.description import DescriptionError, dumps_description, loads_description, read_units
 from kinchain.kinematics.analysis import classify
 from kinchain.kinematics.derive import derive_dh
 from kinchain.kinematics.dh import DHRobot
-from kc_helpers import example_robots_dir
+
 
 def _data_file(package: str, *parts: str) -> Path:
     """A file of the rtb-data or example-robot-data package (both in the test extras)."""
@@ -181,12 +182,12 @@ def test_dh_degrees_mm_output_reads_back_and_info_echoes_the_units(capsys, tmp_p
 
 # ------------------------------------------------------------------------------ item 3: JSON
 def test_dh_json_rows_carry_convention_indexed_keys(capsys):
-    rc, out, _ = run(capsys, "dh", "puma560", "--format", "json")
+    _rc, out, _ = run(capsys, "dh", "puma560", "--format", "json")
     mrow = json.loads(out)["rows"][3]
     assert mrow["a_{i-1}"] == mrow["a"] and mrow["alpha_{i-1}"] == mrow["alpha"]
     assert mrow["d_i"] == mrow["d"] and mrow["phi_i"] == mrow["theta"]
     assert "a_i" not in mrow
-    rc, out, _ = run(capsys, "dh", "puma560", "--format", "json", "--convention", "standard")
+    _rc, out, _ = run(capsys, "dh", "puma560", "--format", "json", "--convention", "standard")
     srow = json.loads(out)["rows"][1]
     assert srow["a_i"] == srow["a"] == pytest.approx(0.4318) and srow["alpha_i"] == srow["alpha"]
     assert srow["theta_i"] == srow["theta"] and "a_{i-1}" not in srow
@@ -226,7 +227,7 @@ def test_info_json_has_every_field_of_the_text(capsys):
 
 def test_info_json_of_a_urdf_tree(capsys):
     path = _data_file("erd", *XARM7)
-    rc, out, _ = run(capsys, "info", path, "--json")
+    _rc, out, _ = run(capsys, "info", path, "--json")
     d = json.loads(out)
     assert d["tree"]["root"] == "world" and d["tree"]["chains"][0]["moving_joints"] == 7
     assert {"name", "type", "parent", "child", "axis", "limits"} <= set(d["tree"]["joints"][1])
@@ -246,9 +247,9 @@ def test_xarm_urdfs_with_rounded_right_angles_are_articulated(capsys):
     tight = classify(x6, tol=1e-7)
     assert tight.arm_type == "other"
     assert "outside the tolerance" in tight.reason and "at 90° (" not in tight.reason
-    rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6), "--geom-tol", "1e-7")
+    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6), "--geom-tol", "1e-7")
     assert "arm type: other" in out
-    rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6))
+    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6))
     assert "arm type: articulated" in out
 
 
@@ -258,7 +259,7 @@ def test_al5d_urdf_with_pi_to_nine_digits_derives(capsys):
     res = derive_dh(chain)
     assert res.max_error < 1e-9
     assert any("within the geometric tolerance" in n for n in res.notes)
-    rc, out, err = run(capsys, "dh", path)
+    rc, out, _err = run(capsys, "dh", path)
     assert rc == 0 and "self-check" in out
     # the tolerance is an option: with the exact decisions only, the DH singularity refuses
     with pytest.raises(kinchain.KinchainError, match="nearly parallel"):

@@ -4,7 +4,17 @@ Conventions (everywhere in kinchain): SI units and radians; ``T_ab`` is the pose
 frame a (``p_a = T_ab @ p_b``, ``T_ac = T_ab @ T_bc``); twists and screw axes are ``[ω; v]``;
 a chain's screws are an ``(n, 6)`` array; quaternions are ``(w, x, y, z)`` unless a name says
 ``xyzw``; arrays carry any leading batch dimensions.
+
+Subpackages: `kinchain.kinematics`, `kinchain.lie` (with `kinchain.so3`, `kinchain.se3` and
+`kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.description`,
+`kinchain.robots`, and, imported on first use so that ``import kinchain`` stays fast,
+`kinchain.calibration`, `kinchain.urdf` and `kinchain.plot` (``kinchain.calibration.calibrate``
+works after a plain ``import kinchain``).
 """
+
+import importlib as _importlib
+import sys as _sys
+from typing import Any as _Any
 
 from kinchain import robots as robots
 from kinchain._validation import KinchainError as KinchainError
@@ -30,6 +40,26 @@ from kinchain.loader import load as load
 from kinchain.loader import load_model as load_model
 
 __version__ = "0.1.0"
+
+# ``import kinchain.coords`` (and so3, se3): the short names are the modules of kinchain.lie
+# themselves, registered under their kinchain.* names as os.path is under os.
+for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
+    _sys.modules.setdefault(f"kinchain.{_name}", _module)
+
+#: Subpackages imported on first attribute access (they cost 0.1-0.6 s to import).
+_LAZY = ("calibration", "urdf", "plot")
+
+
+def __getattr__(name: str) -> _Any:
+    if name in _LAZY:
+        module = _importlib.import_module(f"kinchain.{name}")
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])
 
 __all__ = [
     "JOINT_TYPES",

@@ -7,6 +7,7 @@ the argument, what was expected and what came, in the style of scipy's `Rotation
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,24 @@ class KinchainError(ValueError):
 
     A subclass of `ValueError`, so ``except ValueError`` keeps working.
     """
+
+
+def did_you_mean(name: object, choices: Iterable[str]) -> str:
+    """``" (did you mean 'ur5'?)"`` for the choices closest to `name` (case-insensitive first,
+    then `difflib` similarity), or ``""`` when none is close; for error messages."""
+    import difflib
+
+    options = list(dict.fromkeys(str(c) for c in choices))
+    text = str(name)
+    same_case = [c for c in options if c.lower() == text.lower() and c != text]
+    if same_case:
+        hits = same_case
+    else:
+        lower = {c.lower(): c for c in options}
+        hits = [lower[m] for m in difflib.get_close_matches(text.lower(), list(lower), n=3, cutoff=0.6)]
+    if not hits:
+        return ""
+    return " (did you mean " + " or ".join(repr(h) for h in hits) + "?)"
 
 
 def readonly_array(a: Any, dtype: Any = np.float64) -> FloatArray:

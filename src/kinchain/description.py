@@ -538,18 +538,20 @@ def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]
         return float(f"{y:.15g}") + 0.0
 
     def value(key: str, v: Value, jtype: str | None) -> Value:
-        if key in UNIT_FIELDS["length"] and isinstance(v, float):
-            return conv(v, lf)
-        if key in UNIT_FIELDS["angle"] and isinstance(v, float):
-            return conv(v, af)
-        if key in _TRANSFORMS and isinstance(v, list):
-            return [[*row[:3], conv(row[3], lf)] if k < 3 else row  # type: ignore[index, list-item]
-                    for k, row in enumerate(v)]
-        if key == "limits" and isinstance(v, list):
+        if isinstance(v, float):
+            if key in UNIT_FIELDS["length"]:
+                return conv(v, lf)
+            return conv(v, af) if key in UNIT_FIELDS["angle"] else v
+        if not isinstance(v, list):
+            return v
+        x: Any = v
+        if key in _TRANSFORMS:  # 4x4: the translation column is a length
+            return [[*row[:3], conv(row[3], lf)] if k < 3 else list(row) for k, row in enumerate(x)]
+        if key == "limits":
             f = af if jtype == "revolute" else lf
-            return [conv(x, f) for x in v]  # type: ignore[arg-type]
-        if key == "screw" and isinstance(v, list) and jtype == "revolute":
-            return [*v[:3], *(conv(x, lf) for x in v[3:])]  # type: ignore[list-item, arg-type]
+            return [conv(y, f) for y in x]
+        if key == "screw" and jtype == "revolute":
+            return [*x[:3], *(conv(y, lf) for y in x[3:])]
         return v
 
     top, joints = doc

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from kinchain._validation import KinchainError
+from kinchain._validation import KinchainError, did_you_mean
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
 
@@ -17,7 +17,7 @@ URDF_SUFFIXES = (".urdf", ".xacro", ".urdf.xacro")
 DESCRIPTION_SUFFIXES = (".toml", ".yaml", ".yml")
 
 
-def load_model(source: Any, **params: Any) -> Chain | DHRobot:
+def load_model(source: str | os.PathLike[str] | Chain | DHRobot, **params: Any) -> Chain | DHRobot:
     """The robot as it is described: a `DHRobot` for DH sources, otherwise a `Chain`.
 
     `source` is a built-in robot name (see `kinchain.robots.names`), a path to a TOML or
@@ -59,11 +59,18 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
             f"{text}: unknown file type; expected {', '.join(DESCRIPTION_SUFFIXES + URDF_SUFFIXES)}"
         )
     raise KinchainError(
-        f"unknown robot {text!r}: not a built-in robot ({', '.join(robots.ROBOTS)}) and no such file"
+        f"unknown robot {text!r}{did_you_mean(text, robots.ROBOTS)}: not a built-in robot "
+        f"({', '.join(robots.ROBOTS)}) and no such file"
     )
 
 
-def load(source: Any, *, base: str | None = None, tip: str | None = None, **params: Any) -> Chain:
+def load(
+    source: str | os.PathLike[str] | Chain | DHRobot,
+    *,
+    base: str | None = None,
+    tip: str | None = None,
+    **params: Any,
+) -> Chain:
     """Load a robot as a `Chain` from a built-in name, a file path, or a model.
 
     Parameters

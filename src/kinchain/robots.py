@@ -1,7 +1,7 @@
 """Built-in robots, loadable by name with `kinchain.load` or `kinchain.robots.get`.
 
 Each builder's docstring gives its source. PoE robots return a `Chain`; DH robots return a
-`DHRobot` (call ``.to_chain()`` or use `kinchain.load`, which converts). The planar and course
+`DHRobot` (call ``.to_chain()`` or use `kinchain.load`, which converts). The planar and textbook
 examples take their link lengths as keyword arguments. Units: m and rad.
 """
 
@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from kinchain._validation import KinchainError
+from kinchain._validation import KinchainError, did_you_mean
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
 from kinchain.lie.se3 import from_rp, screw_axis
@@ -36,7 +36,7 @@ def _planar(lengths: list[float], name: str) -> Chain:
 
 
 def planar3r(L1: float = 1.0, L2: float = 1.0, L3: float = 1.0) -> Chain:
-    """3R planar arm (course chapter, "Example: 3R Planar Robot"; Modern Robotics Example 4.1).
+    """3R planar arm (Lynch & Park, *Modern Robotics*, Example 4.1).
 
     Joint axes along ẑ_s through (0, 0, 0), (L1, 0, 0), (L1 + L2, 0, 0); at θ = 0 the arm is
     stretched along x̂_s and ``M = Trans(L1 + L2 + L3, 0, 0)``.
@@ -46,7 +46,8 @@ def planar3r(L1: float = 1.0, L2: float = 1.0, L3: float = 1.0) -> Chain:
 
 
 def planar4r(L1: float = 1.0, L2: float = 1.0, L3: float = 1.0, L4: float = 1.0) -> Chain:
-    """4R planar arm, the course chapter's intrinsically redundant example (n = 4 > m = 3).
+    """4R planar arm, intrinsically redundant in the plane (n = 4 > m = 3): *Modern Robotics*
+    Example 4.1 with a fourth link.
 
     Like `planar3r` with a fourth parallel axis at (L1 + L2 + L3, 0, 0).
     """
@@ -55,8 +56,7 @@ def planar4r(L1: float = 1.0, L2: float = 1.0, L3: float = 1.0, L4: float = 1.0)
 
 
 def spatial3r(L1: float = 1.0, L2: float = 1.0) -> Chain:
-    """3R spatial open chain (course chapter, "Example: 3R Spatial Robot"; geometry of Modern
-    Robotics Example 4.2, Fig. 4.3).
+    """3R spatial open chain (the geometry of *Modern Robotics* Example 4.2, Fig. 4.3).
 
     ``ω1 = ẑ`` through the origin, ``ω2 = -ŷ`` through (L1, 0, 0), ``ω3 = x̂`` through
     (0, 0, -L2); ``M = [[0, 0, 1, L1], [0, 1, 0, 0], [-1, 0, 0, -L2]]``.
@@ -73,8 +73,8 @@ def spatial3r(L1: float = 1.0, L2: float = 1.0) -> Chain:
 
 
 def rrprrr(L1: float = 1.0, L2: float = 1.0) -> Chain:
-    """Stanford-arm-like RRPRRR spatial chain (course chapter, "Example: RRPRRR Spatial Robot";
-    geometry of Modern Robotics Example 4.3, Fig. 4.4).
+    """Stanford-arm-like RRPRRR spatial chain (the geometry of *Modern Robotics* Example 4.3,
+    Fig. 4.4).
 
     Joint 1 about ẑ and joint 2 about x̂, both through the origin; joint 3 slides along ŷ;
     the wrist has joint 4 about ŷ and joint 5 about x̂ through (0, L1, 0) and joint 6 about ŷ,
@@ -95,9 +95,8 @@ def rrprrr(L1: float = 1.0, L2: float = 1.0) -> Chain:
 
 
 def rrrp(L1: float = 1.0, L2: float = 1.0) -> DHRobot:
-    """Spatial RRRP chain as a modified-DH table (course chapter, DH "Example 2: A spatial RRRP
-    open chain"; the layout of Modern Robotics Appendix C, Example C.2, whose figure the
-    chapter reuses; the figure's dimensions are not given, so L1 and L2 are parameters).
+    """Spatial RRRP chain as a modified-DH table (the layout of *Modern Robotics* Appendix C,
+    Example C.2; the figure's dimensions are not given, so L1 and L2 are parameters).
 
     Rows (α_{i-1}, a_{i-1}, d_i, φ_i): (0, 0, 0, θ1), (π/2, 0, 0, θ2), (0, L1, 0, θ3),
     (π/2, L2, d4 = θ4, 0): joint 1 vertical, joints 2 and 3 parallel and perpendicular to it,
@@ -202,14 +201,33 @@ def names() -> list[str]:
 def get(name: str, **params: float) -> Robot:
     """Build a built-in robot by name, e.g. ``get("planar3r", L1=0.5)``."""
     if name not in ROBOTS:
-        raise KinchainError(f"unknown robot {name!r}; built-in robots are {', '.join(ROBOTS)}")
+        raise KinchainError(
+            f"unknown robot {name!r}{did_you_mean(name, ROBOTS)}; built-in robots are {', '.join(ROBOTS)}"
+        )
     try:
         return ROBOTS[name](**params)
     except TypeError as exc:
         raise KinchainError(f"robot {name!r} does not take parameters {sorted(params)}: {exc}") from exc
 
 
+#: One sentence per robot for ``kinchain robots``: what it is and what it takes.
+SUMMARIES: dict[str, str] = {
+    "planar3r": "3R planar arm, links L1, L2, L3 (default 1 m each); Modern Robotics Example 4.1.",
+    "planar4r": "4R planar arm, links L1..L4 (default 1 m each): redundant in the plane.",
+    "spatial3r": "3R spatial chain of Modern Robotics Example 4.2, lengths L1, L2 (default 1 m).",
+    "rrprrr": "Stanford-like arm: two revolute joints, a slide and a spherical wrist (L1, L2).",
+    "rrrp": "RRRP chain as a modified-DH table (MR Appendix C, Example C.2), lengths L1, L2.",
+    "ur5": "Universal Robots UR5, PoE screws of Modern Robotics Example 4.5, limits ±2π.",
+    "puma560": "PUMA 560, standard DH of Corke's Robotics Toolbox, with its joint limits.",
+    "panda": "Franka Emika Panda (7 DOF), Franka's modified DH, flange tool and limits.",
+}
+
+
 def summary(name: str) -> str:
-    """First line of a built-in robot's docstring."""
-    doc = ROBOTS[name].__doc__ or ""
-    return doc.strip().split("\n")[0]
+    """One sentence about a built-in robot (what it is, its source and parameters)."""
+    if name not in ROBOTS:
+        raise KinchainError(
+            f"unknown robot {name!r}{did_you_mean(name, ROBOTS)}; built-in robots are {', '.join(ROBOTS)}"
+        )
+    doc = " ".join((ROBOTS[name].__doc__ or name).split())
+    return SUMMARIES.get(name) or doc.split(". ")[0].rstrip(".") + "."

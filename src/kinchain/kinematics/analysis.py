@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.kinematics.chain import Chain
@@ -217,7 +218,7 @@ def _sample_coords(chain: Chain, samples: int, seed: int, L: float) -> FloatArra
     return np.concatenate([np.zeros((1, dof)), grid, q], axis=0)
 
 
-def point_jacobian(chain: Chain, q: Any) -> FloatArray:
+def point_jacobian(chain: Chain, q: ArrayLike) -> FloatArray:
     """``[ṗ; ω]`` Jacobian (..., 6, dof): velocity of the body-fixed point at the origin of {b}
     and angular velocity, both in {s} (``ṗ = v_s + ω_s × p``)."""
     J = chain.jacobian(q, frame="space")

@@ -12,11 +12,13 @@ chain has mimic joints). Units: m and rad.
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import (
     FloatArray,
@@ -24,6 +26,7 @@ from kinchain._validation import (
     check_array,
     check_limits,
     check_transform,
+    did_you_mean,
     readonly_array,
 )
 from kinchain.kinematics import _fast, poe
@@ -148,20 +151,21 @@ class Chain:
     @classmethod
     def from_poe(
         cls,
-        screws: Any,
-        M: Any,
+        screws: ArrayLike,
+        M: ArrayLike,
         *,
         joint_types: Sequence[str] | None = None,
         joint_names: Sequence[str] | None = None,
-        limits: Any = None,
-        link_homes: Any = None,
+        limits: ArrayLike | None = None,
+        link_homes: ArrayLike | None = None,
         name: str = "chain",
     ) -> Chain:
         """Chain from space screws ``S`` (n, 6) and home pose ``M`` (4, 4).
 
         Joint types default to revolute where ``ω ≠ 0`` and prismatic where ``ω = 0``. Rows
         are normalised (a revolute row by ``|ω|``, a prismatic one by ``|v|``), so that joint
-        values stay radians and metres. `link_homes` (n, 4, 4) gives the home pose of the link
+        values stay radians and metres, with a `UserWarning` where the norm was not 1 (to 1e-9).
+        `link_homes` (n, 4, 4) gives the home pose of the link
         frame after each joint; by default link frame i sits on joint axis i at the point
         nearest the previous frame's origin (a prismatic joint, which has no line, keeps the
         previous origin), with the orientation of {s}.
@@ -197,6 +201,14 @@ class Chain:
                     f"joint {names[i]!r}: expected a non-zero {part} in the screw axis of a {t} "
                     f"joint, got {S[i].tolist()}"
                 )
+            if abs(scale - 1.0) > 1e-9:  # not rounding: say so, as the URDF loader does for <axis>
+                part = "|ω|" if t == "revolute" else "|v|"
+                warnings.warn(
+                    f"joint {names[i]!r}: screw axis {S[i].tolist()} normalised to {part} = 1 "
+                    f"(was {scale:.6g}), so that its joint value is in {'rad' if t == 'revolute' else 'm'}",
+                    UserWarning,
+                    stacklevel=2,
+                )
             if abs(scale - 1.0) > 1e-14:  # leave unit rows bit-for-bit (exact save/load)
                 S[i] /= scale
         if link_homes is None:
@@ -213,7 +225,7 @@ class Chain:
             frame_names=tuple(fnames),
             joint_names=tuple(names),
             joint_types=tuple(joint_types),
-            limits=limits,
+            limits=cast("FloatArray | None", limits),  # checked by __post_init__
             name=name,
         )
 
@@ -264,6 +276,21 @@ class Chain:
         names = self.coordinate_names
         return self.limits[[self.joint_names.index(c) for c in names]]
 
+    def joint_index(self, joint: str | int) -> int:
+        """Index of a joint (by name, or a negative/positive integer index) in `joint_names`;
+        an unknown name is refused with the closest names as suggestions."""
+        if isinstance(joint, (int, np.integer)):
+            n = self.n_joints
+            if not -n <= int(joint) < n:
+                raise KinchainError(f"joint index {joint} out of range for {n} joints")
+            return int(joint) % n
+        if joint not in self.joint_names:
+            raise KinchainError(
+                f"unknown joint {joint!r}{did_you_mean(joint, self.joint_names)} in chain "
+                f"{self.name!r}; joints are {list(self.joint_names)}"
+            )
+        return self.joint_names.index(joint)
+
     def frame_index(self, frame: str | int) -> int:
         """Index of a named frame (or a negative/positive integer index) in `frame_names`."""
         if isinstance(frame, (int, np.integer)):
@@ -273,12 +300,13 @@ class Chain:
             return int(frame) % k
         if frame not in self.frame_names:
             raise KinchainError(
-                f"unknown frame {frame!r} in chain {self.name!r}; frames are {list(self.frame_names)}"
+                f"unknown frame {frame!r}{did_you_mean(frame, self.frame_names)} in chain "
+                f"{self.name!r}; frames are {list(self.frame_names)}"
             )
         return self.frame_names.index(frame)
 
     # ---------------------------------------------------------------- kinematics
-    def joint_values(self, q: Any) -> FloatArray:
+    def joint_values(self, q: ArrayLike) -> FloatArray:
         """Joint values θ (..., n) from coordinates q (..., dof), checking q's shape."""
         q = check_array(q, "q", (self.dof,))
         if self.coupling is None:
@@ -287,7 +315,7 @@ class Chain:
 
     def fk(
         self,
-        q: Any,
+        q: ArrayLike,
         *,
         method: Literal["space", "body"] = "space",
         frame: str | int | None = None,
@@ -329,7 +357,7 @@ class Chain:
             return poe.fk_body(self.body_screws, self.home, theta)
         return poe.fk_space(self.screws, self.home, theta)
 
-    def fk_all(self, q: Any, *, backend: str | None = None) -> FloatArray:
+    def fk_all(self, q: ArrayLike, *, backend: str | None = None) -> FloatArray:
         """Poses of every named frame, shape (..., k, 4, 4), in the order of `frame_names`
         (`backend` as in `fk`)."""
         out = _fast.compiled(self, backend, _fast.MODE_ALL, 0, q)
@@ -371,13 +399,13 @@ class Chain:
         return J
 
     # ---------------------------------------------------------------- base and tool
-    def with_base(self, T_s0: Any) -> Chain:
+    def with_base(self, T_s0: ArrayLike) -> Chain:
         """The same chain mounted on a base: every pose becomes ``T_s0 @ T_0f``."""
         T = check_transform(T_s0, "T_s0", batch=False)
         S = _adjoint_rows(T, self.screws)
         return self._replace(screws=S, frame_homes=T @ self.frame_homes)
 
-    def with_tool(self, T_nb: Any, name: str = "tool") -> Chain:
+    def with_tool(self, T_nb: ArrayLike, name: str = "tool") -> Chain:
         """Append a tool frame ``T_sb = T_sn T_nb`` after the current end-effector."""
         T = check_transform(T_nb, "T_nb", batch=False)
         homes = np.concatenate([self.frame_homes, (self.home @ T)[None]], axis=0)

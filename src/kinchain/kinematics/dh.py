@@ -2,7 +2,7 @@
 
 Conventions (the convention is a required field of every table, never guessed):
 
-- ``"modified"`` (Craig, 1986; the course chapter's primary form): row i holds
+- ``"modified"`` (Craig, *Introduction to Robotics*, 1986; kinchain's default): row i holds
   ``(a_{i-1}, α_{i-1}, d_i, φ_i)`` and
   ``T_{i-1,i} = Rot(x, α_{i-1}) Trans(x, a_{i-1}) Trans(z, d_i) Rot(z, φ_i)``;
   joint i moves about / along ``ẑ_i``.
@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError, check_array, check_limits, check_transform, readonly_array
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
@@ -111,11 +112,11 @@ class DHRobot:
     def dof(self) -> int:
         return int(self.a.shape[0])
 
-    def fk(self, q: Any) -> FloatArray:
+    def fk(self, q: ArrayLike) -> FloatArray:
         """``T_sb(q) = T_s0 T_01(q_1) ⋯ T_{n-1,n}(q_n) T_nb``, shape (..., 4, 4)."""
         return fk_dh(self, q)
 
-    def fk_all(self, q: Any) -> FloatArray:
+    def fk_all(self, q: ArrayLike) -> FloatArray:
         """Poses ``T_s0 T_0i`` of frames {0}, {1}, …, {n} and the tool {b}: (..., n + 2, 4, 4)."""
         return compose_all(self.base, dh_link_transforms(self, q), self.tool)
 
@@ -143,6 +144,42 @@ class DHRobot:
             name=self.name,
         )
 
+    def __repr__(self) -> str:
+        """The table as text (m, rad): one row per joint, the joint variable marked, limits,
+        and base and tool where they are not the identity."""
+        mod = self.convention == "modified"
+        head = (["i", "joint", "type", "a_{i-1}", "alpha_{i-1}", "d_i", "phi_i", "limits"] if mod
+                else ["i", "joint", "type", "a_i", "alpha_i", "d_i", "theta_i", "limits"])
+
+        def num(x: float) -> str:
+            return f"{x + 0.0:.6g}" if abs(x) >= 1e-12 else "0"
+
+        rows = []
+        for i in range(self.dof):
+            rev = self.joint_types[i] == "revolute"
+            th, d = num(float(self.theta[i])), num(float(self.d[i]))
+            if rev:
+                th = f"q{i + 1}" if th == "0" else f"{th} + q{i + 1}"
+            else:
+                d = f"q{i + 1}" if d == "0" else f"{d} + q{i + 1}"
+            lim = "-" if self.limits is None else "[" + ", ".join(num(float(x)) for x in self.limits[i]) + "]"
+            rows.append([str(i + 1), self.joint_names[i], "R" if rev else "P", num(float(self.a[i])),
+                         num(float(self.alpha[i])), d, th, lim])
+        widths = [max(len(h), *(len(r[c]) for r in rows)) for c, h in enumerate(head)]
+        line = "  ".join(f"{{:<{w}}}" for w in widths)
+        out = [f"DHRobot {self.name!r}: {self.dof} joints, {self.convention} DH, m and rad",
+               *("  " + line.format(*r).rstrip() for r in [head, *rows])]
+        for key in ("base", "tool"):
+            T = getattr(self, key)
+            if not np.array_equal(T, np.eye(4)):
+                p = "(" + ", ".join(num(float(x)) for x in T[:3, 3]) + ")"
+                if np.array_equal(T[:3, :3], np.eye(3)):
+                    out.append(f"  {key}: translation {p}")
+                else:
+                    R = ", ".join("[" + ", ".join(num(float(x)) for x in row) + "]" for row in T[:3, :3])
+                    out.append(f"  {key}: p = {p}, R = [{R}]")
+        return "\n".join(out)
+
     def replace(self, **changes: Any) -> DHRobot:
         """A copy with some fields changed (e.g. ``robot.replace(tool=T)``)."""
         fields = {
@@ -154,7 +191,7 @@ class DHRobot:
         return DHRobot(**fields)
 
 
-def dh_link_transforms(robot: DHRobot, q: Any) -> FloatArray:
+def dh_link_transforms(robot: DHRobot, q: ArrayLike) -> FloatArray:
     """The link transforms ``T_{i-1,i}(q_i)`` of every row, shape (..., n, 4, 4)."""
     if not isinstance(robot, DHRobot):
         raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
@@ -168,7 +205,7 @@ def dh_link_transforms(robot: DHRobot, q: Any) -> FloatArray:
     c, s = np.cos(ang), np.sin(ang)
     T = np.zeros((*ang.shape, 4, 4), dtype=q.dtype)
     if robot.convention == "modified":
-        # Craig (1986), eq. 3.6; the course chapter's expanded matrix.
+        # Craig (1986), eq. 3.6, multiplied out.
         T[..., 0, 0], T[..., 0, 1], T[..., 0, 3] = c, -s, a
         T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = s * ca, c * ca, -sa, -d * sa
         T[..., 2, 0], T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = s * sa, c * sa, ca, d * ca
@@ -206,7 +243,7 @@ def compose_all(base: FloatArray, links: FloatArray, tool: FloatArray) -> FloatA
     return out
 
 
-def fk_dh(robot: DHRobot, q: Any) -> FloatArray:
+def fk_dh(robot: DHRobot, q: ArrayLike) -> FloatArray:
     """DH forward kinematics ``T_sb(q) = T_s0 T_01(q_1) ⋯ T_{n-1,n}(q_n) T_nb`` (..., 4, 4)."""
     links = dh_link_transforms(robot, q)  # checks `robot` and `q` first
     return compose(robot.base, links, robot.tool)

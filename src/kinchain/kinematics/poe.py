@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, check_array, check_transform
 from kinchain.lie.se3 import _adjoint, _adjoint_rows, _exp, _inv
@@ -42,7 +43,7 @@ def joint_exponentials(S: FloatArray, q: FloatArray) -> FloatArray:
     return _exp(S * q[..., :, None])
 
 
-def fk_space(S: Any, M: Any, q: Any) -> FloatArray:
+def fk_space(S: ArrayLike, M: ArrayLike, q: ArrayLike) -> FloatArray:
     """Space-form PoE: ``T_sb(q) = e^{[S_1] q_1} ⋯ e^{[S_n] q_n} M``.
 
     Parameters
@@ -75,7 +76,7 @@ def fk_space(S: Any, M: Any, q: Any) -> FloatArray:
     return np.array(T, dtype=q.dtype, copy=True)
 
 
-def fk_body(B: Any, M: Any, q: Any) -> FloatArray:
+def fk_body(B: ArrayLike, M: ArrayLike, q: ArrayLike) -> FloatArray:
     """Body-form PoE: ``T_sb(q) = M e^{[B_1] q_1} ⋯ e^{[B_n] q_n}`` (shapes as `fk_space`)."""
     B = _check_screws(B, "B")
     M = _check_home(M)
@@ -87,7 +88,7 @@ def fk_body(B: Any, M: Any, q: Any) -> FloatArray:
     return np.array(T, dtype=q.dtype, copy=True)
 
 
-def jacobian_space(S: Any, q: Any) -> FloatArray:
+def jacobian_space(S: ArrayLike, q: ArrayLike) -> FloatArray:
     """Space Jacobian ``J_s(q)``: column i is ``[Ad_{e^{[S_1]q_1}⋯e^{[S_{i-1}]q_{i-1}}}] S_i``.
 
     Returns
@@ -107,7 +108,7 @@ def jacobian_space(S: Any, q: Any) -> FloatArray:
     return J
 
 
-def jacobian_body(B: Any, q: Any) -> FloatArray:
+def jacobian_body(B: ArrayLike, q: ArrayLike) -> FloatArray:
     """Body Jacobian ``J_b(q)``: column i is ``[Ad_{e^{-[B_n]q_n}⋯e^{-[B_{i+1}]q_{i+1}}}] B_i``.
 
     Returns

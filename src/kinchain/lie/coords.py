@@ -26,6 +26,7 @@ import warnings
 from typing import Any, Literal, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import (
     FloatArray,
@@ -125,14 +126,14 @@ def _flat_rot(R: FloatArray) -> tuple[Any, tuple[int, ...]]:
 
 @overload
 def euler_from_matrix(
-    R: Any, seq: str, *, return_gimbal_lock: Literal[False] = ...
+    R: ArrayLike, seq: str, *, return_gimbal_lock: Literal[False] = ...
 ) -> FloatArray: ...
 @overload
 def euler_from_matrix(
-    R: Any, seq: str, *, return_gimbal_lock: Literal[True]
+    R: ArrayLike, seq: str, *, return_gimbal_lock: Literal[True]
 ) -> tuple[FloatArray, np.ndarray]: ...
 def euler_from_matrix(
-    R: Any, seq: str, *, return_gimbal_lock: bool = False
+    R: ArrayLike, seq: str, *, return_gimbal_lock: bool = False
 ) -> FloatArray | tuple[FloatArray, np.ndarray]:
     """Euler angles of a named sequence (rad), shape (..., 3), in the order of `seq`'s letters.
 
@@ -199,7 +200,7 @@ def euler_from_matrix(
     return angles
 
 
-def matrix_from_euler(angles: Any, seq: str) -> FloatArray:
+def matrix_from_euler(angles: ArrayLike, seq: str) -> FloatArray:
     """Rotation matrix (..., 3, 3) from Euler angles (..., 3) of a named sequence (rad)."""
     seq = _check_seq(seq)
     angles = check_array(angles, "angles", (3,))
@@ -211,7 +212,7 @@ def matrix_from_euler(angles: Any, seq: str) -> FloatArray:
     return R.reshape(*batch, 3, 3).astype(angles.dtype, copy=False)
 
 
-def rpy_from_matrix(R: Any, *, return_gimbal_lock: bool = False) -> Any:
+def rpy_from_matrix(R: ArrayLike, *, return_gimbal_lock: bool = False) -> Any:
     """URDF roll-pitch-yaw ``(r, p, y)`` of ``R = Rz(y) Ry(p) Rx(r)``, shape (..., 3).
 
     At pitch = ±π/2 (gimbal lock) a valid solution with yaw = 0 is returned, flagged as in
@@ -231,7 +232,7 @@ def rpy_from_matrix(R: Any, *, return_gimbal_lock: bool = False) -> Any:
     return angles
 
 
-def matrix_from_rpy(rpy: Any) -> FloatArray:
+def matrix_from_rpy(rpy: ArrayLike) -> FloatArray:
     """``R = Rz(yaw) Ry(pitch) Rx(roll)`` from URDF ``rpy = (roll, pitch, yaw)`` (..., 3).
 
     Examples
@@ -246,7 +247,7 @@ def matrix_from_rpy(rpy: Any) -> FloatArray:
     return matrix_from_euler(rpy, "xyz")
 
 
-def quat_from_matrix(R: Any) -> FloatArray:
+def quat_from_matrix(R: ArrayLike) -> FloatArray:
     """Unit quaternion ``(w, x, y, z)``, canonical sign ``w ≥ 0``, of rotations (..., 3, 3).
 
     Examples
@@ -259,7 +260,7 @@ def quat_from_matrix(R: Any) -> FloatArray:
     return so3.quat_from_matrix_wxyz(R)
 
 
-def quat_from_matrix_xyzw(R: Any) -> FloatArray:
+def quat_from_matrix_xyzw(R: ArrayLike) -> FloatArray:
     """As `quat_from_matrix` but in scipy/ROS order ``(x, y, z, w)`` (still ``w ≥ 0``)."""
     q = quat_from_matrix(R)
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
@@ -278,7 +279,7 @@ def _unit_quat(q: FloatArray, name: str, normalize: bool) -> FloatArray:
     return q / np.where(norm == 0, 1.0, norm)[..., None]
 
 
-def matrix_from_quat(q: Any, *, normalize: bool = False) -> FloatArray:
+def matrix_from_quat(q: ArrayLike, *, normalize: bool = False) -> FloatArray:
     """Rotation matrices (..., 3, 3) from quaternions ``(w, x, y, z)`` (..., 4).
 
     A quaternion whose norm differs from 1 by more than 1e-6 is refused unless
@@ -302,18 +303,18 @@ def _matrix_from_unit_quat(q: FloatArray) -> FloatArray:
     return R.reshape(*q.shape[:-1], 3, 3)
 
 
-def matrix_from_quat_xyzw(q: Any, *, normalize: bool = False) -> FloatArray:
+def matrix_from_quat_xyzw(q: ArrayLike, *, normalize: bool = False) -> FloatArray:
     """As `matrix_from_quat` but the input is in scipy/ROS order ``(x, y, z, w)``."""
     q = check_array(q, "q", (4,))
     return matrix_from_quat(np.concatenate([q[..., 3:], q[..., :3]], axis=-1), normalize=normalize)
 
 
-def rotvec_from_matrix(R: Any) -> FloatArray:
+def rotvec_from_matrix(R: ArrayLike) -> FloatArray:
     """Exponential coordinates ``r = ω̂θ`` (..., 3), ``θ ∈ [0, π]`` (same as `so3.log`)."""
     return so3.log(R)
 
 
-def matrix_from_rotvec(r: Any) -> FloatArray:
+def matrix_from_rotvec(r: ArrayLike) -> FloatArray:
     """Rotation matrices from exponential coordinates ``r = ω̂θ`` (same as `so3.exp`)."""
     return so3._exp(check_array(r, "r", (3,)))
 
@@ -333,7 +334,7 @@ def _check_rep(rep: str, seq: str | None) -> str:
     return rep
 
 
-def coords_from_pose(T: Any, rep: str = "quat", *, seq: str | None = None) -> FloatArray:
+def coords_from_pose(T: ArrayLike, rep: str = "quat", *, seq: str | None = None) -> FloatArray:
     """Minimum-coordinate pose ``x_e = [φ; p]`` (orientation first, then position) of transforms.
 
     Parameters
@@ -366,7 +367,7 @@ def coords_from_pose(T: Any, rep: str = "quat", *, seq: str | None = None) -> Fl
     return np.concatenate([phi, T[..., :3, 3]], axis=-1)
 
 
-def pose_from_coords(x: Any, rep: str = "quat", *, seq: str | None = None) -> FloatArray:
+def pose_from_coords(x: ArrayLike, rep: str = "quat", *, seq: str | None = None) -> FloatArray:
     """Inverse of `coords_from_pose`: transforms (..., 4, 4) from ``x_e = [φ; p]``."""
     rep = _check_rep(rep, seq)
     k = _SIZES[rep]

@@ -8,9 +8,8 @@ adjoint is ``[Ad_T] = [[R, 0], [[p] R, R]]``. All functions broadcast over leadi
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError, check_array, check_transform
 from kinchain.lie import so3
@@ -30,7 +29,7 @@ __all__ = [
 ]
 
 
-def from_rp(R: Any, p: Any) -> FloatArray:
+def from_rp(R: ArrayLike, p: ArrayLike) -> FloatArray:
     """Assemble ``T = [[R, p], [0, 1]]`` from ``R (..., 3, 3)`` and ``p (..., 3)`` (broadcast)."""
     R = check_array(R, "R", (3, 3))
     p = check_array(p, "p", (3,))
@@ -50,7 +49,7 @@ def _batch_shape(**shapes: tuple[int, ...]) -> tuple[int, ...]:
         raise KinchainError(f"expected broadcastable batch shapes, got {got}") from None
 
 
-def hat(V: Any) -> FloatArray:
+def hat(V: ArrayLike) -> FloatArray:
     """The 4x4 matrix ``[V] = [[[ω], v], [0, 0]]`` of a twist ``V = [ω; v]`` (..., 6)."""
     V = check_array(V, "V", (6,))
     out = np.zeros((*V.shape[:-1], 4, 4), dtype=V.dtype)
@@ -59,13 +58,13 @@ def hat(V: Any) -> FloatArray:
     return out
 
 
-def vee(X: Any) -> FloatArray:
+def vee(X: ArrayLike) -> FloatArray:
     """Inverse of `hat`: ``(..., 4, 4) -> (..., 6)`` as ``[ω; v]``."""
     X = check_array(X, "X", (4, 4))
     return np.concatenate([_vee(X[..., :3, :3]), X[..., :3, 3]], axis=-1)
 
 
-def inv(T: Any) -> FloatArray:
+def inv(T: ArrayLike) -> FloatArray:
     """Inverse of a transform, ``[[Rᵀ, -Rᵀ p], [0, 1]]`` (exact, no general matrix inverse)."""
     T = check_array(T, "T", (4, 4))
     return _inv(T)
@@ -104,7 +103,7 @@ def _exp(V: FloatArray) -> FloatArray:
     return out
 
 
-def exp(V: Any) -> FloatArray:
+def exp(V: ArrayLike) -> FloatArray:
     """Matrix exponential ``e^[V]`` of twists ``V = [ω; v]`` (..., 6) (any magnitude).
 
     For a screw axis ``S`` and joint value ``θ`` call ``exp(S * θ)``.
@@ -122,7 +121,7 @@ def exp(V: Any) -> FloatArray:
     return _exp(V)
 
 
-def log(T: Any) -> FloatArray:
+def log(T: ArrayLike) -> FloatArray:
     """Logarithm of a transform as a twist ``[ω θ; v θ]`` with ``θ ∈ [0, π]``.
 
     ``ω θ = so3.log(R)`` (exact near 0 and π, see `kinchain.lie.so3.log`) and
@@ -159,7 +158,7 @@ def _log(T: FloatArray) -> FloatArray:
     return np.concatenate([w, v], axis=-1)
 
 
-def adjoint(T: Any) -> FloatArray:
+def adjoint(T: ArrayLike) -> FloatArray:
     """The 6x6 adjoint ``[Ad_T] = [[R, 0], [[p] R, R]]`` (..., 6, 6), so ``V_a = [Ad_T_ab] V_b``."""
     T = check_array(T, "T", (4, 4))
     return _adjoint(T)
@@ -180,7 +179,7 @@ def _adjoint_rows(T: FloatArray, S: FloatArray) -> FloatArray:
     return (_adjoint(T) @ S.T).T
 
 
-def ad(V: Any) -> FloatArray:
+def ad(V: ArrayLike) -> FloatArray:
     """The little adjoint ``[ad_V] = [[[ω], 0], [[v], [ω]]]`` (..., 6, 6) (Lie bracket)."""
     V = check_array(V, "V", (6,))
     W = _hat(V[..., :3])
@@ -191,7 +190,7 @@ def ad(V: Any) -> FloatArray:
     return out
 
 
-def screw_axis(omega: Any, q: Any, h: Any = 0.0) -> FloatArray:
+def screw_axis(omega: ArrayLike, q: ArrayLike, h: ArrayLike = 0.0) -> FloatArray:
     """Screw axis ``S = [ω̂; -ω̂ × q + h ω̂]`` of a revolute (h = 0) or helical joint.
 
     Parameters
@@ -229,7 +228,7 @@ def _foot(point: FloatArray, p: FloatArray, z: FloatArray) -> FloatArray:
     return p + z * np.dot(point - p, z)
 
 
-def prismatic_axis(v: Any) -> FloatArray:
+def prismatic_axis(v: ArrayLike) -> FloatArray:
     """Screw axis ``S = [0; v̂]`` of a prismatic joint translating along `v` (normalised)."""
     v = check_array(v, "v", (3,))
     norm = np.linalg.norm(v, axis=-1, keepdims=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, check_array, check_rotation
 
@@ -24,7 +25,7 @@ __all__ = ["exp", "hat", "log", "normalize", "vee"]
 SMALL_ANGLE = 1e-3
 
 
-def hat(w: Any) -> FloatArray:
+def hat(w: ArrayLike) -> FloatArray:
     """Skew-symmetric matrix ``[w]`` with ``[w] v = w × v``.
 
     Parameters
@@ -57,7 +58,7 @@ def _hat(w: FloatArray) -> FloatArray:
     return out
 
 
-def vee(W: Any) -> FloatArray:
+def vee(W: ArrayLike) -> FloatArray:
     """Inverse of `hat`: the vector of a skew-symmetric matrix ``(..., 3, 3) -> (..., 3)``.
 
     The antisymmetric part is used, so a slightly non-skew input gives its nearest vector.
@@ -86,7 +87,7 @@ def _sinc_coeffs(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
     return A, B
 
 
-def exp(w: Any) -> FloatArray:
+def exp(w: ArrayLike) -> FloatArray:
     """Rodrigues' formula: ``exp([ω̂θ]) = I + sin θ [ω̂] + (1 - cos θ) [ω̂]²``.
 
     Parameters
@@ -117,7 +118,7 @@ def _exp(w: FloatArray) -> FloatArray:
     return np.eye(3, dtype=w.dtype) + A[..., None, None] * W + B[..., None, None] * (W @ W)
 
 
-def log(R: Any) -> FloatArray:
+def log(R: ArrayLike) -> FloatArray:
     """Logarithm of a rotation as exponential coordinates ``ω̂θ`` with ``θ ∈ [0, π]``.
 
     The rotation is first turned into a unit quaternion by scipy (Shepperd/Markley's method:
@@ -181,7 +182,7 @@ def _log(R: FloatArray) -> FloatArray:
     return scale[..., None] * v
 
 
-def normalize(R: Any) -> FloatArray:
+def normalize(R: ArrayLike) -> FloatArray:
     """Nearest rotation matrix (in the Frobenius norm) by SVD: ``U diag(1, 1, det) Vᵀ``."""
     R = check_array(R, "R", (3, 3))
     U, _, Vt = np.linalg.svd(R)

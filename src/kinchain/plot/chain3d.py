@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError, check_array
 from kinchain.kinematics import poe
@@ -126,7 +127,7 @@ def _child_parent_frames(chain: Chain, i: int) -> tuple[int, int]:
     return child, (parents[-1] if parents else child)
 
 
-def joint_axes_at(chain: Chain, q: Any = None) -> tuple[FloatArray, FloatArray]:
+def joint_axes_at(chain: Chain, q: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
     """Points on and unit directions of every joint axis at configuration q, in {s}.
 
     The screw of joint i at q is ``S_i(q) = [Ad_{e^[S_1]θ_1 ⋯ e^[S_{i-1}]θ_{i-1}}] S_i``. For a
@@ -165,7 +166,7 @@ def joint_axes_at(chain: Chain, q: Any = None) -> tuple[FloatArray, FloatArray]:
     return pts, dirs
 
 
-def dh_frames(robot: Chain | DHRobot, q: Any = None) -> tuple[FloatArray, list[str]]:
+def dh_frames(robot: Chain | DHRobot, q: ArrayLike | None = None) -> tuple[FloatArray, list[str]]:
     """Poses (n + 2, 4, 4) and labels of the DH frames {0}..{n} and the tool {b} at q.
 
     A `DHRobot` gives its own frames; a `Chain` is first converted to a modified-DH table with
@@ -192,7 +193,7 @@ def _q_or_zero_dof(dof: int, q: Any) -> FloatArray:
     return q
 
 
-def scene_scale(chain: Chain, q: Any = None) -> float:
+def scene_scale(chain: Chain, q: ArrayLike | None = None) -> float:
     """A length for the symbols: the largest extent of the frame origins at q and at home (m).
 
     Falls back to 1 m for a chain whose frames all coincide.
@@ -202,7 +203,7 @@ def scene_scale(chain: Chain, q: Any = None) -> float:
     return span if span > 1e-9 else 1.0
 
 
-def symbol_scale(chain: Chain, q: Any = None) -> float:
+def symbol_scale(chain: Chain, q: ArrayLike | None = None) -> float:
     """The length (m) that the symbols (joint arrows, triads) are sized by.
 
     The smaller of `scene_scale` and five times the median length of the chain's links (the
@@ -216,7 +217,7 @@ def symbol_scale(chain: Chain, q: Any = None) -> float:
     return float(min(L, 5.0 * np.median(seg))) if seg.size else L
 
 
-def format_q(chain: Chain, q: Any, *, degrees: bool = False, digits: int = 3) -> str:
+def format_q(chain: Chain, q: ArrayLike, *, degrees: bool = False, digits: int = 3) -> str:
     """Text of a configuration for titles: ``(0, -1.571, 0.2 m) rad`` or ``(0°, -90°, 0.2 m)``."""
     q = _q_or_zero(chain, q)
     names = chain.coordinate_names
@@ -355,7 +356,7 @@ def _supports_axlim_clip() -> bool:
     return "axlim_clip" in inspect.signature(Axes3D.plot).parameters
 
 
-def detail_region(chain: Chain, q: Any = None) -> tuple[FloatArray, float, float] | None:
+def detail_region(chain: Chain, q: ArrayLike | None = None) -> tuple[FloatArray, float, float] | None:
     """The wrist region worth a zoomed inset: ``(center (3,), half-width, symbol scale)``.
 
     The region covers the frames moved by the last three joints (the wrist) and their joint
@@ -398,7 +399,7 @@ def _group_key(p: FloatArray, d: FloatArray, L: float) -> tuple[Any, ...]:
 def draw_chain(
     ax: Any,
     robot: Chain | DHRobot,
-    q: Any = None,
+    q: ArrayLike | None = None,
     *,
     frames: FrameMode | Sequence[tuple[str, Any]] = "links",
     screw_axes: bool = False,
@@ -601,11 +602,11 @@ def _legend(fig: Any, chain: Chain) -> None:
 
 def plot_chain(
     robot: Chain | DHRobot,
-    q: Any = None,
+    q: ArrayLike | None = None,
     *,
     frames: FrameMode | Sequence[tuple[str, Any]] = "links",
     screw_axes: bool = False,
-    overlay: Any = None,
+    overlay: ArrayLike | None = None,
     title: str | None = None,
     degrees: bool = False,
     view: tuple[float, float] | None = None,

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._optional import require
 from kinchain._validation import FloatArray, KinchainError, check_array
@@ -63,7 +64,7 @@ def _check_loopback(host: str) -> str:
     return host
 
 
-def pose_text(chain: Chain, q: Any, rep: str = "rpy", *, seq: str = "ZYX", digits: int = 4) -> str:
+def pose_text(chain: Chain, q: ArrayLike, rep: str = "rpy", *, seq: str = "ZYX", digits: int = 4) -> str:
     """The pose ``T_sb(q)`` of the end-effector as text in minimum coordinates.
 
     Parameters
@@ -219,7 +220,7 @@ class ChainViewer:
         with self._lock:
             return self._q.copy()
 
-    def set_q(self, q: Any) -> None:
+    def set_q(self, q: ArrayLike) -> None:
         """Move the sliders (and the scene) to configuration `q` (rad, m)."""
         q = check_array(q, "q", (self.chain.dof,))
         for s, x, rev in zip(self.sliders, q, self._revolute, strict=True):

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.kinematics.chain import Chain
@@ -60,7 +61,7 @@ def sample_configurations(
     return r[:, 0] + (r[:, 1] - r[:, 0]) * rng.random((int(n), chain.dof))
 
 
-def tip_positions(robot: Chain | DHRobot, Q: Any, *, chunk: int = 20000) -> FloatArray:
+def tip_positions(robot: Chain | DHRobot, Q: ArrayLike, *, chunk: int = 20000) -> FloatArray:
     """Tip (end-effector origin) positions (m, 3) of configurations `Q` (m, dof), batched FK."""
     chain = as_chain(robot)
     Q = np.asarray(Q, dtype=float)
@@ -77,7 +78,7 @@ def plot_workspace(
     n: int = 20000,
     *,
     seed: int | None = 0,
-    q: Any = None,
+    q: ArrayLike | None = None,
     prismatic_range: tuple[float, float] | None = None,
     title: str | None = None,
     view: tuple[float, float] | None = None,

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinchain._validation import FloatArray, KinchainError
+from kinchain._validation import FloatArray, KinchainError, did_you_mean
 
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
@@ -283,7 +283,7 @@ class UrdfRobot:
             return self._index["links"][name]
         except KeyError:
             raise KinchainError(
-                f"{self.source}: no link {name!r}; "
+                f"{self.source}: no link {name!r}{did_you_mean(name, (lk.name for lk in self.links))}; "
                 f"links are {_some([lk.name for lk in self.links])}"
             ) from None
 
@@ -292,7 +292,7 @@ class UrdfRobot:
             return self._index["joints"][name]
         except KeyError:
             raise KinchainError(
-                f"{self.source}: no joint {name!r}; "
+                f"{self.source}: no joint {name!r}{did_you_mean(name, (j.name for j in self.joints))}; "
                 f"joints are {_some([j.name for j in self.joints])}"
             ) from None
 
