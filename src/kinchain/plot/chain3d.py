@@ -42,6 +42,8 @@ __all__ = [
     "draw_chain",
     "format_q",
     "joint_axes_at",
+    "label_boxes",
+    "place_labels",
     "plot_chain",
     "scene_scale",
     "symbol_scale",
@@ -65,6 +67,12 @@ class ChainDrawing:
     labels : list of Text
     points : ndarray (m, 3)
         Every point the drawing covers (for the axis limits).
+    screw_lines : list of (Line, point, direction)
+    label_anchors : list of (Text, anchor (3,), kind)
+        Where each label belongs (kind "frame" or "joint"); `place_labels` moves and merges
+        the labels in display space so that none overlaps another.
+    symbol_points : ndarray (m, 3)
+        Points along the links, joint arrows and triads, which labels avoid covering.
     """
 
     links: list[Any] = field(default_factory=list)
@@ -73,6 +81,8 @@ class ChainDrawing:
     labels: list[Any] = field(default_factory=list)
     points: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     screw_lines: list[Any] = field(default_factory=list)
+    label_anchors: list[tuple[Any, FloatArray, str]] = field(default_factory=list)
+    symbol_points: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def clip_screw_lines(self, ax: Any) -> None:
         """Cut the dashed screw-axis lines to the axes' current x, y, z limits."""
@@ -510,6 +520,7 @@ def draw_chain(
             )
             txt.set_gid(f"{gid_prefix}-label-J{i + 1}")
             out.labels.append(txt)
+            out.label_anchors.append((txt, pos, "joint"))
 
     # frames
     triad_len = 0.08 * L
@@ -567,8 +578,135 @@ def draw_chain(
         )
         txt.set_gid(f"{gid_prefix}-label-frames")
         out.labels.append(txt)
+        out.label_anchors.append((txt, pos, "frame"))
     out.points = np.concatenate([p.reshape(-1, 3) for p in points])
+    t = np.linspace(0.0, 1.0, 7)[:, None]
+    sym = [origins[k] + t * (origins[k + 1] - origins[k]) for k in range(len(origins) - 1)]
+    length = 0.16 * L  # as in _draw_joint
+    sym += [pts[i] + (-0.45 + 1.45 * t) * length * dirs[i] for i in range(chain.n_joints)]
+    for _, T in [*drawn, ("", Ts[0]), ("", Ts[-1])]:
+        sym += [T[:3, 3] + t[2:] * triad_len * T[:3, k] for k in range(3)]
+    out.symbol_points = np.concatenate([origins, *sym]) if sym else origins
     return out
+
+
+# ------------------------------------------------------------------------------ labels
+def _projected(ax: Any, P: FloatArray) -> FloatArray:
+    """Display coordinates (m, 2) of 3D points (m, 3) in a drawn 3D axes."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    x, y, _ = proj3d.proj_transform(P[:, 0], P[:, 1], P[:, 2], ax.get_proj())
+    return np.asarray(ax.transData.transform(np.column_stack([x, y])))
+
+
+def _text_box(txt: Any, ax: Any, anchor: FloatArray, renderer: Any) -> Any:
+    """The display-space bounding box of a 3D text at its 3D anchor, as it will be drawn."""
+    from matplotlib.text import Text
+    from mpl_toolkits.mplot3d import proj3d
+
+    x, y, _ = proj3d.proj_transform(*np.asarray(anchor, dtype=float), ax.get_proj())
+    saved = txt._x, txt._y
+    try:  # a Text3D is drawn as a 2D text at its projected position (as Text3D.draw does)
+        txt._x, txt._y = float(x), float(y)
+        return Text.get_window_extent(txt, renderer)
+    finally:
+        txt._x, txt._y = saved
+
+
+def label_boxes(fig: Any) -> list[tuple[Any, Any]]:
+    """``(text, bbox)`` of every visible chain label of a figure, in display coordinates (the
+    boxes the labels have when the figure is saved), for checks and callers."""
+    renderer = fig.canvas.get_renderer()
+    out = []
+    for ax in fig.axes:
+        drawing = getattr(ax, "kinchain_drawing", None)
+        if drawing is None:
+            continue
+        for txt, anchor, _ in drawing.label_anchors:
+            if txt.get_visible() and txt.figure is not None and txt.get_text():
+                out.append((txt, _text_box(txt, ax, anchor, renderer)))
+    return out
+
+
+#: Offsets (points) tried for a label, nearest first: its own place, then rings around it.
+_OFFSETS = [(0.0, 0.0)] + [
+    (r * np.cos(a), r * np.sin(a))
+    for r in (7.0, 11.0, 16.0, 22.0, 30.0, 40.0)
+    for a in np.radians([90, 0, 180, 270, 45, 135, 315, 225, 67.5, 22.5, 157.5, 112.5, 292.5, 247.5, 337.5, 202.5])
+]
+
+
+def place_labels(fig: Any, *, merge_px: float = 6.0, pad_px: float = 1.5) -> int:
+    """Keep the chain labels of a figure apart; returns how many labels were merged.
+
+    Call after the view and limits are final (`plot_chain` and `plot_workspace` do). Labels of
+    one kind ("J3", "J4"; "{3}", "{4}") whose anchors fall within `merge_px` pixels of each
+    other are merged into one ("J3,J4", "{3} {4}"); then each label, {s} and {b} first, takes
+    the nearest display offset (in points, so it stays attached to its anchor when the figure
+    is saved at another dpi) at which its box overlaps no label placed before it, nor the
+    figure's legends, and stays inside its axes.
+    """
+    from matplotlib.transforms import offset_copy
+
+    fig.canvas.draw()  # the 3D projections and text layouts of the final figure
+    renderer = fig.canvas.get_renderer()
+    obstacles = [leg.get_window_extent(renderer) for leg in fig.legends]
+    merged = 0
+    for ax in fig.axes:
+        drawing = getattr(ax, "kinchain_drawing", None)
+        if drawing is None or not drawing.label_anchors:
+            continue
+        items = [it for it in drawing.label_anchors if it[0].get_visible() and it[0].get_text()]
+        # merge labels of one kind that land on the same spot
+        disp = _projected(ax, np.array([a for _, a, _ in items]))
+        keep: list[int] = []
+        for k, (txt, _, kind) in enumerate(items):
+            host = next((j for j in keep if items[j][2] == kind
+                         and np.hypot(*(disp[j] - disp[k])) < merge_px), None)
+            if host is None:
+                keep.append(k)
+                continue
+            sep = "," if kind == "joint" else " "
+            items[host][0].set_text(items[host][0].get_text() + sep + txt.get_text())
+            txt.set_visible(False)
+            merged += 1
+        order = sorted(keep, key=lambda k: (0 if any(s in items[k][0].get_text() for s in ("{s}", "{b}"))
+                                            else 1 if items[k][2] == "joint" else 2, k))
+        frame = ax.get_window_extent(renderer)
+        symbols = _projected(ax, drawing.symbol_points) if len(drawing.symbol_points) else np.zeros((0, 2))
+        for k in order:
+            txt, anchor, _ = items[k]
+            best, best_cost = None, np.inf
+            for dx, dy in _OFFSETS:
+                txt.set_transform(offset_copy(ax.transData, fig=fig, x=dx, y=dy, units="points"))
+                box = _text_box(txt, ax, anchor, renderer).expanded(1.0, 1.0)
+                box = box.from_extents(box.x0 - pad_px, box.y0 - pad_px, box.x1 + pad_px, box.y1 + pad_px)
+                overlap = sum(_area(box, o) for o in obstacles)
+                outside = box.width * box.height - _area(box, frame)
+                covered = int(np.count_nonzero((symbols[:, 0] > box.x0) & (symbols[:, 0] < box.x1)
+                                               & (symbols[:, 1] > box.y0) & (symbols[:, 1] < box.y1)))
+                # labels never on labels; then as few drawn symbols under them as near as can be
+                cost = 1e6 * (overlap + outside) + 4.0 * covered + 0.3 * np.hypot(dx, dy)
+                if cost < best_cost:
+                    best, best_cost = (dx, dy, box), cost
+                if overlap == 0 and outside == 0 and covered == 0:
+                    break
+            assert best is not None
+            dx, dy, box = best
+            txt.set_transform(offset_copy(ax.transData, fig=fig, x=dx, y=dy, units="points"))
+            obstacles.append(box)
+    drawn = [d for d in (getattr(a, "kinchain_drawing", None) for a in fig.axes) if d is not None]
+    for d in drawn:  # drop the merged-away labels from the records
+        d.label_anchors = [it for it in d.label_anchors if it[0].get_visible()]
+        d.labels = [t for t in d.labels if t.get_visible()]
+    return merged
+
+
+def _area(a: Any, b: Any) -> float:
+    """Area of the intersection of two display boxes (0 when they are apart)."""
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return float(w * h) if w > 0 and h > 0 else 0.0
 
 
 def _legend(fig: Any, chain: Chain) -> None:
@@ -722,6 +860,7 @@ def plot_chain(
     ax.kinchain_drawing = drawing
     if region is not None:
         _add_detail(fig, ax, robot, chain, q, region, frames=frames, view=view)
+    place_labels(fig)
     return fig
 
 
