@@ -61,10 +61,13 @@ def register(sub: Any) -> None:
 
     w = sub.add_parser(
         "workspace",
-        help="draw the cloud of tip positions of uniformly sampled configurations",
+        help="draw the workspace: sections through and across the base axis, and the 3D cloud",
         description="Sample N configurations uniformly within the joint limits (revolute joints "
         "without limits: [-pi, pi]; prismatic: --prismatic-range), compute the tip positions with "
-        "the batched forward kinematics and draw them, with the chain at q.",
+        "the batched forward kinematics and draw a vertical section through axis 1 and a "
+        "horizontal section (shaded by the density of configurations, reach, manipulability or "
+        "condition number; white: not reached), with the floor, the base and the chain at q, "
+        "beside the 3D cloud.",
     )
     add_robot_argument(w)
     _add_q_arguments(w)
@@ -82,6 +85,28 @@ def register(sub: Any) -> None:
         nargs=2,
         metavar=("LO", "HI"),
         help="range (m) of prismatic joints without limits (default 0 to the chain's size)",
+    )
+    w.add_argument(
+        "--layout",
+        choices=("both", "sections", "cloud"),
+        default="both",
+        help="the 3D cloud beside the two sections (default), the sections only, or the cloud only",
+    )
+    w.add_argument(
+        "--color",
+        choices=("density", "reach", "manipulability", "condition", "height"),
+        default="density",
+        help="shading: density of configurations (default), reach only, manipulability or "
+        "inverse condition number of the position Jacobian, or height",
+    )
+    w.add_argument(
+        "--azimuth", metavar="DEG", default="0",
+        help="azimuth of the vertical section's plane about axis 1, degrees from x (default 0)",
+    )
+    w.add_argument(
+        "--height", metavar="H",
+        help="height (m above the floor) of the horizontal section (default: where the arm "
+        "reaches farthest)",
     )
     _add_figure_arguments(w)
     w.set_defaults(func=run_workspace)
@@ -224,4 +249,8 @@ def _draw_workspace(args: argparse.Namespace) -> Any:
         title=args.title,
         view=_view(args),
         dpi=args.dpi,
+        layout=args.layout,
+        metric=args.color,
+        azimuth=float(np.radians(parse_float(args.azimuth, "--azimuth"))),
+        height=None if args.height is None else parse_float(args.height, "--height"),
     )
