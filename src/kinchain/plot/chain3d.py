@@ -613,6 +613,17 @@ def _text_box(txt: Any, ax: Any, anchor: FloatArray, renderer: Any) -> Any:
         txt._x, txt._y = saved
 
 
+def _shown(txt: Any, ax: Any, anchor: FloatArray) -> bool:
+    """Whether a label is drawn: visible, with text, and not hidden by axis-limit clipping
+    (the detail inset clips what lies outside its box)."""
+    if not (txt.get_visible() and txt.get_text() and txt.figure is not None):
+        return False
+    if getattr(txt, "_axlim_clip", False):
+        lims = (ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d())
+        return all(min(lo, hi) <= float(a) <= max(lo, hi) for a, (lo, hi) in zip(anchor, lims, strict=True))
+    return True
+
+
 def label_boxes(fig: Any) -> list[tuple[Any, Any]]:
     """``(text, bbox)`` of every visible chain label of a figure, in display coordinates (the
     boxes the labels have when the figure is saved), for checks and callers."""
@@ -623,7 +634,7 @@ def label_boxes(fig: Any) -> list[tuple[Any, Any]]:
         if drawing is None:
             continue
         for txt, anchor, _ in drawing.label_anchors:
-            if txt.get_visible() and txt.figure is not None and txt.get_text():
+            if _shown(txt, ax, anchor):
                 out.append((txt, _text_box(txt, ax, anchor, renderer)))
     return out
 
@@ -656,7 +667,7 @@ def place_labels(fig: Any, *, merge_px: float = 6.0, pad_px: float = 1.5) -> int
         drawing = getattr(ax, "kinchain_drawing", None)
         if drawing is None or not drawing.label_anchors:
             continue
-        items = [it for it in drawing.label_anchors if it[0].get_visible() and it[0].get_text()]
+        items = [it for it in drawing.label_anchors if _shown(it[0], ax, it[1])]
         # merge labels of one kind that land on the same spot
         disp = _projected(ax, np.array([a for _, a, _ in items]))
         keep: list[int] = []

@@ -26,7 +26,8 @@ Jacobian, Yoshikawa 1985; ``σ1 σ2`` for a planar arm), ``condition`` (mean of 
 condition number ``σ_min / σ_max`` of that Jacobian: 1 isotropic, 0 singular) or ``height``.
 Empty cells are white: holes and the space beyond reach; a dark line outlines the reached
 region. The grid adapts to the number of points (the sparsest tenth of the reached cells
-hold three points or more), so that thin sampling does not punch false holes, and an empty cell with at least seven reached
+hold three points or more), so that thin sampling does not punch false holes, and an empty
+cell with at least seven reached
 neighbours is shown as reached (a hole of one cell is below the grid's resolution), as is a
 cell next to axis 1 whose emptiness its neighbours make likely by chance (`_grid`). The floor
 (hatched, with the region below it greyed), the base, axis 1 and the chain at q are drawn on
@@ -295,7 +296,8 @@ def horizontal_section(
 
 
 def _grid(X: FloatArray, Y: FloatArray, V: FloatArray | None, extent: tuple[float, float, float, float],
-          metric: str, axis_rings: bool = False) -> tuple[FloatArray, FloatArray, np.ma.MaskedArray, FloatArray]:
+          metric: str, axis_rings: bool = False, centre: tuple[Any, ...] | None = None
+          ) -> tuple[FloatArray, FloatArray, np.ma.MaskedArray, FloatArray]:
     """Cell edges, the masked cell statistic and the counts of points on a square grid over
     `extent` (with an edge at x = 0), with cells as small as the sparse cells allow (40-160
     across): the 10th percentile of the counts of reached cells is at least three.
@@ -306,7 +308,12 @@ def _grid(X: FloatArray, Y: FloatArray, V: FloatArray | None, extent: tuple[floa
     columns next to the axis is filled with the count its outer neighbour implies when that
     is below three (a zero is then not unlikely: e^-3 = 5 %) and the column as a whole holds
     at least 30 % of the points its neighbour implies; otherwise it is kept empty (a hole,
-    such as the cylinder about axis 1 that an arm with a shoulder offset cannot reach)."""
+    such as the cylinder about axis 1 that an arm with a shoulder offset cannot reach).
+
+    `centre`: ``(r, φ, q1, (lo, hi))`` of the distinct samples of a horizontal section whose
+    points were turned about the axis; a cell within four cells of the axis (where few
+    samples fall, as their share grows with the radius) counts as reached when one of them,
+    turned within joint 1's range, passes through it."""
     x0, x1, y0, y1 = extent
     span = max(x1 - x0, y1 - y0)
     cells = 160
@@ -323,6 +330,8 @@ def _grid(X: FloatArray, Y: FloatArray, V: FloatArray | None, extent: tuple[floa
         cells = max(40, int(cells * 0.85))
     if axis_rings:
         counts = _fill_axis(counts, xe)
+    if centre is not None:
+        counts = _fill_centre(counts, xe, ye, *centre)
     counts = _fill_pinholes(counts)
     if metric == "density":
         stat = counts / max(float(counts.max()), 1.0)
@@ -360,6 +369,27 @@ def _fill_axis(counts: FloatArray, xe: FloatArray) -> FloatArray:
     return counts
 
 
+def _fill_centre(counts: FloatArray, xe: FloatArray, ye: FloatArray, r: FloatArray, phi: FloatArray,
+                 q1: FloatArray, q1_range: tuple[float, float]) -> FloatArray:
+    """Mark reached the empty cells near the axis that a sample passes through (see `_grid`)."""
+    counts = counts.copy()
+    size = float(xe[1] - xe[0])
+    xc, yc = (xe[:-1] + xe[1:]) / 2, (ye[:-1] + ye[1:]) / 2
+    lo, hi = q1_range
+    for i in np.flatnonzero(np.abs(xc) < 4 * size):
+        for j in np.flatnonzero(np.abs(yc) < 4 * size):
+            rc = float(np.hypot(xc[i], yc[j]))
+            if counts[i, j] > 0 or rc > 4 * size:
+                continue
+            near = np.abs(r - rc) < size / np.sqrt(2)
+            if not near.any():
+                continue
+            turn = (np.arctan2(yc[j], xc[i]) - phi[near] + np.pi) % (2 * np.pi) - np.pi
+            if _turnable(q1[near], turn, lo, hi).any():
+                counts[i, j] = 1.0
+    return counts
+
+
 def _fill_pinholes(counts: FloatArray) -> FloatArray:
     """Counts with every empty cell that has at least seven reached neighbours (of eight) given
     the mean count of its neighbours: a hole of one cell is below the grid's resolution and is
@@ -377,23 +407,25 @@ def _norm(metric: str, values: FloatArray | None) -> tuple[Any, str, str]:
     """Colour norm, colour map and colour-bar label of a metric."""
     from matplotlib.colors import LogNorm, Normalize
 
+    cmap = style.CLOUD_CMAP
     if metric == "density":
-        return LogNorm(vmin=1e-3, vmax=1.0), style.CLOUD_CMAP, "share of configurations per cell\n(relative to the densest, log)"
+        return LogNorm(vmin=1e-3, vmax=1.0), cmap, "share of configurations per cell\n(relative to the densest, log)"
     if metric == "reach":
         return Normalize(0.0, 1.0), "Blues", "reached"
     assert values is not None
     lo, hi = float(np.min(values)), float(np.max(values))
     if metric == "condition":
-        return Normalize(0.0, 1.0), style.CLOUD_CMAP, "inverse condition number σmin/σmax\nof the position Jacobian (mean per cell)"
+        return Normalize(0.0, 1.0), cmap, "inverse condition number σmin/σmax\nof the position Jacobian (mean per cell)"
     if metric == "manipulability":
-        return Normalize(0.0, hi if hi > 0 else 1.0), style.CLOUD_CMAP, "manipulability σ1σ2σ3 of the position\nJacobian [m³ per rad³] (mean per cell)"
-    return Normalize(lo, hi if hi > lo else lo + 1.0), style.CLOUD_CMAP, "tip height above the floor [m]"
+        label = "manipulability σ1σ2σ3 of the position\nJacobian [m³ per rad³] (mean per cell)"
+        return Normalize(0.0, hi if hi > 0 else 1.0), cmap, label
+    return Normalize(lo, hi if hi > lo else lo + 1.0), cmap, "tip height above the floor [m]"
 
 
 def _draw_section(ax: Any, X: FloatArray, Y: FloatArray, V: FloatArray | None, metric: str,
                   extent: tuple[float, float, float, float], norm: Any, cmap: str, gid: str,
-                  axis_rings: bool = False) -> Any:
-    xe, ye, stat, counts = _grid(X, Y, V, extent, metric, axis_rings)
+                  axis_rings: bool = False, centre: tuple[Any, ...] | None = None) -> Any:
+    xe, ye, stat, counts = _grid(X, Y, V, extent, metric, axis_rings, centre)
     mesh = ax.pcolormesh(xe, ye, stat.T, cmap=cmap, norm=norm, shading="flat", rasterized=True)
     mesh.set_gid(gid)
     if np.count_nonzero(counts):
@@ -471,6 +503,11 @@ def plot_workspace(
     L = max(scene_scale(chain, q), float(np.max(P.max(0) - P.min(0))) / 2)
     planar = float(np.ptp(h)) < 1e-6 * L
     norm, cmap, cb_label = _norm(metric, values)
+    if metric == "manipulability" and (planar or chain.dof < 3):
+        k = min(2 if planar else 3, chain.dof)
+        sig = "".join(f"σ{i + 1}" for i in range(k))
+        cb_label = (f"manipulability {sig} of the position\nJacobian [m{'²' if k == 2 else ''} per "
+                    f"rad{'²' if k == 2 else ''}] (mean per cell)")
     m = P.shape[0]
     with_cloud = layout in ("both", "cloud")
     sections = [] if layout == "cloud" else (["horizontal"] if planar else ["vertical", "horizontal"])
@@ -494,7 +531,7 @@ def plot_workspace(
                                height if sections else None)
     sec_axes: dict[str, Any] = {}
     Qs, Ps, Vs = Q, P, values
-    if sections and not planar:  # sections are thin: ten times more configurations (FK only)
+    if sections:  # sections are thin: ten times more configurations (FK only)
         Qx = sample_configurations(chain, int(min(10 * m, 400_000)), seed=None if seed is None else seed + 1,
                                    prismatic_range=prismatic_range)
         Qs, Ps = np.concatenate([Q, Qx]), np.concatenate([P, tip_positions(chain, Qx)])
@@ -525,7 +562,13 @@ def plot_workspace(
             copies = int(np.clip(np.ceil(min(50 * m, 2_000_000) / in_slab), 1, 512))
             X, Y, V = horizontal_section(frame, Qs, Ps, Vs, height=height, thickness=thick,
                                          copies=copies, seed=seed)
-            mesh = _draw_section(ax, X, Y, V, metric, (-R, R, -R, R), norm, cmap, "kinchain-section-horizontal")
+            centre = None
+            if frame.rotates:  # the distinct samples of the slab, to decide the cells at the axis
+                hs, xs, ys = frame.coordinates(Ps)
+                inside = np.abs(hs - height) < thick
+                centre = (np.hypot(xs, ys)[inside], np.arctan2(ys, xs)[inside], Qs[inside, 0], frame.q1_range)
+            mesh = _draw_section(ax, X, Y, V, metric, (-R, R, -R, R), norm, cmap, "kinchain-section-horizontal",
+                                 centre=centre)
             _horizontal_decor(ax, chain, q, frame, L, azimuth if "vertical" in sections else None, R)
             if planar:
                 ax.set_title("the plane of the arm", fontsize=style.FONT_SIZE)
@@ -685,7 +728,7 @@ def _horizontal_decor(ax: Any, chain: Chain, q: ArrayLike | None, frame: Section
     base.set_gid("kinchain-section-base")
     ax.add_patch(base)
     ax.plot([0], [0], marker="+", color="white", markersize=6, zorder=6)
-    h, x, y = _chain_in_plane(chain, q, frame, azimuth)
+    _, x, y = _chain_in_plane(chain, q, frame, azimuth)
     ax.plot(x, y, color=style.LINK_COLOR, linewidth=2.0, marker="o", markersize=3, markerfacecolor="white",
             zorder=6, alpha=0.8)[0].set_gid("kinchain-section-chain")
     if azimuth is not None:
