@@ -100,6 +100,15 @@ def positive_float(text: str) -> float:
     return x
 
 
+def geom_tolerance(text: str) -> float:
+    """argparse ``type=``: a geometric tolerance, a number in (0, 0.1) (rad, and relative to the
+    robot's size for distances)."""
+    x = _finite_float(text)
+    if not 0 < x < 0.1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 0.1) (rad), got {text!r}")
+    return x
+
+
 def nonnegative_float(text: str) -> float:
     """argparse ``type=``: a finite number >= 0 (a bad value is one argparse error line)."""
     x = _finite_float(text)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, check_description_output, load_robot, positive_float
+from kinchain.cli._common import add_robot_argument, check_description_output, geom_tolerance, load_robot
 from kinchain.description import save_description
 from kinchain.kinematics.derive import GEOM_TOL, DerivedDH, derive_dh
 
@@ -47,7 +47,7 @@ def register(sub: Any) -> None:
         "--tol", type=float, default=1e-9, help="self-check tolerance, m and rad (default 1e-9)"
     )
     p.add_argument(
-        "--geom-tol", type=positive_float, default=GEOM_TOL, metavar="RAD",
+        "--geom-tol", type=geom_tolerance, default=GEOM_TOL, metavar="RAD",
         help="tolerance of the special cases: axes within it of parallel are parallel, closer "
         f"than it times the robot's size intersecting (default {GEOM_TOL:g}; kept only when "
         "the self-check passes)",

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, is_urdf, load_robot, parse_robot_urdf, positive_float
+from kinchain.cli._common import add_robot_argument, geom_tolerance, is_urdf, load_robot, parse_robot_urdf
 from kinchain.kinematics.analysis import GEOM_TOL, Classification, RedundancyReport, classify, redundancy
 from kinchain.kinematics.chain import Chain
 from kinchain.loader import DESCRIPTION_SUFFIXES
@@ -45,7 +45,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the sampled configurations")
     p.add_argument(
-        "--geom-tol", type=positive_float, default=GEOM_TOL, metavar="RAD",
+        "--geom-tol", type=geom_tolerance, default=GEOM_TOL, metavar="RAD",
         help="tolerance of the geometric tests of the classification and the planarity test: "
         f"angles in rad, distances relative to the robot's size (default {GEOM_TOL:g})",
     )
