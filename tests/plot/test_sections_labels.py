@@ -261,3 +261,20 @@ def test_bad_workspace_options_are_refused(cli, tmp_path, capsys):
         plot_workspace(kinchain.load("ur5"), 10, layout="round")
     with pytest.raises(kinchain.KinchainError, match="metric"):
         workspace.sample_metric(kinchain.load("ur5"), np.zeros((1, 6)), "beauty")
+
+
+def test_cartesian_arm_sections_are_slabs_of_its_box():
+    # PPP: no revolute joint 1, so the sections keep the samples near the plane (a slab); the
+    # workspace is the box [0, 1] x [0, 0.5] x [0, 0.3]
+    ppp = kinchain.Chain.from_poe([[0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]], np.eye(4),
+                                  limits=[[0, 1], [0, 0.5], [0, 0.3]], name="ppp")
+    frame = section_frame(ppp)
+    assert not frame.rotates and frame.axis_name == "the z axis of {s}"
+    fig = plot_workspace(ppp, 4000, layout="sections", metric="reach", seed=0)
+    assert "through the z axis of {s}" in fig.kinchain_sections["vertical"].get_title()
+    for which, (lo, hi) in (("vertical", ((0, 1), (0, 0.3))), ("horizontal", ((0, 1), (0, 0.5)))):
+        xe, ye, counts = fig.kinchain_sections[which].kinchain_cells
+        X, Y = np.meshgrid((xe[:-1] + xe[1:]) / 2, (ye[:-1] + ye[1:]) / 2, indexing="ij")
+        size = xe[1] - xe[0]
+        inside = (X > lo[0] - size) & (X < lo[1] + size) & (Y > hi[0] - size) & (Y < hi[1] + size)
+        assert counts[~inside].sum() == 0 and counts.sum() > 0

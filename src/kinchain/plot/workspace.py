@@ -141,6 +141,8 @@ class SectionFrame:
         Whether joint 1 turns the whole arm rigidly about u (revolute, no pitch, no coupling).
     q1_range : (float, float)
         The range joint 1 is sampled in (rad).
+    axis_name : str
+        "axis 1", or "the z axis of {s}" when joint 1 is prismatic (for titles).
     """
 
     origin: FloatArray
@@ -149,6 +151,7 @@ class SectionFrame:
     e2: FloatArray
     rotates: bool
     q1_range: tuple[float, float]
+    axis_name: str = "axis 1"
 
     def coordinates(self, P: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Height h, and the in-plane coordinates x (along e1) and y (along e2) of points (m, 3)."""
@@ -174,7 +177,8 @@ def section_frame(robot: Chain | DHRobot, prismatic_range: tuple[float, float] |
     e2 = np.cross(u, e1)
     rotates = bool(rev and abs(pitch) < 1e-12 and chain.coupling is None and chain.dof > 0)
     lo, hi = sampling_ranges(chain, prismatic_range)[0] if chain.dof else (0.0, 0.0)
-    return SectionFrame(origin=c, axis=u, e1=e1, e2=e2, rotates=rotates, q1_range=(float(lo), float(hi)))
+    return SectionFrame(origin=c, axis=u, e1=e1, e2=e2, rotates=rotates, q1_range=(float(lo), float(hi)),
+                        axis_name="axis 1" if rev else "the z axis of {s}")
 
 
 # ------------------------------------------------------------------------------ metrics
@@ -552,9 +556,9 @@ def plot_workspace(
             _vertical_decor(ax, chain, q, frame, azimuth, R, bottom, band, L, height)
             how = ("every sample turned into the plane by joint 1" if frame.rotates
                    else f"samples within ±{0.03 * L:.2g} m of the plane")
-            ax.set_title(f"vertical section through axis 1 (azimuth {np.degrees(azimuth):.0f}°)\n{how}",
+            ax.set_title(f"vertical section through {frame.axis_name} (azimuth {np.degrees(azimuth):.0f}°)\n{how}",
                          fontsize=style.FONT_SIZE)
-            ax.set_xlabel(f"distance from axis 1 in the section plane [m] ({len(S):,} points)")
+            ax.set_xlabel(f"distance from {frame.axis_name} in the section plane [m] ({len(S):,} points)")
             ax.set_ylabel("height above the floor [m]")
         else:
             thick = 0.02 * L if not planar else 1e-6 * L + 1e-12
