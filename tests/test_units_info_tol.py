@@ -171,6 +171,7 @@ def test_dh_degrees_mm_output_reads_back_and_info_echoes_the_units(capsys, tmp_p
     np.testing.assert_allclose(back.fk(q), kinchain.load("panda").fk(q), atol=1e-12)
     rc, out, _ = run(capsys, "info", out_file)
     assert "the file states mm, deg" in out
+    assert "[-2.897, 2.897] rad = [-166, 166] deg" in out  # limits also in the file's unit
     rc, out, _ = run(capsys, "info", out_file, "--json")
     assert json.loads(out)["units"] == {"length": "m", "angle": "rad", "file": {"length": "mm", "angle": "deg"}}
     # JSON in the asked units, and says so

@@ -61,8 +61,11 @@ def _fmt_vec(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:.4g}" for x in v + 0.0) + ")"
 
 
-def joints_table(chain: Chain) -> str:
-    """The joints of a chain: name, type, axis and a point on it (in {s}, q = 0), limits."""
+def joints_table(chain: Chain, units: tuple[str, str] | None = None) -> str:
+    """The joints of a chain: name, type, axis and a point on it (in {s}, q = 0), limits (also
+    in the file's `units` where those are not m and rad)."""
+    from kinchain.description import ANGLE_UNITS, LENGTH_UNITS
+
     head = ["#", "name", "type", "axis in {s}", "point on axis [m]", "limits"]
     rows = []
     for i, (name, t) in enumerate(zip(chain.joint_names, chain.joint_types, strict=True)):
@@ -77,6 +80,10 @@ def joints_table(chain: Chain) -> str:
             lim = "none"
         else:
             lim = f"[{chain.limits[i, 0]:.4g}, {chain.limits[i, 1]:.4g}] {unit}"
+            own = None if units is None else (units[1] if t == "revolute" else units[0])
+            if own is not None and own not in ("m", "rad"):
+                f = ANGLE_UNITS[own] if t == "revolute" else LENGTH_UNITS[own]
+                lim += f" = [{chain.limits[i, 0] / f:.4g}, {chain.limits[i, 1] / f:.4g}] {own}"
         if chain.coupling is not None and name not in chain.coordinate_names:
             lim += " (mimic)"
         rows.append([str(i + 1), name, t, axis, point, lim])
@@ -143,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     out += [
         "",
         "joints (at q = 0):",
-        joints_table(chain),
+        joints_table(chain, units),
         "",
         "classification:",
         cls.summary(),
