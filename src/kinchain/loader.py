@@ -14,6 +14,7 @@ from kinchain.kinematics.dh import DHRobot
 __all__ = ["load", "load_model"]
 
 URDF_SUFFIXES = (".urdf", ".xacro", ".urdf.xacro")
+MJCF_SUFFIXES = (".xml", ".mjcf")
 DESCRIPTION_SUFFIXES = (".toml", ".yaml", ".yml")
 
 
@@ -22,7 +23,8 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
 
     `source` is a built-in robot name (see `kinchain.robots.names`), a path to a TOML or
     YAML description file (``.toml``, ``.yaml``, ``.yml``), a URDF or xacro file
-    (``xacro_args={...}`` passes xacro arguments), or a `Chain`/`DHRobot` (returned as is).
+    (``xacro_args={...}`` passes xacro arguments), a MuJoCo MJCF file (``.xml``, ``.mjcf``),
+    or a `Chain`/`DHRobot` (returned as is).
     `params` go to a built-in robot's builder (link lengths) or to the URDF loader.
     """
     if isinstance(source, (Chain, DHRobot)):
@@ -48,6 +50,12 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
         except ImportError as exc:  # pragma: no cover - the URDF module ships with kinchain
             raise KinchainError(f"{text}: URDF support is unavailable: {exc}") from exc
         return urdf.load_urdf(path, **params)
+    if lower.endswith(MJCF_SUFFIXES):
+        if not path.exists():
+            raise KinchainError(f"{text}: no such file")
+        from kinchain.mjcf import load_mjcf
+
+        return load_mjcf(path, **params)
     if lower.endswith(DESCRIPTION_SUFFIXES):
         if params:
             raise KinchainError(f"parameters {sorted(params)} are not accepted for a description file")
@@ -56,7 +64,7 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
         return load_description(path)
     if path.exists():
         raise KinchainError(
-            f"{text}: unknown file type; expected {', '.join(DESCRIPTION_SUFFIXES + URDF_SUFFIXES)}"
+            f"{text}: unknown file type; expected {', '.join(DESCRIPTION_SUFFIXES + URDF_SUFFIXES + MJCF_SUFFIXES)}"
         )
     raise KinchainError(
         f"unknown robot {text!r}: not a built-in robot ({', '.join(robots.ROBOTS)}) and no such file"
@@ -70,10 +78,11 @@ def load(source: Any, *, base: str | None = None, tip: str | None = None, **para
     ----------
     source : str, path, Chain or DHRobot
         A built-in robot (``"ur5"``, ``"panda"``, …), a TOML or YAML description, a
-        URDF/xacro file, or a ready model (a `DHRobot` is converted with ``to_chain()``).
+        URDF/xacro file, a MuJoCo MJCF file (``.xml``), or a ready model (a `DHRobot` is converted with ``to_chain()``).
     base, tip : str, optional
         Frames (link names) between which to take the chain; the result is expressed in the
-        `base` frame. For a URDF these pick the chain in the tree.
+        `base` frame. For a URDF these pick the chain in the tree, for MJCF they name bodies
+        or sites.
     **params
         Link lengths of a parameterised built-in robot (``load("planar3r", L1=0.5)``) or
         options of the URDF loader.
@@ -86,7 +95,7 @@ def load(source: Any, *, base: str | None = None, tip: str | None = None, **para
     """
     if isinstance(source, (str, os.PathLike)):
         lower = os.fspath(source).lower()
-        if lower.endswith(URDF_SUFFIXES):
+        if lower.endswith(URDF_SUFFIXES + MJCF_SUFFIXES):
             model = load_model(source, base=base, tip=tip, **params)
             base = tip = None
         else:

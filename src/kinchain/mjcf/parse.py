@@ -1,0 +1,902 @@
+"""Reading MuJoCo MJCF files into kinchain's robot model, safely, with line numbers.
+
+The XML layer is the URDF reader's (`kinchain.urdf.parse`): `defusedxml.sax` with document type
+declarations refused (no entities, no external references), a size limit before parsing, and
+the line of every start tag from the SAX locator. On top of it this module implements the part
+of MJCF that fixes the kinematic tree, with MuJoCo's semantics (the MuJoCo XML reference,
+mujoco.readthedocs.io/en/stable/XMLreference.html, and its ``mj_kinematics``):
+
+* ``<include file>`` is replaced by the children of the included file's top element. The file
+  is looked up relative to the main file's folder, then relative to the including file's folder
+  (the order MuJoCo 4 follows); include loops, more than `MAX_INCLUDE_DEPTH` levels or
+  `MAX_INCLUDES` files, and more than `max_bytes` in all are refused. Nothing else is read.
+* ``<compiler>``: ``angle`` (``degree``, MJCF's default, or ``radian``) applies to ``euler``,
+  the angle of ``axisangle``, and a hinge's ``range``, ``ref`` and ``springref``; ``eulerseq``
+  (default ``xyz``: lower case = axes of the rotating frame, upper case = fixed axes, mixed
+  allowed); ``autolimits`` (default true: a joint with a ``range`` is limited).
+* ``<default>`` classes, nested (a class inherits its parent's values) and chosen by an
+  element's ``class``, else by the nearest ``childclass`` of an enclosing body or frame, else
+  ``main``.
+* Orientation: ``quat`` (w x y z, normalised), ``axisangle``, ``euler``, ``xyaxes`` (y made
+  orthogonal to x), ``zaxis`` (the smallest rotation taking z to it; within 1e-7 of ±z MuJoCo
+  takes the identity or π about x), ``fromto`` for sites; at most one per element.
+* A body's pose in its parent is ``T = Trans(pos) R``; its joints act in order, each in the
+  frame left by the previous one: a hinge turns by ``qpos - ref`` about ``axis`` through
+  ``pos``, a slide moves by ``(qpos - ref) axis`` (``qpos0 = ref``), so that kinchain's joint
+  value is MuJoCo's ``qpos``. ``springref`` does not move anything.
+
+The result is a `UrdfRobot` (the same tree and chain machinery as URDF): a link per body (the
+world body is ``world``), per named site (a fixed joint from its body) and per joint frame of a
+body whose joints are not all at the body origin; hinge -> ``revolute`` (limited) or
+``continuous``, slide -> ``prismatic``, no joint -> ``fixed``, ball and free -> ``floating``
+(refused on a chain). ``<equality><joint>`` constraints with a linear ``polycoef``
+become mimic joints: ``y - y0 = a0 + a1 (x - x0)`` gives ``y = a1 x + (y0 + a0 - a1 x0)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError
+from kinchain.lie.coords import euler_from_matrix
+from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
+from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
+
+__all__ = [
+    "DEFAULT_MAX_BYTES",
+    "MAX_INCLUDES",
+    "MAX_INCLUDE_DEPTH",
+    "MjcfModel",
+    "MjcfWarning",
+    "parse_mjcf",
+]
+
+#: Largest MJCF input accepted, all included files together, in bytes (16 MiB).
+DEFAULT_MAX_BYTES = 16 * 1024 * 1024
+#: Deepest nesting of ``<include>`` (a file that includes a file that includes ...).
+MAX_INCLUDE_DEPTH = 16
+#: Most ``<include>`` elements followed in one model.
+MAX_INCLUDES = 256
+#: Deepest nesting of bodies and frames.
+MAX_BODY_DEPTH = 1000
+#: MuJoCo's threshold for `zaxis` near ±z (found against MuJoCo 4.0: |z0 × z| < 1e-7).
+ZAXIS_EPS = 1e-7
+
+_JOINT_TYPES = ("hinge", "slide", "ball", "free")
+_BODY_CHILDREN = {
+    "body", "frame", "joint", "freejoint", "geom", "site", "camera", "light", "inertial",
+    "plugin", "attach", "composite", "flexcomp", "replicate",
+}
+_FRAME_CHILDREN = {"body", "frame", "geom", "site", "camera", "light", "attach", "replicate"}
+_TOP = {
+    "compiler", "option", "size", "visual", "statistic", "default", "extension", "custom",
+    "asset", "worldbody", "contact", "deformable", "equality", "tendon", "actuator", "sensor",
+    "keyframe", "plugin",
+}
+_TREE = ("body", "frame", "site", "joint", "freejoint", "attach", "composite", "flexcomp", "replicate")
+_ORIENT = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
+
+
+class MjcfWarning(UrdfWarning):
+    """Something in an MJCF file that kinchain ignored or interpreted (e.g. a nonlinear
+    joint coupling, kept as an independent coordinate)."""
+
+
+@dataclass
+class _El:
+    """An XML element with the file it came from (includes mix files)."""
+
+    tag: str
+    attrib: dict[str, str]
+    line: int
+    source: str
+    children: list[_El] = field(default_factory=list)
+
+
+def _convert(node: _Node, source: str) -> _El:
+    root = _El(node.tag, node.attrib, node.line, source)
+    stack = [(node, root)]
+    while stack:
+        n, e = stack.pop()
+        for c in n.children:
+            ce = _El(c.tag, c.attrib, c.line, source)
+            e.children.append(ce)
+            stack.append((c, ce))
+    return root
+
+
+def _fail(el: _El | None, what: str, msg: str, source: str = "<mjcf>") -> KinchainError:
+    where = source if el is None else f"{el.source}:{el.line}"
+    return KinchainError(f"{where}: error: {_clip(what, 120)}: {_clip(msg, 600)}")
+
+
+def _describe(el: _El) -> str:
+    name = el.attrib.get("name")
+    return f"{el.tag} {_clip(name, 80)!r}" if name else f"<{el.tag}>"
+
+
+# ------------------------------------------------------------------------------ reading
+def _read_file(path: Path, budget: list[int], max_bytes: int, el: _El | None, what: str) -> bytes:
+    if not path.exists():
+        raise _fail(el, what, f"no such file {str(path)!r}", str(path))
+    if not path.is_file():
+        raise _fail(el, what, f"{str(path)!r} is not a regular file", str(path))
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(budget[0] + 1)
+    except OSError as exc:
+        raise _fail(el, what, f"cannot read {str(path)!r}: {exc.strerror or exc}", str(path)) from None
+    if len(data) > budget[0]:
+        where = str(path) if el is None else f"{el.source}:{el.line}"
+        raise KinchainError(
+            f"{where}: error: {what}: the model is larger than the limit of {max_bytes} bytes "
+            "(max_bytes), included files counted"
+        )
+    budget[0] -= len(data)
+    return data
+
+
+def _xml(data: bytes, source: str) -> _El:
+    try:
+        node = _parse_xml(data, source)
+    except KinchainError as exc:
+        raise KinchainError(str(exc).replace("refused in URDF", "refused in MJCF")) from None
+    return _convert(node, source)
+
+
+def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_bytes: int) -> None:
+    """Replace every ``<include>`` by the children of the included file's top element."""
+    count = [0]
+    top_file = None if main_dir is None else root.source
+
+    def expand(children: list[_El], depth: int, files: tuple[str, ...]) -> list[_El]:
+        out: list[_El] = []
+        for c in children:
+            if c.tag != "include":
+                out.append(c)
+                pending.append((c, depth, files))
+                continue
+            what = "<include>"
+            name = c.attrib.get("file")
+            if not name:
+                raise _fail(c, what, "missing the attribute `file`")
+            if main_dir is None:
+                raise _fail(c, what, "an include needs the model to be read from a file (a path)")
+            if c.children:
+                raise _fail(c, what, "an <include> cannot have child elements")
+            p = Path(name)
+            candidates = [p] if p.is_absolute() else [main_dir / p, Path(c.source).parent / p]
+            found = next((q for q in candidates if q.is_file()), None)
+            if found is None:
+                looked = " or ".join(repr(str(q)) for q in dict.fromkeys(candidates))
+                raise _fail(c, what, f"included file {_clip(name, 200)!r} not found (looked for {looked})")
+            real = str(found.resolve())
+            if real in files:
+                loop = " -> ".join(Path(f).name for f in (*files, real))
+                raise _fail(c, what, f"include loop: {loop}")
+            if depth + 1 > MAX_INCLUDE_DEPTH:
+                raise _fail(c, what, f"includes nested deeper than {MAX_INCLUDE_DEPTH} levels")
+            count[0] += 1
+            if count[0] > MAX_INCLUDES:
+                raise _fail(c, what, f"more than {MAX_INCLUDES} included files")
+            sub = _xml(_read_file(found, budget, max_bytes, c, what), str(found))
+            out.extend(expand(sub.children, depth + 1, (*files, real)))
+        return out
+
+    pending: list[tuple[_El, int, tuple[str, ...]]] = []
+    start = (str(Path(top_file).resolve()),) if top_file else ()
+    root.children = expand(root.children, 0, start)
+    while pending:
+        el, depth, files = pending.pop()
+        if el.children:
+            el.children = expand(el.children, depth, files)
+
+
+# ------------------------------------------------------------------------------ numbers
+def _floats(el: _El, attr: str, text: str, n: int | tuple[int, int], what: str) -> tuple[float, ...]:
+    lo, hi = (n, n) if isinstance(n, int) else n
+    parts = text.split(maxsplit=hi)
+    if not lo <= len(parts) <= hi:
+        got = str(len(parts)) if len(parts) <= hi else "more"
+        want = str(lo) if lo == hi else f"{lo} to {hi}"
+        raise _fail(el, what, f'{attr}="{_clip(text, 80)}": expected {want} numbers, got {got}')
+    out = []
+    for p in parts:
+        try:
+            if "_" in p:  # Python's float() takes "1_000"; MuJoCo does not
+                raise ValueError(p)
+            x = float(p)
+        except ValueError:
+            raise _fail(el, what, f'{attr}="{_clip(text, 80)}": {_clip(p, 40)!r} is not a number') from None
+        if not math.isfinite(x):
+            raise _fail(el, what, f'{attr}="{_clip(text, 80)}": expected finite numbers, got {p!r}')
+        out.append(x)
+    return tuple(out)
+
+
+def _keyword(el: _El, attr: str, text: str, allowed: tuple[str, ...], what: str) -> str:
+    if text not in allowed:
+        raise _fail(el, what, f'{attr}="{_clip(text, 40)}": expected one of {list(allowed)}')
+    return text
+
+
+def _unit(v: FloatArray, el: _El, what: str, attr: str, eps: float = 1e-14) -> FloatArray:
+    n = float(np.linalg.norm(v))
+    if n < eps:
+        raise _fail(el, what, f"{attr}: the vector {[float(x) for x in v]} is too small")
+    return v / n
+
+
+def _rot(axis: FloatArray, angle: float) -> FloatArray:
+    """Rotation by `angle` about the unit `axis` (Rodrigues' formula)."""
+    x, y, z = axis
+    c, s = math.cos(angle), math.sin(angle)
+    C = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+        ]
+    )
+
+
+def _quat_matrix(q: FloatArray) -> FloatArray:
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _homog(R: FloatArray | None = None, p: Any = None) -> FloatArray:
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    if p is not None:
+        T[:3, 3] = p
+    return T
+
+
+@dataclass(frozen=True)
+class _MatrixOrigin(Origin):
+    """An `Origin` that keeps its exact rotation matrix (MJCF quaternions are not rpy
+    angles: going through rpy would lose digits near pitch = ±π/2); `rpy` is for display and
+    export."""
+
+    rot: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+    @property
+    def matrix(self) -> FloatArray:
+        return _homog(np.array(self.rot).reshape(3, 3), self.xyz)
+
+    @property
+    def is_identity(self) -> bool:
+        return self.xyz == (0.0, 0.0, 0.0) and self.rot == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _origin(T: FloatArray) -> Origin:
+    R = T[:3, :3]
+    rpy, _ = euler_from_matrix(R, "xyz", return_gimbal_lock=True)
+    xyz = (float(T[0, 3]), float(T[1, 3]), float(T[2, 3]))
+    return _MatrixOrigin(
+        xyz=xyz,
+        rpy=(float(rpy[0]), float(rpy[1]), float(rpy[2])),
+        rot=tuple(float(v) for v in R.reshape(9)),
+    )
+
+
+# ------------------------------------------------------------------------------ the model
+@dataclass(frozen=True, eq=False)
+class MjcfModel:
+    """An MJCF model as kinchain sees it: the kinematic tree as a `UrdfRobot` plus what MJCF
+    adds (joint kinds, which links are bodies and sites).
+
+    Attributes
+    ----------
+    robot : UrdfRobot
+        Links: ``world``, every body, every named site, and joint frames ``BODY:JOINT`` (the
+        frame after joint JOINT of a body with several joints or an off-origin hinge).
+    bodies : tuple of str
+        Link names of the bodies, in MuJoCo's body order (``bodies[i]`` is body id ``i``;
+        unnamed bodies are called ``body<i>``).
+    sites : dict
+        MuJoCo site name -> link name (the same, unless it clashes with a body name: then
+        ``site:NAME``).
+    joint_kinds : dict
+        Joint name -> MJCF type (``hinge``, ``slide``, ``ball``, ``free``).
+    locked : dict
+        Joints that an ``<equality><joint>`` without ``joint2`` holds at ``qpos = ref + a0``
+        (fixed joints in `robot`) -> that value.
+    source : str
+    """
+
+    robot: UrdfRobot
+    bodies: tuple[str, ...]
+    sites: dict[str, str]
+    joint_kinds: dict[str, str]
+    locked: dict[str, float]
+    source: str
+
+    @property
+    def name(self) -> str:
+        return self.robot.name
+
+    def frame(self, name: str) -> str:
+        """The link name of body or site `name` (bodies first)."""
+        if name in self.robot._index["links"]:
+            return name
+        if name in self.sites:
+            return self.sites[name]
+        raise KinchainError(
+            f"{self.source}: no body or site {_clip(name, 80)!r}; bodies are {_some(list(self.bodies))}, "
+            f"sites {_some(list(self.sites))}"
+        )
+
+    def chain(self, base: str | None = None, tip: str | None = None) -> Any:
+        """The serial chain from body/site `base` to body/site `tip`, in the `base` frame.
+
+        `base` defaults to the world, or to the body of a free joint that the path from the
+        world to `tip` starts with (a floating base: the chain is then in that body's frame);
+        `tip` defaults to the single leaf below `base` (several: an error lists them). Ball
+        and free joints on the chain are refused.
+        """
+        from kinchain.urdf.chain import chain_from_urdf, default_tip
+
+        robot = self.robot
+        b = None if base is None else self.frame(str(base))
+        t = None if tip is None else self.frame(str(tip))
+        if b is None:
+            b = robot.root
+            if t is not None:
+                path = robot.path(b, t)
+                if path and self.joint_kinds.get(path[0].name) == "free":
+                    b = path[0].child
+            else:
+                free = [j for j in robot.child_joints(b) if self.joint_kinds.get(j.name) == "free"]
+                others = [j for j in robot.child_joints(b) if j not in free]
+                if len(free) == 1 and not any(robot.leaves_below(j.child) for j in others):
+                    b = free[0].child
+        if t is None:
+            t = default_tip(robot, b)
+        for j in robot.path(b, t):
+            kind = self.joint_kinds.get(j.name)
+            if kind in ("ball", "free"):
+                raise KinchainError(
+                    f"{self.source}: joint {j.name!r} on the chain {b!r} -> {t!r} is a {kind} joint; "
+                    "a serial chain takes hinge, slide and fixed (weld) joints only"
+                    + (" (a free joint at the root is the base: leave base unset or pick a body below it)"
+                       if kind == "free" else " (pick a base below it with base=...)")
+                )
+        return chain_from_urdf(robot, b, t)
+
+    def __repr__(self) -> str:
+        return (
+            f"MjcfModel(name={self.name!r}, bodies={len(self.bodies)}, sites={len(self.sites)}, "
+            f"joints={len(self.joint_kinds)}, leaves={list(self.robot.leaves)[:10]})"
+        )
+
+
+def _some(names: list[str], k: int = 20) -> str:
+    if len(names) <= k:
+        return str(names)
+    return str(names[:k])[:-1] + f", ... ({len(names)} in all)]"
+
+
+class _Reader:
+    """One pass over the expanded element tree: compiler, defaults, bodies, equalities."""
+
+    def __init__(self, root: _El, source: str) -> None:
+        self.root = root
+        self.source = source
+        self.angle_scale = math.pi / 180.0  # MJCF's default angle unit is the degree
+        self.eulerseq = "xyz"
+        self.autolimits = True
+        self.classes: dict[str, dict[str, dict[str, str]]] = {}
+        self.links: list[Link] = []
+        self.joints: list[Joint] = []
+        self.link_names: set[str] = set()
+        self.joint_names: set[str] = set()
+        self.bodies: list[str] = []
+        self.sites: dict[str, str] = {}
+        self.kinds: dict[str, str] = {}
+        self.refs: dict[str, float] = {}
+        self.locked: dict[str, float] = {}
+
+    # ---- compiler and defaults
+    def compiler(self) -> None:
+        for el in self.root.children:
+            if el.tag != "compiler":
+                continue
+            what = "<compiler>"
+            a = el.attrib
+            if "angle" in a:
+                unit = _keyword(el, "angle", a["angle"], ("degree", "radian"), what)
+                self.angle_scale = math.pi / 180.0 if unit == "degree" else 1.0
+            if "eulerseq" in a:
+                seq = a["eulerseq"]
+                if len(seq) != 3 or any(ch not in "xyzXYZ" for ch in seq):
+                    raise _fail(el, what, f'eulerseq="{_clip(seq, 20)}": expected 3 letters of xyzXYZ')
+                self.eulerseq = seq
+            if "autolimits" in a:
+                self.autolimits = _keyword(el, "autolimits", a["autolimits"], ("true", "false"), what) == "true"
+            if a.get("coordinate", "local") != "local":
+                raise _fail(el, what, f'coordinate="{_clip(a["coordinate"], 20)}": only local coordinates '
+                            "are supported (MuJoCo removed global coordinates in 2.3.3)")
+
+    def defaults(self) -> None:
+        self.classes["main"] = {}
+        stack: list[tuple[_El, str]] = []
+        for el in self.root.children:
+            if el.tag == "default":
+                cls = el.attrib.get("class", "main")
+                if cls != "main":
+                    self._add_class(el, cls, "main")
+                    stack.append((el, cls))
+                else:
+                    stack.append((el, "main"))
+        while stack:
+            el, cls = stack.pop()
+            # the class's own values first: a nested class inherits them wherever they stand
+            for c in el.children:
+                if c.tag != "default":
+                    self.classes[cls].setdefault(c.tag, {}).update(c.attrib)
+            for c in el.children:
+                if c.tag == "default":
+                    sub = c.attrib.get("class")
+                    if not sub:
+                        raise _fail(c, "<default>", "a nested <default> needs a `class`")
+                    self._add_class(c, sub, cls)
+                    stack.append((c, sub))
+
+    def _add_class(self, el: _El, name: str, parent: str) -> None:
+        if name in self.classes:
+            raise _fail(el, "<default>", f"repeated default class {_clip(name, 80)!r}")
+        # a class starts from its parent's values (complete: a parent's own values are read
+        # before its nested classes are made)
+        self.classes[name] = {tag: dict(d) for tag, d in self.classes[parent].items()}
+
+    def attrs(self, el: _El, childclass: str | None, tag: str | None = None) -> dict[str, str]:
+        """The element's attributes over its default class's (for `tag`, default its own)."""
+        cls = el.attrib.get("class", childclass or "main")
+        if cls not in self.classes:
+            raise _fail(el, _describe(el), f"unknown default class {_clip(cls, 80)!r}")
+        out = dict(self.classes[cls].get(tag or el.tag, {}))
+        out.pop("class", None)
+        out.update(el.attrib)
+        return out
+
+    # ---- orientation
+    def orientation(self, el: _El, a: dict[str, str], what: str, own: dict[str, str]) -> FloatArray:
+        """The rotation that `el`'s attributes give (its own attributes win over defaults)."""
+        mine = [k for k in _ORIENT if k in own]
+        keys = mine or [k for k in _ORIENT if k in a]
+        src = own if mine else a
+        if len(keys) > 1:
+            raise _fail(el, what, f"several orientations given ({', '.join(keys)}); MJCF allows one")
+        if not keys:
+            return np.eye(3)
+        k = keys[0]
+        text = src[k]
+        if k == "quat":
+            q = np.array(_floats(el, k, text, 4, what))
+            n = float(np.linalg.norm(q))
+            if n < 1e-14:
+                raise _fail(el, what, "quat: a zero quaternion is not a rotation")
+            return _quat_matrix(q / n)
+        if k == "axisangle":
+            v = _floats(el, k, text, 4, what)
+            return _rot(_unit(np.array(v[:3]), el, what, k), v[3] * self.angle_scale)
+        if k == "euler":
+            v = _floats(el, k, text, 3, what)
+            R = np.eye(3)
+            for ang, ax in zip(v, self.eulerseq, strict=True):
+                e = np.zeros(3)
+                e["xyz".index(ax.lower())] = 1.0
+                Ri = _rot(e, ang * self.angle_scale)
+                # lower case: about the rotating frame's axes (post-multiply); upper: fixed axes
+                R = R @ Ri if ax.islower() else Ri @ R
+            return R
+        if k == "xyaxes":
+            v = np.array(_floats(el, k, text, 6, what))
+            x = _unit(v[:3], el, what, "xyaxes (x)")
+            y = _unit(v[3:] - x * float(x @ v[3:]), el, what, "xyaxes (y, orthogonal to x)")
+            return np.column_stack([x, y, np.cross(x, y)])
+        # zaxis: the minimal rotation taking (0, 0, 1) to z
+        z = _unit(np.array(_floats(el, k, text, 3, what)), el, what, k)
+        return _z2rot(z)
+
+    def pose(self, el: _El, a: dict[str, str], what: str) -> FloatArray:
+        if "fromto" in a and el.tag == "site":
+            v = np.array(_floats(el, "fromto", a["fromto"], 6, what))
+            d = v[:3] - v[3:]  # MuJoCo's frame for fromto has z from `to` towards `from`
+            if float(np.linalg.norm(d)) < 1e-14:
+                raise _fail(el, what, "fromto: the two points coincide")
+            return _homog(_z2rot(d / np.linalg.norm(d)), (v[:3] + v[3:]) / 2)
+        p = _floats(el, "pos", a["pos"], 3, what) if "pos" in a else (0.0, 0.0, 0.0)
+        return _homog(self.orientation(el, a, what, el.attrib), p)
+
+    # ---- names
+    def _link_name(self, name: str) -> str:
+        """`name`, or `name~2`, `name~3`, ... if taken by a link or a body named in the file."""
+        out, k = name, 2
+        while out in self.link_names or out in self._real_bodies:
+            out, k = f"{name}~{k}", k + 1
+        self.link_names.add(out)
+        return out
+
+    def _joint_name_free(self, name: str) -> str:
+        out, k = name, 2
+        while out in self.joint_names or out in self._real_joints:
+            out, k = f"{name}~{k}", k + 1
+        self.joint_names.add(out)
+        return out
+
+    def add_link(self, name: str, el: _El | None) -> None:
+        self.links.append(Link(name, line=None if el is None else el.line))
+
+    def add_joint(self, name: str, jtype: str, parent: str, child: str, T: FloatArray, el: _El | None,
+                  axis: FloatArray | None = None, limit: Limit | None = None) -> None:
+        ax = (1.0, 0.0, 0.0) if axis is None else (float(axis[0]), float(axis[1]), float(axis[2]))
+        self.joints.append(
+            Joint(name, jtype, parent, child, _origin(T), ax, ax, limit, None, None,
+                  None if el is None else el.line)
+        )
+
+    # ---- the body tree
+    def worldbody(self) -> None:
+        self.link_names.add("world")
+        self.add_link("world", None)
+        self.bodies.append("world")
+        worlds = [el for el in self.root.children if el.tag == "worldbody"]
+        # names first: generated names (unnamed bodies, joints) must not take a real one
+        for w in worlds:
+            stack = list(w.children)
+            while stack:
+                el = stack.pop()
+                if el.tag in ("body", "joint") and el.attrib.get("name"):
+                    (self._real_bodies if el.tag == "body" else self._real_joints).add(el.attrib["name"])
+                stack.extend(el.children)
+        # bodies in MuJoCo's order (depth first, document order)
+        todo: list[tuple[_El, str, FloatArray, str | None, int]] = []
+        for w in reversed(worlds):
+            if "childclass" in w.attrib or "class" in w.attrib:
+                raise _fail(w, "<worldbody>", "the world body takes no class or childclass")
+            todo.extend(self._children_todo(w, "world", np.eye(4), None, 0))
+        while todo:
+            el, parent, T, cc, depth = todo.pop()
+            if depth > MAX_BODY_DEPTH:
+                raise _fail(el, _describe(el), f"bodies and frames nested deeper than {MAX_BODY_DEPTH}")
+            if el.tag == "frame":
+                Tf = T @ self.pose(el, el.attrib, _describe(el))
+                todo.extend(self._children_todo(el, parent, Tf, el.attrib.get("childclass", cc), depth + 1))
+            elif el.tag == "body":
+                todo.extend(self.body(el, parent, T, cc, depth))
+            elif el.tag == "site":
+                self.site(el, parent, T, cc)
+            elif el.tag in ("joint", "freejoint"):
+                if parent == "world":  # inside a body, the body has taken its joints already
+                    raise _fail(el, _describe(el), "a joint in the world body (joints belong to bodies)")
+            else:
+                raise _fail(el, f"<{el.tag}>", f"<{el.tag}> is not supported by kinchain's MJCF reader "
+                            "(expand it into plain bodies first, e.g. save the compiled model with MuJoCo)")
+
+    def _children_todo(self, el: _El, parent: str, T: FloatArray, cc: str | None,
+                       depth: int) -> list[tuple[_El, str, FloatArray, str | None, int]]:
+        allowed = _BODY_CHILDREN if el.tag == "body" else _FRAME_CHILDREN
+        for c in el.children:
+            if c.tag not in allowed:
+                raise _fail(c, f"<{_clip(c.tag, 40)}>", f"unknown element in <{el.tag}>")
+        return [(c, parent, T, cc, depth) for c in reversed(el.children) if c.tag in _TREE]
+
+    def _collect_joints(self, el: _El, cc: str | None) -> list[tuple[_El, FloatArray, str | None]]:
+        """The body's joints in document order, with the pose of the frame that holds them."""
+        out = []
+        stack: list[tuple[_El, FloatArray, str | None]] = [(el, np.eye(4), cc)]
+        while stack:
+            e, T, c = stack.pop()
+            for ch in e.children:
+                if ch.tag in ("joint", "freejoint"):
+                    out.append((ch, T, c))
+            for ch in reversed(e.children):
+                if ch.tag == "frame":
+                    stack.append((ch, T @ self.pose(ch, ch.attrib, _describe(ch)),
+                                  ch.attrib.get("childclass", c)))
+        # a frame's joints follow the joints before it in the document: sort by position
+        order = {id(j): k for k, j in enumerate(_walk_joints(el))}
+        out.sort(key=lambda t: order[id(t[0])])
+        return out
+
+    def body(self, el: _El, parent: str, T_container: FloatArray, cc: str | None,
+             depth: int) -> list[tuple[_El, str, FloatArray, str | None, int]]:
+        idx = len(self.bodies)
+        raw = el.attrib.get("name")
+        if raw:
+            if raw == "world":
+                raise _fail(el, _describe(el), "the name 'world' is the world body's")
+            if raw in self._seen_bodies:
+                raise _fail(el, _describe(el), "repeated body name")
+            self._seen_bodies.add(raw)
+            self.link_names.add(raw)
+            name = raw
+        else:
+            name = self._link_name(f"body{idx}")
+        self.bodies.append(name)
+        what = f"body {_clip(name, 80)!r}"
+        if "class" in el.attrib:
+            raise _fail(el, what, "a body takes `childclass`, not `class`")
+        mycc = el.attrib.get("childclass", cc)
+        if mycc is not None and mycc not in self.classes:
+            raise _fail(el, what, f"unknown default class {_clip(mycc, 80)!r} in childclass")
+        T_pb = T_container @ self.pose(el, el.attrib, what)
+        self.add_link(name, el)
+        self._body_joints(el, name, parent, T_pb, self._collect_joints(el, mycc))
+        return self._children_todo(el, name, np.eye(4), mycc, depth + 1)
+
+    def _joint_name(self, j: _El, body: str, k: int) -> str:
+        raw = j.attrib.get("name")
+        if raw:
+            if raw in self.kinds:
+                raise _fail(j, f"joint {_clip(raw, 80)!r}", "repeated joint name")
+            self.joint_names.add(raw)
+            return raw
+        return self._joint_name_free(f"{body}:joint{k}")
+
+    def _body_joints(self, el: _El, body: str, parent: str, T_pb: FloatArray,
+                     jels: list[tuple[_El, FloatArray, str | None]]) -> None:
+        if not jels:
+            self.add_joint(self._joint_name_free(f"{body}:weld"), "fixed", parent, body, T_pb, el)
+            return
+        residual = T_pb
+        prev = parent
+        for k, (j, Tf, cc) in enumerate(jels):
+            name = self._joint_name(j, body, k)
+            what = f"joint {_clip(name, 80)!r}"
+            if j.tag == "freejoint":
+                jtype = "free"
+                a = dict(j.attrib)
+            else:
+                a = self.attrs(j, cc)
+                jtype = _keyword(j, "type", a.get("type", "hinge"), _JOINT_TYPES, what)
+            self.kinds[name] = jtype
+            if jtype == "free":
+                if parent != "world":
+                    raise _fail(j, what, "a free joint can only be used on a top-level body (a child of the world)")
+                if len(jels) > 1:
+                    raise _fail(j, what, "a free joint must be its body's only joint")
+                self.add_joint(name, "floating", parent, body, residual, j)
+                return
+            p = np.array(_floats(j, "pos", a["pos"], 3, what)) if "pos" in a else np.zeros(3)
+            axis = np.array(_floats(j, "axis", a["axis"], 3, what)) if "axis" in a else np.array([0.0, 0.0, 1.0])
+            p = Tf[:3, :3] @ p + Tf[:3, 3]  # a joint in a <frame>: the frame's pose in the body
+            axis = Tf[:3, :3] @ axis
+            scale = self.angle_scale if jtype == "hinge" else 1.0
+            ref = _floats(j, "ref", a["ref"], 1, what)[0] * scale if "ref" in a else 0.0
+            if "springref" in a:  # checked; it moves nothing (a spring's rest position)
+                _floats(j, "springref", a["springref"], 1, what)
+            limit = None
+            if jtype in ("hinge", "slide"):
+                axis = _unit(axis, j, what, "axis", 1e-14)
+                limit = self._limit(j, a, what, scale)
+            self.refs[name] = ref
+            last = k == len(jels) - 1
+            after: FloatArray | None
+            if jtype == "slide":
+                # MuJoCo: xpos += axis (qpos - qpos0); the joint's pos moves nothing
+                origin = residual @ _homog(p=-axis * ref)
+                after = None
+                utype = "prismatic"
+            else:
+                # MuJoCo: turn by qpos - qpos0 about axis through pos (in the current frame)
+                origin = residual @ _homog(p=p) @ (np.eye(4) if jtype == "ball" else _homog(_rot(axis, -ref)))
+                after = None if not p.any() else _homog(p=-p)
+                utype = "floating" if jtype == "ball" else ("revolute" if limit is not None else "continuous")
+            child = body if (last and after is None) else self._link_name(f"{body}:{name}")
+            if child != body:
+                self.add_link(child, j)
+            self.add_joint(name, utype, prev, child, origin, j, axis if jtype != "ball" else None, limit)
+            prev = child
+            residual = np.eye(4) if after is None else after
+        if prev != body:
+            self.add_joint(self._joint_name_free(f"{body}:offset"), "fixed", prev, body, residual, el)
+
+    def _limit(self, j: _El, a: dict[str, str], what: str, scale: float) -> Limit | None:
+        lim = _keyword(j, "limited", a.get("limited", "auto"), ("true", "false", "auto"), what)
+        has_range = "range" in a
+        if lim == "auto":
+            if not self.autolimits and has_range:
+                raise _fail(j, what, "a `range` without `limited` while the compiler's autolimits is "
+                            'false; set limited="true" or "false", or autolimits="true"')
+            lim = "true" if has_range else "false"
+        if lim == "false":
+            if has_range:
+                _floats(j, "range", a["range"], 2, what)
+            return None
+        lo, hi = _floats(j, "range", a["range"], 2, what) if has_range else (0.0, 0.0)
+        if not lo < hi:
+            raise _fail(j, what, f"range: the lower limit {lo:g} is not below the upper limit {hi:g}")
+        return Limit(lower=lo * scale, upper=hi * scale)
+
+    def site(self, el: _El, parent: str, T: FloatArray, cc: str | None) -> None:
+        raw = el.attrib.get("name")
+        a = self.attrs(el, cc)
+        what = f"site {_clip(raw, 80)!r}" if raw else "<site>"
+        Ts = T @ self.pose(el, a, what)
+        if not raw:
+            return  # an unnamed site cannot be asked for
+        if raw in self.sites:
+            raise _fail(el, what, "repeated site name")
+        clash = raw in self.link_names or raw in self._real_bodies or raw == "world"
+        link = self._link_name(f"site:{raw}" if clash else raw)
+        self.sites[raw] = link
+        self.add_link(link, el)
+        self.add_joint(self._joint_name_free(f"{link}:site"), "fixed", parent, link, Ts, el)
+
+    # ---- equality couplings
+    def equalities(self) -> None:
+        by_name = {j.name: i for i, j in enumerate(self.joints)}
+        coupled: dict[str, _El] = {}
+        for sec in self.root.children:
+            if sec.tag != "equality":
+                continue
+            for el in sec.children:
+                if el.tag != "joint":
+                    continue
+                a = self.attrs(el, None, "equality")
+                what = f"equality {_clip(el.attrib['name'], 80)!r}" if el.attrib.get("name") else "<equality><joint>"
+                if _keyword(el, "active", a.get("active", "true"), ("true", "false"), what) == "false":
+                    continue
+                y = a.get("joint1")
+                if not y:
+                    raise _fail(el, what, "missing the attribute `joint1`")
+                x = a.get("joint2")
+                for nm in (y, x):
+                    if nm is not None and nm not in self.kinds:
+                        raise _fail(el, what, f"unknown joint {_clip(nm, 80)!r}")
+                c = _floats(el, "polycoef", a.get("polycoef", "0 1 0 0 0"), (1, 5), what)
+                c = c + (0.0,) * (5 - len(c))
+                kinds = {self.kinds[y], *(() if x is None else (self.kinds[x],))}
+                if not kinds <= {"hinge", "slide"}:
+                    _warn(el, what, f"a coupling of {'/'.join(sorted(kinds))} joints is ignored")
+                    continue
+                if y in coupled:
+                    _warn(el, what, f"joint {y!r} is already coupled (line {coupled[y].line}); "
+                          "this coupling is ignored")
+                    continue
+                if x is not None and any(c[2:]):
+                    _warn(el, what, f"the coupling of {y!r} to {x!r} is not linear (polycoef {list(c)}); "
+                          f"it is ignored and {y!r} stays an independent coordinate")
+                    continue
+                if x == y:
+                    raise _fail(el, what, f"joint {y!r} is coupled to itself")
+                coupled[y] = el
+                i = by_name[y]
+                j = self.joints[i]
+                y0 = self.refs[y]
+                if x is None:  # y is held at y0 + a0: a fixed joint there
+                    v = y0 + c[0]
+                    axis = np.array(j.axis)
+                    M = _homog(p=axis * v) if j.type == "prismatic" else _homog(_rot(axis, v))
+                    _warn(el, what, f"joint {y!r} is locked at {v:g} by this constraint; it is taken as fixed")
+                    self.locked[y] = v
+                    self.joints[i] = Joint(j.name, "fixed", j.parent, j.child, _origin(j.origin.matrix @ M),
+                                           j.axis, j.axis_raw, None, None, None, j.line)
+                    continue
+                x0 = self.refs[x]
+                self.joints[i] = Joint(j.name, j.type, j.parent, j.child, j.origin, j.axis, j.axis_raw,
+                                       j.limit, None, Mimic(x, c[1], y0 + c[0] - c[1] * x0), j.line)
+        nxt = {j.name: j.mimic.joint for j in self.joints if j.mimic is not None}
+        for cyc in _cycles(nxt):
+            raise _fail(coupled[cyc[0]], "<equality><joint>", f"joint couplings form a loop {[*cyc, cyc[0]]}")
+
+    # ---- everything
+    def read(self) -> MjcfModel:
+        root = self.root
+        if root.tag != "mujoco":
+            raise _fail(root, f"<{_clip(root.tag, 40)}>", "the root element is not <mujoco>")
+        for el in root.children:
+            if el.tag not in _TOP:
+                raise _fail(el, f"<{_clip(el.tag, 40)}>", "unknown element in <mujoco>")
+        self._real_bodies: set[str] = set()
+        self._real_joints: set[str] = set()
+        self._seen_bodies: set[str] = set()
+        self.compiler()
+        self.defaults()
+        self.worldbody()
+        self.equalities()
+        name = root.attrib.get("model") or (Path(self.source).stem if self.source[:1] != "<" else "mjcf")
+        try:
+            robot = UrdfRobot(name, tuple(self.links), tuple(self.joints), (), self.source)
+        except KinchainError as exc:  # pragma: no cover - the reader builds a tree
+            raise KinchainError(f"{self.source}: error: {exc}") from None
+        return MjcfModel(robot, tuple(self.bodies), dict(self.sites), dict(self.kinds), dict(self.locked),
+                         self.source)
+
+
+def _z2rot(z: FloatArray) -> FloatArray:
+    """The smallest rotation taking (0, 0, 1) to the unit vector `z` (MuJoCo's ``zaxis``)."""
+    axis = np.array([-z[1], z[0], 0.0])  # (0, 0, 1) × z
+    s = float(np.linalg.norm(axis))
+    if s < ZAXIS_EPS:  # as MuJoCo: ±z within 1e-7 is the identity or a half turn about x
+        return np.eye(3) if z[2] > 0 else _rot(np.array([1.0, 0.0, 0.0]), math.pi)
+    return _rot(axis / s, math.atan2(s, float(z[2])))
+
+
+def _walk_joints(body: _El) -> list[_El]:
+    """The joints of `body` and of the frames inside it (not of child bodies), document order."""
+    out = []
+    stack = [body]
+    while stack:
+        e = stack.pop()
+        if e.tag in ("joint", "freejoint"):
+            out.append(e)
+        elif e is body or e.tag == "frame":
+            stack.extend(reversed(e.children))
+    return out
+
+
+def _warn(el: _El, what: str, msg: str) -> None:
+    warnings.warn(f"{el.source}:{el.line}: {what}: {msg}", MjcfWarning, stacklevel=5)
+
+
+def _read_source(src: Any, max_bytes: int) -> tuple[_El, Path | None, list[int]]:
+    if not isinstance(max_bytes, int) or isinstance(max_bytes, bool) or max_bytes <= 0:
+        raise KinchainError(f"expected `max_bytes` to be a positive integer, got {max_bytes!r}")
+    budget = [max_bytes]
+    if isinstance(src, bytes):
+        if len(src) > max_bytes:
+            raise KinchainError(f"<bytes>: larger than the limit of {max_bytes} bytes (max_bytes)")
+        return _xml(src, "<bytes>"), None, budget
+    if isinstance(src, str) and src.lstrip().startswith("<"):
+        data = src.encode("utf-8")
+        if len(data) > max_bytes:
+            raise KinchainError(f"<string>: larger than the limit of {max_bytes} bytes (max_bytes)")
+        return _xml(data, "<string>"), None, budget
+    if not isinstance(src, (str, os.PathLike)):
+        raise KinchainError(f"expected an MJCF path, MJCF text or bytes, got {type(src).__name__}")
+    path = Path(src)
+    if not path.exists():
+        raise KinchainError(f"{path}: no such file")
+    data = _read_file(path, budget, max_bytes, None, "<mujoco>")
+    return _xml(data, str(path)), path.parent, budget
+
+
+def parse_mjcf(src: str | os.PathLike[str] | bytes, *, max_bytes: int = DEFAULT_MAX_BYTES) -> MjcfModel:
+    """Parse an MJCF file (or MJCF text) into an `MjcfModel`.
+
+    Parameters
+    ----------
+    src : str, path or bytes
+        A path to an MJCF ``.xml`` file, or MJCF text (a string starting with ``<``, or bytes;
+        text cannot use ``<include>``).
+    max_bytes : int
+        Inputs larger than this, all included files together, are refused.
+
+    Raises
+    ------
+    KinchainError
+        On the first problem, as one line ``file:line: error: element: message``.
+
+    Examples
+    --------
+    >>> model = parse_mjcf('<mujoco><compiler angle="radian"/><worldbody><body name="a">'
+    ...     '<joint name="j" range="-1 1"/><site name="tool" pos="0 0 1"/></body></worldbody></mujoco>')
+    >>> model.robot.leaves, model.joint_kinds
+    (('tool',), {'j': 'hinge'})
+    >>> model.chain().limits
+    array([[-1.,  1.]])
+    """
+    root, main_dir, budget = _read_source(src, max_bytes)
+    _expand_includes(root, main_dir, budget, max_bytes)
+    return _Reader(root, root.source).read()
+
