@@ -46,6 +46,7 @@ def mj_poses(m: Any, d: Any, name: str, model: Any) -> np.ndarray:
         T[:3, 3] = d.site_xpos[s]
         return T
     b = model.bodies.index(name)
+    assert m.body(b).name in (name, ""), (name, m.body(b).name)
     T[:3, :3] = d.xmat[b].reshape(3, 3)
     T[:3, 3] = d.xpos[b]
     return T
@@ -57,15 +58,20 @@ def compare(src: Any, model: Any, chain: Any, n: int = 20, seed: int = 0) -> tup
     d = mujoco.MjData(m)
     rng = np.random.default_rng(seed)
     names = [f for f in chain.frame_names if f in model.bodies or f in model.sites.values()]
+    # joint ids: kinchain's joint_kinds are in MuJoCo's joint order (unnamed joints included)
+    jid = {name: k for k, name in enumerate(model.joint_kinds)}
+    assert len(jid) == m.njnt
+    for name, k in jid.items():
+        assert m.jnt(k).name in (name, ""), (name, m.jnt(k).name)
     worst = 0.0
     for q in random_q(chain, rng, n):
         d.qpos[:] = m.qpos0
         theta = chain.joint_values(q)
         for jn, th in zip(chain.joint_names, theta, strict=True):
-            d.qpos[m.jnt_qposadr[m.joint(jn).id]] = th
+            d.qpos[m.jnt_qposadr[jid[jn]]] = th
         for jn, kind in model.joint_kinds.items():  # joints locked by an equality
             if kind in ("hinge", "slide") and model.robot.joint(jn).type == "fixed":
-                d.qpos[m.jnt_qposadr[m.joint(jn).id]] = model.locked[jn]
+                d.qpos[m.jnt_qposadr[jid[jn]]] = model.locked[jn]
         mujoco.mj_kinematics(m, d)
         T_all = chain.fk_all(q)
         base_inv = np.linalg.inv(mj_poses(m, d, chain.frame_names[0], model))

@@ -74,7 +74,10 @@ _BODY_CHILDREN = {
     "body", "frame", "joint", "freejoint", "geom", "site", "camera", "light", "inertial",
     "plugin", "attach", "composite", "flexcomp", "replicate",
 }
-_FRAME_CHILDREN = {"body", "frame", "geom", "site", "camera", "light", "attach", "replicate"}
+_FRAME_CHILDREN = {
+    "body", "frame", "joint", "freejoint", "geom", "site", "camera", "light", "attach", "replicate", "plugin",
+    "composite", "flexcomp",
+}
 _TOP = {
     "compiler", "option", "size", "visual", "statistic", "default", "extension", "custom",
     "asset", "worldbody", "contact", "deformable", "equality", "tendon", "actuator", "sensor",
@@ -785,19 +788,31 @@ class _Reader:
                 y0 = self.refs[y]
                 if x is None:  # y is held at y0 + a0: a fixed joint there
                     v = y0 + c[0]
-                    axis = np.array(j.axis)
-                    M = _homog(p=axis * v) if j.type == "prismatic" else _homog(_rot(axis, v))
                     _warn(el, what, f"joint {y!r} is locked at {v:g} by this constraint; it is taken as fixed")
-                    self.locked[y] = v
-                    self.joints[i] = Joint(j.name, "fixed", j.parent, j.child, _origin(j.origin.matrix @ M),
-                                           j.axis, j.axis_raw, None, None, None, j.line)
+                    self._lock(i, v)
                     continue
                 x0 = self.refs[x]
                 self.joints[i] = Joint(j.name, j.type, j.parent, j.child, j.origin, j.axis, j.axis_raw,
                                        j.limit, None, Mimic(x, c[1], y0 + c[0] - c[1] * x0), j.line)
         nxt = {j.name: j.mimic.joint for j in self.joints if j.mimic is not None}
+        changed = True
+        while changed:  # a joint coupled to a locked joint is locked too
+            changed = False
+            for i, j in enumerate(self.joints):
+                if j.mimic is not None and j.mimic.joint in self.locked:
+                    self._lock(i, j.mimic.multiplier * self.locked[j.mimic.joint] + j.mimic.offset)
+                    changed = True
         for cyc in _cycles(nxt):
             raise _fail(coupled[cyc[0]], "<equality><joint>", f"joint couplings form a loop {[*cyc, cyc[0]]}")
+
+    def _lock(self, i: int, v: float) -> None:
+        """Make joint `i` a fixed joint at the value (qpos) `v`."""
+        j = self.joints[i]
+        axis = np.array(j.axis)
+        M = _homog(p=axis * v) if j.type == "prismatic" else _homog(_rot(axis, v))
+        self.locked[j.name] = v
+        self.joints[i] = Joint(j.name, "fixed", j.parent, j.child, _origin(j.origin.matrix @ M),
+                               j.axis, j.axis_raw, None, None, None, j.line)
 
     # ---- everything
     def read(self) -> MjcfModel:

@@ -1,0 +1,399 @@
+"""kinchain's MJCF chains against MuJoCo itself: every body and site pose of every chain equals
+``mj_kinematics``'s ``xpos``/``xmat`` (``site_xpos``/``site_xmat``) to 1e-12 at random ``qpos``.
+
+The models are written here to cover each feature alone (so that a failure names it) and all of
+them together in random models (`random_mjcf`), whose interactions nobody would write by hand.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import kinchain
+import kinchain.mjcf as km
+
+from .oracle import compare, mj_model, mujoco
+
+TOL = 1e-12
+GEOM = '<geom size="0.05"/>'
+
+
+def check_all_chains(src, *, n=15, seed=0, expect_frames=None):
+    """Compare every root-to-leaf chain of `src` with MuJoCo; return the frames compared."""
+    model = km.parse_mjcf(src)
+    frames = set()
+    for leaf in model.robot.leaves:
+        chain = model.chain(tip=leaf)
+        err, _ = compare(src, model, chain, n=n, seed=seed)
+        assert err < TOL, (leaf, err)
+        frames.update(chain.frame_names)
+    if expect_frames is not None:
+        assert set(expect_frames) <= frames
+    return model, frames
+
+
+def mjcf(body: str, head: str = "", tail: str = "") -> str:
+    return f"<mujoco>{head}<worldbody>{body}</worldbody>{tail}</mujoco>"
+
+
+# ------------------------------------------------------------------------------ features
+@pytest.mark.parametrize("angle", ["degree", "radian", None])
+def test_compiler_angle_units(angle):
+    # MJCF's default unit is the degree: the same numbers mean different poses
+    head = "" if angle is None else f'<compiler angle="{angle}"/>'
+    body = (
+        '<body name="a" pos="0.1 0 0.2" euler="30 20 10">' + GEOM
+        + '<joint name="j1" range="-40 50" ref="12"/>'
+        '<body name="b" pos="0.3 0 0" axisangle="1 1 0 45">' + GEOM
+        + '<joint name="j2" axis="0 1 0" ref="-0.5"/><site name="tip" pos="0.2 0 0" euler="0 90 0"/>'
+        "</body></body>"
+    )
+    src = mjcf(body, head)
+    check_all_chains(src, expect_frames=["a", "b", "tip"])
+    chain = kinchain.mjcf.parse_mjcf(src).chain()
+    scale = 1.0 if angle == "radian" else np.pi / 180
+    np.testing.assert_allclose(chain.limits[0], np.array([-40, 50]) * scale)
+    assert np.isinf(chain.limits[1]).all()  # no range: unlimited (continuous)
+    m = mj_model(src)
+    np.testing.assert_allclose(m.qpos0, np.array([12, -0.5]) * scale, rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "orient",
+    [
+        'quat="0.3 -0.2 0.9 0.1"',  # not normalised: MuJoCo normalises
+        'quat="0.7071068 0 0.7071068 0"',  # pitch +90°: a gimbal lock for rpy
+        'quat="0 0 0 1"',
+        'axisangle="0.2 -1 0.4 1.3"',
+        'axisangle="0 0 -3 3.14159265358979"',
+        'euler="0.4 -1.2 2.5"',
+        'euler="0 1.5707963267948966 0"',
+        'xyaxes="1 0.2 0 -0.3 1 0.5"',  # y not orthogonal to x: made so
+        'zaxis="0.3 -0.4 0.8"',
+        'zaxis="0 0 -1"',  # half turn about x
+        'zaxis="1e-9 0 -1"',  # within MuJoCo's 1e-7 of -z
+        'zaxis="0 0 2"',
+    ],
+)
+def test_each_orientation_form_on_bodies_sites_and_frames(orient):
+    body = (
+        f'<body name="a" pos="0.1 0.2 0.3" {orient}>' + GEOM + '<joint name="j" axis="1 0.5 0"/>'
+        f'<site name="s" pos="0.05 0 0.1" {orient}/>'
+        f'<frame pos="0 0.1 0" {orient}><body name="b" pos="0.2 0 0" {orient}>' + GEOM
+        + '<joint name="k" type="slide" axis="0 0 1"/></body></frame>'
+        "</body>"
+    )
+    check_all_chains(mjcf(body, '<compiler angle="radian"/>'), expect_frames=["a", "s", "b"])
+
+
+def test_site_fromto():
+    body = (
+        '<body name="a">' + GEOM + '<joint name="j" axis="0 1 0"/>'
+        '<site name="s" type="capsule" size="0.01" fromto="0.1 0.2 0 0.4 -0.1 0.3"/></body>'
+    )
+    check_all_chains(mjcf(body), expect_frames=["s"])
+
+
+@pytest.mark.parametrize("seq", ["xyz", "XYZ", "zyx", "ZYX", "xYz", "XyZ", "zxz", "ZXZ", "yXy", "xxy"])
+def test_eulerseq_intrinsic_extrinsic_and_mixed(seq):
+    # lower case: axes of the rotating frame; upper case: fixed axes (mixed is allowed)
+    body = (
+        '<body name="a" euler="20 -35 70">' + GEOM + '<joint name="j"/>'
+        '<site name="s" pos="0.1 0 0" euler="-80 10 45"/></body>'
+    )
+    src = mjcf(body, f'<compiler eulerseq="{seq}"/>')
+    check_all_chains(src, expect_frames=["a", "s"])
+
+
+def test_intrinsic_and_extrinsic_sequences_are_reverses():
+    # the same rotation: intrinsic x-y-z by (a, b, c) equals extrinsic Z-Y-X by (c, b, a)
+    a = km.parse_mjcf(mjcf('<body name="a" euler="10 20 30">' + GEOM + "</body>", '<compiler eulerseq="xyz"/>'))
+    b = km.parse_mjcf(mjcf('<body name="a" euler="30 20 10">' + GEOM + "</body>", '<compiler eulerseq="ZYX"/>'))
+    c = km.parse_mjcf(mjcf('<body name="a" euler="10 20 30">' + GEOM + "</body>", '<compiler eulerseq="XYZ"/>'))
+    Ta, Tb, Tc = (m.chain(tip="a").home for m in (a, b, c))
+    np.testing.assert_allclose(Ta, Tb, atol=1e-15)
+    assert np.abs(Ta - Tc).max() > 0.1
+
+
+def test_defaults_classes_childclass_and_nesting():
+    head = (
+        '<compiler angle="radian"/>'
+        "<default>"
+        '  <joint axis="0 1 0" damping="1"/>'
+        '  <site quat="0 1 0 0"/>'
+        '  <default class="arm">'
+        '    <default class="wrist"><joint axis="1 0 0" range="-1 1"/></default>'
+        '    <joint range="-2 2" ref="0.3"/>'  # after the nested class: still inherited by it
+        '    <site pos="0 0 0.1"/>'
+        "  </default>"
+        '  <default class="slider"><joint type="slide" axis="0 0 1" range="0 0.4"/></default>'
+        "</default>"
+    )
+    body = (
+        '<body name="a" childclass="arm">' + GEOM + '<joint name="j1"/>'  # arm: axis y, range ±2, ref
+        '<site name="s1"/>'  # arm: pos 0 0 0.1, quat from main
+        '<body name="b" pos="0.3 0 0">' + GEOM + '<joint name="j2" class="wrist"/>'  # wrist: axis x
+        '<body name="c" pos="0.2 0 0" childclass="slider">' + GEOM + '<joint name="j3"/>'
+        '<frame childclass="arm" pos="0 0 0.05"><site name="s2" euler="0 0 1"/></frame>'
+        '<body name="d" pos="0 0.1 0">' + GEOM + '<joint name="j4" class="main" axis="0 0 1"/></body>'
+        "</body></body></body>"
+    )
+    src = mjcf(body, head)
+    model, _ = check_all_chains(src, expect_frames=["a", "b", "c", "d", "s1", "s2"])
+    m = mj_model(src)
+    for name in ("j1", "j2", "j3", "j4"):
+        np.testing.assert_allclose(model.robot.joint(name).axis, m.joint(name).axis, atol=1e-15)
+    chain = model.chain(tip="d")
+    np.testing.assert_allclose(chain.limits[:3], [[-2, 2], [-1, 1], [0, 0.4]])
+    assert chain.joint_types == ("revolute", "revolute", "prismatic", "revolute")
+
+
+def test_include_nested_and_relative_to_the_main_file(tmp_path):
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "main.xml").write_text(
+        '<mujoco model="inc"><include file="parts/defaults.xml"/>'
+        '<worldbody><body name="base">' + GEOM + '<include file="parts/arm.xml"/></body></worldbody>'
+        "</mujoco>"
+    )
+    (tmp_path / "parts" / "defaults.xml").write_text(
+        '<mujoco><compiler angle="radian"/><default><default class="x"><joint axis="1 0 0"/></default>'
+        "</default></mujoco>"
+    )
+    (tmp_path / "parts" / "arm.xml").write_text(
+        '<mujocoinclude><body name="l1" pos="0 0 0.2" childclass="x">' + GEOM + '<joint name="j1"/>'
+        '<include file="parts/hand.xml"/></body></mujocoinclude>'
+    )
+    (tmp_path / "parts" / "hand.xml").write_text(
+        '<mujoco><body name="hand" pos="0 0.3 0" quat="1 1 0 0">' + GEOM + '<joint name="j2" axis="0 0 1"/>'
+        '<site name="tcp" pos="0 0 0.1"/></body></mujoco>'
+    )
+    model, _ = check_all_chains(tmp_path / "main.xml", expect_frames=["l1", "hand", "tcp"])
+    assert model.name == "inc"
+    assert model.robot.joint("j1").axis == (1.0, 0.0, 0.0)
+
+
+def test_ref_changes_the_zero_for_hinge_and_slide():
+    # qpos0 = ref: at q = ref the pose is the one the file draws; kinchain's q is MuJoCo's qpos
+    body = (
+        '<body name="a" pos="0 0 0.1">' + GEOM + '<joint name="h" axis="0 0 1" pos="0.1 0 0" ref="0.7" range="-1 2"/>'
+        '<body name="b" pos="0.4 0 0">' + GEOM + '<joint name="s" type="slide" axis="1 0 0" ref="0.25" springref="0.1"/>'
+        '<site name="t" pos="0.1 0 0"/></body></body>'
+    )
+    src = mjcf(body, '<compiler angle="radian"/>')
+    model, _ = check_all_chains(src)
+    chain = model.chain()
+    drawn = km.parse_mjcf(src.replace(' ref="0.7"', "").replace(' ref="0.25"', "")).chain()
+    np.testing.assert_allclose(chain.fk([0.7, 0.25]), drawn.home, atol=1e-15)
+    np.testing.assert_allclose(chain.limits[0], [-1, 2])
+
+
+def test_multi_joint_bodies_and_joints_in_frames():
+    body = (
+        '<body name="a" pos="0.1 0 0" euler="0.3 0 0">' + GEOM
+        + '<joint name="j1" axis="0 0 1" pos="0.05 0 0"/>'
+        '<joint name="j2" type="slide" axis="1 1 0" ref="0.1"/>'
+        '<joint name="j3" axis="1 0 0" pos="0 0.1 0.02" ref="0.4"/>'
+        '<body name="b" pos="0.3 0 0">' + GEOM
+        + '<frame pos="0.1 0 0" euler="0 0.5 0"><joint name="j4" axis="0 1 0" pos="0 0 0.1"/></frame>'
+        '<joint name="j5" axis="0 0 1"/><site name="t" pos="0.1 0.1 0"/></body></body>'
+    )
+    src = mjcf(body, '<compiler angle="radian"/>')
+    model, frames = check_all_chains(src, expect_frames=["a", "b", "t"])
+    assert model.chain().joint_names == ("j1", "j2", "j3", "j4", "j5")
+    assert "a:j1" in frames  # the frame after j1 (its anchor) is a named frame of the chain
+
+
+def test_equality_joint_polycoef_is_a_mimic_coupling():
+    # y - y0 = a0 + a1 (x - x0) with refs y0, x0; kinchain q = the independent qpos
+    body = (
+        '<body name="a">' + GEOM + '<joint name="x" axis="0 0 1" ref="0.2"/>'
+        '<body name="b" pos="0.3 0 0">' + GEOM + '<joint name="y" axis="0 1 0" ref="-0.1"/>'
+        '<body name="c" pos="0.3 0 0">' + GEOM + '<joint name="z" type="slide" axis="1 0 0"/>'
+        '<body name="d" pos="0.1 0 0">' + GEOM + '<joint name="w" axis="1 0 0"/><site name="t" pos="0.1 0 0"/>'
+        "</body></body></body></body>"
+    )
+    tail = (
+        '<equality><joint joint1="y" joint2="x" polycoef="0.05 -1.5 0 0 0"/>'
+        '<joint joint1="w" joint2="z" polycoef="0.1 2"/>'
+        '<joint joint1="z" polycoef="0.3 0 0 0 0"/></equality>'
+    )
+    src = mjcf(body, '<compiler angle="radian"/>', tail)
+    with pytest.warns(km.MjcfWarning, match="locked at 0.3"):
+        model, _ = check_all_chains(src)
+    with pytest.warns(km.MjcfWarning):
+        chain = km.parse_mjcf(src).chain()
+    assert chain.coordinate_names == ("x",)
+    assert chain.joint_names == ("x", "y")
+    theta = chain.joint_values([0.5])
+    np.testing.assert_allclose(theta, [0.5, -0.1 + 0.05 - 1.5 * (0.5 - 0.2)], atol=1e-15)
+    assert model.locked == {"z": 0.3, "w": 0.1 + 2 * 0.3}
+
+
+def test_nonlinear_coupling_is_ignored_with_a_warning():
+    body = '<body name="a">' + GEOM + '<joint name="x"/><body name="b">' + GEOM + '<joint name="y"/></body></body>'
+    src = mjcf(body, "", '<equality><joint joint1="y" joint2="x" polycoef="0 1 0.5 0 0"/></equality>')
+    with pytest.warns(km.MjcfWarning, match="not linear"):
+        chain = km.parse_mjcf(src).chain()
+    assert chain.coupling is None and chain.dof == 2
+
+
+def test_inactive_coupling_is_ignored():
+    body = '<body name="a">' + GEOM + '<joint name="x"/><body name="b">' + GEOM + '<joint name="y"/></body></body>'
+    src = mjcf(body, "", '<equality><joint joint1="y" joint2="x" active="false"/></equality>')
+    assert km.parse_mjcf(src).chain().dof == 2
+
+
+def test_free_joint_at_the_root_is_the_base():
+    body = (
+        '<body name="robot" pos="1 2 3" quat="0.9 0.1 0.2 0.3"><freejoint/>' + GEOM
+        + '<body name="l1" pos="0 0 0.2">' + GEOM + '<joint name="j1" axis="0 1 0"/>'
+        '<site name="t" pos="0 0 0.3"/></body></body>'
+    )
+    src = mjcf(body, '<compiler angle="radian"/>')
+    model, _ = check_all_chains(src)
+    chain = model.chain()
+    assert chain.frame_names[0] == "robot" and chain.joint_names == ("j1",)
+    with pytest.raises(kinchain.KinchainError, match="free joint"):
+        model.chain(base="world", tip="t")
+
+
+def test_ball_joint_on_the_chain_is_refused_by_name_and_a_chain_below_it_works():
+    body = (
+        '<body name="a">' + GEOM + '<joint name="j1"/><body name="b" pos="0.2 0 0">' + GEOM
+        + '<joint name="shoulder" type="ball"/><body name="c" pos="0.2 0 0">' + GEOM
+        + '<joint name="j3" axis="0 1 0"/></body></body></body>'
+    )
+    model = km.parse_mjcf(mjcf(body))
+    with pytest.raises(kinchain.KinchainError, match="'shoulder'.*ball joint"):
+        model.chain()
+    chain = model.chain(base="b", tip="c")
+    err, _ = compare(mjcf(body), model, chain)
+    assert err < TOL and chain.joint_names == ("j3",)
+
+
+def test_site_named_like_a_body_and_unnamed_bodies():
+    body = (
+        '<body name="a">' + GEOM + '<joint name="j"/><site name="a" pos="0.1 0 0"/>'
+        "<body>" + GEOM + '<joint axis="1 0 0"/><body pos="0 0 0.1">' + GEOM + "<joint/>"
+        '<site name="t"/></body></body></body>'
+    )
+    model, frames = check_all_chains(mjcf(body))
+    assert model.sites["a"] == "site:a" and model.frame("a") == "a"
+    assert model.bodies == ("world", "a", "body2", "body3")
+    assert {"site:a", "body2", "body3"} <= frames
+    chain = model.chain(tip="t")
+    assert chain.joint_names == ("j", "body2:joint0", "body3:joint0")
+
+
+def test_mocap_and_weld_bodies_are_fixed_frames():
+    body = (
+        '<body name="target" mocap="true" pos="0.5 0 0.5"><site name="goal"/></body>'
+        '<body name="arm">' + GEOM + '<joint name="j"/><body name="flange" pos="0 0 0.3" euler="0 0 45">'
+        + GEOM + "</body></body>"
+    )
+    check_all_chains(mjcf(body), expect_frames=["goal", "flange"])
+
+
+# ------------------------------------------------------------------------------ random models
+ORIENT_FORMS = ("none", "quat", "axisangle", "euler", "xyaxes", "zaxis")
+
+
+def _orient(rng, deg):
+    k = ORIENT_FORMS[rng.integers(len(ORIENT_FORMS))]
+    scale = 180 / np.pi if deg else 1.0
+    f = lambda v: " ".join(f"{x:.17g}" for x in v)  # noqa: E731
+    if k == "none":
+        return ""
+    if k == "quat":
+        return f'quat="{f(rng.normal(size=4))}"'
+    if k == "axisangle":
+        return f'axisangle="{f([*rng.normal(size=3), rng.uniform(-4, 4) * scale])}"'
+    if k == "euler":
+        return f'euler="{f(rng.uniform(-3.2, 3.2, 3) * scale)}"'
+    if k == "xyaxes":
+        return f'xyaxes="{f(rng.normal(size=6))}"'
+    return f'zaxis="{f(rng.normal(size=3))}"'
+
+
+def random_mjcf(seed: int) -> str:
+    """A random model using every feature: units, eulerseq, defaults, frames, joints, sites."""
+    rng = np.random.default_rng(seed)
+    deg = bool(rng.integers(2))
+    scale = 180 / np.pi if deg else 1.0
+    seq = "".join(rng.choice(list("xyzXYZ"), 3))
+    f = lambda v: " ".join(f"{x:.17g}" for x in v)  # noqa: E731
+    head = (
+        f'<compiler angle="{"degree" if deg else "radian"}" eulerseq="{seq}"/>'
+        f'<default><joint axis="{f(rng.normal(size=3))}"/>'
+        f'<default class="c1"><joint ref="{rng.uniform(-1, 1) * scale:.17g}" range="{-2 * scale} {2 * scale}"/>'
+        f'<default class="c2"><joint type="slide" axis="{f(rng.normal(size=3))}"/><site {_orient(rng, deg)}/>'
+        "</default></default></default>"
+    )
+    hinges: list[str] = []
+    count = [0]
+
+    def body(depth: int) -> str:
+        count[0] += 1
+        name = f"b{count[0]}"
+        cc = f' childclass="c{rng.integers(1, 3)}"' if rng.random() < 0.3 else ""
+        out = f'<body name="{name}" pos="{f(rng.uniform(-0.3, 0.3, 3))}" {_orient(rng, deg)}{cc}>{GEOM}'
+        for k in range(int(rng.choice([0, 1, 1, 1, 2, 3]))):
+            jt = "slide" if rng.random() < 0.25 else "hinge"
+            jn = f"{name}_j{k}"
+            cls = f' class="c{rng.integers(1, 3)}"' if rng.random() < 0.3 else ""
+            attrs = f'name="{jn}" type="{jt}" pos="{f(rng.uniform(-0.1, 0.1, 3))}"'
+            if rng.random() < 0.7:
+                attrs += f' axis="{f(rng.normal(size=3))}"'
+            if rng.random() < 0.5:
+                attrs += f' ref="{rng.uniform(-1, 1) * (scale if jt == "hinge" else 1):.17g}"'
+            if rng.random() < 0.4:
+                lo = rng.uniform(-1.5, 0)
+                attrs += f' range="{f(np.array([lo, lo + rng.uniform(0.1, 2)]) * (scale if jt == "hinge" else 1))}"'
+            joint = f"<joint {attrs}{cls}/>"
+            if rng.random() < 0.2:
+                joint = f'<frame pos="{f(rng.uniform(-0.1, 0.1, 3))}" {_orient(rng, deg)}>{joint}</frame>'
+            out += joint
+            if jt == "hinge" and not cls:
+                hinges.append(jn)
+        for k in range(int(rng.integers(0, 3))):
+            site = f'<site name="{name}_s{k}" pos="{f(rng.uniform(-0.2, 0.2, 3))}" {_orient(rng, deg)}/>'
+            if rng.random() < 0.2:
+                site = f'<frame {_orient(rng, deg)}>{site}</frame>'
+            out += site
+        if depth < 5:
+            for _ in range(int(rng.choice([1, 1, 1, 2]))):
+                out += body(depth + 1)
+        return out + "</body>"
+
+    world = body(0)
+    tail = ""
+    if len(hinges) >= 2 and rng.random() < 0.6:
+        y, x = hinges[-1], hinges[0]
+        tail = f'<equality><joint joint1="{y}" joint2="{x}" polycoef="{rng.uniform(-1, 1):.17g} {rng.uniform(-2, 2):.17g}"/></equality>'
+    return f"<mujoco>{head}<worldbody>{world}</worldbody>{tail}</mujoco>"
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_random_models_match_mujoco(seed):
+    src = random_mjcf(seed)
+    mj_model(src)  # MuJoCo accepts it
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", km.MjcfWarning)  # mimic references off some chains
+        warnings.simplefilter("ignore", kinchain.urdf.UrdfWarning)
+        model, frames = check_all_chains(src, n=8, seed=seed)
+    assert len(frames) > 3
+
+
+def test_mujoco_is_really_the_oracle():
+    # the comparison can fail: a wrong angle unit is caught
+    src = mjcf('<body name="a" euler="10 20 30">' + GEOM + '<joint name="j"/></body>')
+    wrong = km.parse_mjcf(src.replace("<worldbody>", "<compiler angle=\"radian\"/><worldbody>"))
+    err, k = compare(src, wrong, wrong.chain())
+    assert k == 2 and err > 0.1
+
+
+def test_mujoco_version():
+    assert tuple(int(x) for x in mujoco.__version__.split(".")[:2]) >= (3, 1)
