@@ -8,6 +8,7 @@ and MuJoCo's ``xpos``/``xmat`` (``site_xpos``/``site_xmat``), both in the chain'
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,13 @@ mujoco = pytest.importorskip("mujoco")
 def mj_model(src: Any) -> Any:
     if isinstance(src, str) and src.lstrip().startswith("<"):
         return mujoco.MjModel.from_xml_string(src)
-    return mujoco.MjModel.from_xml_path(str(src))
+    return _from_path(str(src))
+
+
+@functools.lru_cache(maxsize=4)
+def _from_path(path: str) -> Any:
+    # compiling a model with meshes takes a while: once per file
+    return mujoco.MjModel.from_xml_path(path)
 
 
 def random_q(chain: Any, rng: np.random.Generator, n: int) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
-from kinchain.loader import DESCRIPTION_SUFFIXES, URDF_SUFFIXES, load, load_model
+from kinchain.loader import DESCRIPTION_SUFFIXES, MJCF_SUFFIXES, URDF_SUFFIXES, load, load_model
 
 if TYPE_CHECKING:
     from kinchain.urdf.model import UrdfRobot
@@ -25,9 +25,9 @@ if TYPE_CHECKING:
 def add_robot_argument(p: argparse.ArgumentParser) -> None:
     """ROBOT (built-in name or file) plus --base/--tip (URDF links or frames) and --xacro-arg."""
     p.add_argument("robot", metavar="ROBOT", help="built-in robot name (see `kinchain robots`), "
-                   "a TOML description, or a URDF/xacro file")
-    p.add_argument("--base", help="base link/frame of the chain (default: the root)")
-    p.add_argument("--tip", help="tip link/frame of the chain (default: the single leaf)")
+                   "a TOML description, a URDF/xacro file or a MuJoCo MJCF file (.xml)")
+    p.add_argument("--base", help="base link/frame (MJCF: body or site) of the chain (default: the root)")
+    p.add_argument("--tip", help="tip link/frame (MJCF: body or site) of the chain (default: the single leaf)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="link length of a parameterised built-in robot, e.g. --param L1=0.5 (m)")
     p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
@@ -60,6 +60,11 @@ def robot_params(args: argparse.Namespace) -> dict[str, Any]:
 def is_urdf(args: argparse.Namespace) -> bool:
     """Whether ROBOT is a URDF or xacro file (by its suffix)."""
     return str(args.robot).lower().endswith(URDF_SUFFIXES)
+
+
+def is_mjcf(args: argparse.Namespace) -> bool:
+    """Whether ROBOT is a MuJoCo MJCF file (by its suffix)."""
+    return str(args.robot).lower().endswith(MJCF_SUFFIXES)
 
 
 def parse_robot_urdf(args: argparse.Namespace) -> UrdfRobot:

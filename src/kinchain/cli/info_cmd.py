@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, is_urdf, load_robot, parse_robot_urdf
+from kinchain.cli._common import add_robot_argument, is_mjcf, is_urdf, load_robot, parse_robot_urdf
 from kinchain.kinematics.analysis import classify, redundancy
 from kinchain.kinematics.chain import Chain
 
@@ -69,10 +69,18 @@ def joints_table(chain: Chain) -> str:
 def _load(args: argparse.Namespace) -> tuple[Chain | None, str | None]:
     """The chain that ROBOT/--base/--tip select and, for a URDF, the text of its whole tree
     (links, joints, types, axes, limits, candidate chains); the file is parsed once."""
-    if not is_urdf(args):
+    if not is_urdf(args) and not is_mjcf(args):
         return load_robot(args), None
     from kinchain.urdf import describe_tree
 
+    if is_mjcf(args):  # the MJCF body tree, as the links and joints kinchain made of it
+        from kinchain.mjcf import parse_mjcf
+
+        mjcf = parse_mjcf(args.robot)
+        tree = describe_tree(mjcf.robot)
+        if args.tip is None and len(mjcf.robot.leaves) > 1:
+            return None, tree
+        return mjcf.chain(args.base, args.tip), tree
     model = parse_robot_urdf(args)
     tree = describe_tree(model)
     if args.tip is None and len(model.leaves) > 1:
@@ -80,10 +88,14 @@ def _load(args: argparse.Namespace) -> tuple[Chain | None, str | None]:
     return model.chain(args.base, args.tip), tree
 
 
+def _kind(args: argparse.Namespace) -> str:
+    return "MJCF" if is_mjcf(args) else "URDF"
+
+
 def run(args: argparse.Namespace) -> int:
     chain, tree = _load(args)
     if chain is None:  # a tree with several tips and no --tip: show the tree, ask for a tip
-        print(f"URDF tree:\n{tree}\n\nseveral tips: choose one with --tip for the chain analysis")
+        print(f"{_kind(args)} tree:\n{tree}\n\nseveral tips: choose one with --tip for the chain analysis")
         return 0
     rep = redundancy(chain, args.task, samples=args.samples, seed=args.seed)
     cls = classify(chain)
@@ -93,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         + (f" ({chain.n_joints} joints, mimic couplings)" if chain.coupling is not None else "")
     ]
     if tree:
-        out += ["", "URDF tree:", tree]
+        out += ["", f"{_kind(args)} tree:", tree]
     out += [
         "",
         "joints (at q = 0):",
