@@ -36,7 +36,10 @@ def body(inner: str) -> str:
 @pytest.mark.parametrize(
     ("inner", "match"),
     [
-        ('<joint name="j" type="spherical"/>', r"joint 'j': type=\"spherical\": expected one of \['hinge', 'slide', 'ball', 'free'\]"),
+        (
+            '<joint name="j" type="spherical"/>',
+            r"joint 'j': type=\"spherical\": expected one of \['hinge', 'slide', 'ball', 'free'\]",
+        ),
         ('<joint name="j" axis="0 0"/>', r'axis="0 0": expected 3 numbers, got 2'),
         ('<joint name="j" axis="0 0 0"/>', r"axis: the vector \[0.0, 0.0, 0.0\] is too small"),
         ('<joint name="j" range="1 x"/>', r"'x' is not a number"),
@@ -76,20 +79,26 @@ def test_bad_elements_name_file_line_and_element(tmp_path, inner, match):
         ('<mujoco>\n<compiler angle="grad"/></mujoco>', 2, r'angle="grad": expected one of \[\'degree\', \'radian\'\]'),
         ('<mujoco>\n<compiler eulerseq="xyw"/></mujoco>', 2, r"eulerseq"),
         ('<mujoco>\n<compiler coordinate="global"/></mujoco>', 2, r"only local coordinates"),
-        ('<mujoco>\n<compiler autolimits="false"/><worldbody><body name="a"><joint range="0 1"/></body></worldbody></mujoco>', 2,
+        ('<mujoco>\n<compiler autolimits="false"/><worldbody><body name="a"><joint range="0 1"/></body>'
+         "</worldbody></mujoco>", 2,
          r"a `range` without `limited`"),
         ("<mujoco>\n<bogus/></mujoco>", 2, r"<bogus>: unknown element in <mujoco>"),
         ("<mujoco>\n<default><default><joint/></default></default></mujoco>", 2, r"nested <default> needs a `class`"),
-        ('<mujoco>\n<default><default class="a"/><default class="a"/></default></mujoco>', 2, r"repeated default class 'a'"),
-        ('<mujoco>\n<worldbody><body name="a" childclass="z"/></worldbody></mujoco>', 2, r"unknown default class 'z' in childclass"),
+        ('<mujoco>\n<default><default class="a"/><default class="a"/></default></mujoco>', 2,
+         r"repeated default class 'a'"),
+        ('<mujoco>\n<worldbody><body name="a" childclass="z"/></worldbody></mujoco>', 2,
+         r"unknown default class 'z' in childclass"),
         ('<mujoco>\n<worldbody><joint name="j"/></worldbody></mujoco>', 2, r"a joint in the world body"),
         ('<mujoco>\n<worldbody><body name="world"/></worldbody></mujoco>', 2, r"the name 'world' is the world body's"),
-        ('<mujoco><worldbody><body name="a"><joint name="x"/></body></worldbody>\n<equality><joint joint1="x" joint2="q"/></equality></mujoco>',
+        ('<mujoco><worldbody><body name="a"><joint name="x"/></body></worldbody>\n<equality>'
+         '<joint joint1="x" joint2="q"/></equality></mujoco>',
          2, r"unknown joint 'q'"),
-        ('<mujoco><worldbody><body name="a"><joint name="x"/></body></worldbody>\n<equality><joint joint2="x"/></equality></mujoco>',
+        ('<mujoco><worldbody><body name="a"><joint name="x"/></body></worldbody>\n<equality>'
+         '<joint joint2="x"/></equality></mujoco>',
          2, r"missing the attribute `joint1`"),
         ('<mujoco><worldbody><body name="a"><joint name="x"/><joint name="y"/></body></worldbody>\n<equality>'
-         '<joint joint1="x" joint2="y"/><joint joint1="y" joint2="x"/></equality></mujoco>', 2, r"joint couplings form a loop"),
+         '<joint joint1="x" joint2="y"/><joint joint1="y" joint2="x"/></equality></mujoco>', 2,
+         r"joint couplings form a loop"),
     ],
 )
 def test_bad_models(tmp_path, text, line, match):
@@ -128,7 +137,8 @@ def test_a_file_over_16_mib_is_refused_before_parsing(tmp_path):
         fh.write(b"<mujoco>")
         fh.write(b" " * (16 * 1024 * 1024))
         fh.write(b"</mujoco>")
-    with pytest.raises(KinchainError, match=r"huge.xml: error: <mujoco>: the model is larger than the limit of 16777216"):
+    msg = r"huge.xml: error: <mujoco>: the model is larger than the limit of 16777216"
+    with pytest.raises(KinchainError, match=msg):
         km.parse_mjcf(p)
 
 
@@ -162,7 +172,8 @@ def test_included_file_errors_name_the_included_file(tmp_path):
 
 
 def test_text_input_cannot_include():
-    with pytest.raises(KinchainError, match=r"<string>:1: error: <include>: an include needs the model to be read from a file"):
+    msg = r"<string>:1: error: <include>: an include needs the model to be read from a file"
+    with pytest.raises(KinchainError, match=msg):
         km.parse_mjcf('<mujoco><include file="/etc/passwd"/></mujoco>')
 
 

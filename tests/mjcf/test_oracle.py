@@ -179,7 +179,8 @@ def test_ref_changes_the_zero_for_hinge_and_slide():
     # qpos0 = ref: at q = ref the pose is the one the file draws; kinchain's q is MuJoCo's qpos
     body = (
         '<body name="a" pos="0 0 0.1">' + GEOM + '<joint name="h" axis="0 0 1" pos="0.1 0 0" ref="0.7" range="-1 2"/>'
-        '<body name="b" pos="0.4 0 0">' + GEOM + '<joint name="s" type="slide" axis="1 0 0" ref="0.25" springref="0.1"/>'
+        '<body name="b" pos="0.4 0 0">' + GEOM
+        + '<joint name="s" type="slide" axis="1 0 0" ref="0.25" springref="0.1"/>'
         '<site name="t" pos="0.1 0 0"/></body></body>'
     )
     src = mjcf(body, '<compiler angle="radian"/>')
@@ -267,7 +268,7 @@ def test_ball_joint_on_the_chain_is_refused_by_name_and_a_chain_below_it_works()
         + '<joint name="j3" axis="0 1 0"/></body></body></body>'
     )
     model = km.parse_mjcf(mjcf(body))
-    with pytest.raises(kinchain.KinchainError, match="'shoulder'.*ball joint"):
+    with pytest.raises(kinchain.KinchainError, match=r"'shoulder'.*ball joint"):
         model.chain()
     chain = model.chain(base="b", tip="c")
     err, _ = compare(mjcf(body), model, chain)
@@ -372,7 +373,8 @@ def random_mjcf(seed: int) -> str:
     tail = ""
     if len(hinges) >= 2 and rng.random() < 0.6:
         y, x = hinges[-1], hinges[0]
-        tail = f'<equality><joint joint1="{y}" joint2="{x}" polycoef="{rng.uniform(-1, 1):.17g} {rng.uniform(-2, 2):.17g}"/></equality>'
+        coef = f"{rng.uniform(-1, 1):.17g} {rng.uniform(-2, 2):.17g}"
+        tail = f'<equality><joint joint1="{y}" joint2="{x}" polycoef="{coef}"/></equality>'
     return f"<mujoco>{head}<worldbody>{world}</worldbody>{tail}</mujoco>"
 
 
@@ -383,7 +385,7 @@ def test_random_models_match_mujoco(seed):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", km.MjcfWarning)  # mimic references off some chains
         warnings.simplefilter("ignore", kinchain.urdf.UrdfWarning)
-        model, frames = check_all_chains(src, n=8, seed=seed)
+        _, frames = check_all_chains(src, n=8, seed=seed)
     assert len(frames) > 3
 
 

@@ -87,7 +87,7 @@ def test_kitchen_panda_arm_chain_by_name():
 @pytest.mark.skipif(ROBOSUITE is None, reason="robosuite-models is not installed (kinchain[mjcf-test])")
 def test_vx300s_arm_from_the_loader_and_its_leaves():
     path = ROBOSUITE / "assets" / "robots" / "vx300s" / "robot.xml"
-    with pytest.raises(kinchain.KinchainError, match="tips below 'world'.*right/gripper"):
+    with pytest.raises(kinchain.KinchainError, match=r"tips below 'world'.*right/gripper"):
         kinchain.load(path)
     chain = kinchain.load(path, tip="right/gripper")
     assert chain.dof == 6 and chain.frame_names[-1] == "right/gripper"

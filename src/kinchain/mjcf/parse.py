@@ -511,9 +511,9 @@ class _Reader:
                 R = R @ Ri if ax.islower() else Ri @ R
             return R
         if k == "xyaxes":
-            v = np.array(_floats(el, k, text, 6, what))
-            x = _unit(v[:3], el, what, "xyaxes (x)")
-            y = _unit(v[3:] - x * float(x @ v[3:]), el, what, "xyaxes (y, orthogonal to x)")
+            xy = np.array(_floats(el, k, text, 6, what))
+            x = _unit(xy[:3], el, what, "xyaxes (x)")
+            y = _unit(xy[3:] - x * float(x @ xy[3:]), el, what, "xyaxes (y, orthogonal to x)")
             return np.column_stack([x, y, np.cross(x, y)])
         # zaxis: the minimal rotation taking (0, 0, 1) to z
         z = _unit(np.array(_floats(el, k, text, 3, what)), el, what, k)

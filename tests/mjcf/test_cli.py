@@ -1,0 +1,127 @@
+"""The commands on an MJCF robot (tests/mjcf/data/arm6.xml): info, dh, fk, plot, view, simulate
+and calibrate take the file and --base/--tip (bodies or sites) as they take a URDF."""
+
+from __future__ import annotations
+
+import importlib.util
+import socket
+import urllib.request
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import kinchain
+from kinchain import cli
+
+from .oracle import compare
+
+ARM = Path(__file__).parent / "data" / "arm6.xml"
+
+
+@pytest.fixture(autouse=True)
+def _available_commands(monkeypatch):
+    mods = tuple(m for m in cli.COMMAND_MODULES if importlib.util.find_spec(f"kinchain.cli.{m}"))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", mods)
+
+
+def run(capsys, *argv):
+    rc = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_the_test_arm_matches_mujoco():
+    import kinchain.mjcf as km
+
+    model = km.parse_mjcf(ARM)
+    for tip in model.robot.leaves:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", kinchain.urdf.UrdfWarning)  # the right finger's mimic
+            chain = model.chain(tip=tip)
+        err, k = compare(ARM, model, chain)
+        assert err < 1e-12 and k >= 8
+
+
+def test_python_load_with_base_and_tip():
+    chain = kinchain.load(ARM, tip="tcp")
+    assert chain.dof == 6 and chain.frame_names[-1] == "tcp"
+    np.testing.assert_allclose(chain.limits[0], np.radians([-170, 170]))  # degrees in the file
+    sub = kinchain.load(ARM, base="link2", tip="tcp")
+    assert sub.joint_names == ("j3", "j4", "j5", "j6")
+    q = np.random.default_rng(1).uniform(-1, 1, 6)
+    full = chain.fk_all(q)
+    i = chain.frame_names.index("link2")
+    np.testing.assert_allclose(sub.fk(q[2:]), np.linalg.inv(full[i]) @ full[-1], atol=1e-14)
+    # the coupled finger's reference is off this chain: its own value is the coordinate
+    with pytest.warns(kinchain.urdf.UrdfWarning, match="'finger_r' mimics joint 'finger_l'"):
+        grip = kinchain.load(ARM, tip="right_finger")
+    assert grip.dof == 7 and grip.coordinate_names[-1] == "finger_r"
+
+
+def test_info_shows_the_tree_then_analyses_a_chain(capsys):
+    rc, out, _ = run(capsys, "info", ARM)
+    assert rc == 0
+    assert "MJCF tree:" in out and "leaves: tcp, left_finger, right_finger" in out
+    assert "mimic 1 * finger_l + 0" in out and "several tips" in out
+    rc, out, _ = run(capsys, "info", ARM, "--tip", "tcp")
+    assert rc == 0
+    assert "robot: arm6 (RRRRRR), 6 DOF" in out and "redundancy:" in out
+
+
+def test_dh_of_the_mjcf_chain_reproduces_it(capsys):
+    rc, out, _ = run(capsys, "dh", ARM, "--tip", "tcp")
+    assert rc == 0
+    assert "DH table of 'arm6'" in out
+    err = float(out.split("max position error ")[1].split()[0])
+    assert err < 1e-12
+
+
+def test_fk_with_base_and_tip(capsys):
+    rc, out, _ = run(capsys, "fk", ARM, "--base", "link1", "--tip", "tcp", "--q", "0.1", "0.2", "0.3", "0.4", "0.5")
+    assert rc == 0 and "frame: tcp" in out
+    T = kinchain.load(ARM, base="link1", tip="tcp").fk([0.1, 0.2, 0.3, 0.4, 0.5])
+    assert f"{T[0, 3]:.9f}" in out
+
+
+def test_plot_writes_a_figure(capsys, tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "arm6.png"
+    rc, _, err = run(capsys, "plot", ARM, "--tip", "tcp", "-o", out)
+    assert rc == 0 and f"wrote {out}" in err
+    assert out.read_bytes().startswith(b"\x89PNG")
+
+
+def test_view_serves_the_chain(capsys, monkeypatch):
+    pytest.importorskip("viser")
+    from kinchain.plot import view
+
+    seen = {}
+
+    def serve(self):  # instead of blocking until Ctrl-C: look at the page, then stop
+        seen["page"] = urllib.request.urlopen(self.url, timeout=10).read()
+        seen["sliders"] = len(self.sliders)
+        seen["frames"] = self.chain.frame_names
+        return self.close()
+
+    monkeypatch.setattr(view.ChainViewer, "serve_forever", serve)
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    rc, _, err = run(capsys, "view", ARM, "--tip", "tcp", "--port", port)
+    assert rc == 0, err
+    assert b"<html" in seen["page"].lower() and seen["sliders"] == 6
+    assert seen["frames"][-1] == "tcp"
+
+
+def test_simulate_then_calibrate(capsys, tmp_path):
+    meas, out, true = tmp_path / "m.csv", tmp_path / "cal.toml", tmp_path / "true.toml"
+    rc, _, err = run(capsys, "simulate", ARM, "--tip", "tcp", "-o", meas, "-n", "50", "--seed", "2",
+                     "--sigma-pos", "0", "--sigma-rot", "0", "--true-model", true)
+    assert rc == 0, err
+    rc, _, err = run(capsys, "calibrate", ARM, meas, "--tip", "tcp", "-o", out, "-q", "--holdout", "0")
+    assert rc == 0, err
+    cal, tru = kinchain.load(out), kinchain.load(true)
+    q = np.random.default_rng(0).uniform(-2, 2, (30, 6))
+    assert np.abs(cal.fk(q)[..., :3, 3] - tru.fk(q)[..., :3, 3]).max() < 1e-6
