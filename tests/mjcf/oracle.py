@@ -9,6 +9,7 @@ and MuJoCo's ``xpos``/``xmat`` (``site_xpos``/``site_xmat``), both in the chain'
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any
 
 import numpy as np
@@ -20,12 +21,13 @@ mujoco = pytest.importorskip("mujoco")
 def mj_model(src: Any) -> Any:
     if isinstance(src, str) and src.lstrip().startswith("<"):
         return mujoco.MjModel.from_xml_string(src)
-    return _from_path(str(src))
+    return _from_path(str(src), os.stat(src).st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=4)
-def _from_path(path: str) -> Any:
-    # compiling a model with meshes takes a while: once per file
+def _from_path(path: str, mtime_ns: int) -> Any:
+    # compiling a model with meshes takes a while: once per file (and version of it; the
+    # included files of the tests that rewrite them are written before the main file is read)
     return mujoco.MjModel.from_xml_path(path)
 
 

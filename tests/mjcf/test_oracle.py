@@ -233,6 +233,31 @@ def test_equality_joint_polycoef_is_a_mimic_coupling():
     assert model.locked == {"z": 0.3, "w": 0.1 + 2 * 0.3}
 
 
+def test_short_polycoef_keeps_the_default_coefficients():
+    # polycoef="0.1" is (0.1, 1, 0, 0, 0) in MuJoCo, not (0.1, 0, 0, 0, 0)
+    body = '<body name="a">' + GEOM + '<joint name="x"/><body name="b">' + GEOM + '<joint name="y"/></body></body>'
+    src = mjcf(body, '<compiler angle="radian"/>', '<equality><joint joint1="y" joint2="x" polycoef="0.1"/></equality>')
+    np.testing.assert_allclose(mj_model(src).eq_data[0][:5], [0.1, 1, 0, 0, 0])
+    chain = km.parse_mjcf(src).chain()
+    np.testing.assert_allclose(chain.joint_values([0.5]), [0.5, 0.6])
+
+
+def test_include_falls_back_to_the_including_files_folder(tmp_path):
+    # MuJoCo looks relative to the main file first, then to the including file
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "main.xml").write_text('<mujoco><worldbody><include file="sub/arm.xml"/></worldbody></mujoco>')
+    (tmp_path / "sub" / "arm.xml").write_text(
+        '<mujoco><body name="a">' + GEOM + '<joint name="j"/><include file="hand.xml"/></body></mujoco>'
+    )
+    (tmp_path / "sub" / "hand.xml").write_text('<mujoco><body name="h" pos="0 0 0.1">' + GEOM + "</body></mujoco>")
+    check_all_chains(tmp_path / "main.xml", expect_frames=["a", "h"])
+    (tmp_path / "hand.xml").write_text('<mujoco><body name="h2" pos="0 0 0.2">' + GEOM + "</body></mujoco>")
+    main = tmp_path / "main2.xml"
+    main.write_text((tmp_path / "main.xml").read_text())
+    model, _ = check_all_chains(main, expect_frames=["a", "h2"])  # the main folder wins
+    assert "h" not in model.bodies
+
+
 def test_nonlinear_coupling_is_ignored_with_a_warning():
     body = '<body name="a">' + GEOM + '<joint name="x"/><body name="b">' + GEOM + '<joint name="y"/></body></body>'
     src = mjcf(body, "", '<equality><joint joint1="y" joint2="x" polycoef="0 1 0.5 0 0"/></equality>')

@@ -767,7 +767,7 @@ class _Reader:
                     if nm is not None and nm not in self.kinds:
                         raise _fail(el, what, f"unknown joint {_clip(nm, 80)!r}")
                 c = _floats(el, "polycoef", a.get("polycoef", "0 1 0 0 0"), (1, 5), what)
-                c = c + (0.0,) * (5 - len(c))
+                c = c + (0.0, 1.0, 0.0, 0.0, 0.0)[len(c):]  # missing coefficients keep their defaults (MuJoCo)
                 kinds = {self.kinds[y], *(() if x is None else (self.kinds[x],))}
                 if not kinds <= {"hinge", "slide"}:
                     _warn(el, what, f"a coupling of {'/'.join(sorted(kinds))} joints is ignored")
