@@ -45,7 +45,6 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
-from kinchain.lie.coords import euler_from_matrix
 from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
 
@@ -288,9 +287,23 @@ class _MatrixOrigin(Origin):
         return self.xyz == (0.0, 0.0, 0.0) and self.rot == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
+def _rpy(R: FloatArray) -> tuple[float, float, float]:
+    """URDF ``(roll, pitch, yaw)`` of ``R = Rz(y) Ry(p) Rx(r)``, for display and export only.
+
+    The closed form (e.g. Siciliano et al., *Robotics*, eq. 2.23), not `euler_from_matrix`: that
+    one validates and batches through scipy, 1 ms a call, which dominated reading models with
+    thousands of bodies. At pitch = ±π/2, yaw = 0 as in `euler_from_matrix`.
+    """
+    c = math.hypot(R[0, 0], R[1, 0])
+    pitch = math.atan2(-R[2, 0], c)
+    if c < 1e-12:
+        return (math.atan2(-R[1, 2], R[1, 1]), pitch, 0.0)  # Ry(±π/2) Rx(r): r11 = cos r, r12 = -sin r
+    return (math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0]))
+
+
 def _origin(T: FloatArray) -> Origin:
     R = T[:3, :3]
-    rpy, _ = euler_from_matrix(R, "xyz", return_gimbal_lock=True)
+    rpy = _rpy(R)
     xyz = (float(T[0, 3]), float(T[1, 3]), float(T[2, 3]))
     return _MatrixOrigin(
         xyz=xyz,
