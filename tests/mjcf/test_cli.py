@@ -125,3 +125,25 @@ def test_simulate_then_calibrate(capsys, tmp_path):
     cal, tru = kinchain.load(out), kinchain.load(true)
     q = np.random.default_rng(0).uniform(-2, 2, (30, 6))
     assert np.abs(cal.fk(q)[..., :3, 3] - tru.fk(q)[..., :3, 3]).max() < 1e-6
+
+
+def test_export_tree_mjcf_to_urdf_keeps_every_chain(capsys, tmp_path):
+    out = tmp_path / "arm6.urdf"
+    rc, _, err = run(capsys, "export", ARM, "--tree", "-o", out)
+    assert rc == 0, err
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", kinchain.urdf.UrdfWarning)  # limit-less prismatic, mimic
+        robot = kinchain.urdf.parse_urdf(out)
+        assert robot.leaves == ("tcp", "left_finger", "right_finger")
+        q = np.random.default_rng(3).uniform(-1, 1, (20, 7))
+        for tip in robot.leaves:
+            a, b = kinchain.load(ARM, tip=tip), robot.chain(tip=tip)
+            assert a.frame_names == b.frame_names and a.coordinate_names == b.coordinate_names
+            np.testing.assert_allclose(a.fk_all(q[:, : a.dof]), b.fk_all(q[:, : b.dof]), atol=1e-14)
+
+
+def test_export_tree_refuses_ball_joints(capsys, tmp_path):
+    p = tmp_path / "ball.xml"
+    p.write_text('<mujoco><worldbody><body name="a"><joint name="sh" type="ball"/></body></worldbody></mujoco>')
+    rc, _, err = run(capsys, "export", p, "--tree", "-o", tmp_path / "x.urdf")
+    assert rc == 2 and "ball joints ['sh'] have no URDF equivalent" in err

@@ -86,7 +86,15 @@ def test_each_orientation_form_on_bodies_sites_and_frames(orient):
         + '<joint name="k" type="slide" axis="0 0 1"/></body></frame>'
         "</body>"
     )
-    check_all_chains(mjcf(body, '<compiler angle="radian"/>'), expect_frames=["a", "s", "b"])
+    model, _ = check_all_chains(mjcf(body, '<compiler angle="radian"/>'), expect_frames=["a", "s", "b"])
+    # written as URDF (rpy angles, 17 digits) the tree keeps its poses, gimbal locks included
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", kinchain.urdf.UrdfWarning)
+        urdf = kinchain.urdf.parse_urdf(model.to_urdf())
+    q = np.random.default_rng(0).uniform(-2, 2, (10, 2))
+    for tip in ("s", "b"):
+        a, b = model.chain(tip=tip), urdf.chain(tip=tip)
+        np.testing.assert_allclose(a.fk_all(q[:, : a.dof]), b.fk_all(q[:, : b.dof]), atol=1e-14)
 
 
 def test_site_fromto():

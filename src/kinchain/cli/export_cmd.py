@@ -9,6 +9,7 @@ from typing import Any
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    is_mjcf,
     is_urdf,
     load_robot,
     parse_robot_urdf,
@@ -22,7 +23,7 @@ def register(sub: Any) -> None:
         help="write a robot (or the chain --base/--tip pick) as a URDF file",
         description="Write ROBOT as URDF: the serial chain (default), whose forward kinematics "
         "equals kinchain's, or with --tree the whole URDF/xacro tree (e.g. to expand a xacro "
-        "file). The file is written completely or not at all.",
+        "file) or MJCF body tree (MJCF -> URDF). The file is written completely or not at all.",
     )
     add_robot_argument(p)
     p.add_argument(
@@ -36,7 +37,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--tree",
         action="store_true",
-        help="write the whole tree of a URDF/xacro ROBOT instead of one chain",
+        help="write the whole tree of a URDF/xacro or MJCF ROBOT instead of one chain",
     )
     p.set_defaults(func=run)
 
@@ -44,11 +45,18 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from kinchain import urdf
     if args.tree:
-        if not is_urdf(args):
-            raise KinchainError("--tree is for URDF/xacro robots")
+        if not is_urdf(args) and not is_mjcf(args):
+            raise KinchainError("--tree is for URDF/xacro and MJCF robots")
         if args.base is not None or args.tip is not None:
             raise KinchainError("--tree writes the whole tree; leave out --base/--tip")
-        robot = parse_robot_urdf(args)
+        if is_mjcf(args):  # MJCF -> URDF: the body tree as kinchain reads it
+            from kinchain.mjcf import parse_mjcf
+
+            mjcf = parse_mjcf(args.robot)
+            mjcf.to_urdf()  # refuses ball joints
+            robot = mjcf.robot
+        else:
+            robot = parse_robot_urdf(args)
         if args.name:
             from dataclasses import replace
 

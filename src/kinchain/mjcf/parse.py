@@ -396,6 +396,20 @@ class MjcfModel:
                 )
         return chain_from_urdf(robot, b, t)
 
+    def to_urdf(self) -> str:
+        """The whole kinematic tree written as URDF text (links = bodies, sites and joint frames;
+        couplings as ``<mimic>``; a free joint as a floating joint). Inertia and geometry are not
+        carried over. Raises `KinchainError` for ball joints, which URDF cannot express."""
+        from kinchain.urdf.export import robot_to_urdf
+
+        balls = [n for n, k in self.joint_kinds.items() if k == "ball"]
+        if balls:
+            raise KinchainError(
+                f"{self.source}: ball joints {_some(balls, 5)} have no URDF equivalent; "
+                "export a chain without them (--base/--tip) instead"
+            )
+        return robot_to_urdf(self.robot)
+
     def __repr__(self) -> str:
         return (
             f"MjcfModel(name={self.name!r}, bodies={len(self.bodies)}, sites={len(self.sites)}, "
