@@ -147,3 +147,22 @@ def test_export_tree_refuses_ball_joints(capsys, tmp_path):
     p.write_text('<mujoco><worldbody><body name="a"><joint name="sh" type="ball"/></body></worldbody></mujoco>')
     rc, _, err = run(capsys, "export", p, "--tree", "-o", tmp_path / "x.urdf")
     assert rc == 2 and "ball joints ['sh'] have no URDF equivalent" in err
+
+
+def test_check_reports_the_error_with_its_line_or_a_clean_file(capsys, tmp_path):
+    rc, out, _ = run(capsys, "check", ARM, "--tip", "tcp")
+    assert rc == 0 and out.strip() == f"{ARM}: 0 errors, 0 warnings; chain world -> tcp: 6 DOF (j1, j2, j3, j4, j5, j6)"
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<mujoco><worldbody>\n<body name="a"><geom size="1"/>\n<joint name="j" axis="0 0 0"/></body>'
+                   "</worldbody></mujoco>")
+    rc, out, _ = run(capsys, "check", bad)
+    assert rc == 1
+    assert out.splitlines() == [
+        f"{bad}:3: error: joint 'j': axis: the vector [0.0, 0.0, 0.0] is too small",
+        f"{bad}: 1 error, 0 warnings",
+    ]
+    nonlinear = tmp_path / "nl.xml"
+    nonlinear.write_text('<mujoco><worldbody><body name="a"><joint name="x"/><joint name="y"/></body></worldbody>\n'
+                         '<equality><joint joint1="y" joint2="x" polycoef="0 1 1 0 0"/></equality></mujoco>')
+    rc, out, _ = run(capsys, "check", nonlinear, "--strict")
+    assert rc == 1 and out.startswith(f"{nonlinear}:2: warning: <equality><joint>: the coupling of 'y' to 'x' is not")

@@ -7,8 +7,8 @@ import warnings
 from typing import Any
 
 from kinchain._validation import KinchainError
-from kinchain.cli._common import add_robot_argument, is_urdf, robot_params
-from kinchain.loader import URDF_SUFFIXES
+from kinchain.cli._common import add_robot_argument, is_mjcf, is_urdf, robot_params
+from kinchain.loader import MJCF_SUFFIXES, URDF_SUFFIXES
 
 
 def register(sub: Any) -> None:
@@ -29,9 +29,12 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from kinchain.urdf.parse import Problem, check_and_build
 
+    if is_mjcf(args):
+        return _check_mjcf(args)
     if not is_urdf(args):
         raise KinchainError(
-            f"{args.robot}: `kinchain check` reads URDF or xacro files ({', '.join(URDF_SUFFIXES)})"
+            f"{args.robot}: `kinchain check` reads URDF, xacro or MJCF files "
+            f"({', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)})"
         )
     params = robot_params(args)
     if set(params) - {"xacro_args"}:
@@ -59,6 +62,44 @@ def run(args: argparse.Namespace) -> int:
         f"{args.robot}: {n_err} error{'s' * (n_err != 1)}, "
         f"{n_warn} warning{'s' * (n_warn != 1)}{chain_note}"
     )
+    if n_err or (args.strict and n_warn):
+        return 1
+    return 0
+
+
+def _check_mjcf(args: argparse.Namespace) -> int:
+    """An MJCF file: its first error (the reader stops there) or its warnings, then a summary."""
+    from pathlib import Path
+
+    from kinchain.mjcf import parse_mjcf
+
+    if robot_params(args):
+        raise KinchainError("--param and --xacro-arg are not for MJCF files")
+    if not Path(args.robot).is_file():
+        raise KinchainError(f"{args.robot}: no such file")
+    errors: list[str] = []
+    note = ""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            model = parse_mjcf(args.robot)
+            if args.base is not None or args.tip is not None:
+                chain = model.chain(args.base, args.tip)
+                note = (
+                    f"; chain {chain.frame_names[0]} -> {chain.frame_names[-1]}: "
+                    f"{chain.dof} DOF ({', '.join(chain.coordinate_names)})"
+                )
+        except KinchainError as exc:
+            errors.append(str(exc))
+    for w in caught:  # "FILE:LINE: ELEMENT: MESSAGE" -> "FILE:LINE: warning: ELEMENT: MESSAGE"
+        text = str(w.message)
+        head, sep, rest = text.partition(": ")
+        where, _, line = head.rpartition(":")
+        print(f"{head}: warning: {rest}" if sep and where and line.isdigit() else f"warning: {text}")
+    for e in errors:
+        print(e)
+    n_err, n_warn = len(errors), len(caught)
+    print(f"{args.robot}: {n_err} error{'s' * (n_err != 1)}, {n_warn} warning{'s' * (n_warn != 1)}{note}")
     if n_err or (args.strict and n_warn):
         return 1
     return 0
