@@ -368,13 +368,16 @@ def random_mjcf(seed: int) -> str:
     )
     hinges: list[str] = []
     count = [0]
+    free = rng.random() < 0.25  # a floating base
 
     def body(depth: int) -> str:
         count[0] += 1
         name = f"b{count[0]}"
         cc = f' childclass="c{rng.integers(1, 3)}"' if rng.random() < 0.3 else ""
         out = f'<body name="{name}" pos="{f(rng.uniform(-0.3, 0.3, 3))}" {_orient(rng, deg)}{cc}>{GEOM}'
-        for k in range(int(rng.choice([0, 1, 1, 1, 2, 3]))):
+        if depth == 0 and free:
+            out += "<freejoint/>"
+        for k in range(0 if depth == 0 and free else int(rng.choice([0, 1, 1, 1, 2, 3]))):
             jt = "slide" if rng.random() < 0.25 else "hinge"
             jn = f"{name}_j{k}"
             cls = f' class="c{rng.integers(1, 3)}"' if rng.random() < 0.3 else ""
@@ -388,12 +391,16 @@ def random_mjcf(seed: int) -> str:
                 attrs += f' range="{f(np.array([lo, lo + rng.uniform(0.1, 2)]) * (scale if jt == "hinge" else 1))}"'
             joint = f"<joint {attrs}{cls}/>"
             if rng.random() < 0.2:
-                joint = f'<frame pos="{f(rng.uniform(-0.1, 0.1, 3))}" {_orient(rng, deg)}>{joint}</frame>'
+                fcc = ' childclass="c1"' if rng.random() < 0.5 else ""
+                joint = f'<frame pos="{f(rng.uniform(-0.1, 0.1, 3))}" {_orient(rng, deg)}{fcc}>{joint}</frame>'
             out += joint
             if jt == "hinge" and not cls:
                 hinges.append(jn)
         for k in range(int(rng.integers(0, 3))):
-            site = f'<site name="{name}_s{k}" pos="{f(rng.uniform(-0.2, 0.2, 3))}" {_orient(rng, deg)}/>'
+            if rng.random() < 0.2:
+                site = f'<site name="{name}_s{k}" type="capsule" size="0.01" fromto="{f(rng.uniform(-0.2, 0.2, 6))}"/>'
+            else:
+                site = f'<site name="{name}_s{k}" pos="{f(rng.uniform(-0.2, 0.2, 3))}" {_orient(rng, deg)}/>'
             if rng.random() < 0.2:
                 site = f'<frame {_orient(rng, deg)}>{site}</frame>'
             out += site
