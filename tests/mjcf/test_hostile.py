@@ -151,6 +151,8 @@ def test_include_loop_missing_include_and_depth(tmp_path):
     msg = _err(tmp_path, '<mujoco>\n<worldbody>\n<include file="nope.xml"/></worldbody></mujoco>')
     _at(msg, tmp_path / "bad.xml", 3)
     assert "included file 'nope.xml' not found" in msg
+    msg = _err(tmp_path, f'<mujoco>\n<include file="{"x" * 5000}.xml"/></mujoco>')
+    assert "not found" in msg and len(msg) < 2000  # a name too long for the file system
     msg = _err(tmp_path, "<mujoco>\n<include/></mujoco>")
     assert "missing the attribute `file`" in msg
     msg = _err(tmp_path, f'<mujoco>\n<include file="{tmp_path}"/></mujoco>')

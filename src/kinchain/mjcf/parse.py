@@ -153,6 +153,13 @@ def _xml(data: bytes, source: str) -> _El:
     return _convert(node, source)
 
 
+def _is_file(p: Path) -> bool:
+    try:
+        return p.is_file()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        return False
+
+
 def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_bytes: int) -> None:
     """Replace every ``<include>`` by the children of the included file's top element."""
     count = [0]
@@ -175,11 +182,14 @@ def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_by
                 raise _fail(c, what, "an <include> cannot have child elements")
             p = Path(name)
             candidates = [p] if p.is_absolute() else [main_dir / p, Path(c.source).parent / p]
-            found = next((q for q in candidates if q.is_file()), None)
+            found = next((q for q in candidates if _is_file(q)), None)
             if found is None:
-                looked = " or ".join(repr(str(q)) for q in dict.fromkeys(candidates))
+                looked = " or ".join(repr(_clip(str(q), 300)) for q in dict.fromkeys(candidates))
                 raise _fail(c, what, f"included file {_clip(name, 200)!r} not found (looked for {looked})")
-            real = str(found.resolve())
+            try:
+                real = str(found.resolve())
+            except (OSError, RuntimeError) as exc:  # e.g. a symlink loop
+                raise _fail(c, what, f"cannot resolve {_clip(str(found), 300)!r}: {exc}") from None
             if real in files:
                 loop = " -> ".join(Path(f).name for f in (*files, real))
                 raise _fail(c, what, f"include loop: {loop}")
@@ -907,8 +917,12 @@ def _read_source(src: Any, max_bytes: int) -> tuple[_El, Path | None, list[int]]
     if not isinstance(src, (str, os.PathLike)):
         raise KinchainError(f"expected an MJCF path, MJCF text or bytes, got {type(src).__name__}")
     path = Path(src)
-    if not path.exists():
-        raise KinchainError(f"{path}: no such file")
+    try:
+        exists = path.exists()
+    except (OSError, ValueError) as exc:
+        raise KinchainError(f"{_clip(str(path), 300)}: cannot open: {exc.__class__.__name__}") from None
+    if not exists:
+        raise KinchainError(f"{_clip(str(path), 300)}: no such file")
     data = _read_file(path, budget, max_bytes, None, "<mujoco>")
     return _xml(data, str(path)), path.parent, budget
 
