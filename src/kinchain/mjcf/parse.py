@@ -40,13 +40,16 @@ import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
+
+if TYPE_CHECKING:
+    from kinchain.kinematics.chain import Chain
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
@@ -360,8 +363,10 @@ class MjcfModel:
 
     def frame(self, name: str) -> str:
         """The link name of body or site `name` (bodies first)."""
-        if name in self.robot._index["links"]:
-            return name
+        try:
+            return self.robot.link(name).name  # a body (or a joint frame BODY:JOINT)
+        except KinchainError:
+            pass
         if name in self.sites:
             return self.sites[name]
         raise KinchainError(
@@ -369,7 +374,7 @@ class MjcfModel:
             f"sites {_some(list(self.sites))}"
         )
 
-    def chain(self, base: str | None = None, tip: str | None = None) -> Any:
+    def chain(self, base: str | None = None, tip: str | None = None) -> Chain:
         """The serial chain from body/site `base` to body/site `tip`, in the `base` frame.
 
         `base` defaults to the world, or to the body of a free joint that the path from the
