@@ -17,6 +17,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+#: MuJoCo's warnings (e.g. a near-singular inertia of the random test models, which does not
+#: matter to kinematics). Without a handler MuJoCo appends them to MUJOCO_LOG.TXT in the
+#: current folder, which would litter the work tree.
+MUJOCO_WARNINGS: list[str] = []
+mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
+
 
 def mj_model(src: Any) -> Any:
     if isinstance(src, str) and src.lstrip().startswith("<"):

@@ -266,6 +266,23 @@ def test_include_falls_back_to_the_including_files_folder(tmp_path):
     assert "h" not in model.bodies
 
 
+def test_coupling_to_a_joint_off_the_chain_with_an_inexact_offset():
+    # the coupled joint stands for its reference; b - a b0 / a0 rounds to 2e-16 for these
+    # numbers, which the chain's coordinate check refused before (a bug the random models found)
+    body = (
+        '<body name="a">' + GEOM + '<joint name="x"/></body>'
+        '<body name="b">' + GEOM + '<joint name="y" axis="0 1 0"/><site name="t" pos="0.1 0 0"/></body>'
+    )
+    tail = '<equality><joint joint1="y" joint2="x" polycoef="1.8395002278422576 1.4116152453855126"/></equality>'
+    src = mjcf(body, '<compiler angle="radian"/>', tail)
+    with pytest.warns(kinchain.urdf.UrdfWarning, match="its own value is taken as a coordinate"):
+        chain = km.parse_mjcf(src).chain(tip="t")
+    assert chain.coordinate_names == ("y",) and chain.coupling_offset is not None
+    assert chain.coupling_offset[0] == 0.0
+    err, _ = compare(src, km.parse_mjcf(src), chain)
+    assert err < TOL
+
+
 def test_nonlinear_coupling_is_ignored_with_a_warning():
     body = '<body name="a">' + GEOM + '<joint name="x"/><body name="b">' + GEOM + '<joint name="y"/></body></body>'
     src = mjcf(body, "", '<equality><joint joint1="y" joint2="x" polycoef="0 1 0.5 0 0"/></equality>')
@@ -384,9 +401,12 @@ def random_mjcf(seed: int) -> str:
             attrs = f'name="{jn}" type="{jt}" pos="{f(rng.uniform(-0.1, 0.1, 3))}"'
             if rng.random() < 0.7:
                 attrs += f' axis="{f(rng.normal(size=3))}"'
-            if rng.random() < 0.5:
+            # a slide always sets its own ref and limits: the classes' are angles (±115 m in degrees)
+            if jt == "slide" or rng.random() < 0.5:
                 attrs += f' ref="{rng.uniform(-1, 1) * (scale if jt == "hinge" else 1):.17g}"'
-            if rng.random() < 0.4:
+            if jt == "slide" and rng.random() < 0.6:
+                attrs += ' limited="false"'
+            elif rng.random() < 0.4 or jt == "slide":
                 lo = rng.uniform(-1.5, 0)
                 attrs += f' range="{f(np.array([lo, lo + rng.uniform(0.1, 2)]) * (scale if jt == "hinge" else 1))}"'
             joint = f"<joint {attrs}{cls}/>"

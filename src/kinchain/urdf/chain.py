@@ -190,6 +190,8 @@ def _coupling(
         c = col_of[ref]
         if ref in index:
             A[i, c], off[i] = a, b
+        elif first_of[ref][0] == i:  # the stand-in itself: exactly its own coordinate
+            A[i, c], off[i] = 1.0, 0.0  # (b - a b0 / a0 below can round to 1e-16, not 0)
         else:  # θ_ref = (q_c - b0) / a0 where q_c is the stand-in joint's value
             _, a0, b0 = first_of[ref]
             A[i, c], off[i] = a / a0, b - a * b0 / a0
