@@ -44,7 +44,7 @@ def body(inner: str) -> str:
         ('<joint name="j" axis="0 0 0"/>', r"axis: the vector \[0.0, 0.0, 0.0\] is too small"),
         ('<joint name="j" range="1 x"/>', r"'x' is not a number"),
         ('<joint name="j" range="nan 1"/>', r"expected finite numbers"),
-        ('<joint name="j" range="1 -1"/>', r"lower limit 1 is not below the upper limit -1"),
+        ('<joint name="j" limited="true" range="1 -1"/>', r"lower limit 1 is not below the upper limit -1"),
         ('<joint name="j" limited="yes" range="0 1"/>', r'limited="yes": expected one of'),
         ('<joint name="j" limited="true"/>', r"lower limit 0 is not below"),
         ('<joint name="j" class="nope"/>', r"unknown default class 'nope'"),

@@ -183,6 +183,24 @@ def test_include_nested_and_relative_to_the_main_file(tmp_path):
     assert model.robot.joint("j1").axis == (1.0, 0.0, 0.0)
 
 
+def test_limited_auto_follows_mujoco():
+    # limited="auto": limited when lower < upper; an empty range leaves the joint unlimited
+    body = (
+        '<body name="a">' + GEOM + '<joint name="j1" range="-30 30"/><joint name="j2" range="0 0"/>'
+        '<joint name="j3" range="20 -20"/><joint name="j4" limited="false" range="-1 1"/>'
+        '<joint name="j5" type="slide" range="-1 1"/><site name="t" pos="0.1 0 0"/></body>'
+    )
+    src = mjcf(body)
+    with pytest.warns(km.MjcfWarning, match="range 20 -20 is empty"):
+        chain = km.parse_mjcf(src).chain()
+    m = mj_model(src)
+    assert m.jnt_limited.tolist() == [1, 0, 0, 0, 1]
+    np.testing.assert_allclose(chain.limits[0], m.jnt_range[0])
+    np.testing.assert_allclose(chain.limits[4], m.jnt_range[4])
+    assert np.isinf(chain.limits[1:4]).all()
+    assert chain.joint_types == ("revolute",) * 4 + ("prismatic",)
+
+
 def test_ref_changes_the_zero_for_hinge_and_slide():
     # qpos0 = ref: at q = ref the pose is the one the file draws; kinchain's q is MuJoCo's qpos
     body = (

@@ -757,19 +757,20 @@ class _Reader:
 
     def _limit(self, j: _El, a: dict[str, str], what: str, scale: float) -> Limit | None:
         lim = _keyword(j, "limited", a.get("limited", "auto"), ("true", "false", "auto"), what)
-        has_range = "range" in a
+        lo, hi = _floats(j, "range", a["range"], 2, what) if "range" in a else (0.0, 0.0)
         if lim == "auto":
-            if not self.autolimits and has_range:
+            # MuJoCo: a range is "given" when lower < upper (the default is 0 0)
+            if lo < hi and not self.autolimits:
                 raise _fail(j, what, "a `range` without `limited` while the compiler's autolimits is "
                             'false; set limited="true" or "false", or autolimits="true"')
-            lim = "true" if has_range else "false"
+            if not lo < hi and (lo, hi) != (0.0, 0.0):
+                _warn(j, what, f"range {lo:g} {hi:g} is empty: the joint is not limited (as in MuJoCo)")
+            lim = "true" if lo < hi else "false"
         if lim == "false":
-            if has_range:
-                _floats(j, "range", a["range"], 2, what)
             return None
-        lo, hi = _floats(j, "range", a["range"], 2, what) if has_range else (0.0, 0.0)
         if not lo < hi:
-            raise _fail(j, what, f"range: the lower limit {lo:g} is not below the upper limit {hi:g}")
+            raise _fail(j, what, f"range: the lower limit {lo:g} is not below the upper limit {hi:g}"
+                        + ("" if "range" in a else ' (limited="true" needs a range)'))
         return Limit(lower=lo * scale, upper=hi * scale)
 
     def site(self, el: _El, parent: str, T: FloatArray, cc: str | None) -> None:
