@@ -861,7 +861,8 @@ class _Reader:
     def read(self) -> MjcfModel:
         root = self.root
         if root.tag != "mujoco":
-            raise _fail(root, f"<{_clip(root.tag, 40)}>", "the root element is not <mujoco>")
+            hint = " (a URDF document: kinchain reads those from .urdf files)" if root.tag == "robot" else ""
+            raise _fail(root, f"<{_clip(root.tag, 40)}>", f"the root element is not <mujoco>{hint}")
         for el in root.children:
             if el.tag not in _TOP:
                 raise _fail(el, f"<{_clip(el.tag, 40)}>", "unknown element in <mujoco>")
