@@ -84,6 +84,7 @@ def test_bad_elements_name_file_line_and_element(tmp_path, inner, match):
          r"a `range` without `limited`"),
         ("<mujoco>\n<bogus/></mujoco>", 2, r"<bogus>: unknown element in <mujoco>"),
         ("<mujoco>\n<default><default><joint/></default></default></mujoco>", 2, r"nested <default> needs a `class`"),
+        ('<mujoco>\n<default class="foo"/></mujoco>', 2, r"top-level default class is 'main', it cannot be renamed"),
         ('<mujoco>\n<default><default class="a"/><default class="a"/></default></mujoco>', 2,
          r"repeated default class 'a'"),
         ('<mujoco>\n<worldbody><body name="a" childclass="z"/></worldbody></mujoco>', 2,

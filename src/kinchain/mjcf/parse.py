@@ -486,10 +486,9 @@ class _Reader:
             if el.tag == "default":
                 cls = el.attrib.get("class", "main")
                 if cls != "main":
-                    self._add_class(el, cls, "main")
-                    stack.append((el, cls))
-                else:
-                    stack.append((el, "main"))
+                    raise _fail(el, "<default>", f"the top-level default class is 'main', it cannot be "
+                                f"renamed {_clip(cls, 80)!r} (as in MuJoCo)")
+                stack.append((el, "main"))
         while stack:
             el, cls = stack.pop()
             # the class's own values first: a nested class inherits them wherever they stand
