@@ -88,6 +88,7 @@ def compare(src: Any, model: Any, chain: Any, n: int = 20, seed: int = 0) -> tup
             if kind in ("hinge", "slide") and model.robot.joint(jn).type == "fixed":
                 d.qpos[m.jnt_qposadr[jid[jn]]] = model.locked[jn]
         mujoco.mj_kinematics(m, d)
+        worst = max(worst, coupling_residual(m, d, chain))
         T_all = chain.fk_all(q)
         base_inv = np.linalg.inv(mj_poses(m, d, chain.frame_names[0], model))
         for f in names:
@@ -95,3 +96,23 @@ def compare(src: Any, model: Any, chain: Any, n: int = 20, seed: int = 0) -> tup
             T_kc = T_all[chain.frame_names.index(f)]
             worst = max(worst, float(np.max(np.abs(T_mj - T_kc))))
     return worst, len(names)
+
+
+def coupling_residual(m: Any, d: Any, chain: Any) -> float:
+    """Largest violation, as MuJoCo computes it (``efc_pos`` of the equality rows after
+    ``mj_forward``), of the joint equalities that the chain holds as couplings (both joints on
+    the chain, the first one not a coordinate); 0 when there are none."""
+    coupled = set(chain.joint_names) - set(chain.coordinate_names)
+    rows = [
+        k for k in range(m.neq)
+        if m.eq_type[k] == mujoco.mjtEq.mjEQ_JOINT and m.eq_active0[k]
+        and m.jnt(m.eq_obj1id[k]).name in coupled and m.eq_obj2id[k] >= 0
+        and m.jnt(m.eq_obj2id[k]).name in chain.joint_names
+    ]
+    if not rows:
+        return 0.0
+    d.qvel[:] = 0
+    mujoco.mj_forward(m, d)
+    eq = (d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & np.isin(d.efc_id, rows)
+    assert eq.sum() == len(rows)
+    return float(np.max(np.abs(d.efc_pos[eq])))

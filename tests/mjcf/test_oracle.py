@@ -15,7 +15,7 @@ import pytest
 import kinchain
 import kinchain.mjcf as km
 
-from .oracle import compare, mj_model, mujoco
+from .oracle import compare, coupling_residual, mj_model, mujoco
 
 TOL = 1e-12
 GEOM = '<geom size="0.05"/>'
@@ -257,6 +257,30 @@ def test_equality_joint_polycoef_is_a_mimic_coupling():
     theta = chain.joint_values([0.5])
     np.testing.assert_allclose(theta, [0.5, -0.1 + 0.05 - 1.5 * (0.5 - 0.2)], atol=1e-15)
     assert model.locked == {"z": 0.3, "w": 0.1 + 2 * 0.3}
+
+
+@pytest.mark.parametrize("angle", ["degree", "radian"])
+def test_couplings_satisfy_mujocos_own_equality_constraint(angle):
+    # MuJoCo's efc_pos of the equality row is 0 at kinchain's joint values (refs in degrees
+    # when angle="degree", polycoef never converted), and not 0 when the coupled joint is moved
+    body = (
+        '<body name="a">' + GEOM + '<joint name="x" axis="0 0 1" ref="12"/>'
+        '<body name="b" pos="0.3 0 0">' + GEOM + '<joint name="y" axis="0 1 0" ref="-7"/>'
+        '<site name="t" pos="0.1 0 0"/></body></body>'
+    )
+    tail = '<equality><joint joint1="y" joint2="x" polycoef="0.05 -1.5"/></equality>'
+    src = mjcf(body, f'<compiler angle="{angle}"/>', tail)
+    model = km.parse_mjcf(src)
+    chain = model.chain()
+    m = mj_model(src)
+    d = mujoco.MjData(m)
+    for q in (0.5, -1.0, 2.0):
+        d.qpos[:] = chain.joint_values([q])
+        assert coupling_residual(m, d, chain) < 1e-15
+        d.qpos[1] += 1e-3
+        assert coupling_residual(m, d, chain) == pytest.approx(1e-3)
+    err, _ = compare(src, model, chain)  # compare checks the residual too
+    assert err < TOL
 
 
 def test_short_polycoef_keeps_the_default_coefficients():
