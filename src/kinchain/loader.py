@@ -78,7 +78,8 @@ def load(source: Any, *, base: str | None = None, tip: str | None = None, **para
     ----------
     source : str, path, Chain or DHRobot
         A built-in robot (``"ur5"``, ``"panda"``, …), a TOML or YAML description, a
-        URDF/xacro file, a MuJoCo MJCF file (``.xml``), or a ready model (a `DHRobot` is converted with ``to_chain()``).
+        URDF/xacro file, a MuJoCo MJCF file (``.xml``), or a ready model (a `DHRobot` is
+        converted with ``to_chain()``).
     base, tip : str, optional
         Frames (link names) between which to take the chain; the result is expressed in the
         `base` frame. For a URDF these pick the chain in the tree, for MJCF they name bodies
