@@ -9,7 +9,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, geom_tolerance, is_urdf, load_robot, parse_robot_urdf
+from kinchain.cli._common import (
+    add_robot_argument,
+    geom_tolerance,
+    is_mjcf,
+    is_urdf,
+    load_robot,
+    parse_robot_urdf,
+)
 from kinchain.kinematics.analysis import GEOM_TOL, Classification, RedundancyReport, classify, redundancy
 from kinchain.kinematics.chain import Chain
 from kinchain.loader import DESCRIPTION_SUFFIXES
@@ -94,12 +101,20 @@ def joints_table(chain: Chain, units: tuple[str, str] | None = None) -> str:
 
 def _load(args: argparse.Namespace) -> tuple[Chain | None, str | None, UrdfRobot | None]:
     """The chain that ROBOT/--base/--tip select and, for a URDF, the text of its whole tree
-    (links, joints, types, axes, limits, candidate chains) and the parsed model; the file is
-    parsed once."""
-    if not is_urdf(args):
+    (links, joints, types, axes, limits, candidate chains) and the parsed model (for MJCF the
+    links and joints kinchain made of its bodies); the file is parsed once."""
+    if not is_urdf(args) and not is_mjcf(args):
         return load_robot(args), None, None
     from kinchain.urdf import describe_tree
 
+    if is_mjcf(args):  # the MJCF body tree, as the links and joints kinchain made of it
+        from kinchain.mjcf import parse_mjcf
+
+        mjcf = parse_mjcf(args.robot)
+        tree = describe_tree(mjcf.robot)
+        if args.tip is None and len(mjcf.robot.leaves) > 1:
+            return None, tree, mjcf.robot
+        return mjcf.chain(args.base, args.tip), tree, mjcf.robot
     model = parse_robot_urdf(args)
     tree = describe_tree(model)
     if args.tip is None and len(model.leaves) > 1:
@@ -122,6 +137,10 @@ def _units_line(units: tuple[str, str] | None) -> str:
     return f"units: the file states {units[0]}, {units[1]}; converted on reading, shown in m, rad"
 
 
+def _kind(args: argparse.Namespace) -> str:
+    return "MJCF" if is_mjcf(args) else "URDF"
+
+
 def run(args: argparse.Namespace) -> int:
     units = _file_units(args)
     chain, tree, model = _load(args)
@@ -131,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
                               "message": "several tips: choose one with --tip for the chain analysis",
                               "tree": _tree_dict(model, tree)}, indent=2, ensure_ascii=False))
             return 0
-        print(f"URDF tree:\n{tree}\n\nseveral tips: choose one with --tip for the chain analysis")
+        print(f"{_kind(args)} tree:\n{tree}\n\nseveral tips: choose one with --tip for the chain analysis")
         return 0
     rep = redundancy(chain, args.task, samples=args.samples, seed=args.seed, tol=args.geom_tol)
     cls = classify(chain, tol=args.geom_tol)
@@ -146,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
         _units_line(units),
     ]
     if tree:
-        out += ["", "URDF tree:", tree]
+        out += ["", f"{_kind(args)} tree:", tree]
     out += [
         "",
         "joints (at q = 0):",
