@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "accuracy_cmd",
     "plot_cmd",
     "view_cmd",
+    "ik_cmd",
 )
 
 

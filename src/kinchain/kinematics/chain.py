@@ -435,6 +435,15 @@ class Chain:
         kinds = "".join("R" if t == "revolute" else "P" for t in self.joint_types)
         return f"Chain(name={self.name!r}, dof={self.dof}, joints={kinds}, frames={len(self.frame_names)})"
 
+    # ---------------------------------------------------------------- inverse kinematics
+    def ik(self, T: Any, q0: Any = None, **options: Any) -> Any:
+        """Inverse kinematics: coordinates q with ``fk(q) = T`` for targets T (..., 4, 4) or
+        positions (..., 3); returns a `kinchain.kinematics.ik.IKResult` (q, success,
+        residuals). Options and the method: `kinchain.kinematics.ik.solve_ik`."""
+        from kinchain.kinematics.ik import solve_ik
+
+        return solve_ik(self, T, q0, **options)
+
 
 def _default_link_frames(S: FloatArray, joint_types: Sequence[str]) -> FloatArray:
     """Link frame i on joint axis i, at the point nearest the previous origin (axes of {s});

@@ -1,0 +1,322 @@
+"""``kinchain ik`` (inverse kinematics) and ``kinchain compensate`` (corrected joint commands).
+
+One target: ``kinchain ik ur5 --pose 0.3 0.2 0.5 0 1 0 0`` (position, then an optional
+quaternion (w, x, y, z)). A file: ``kinchain ik ur5 --poses-file poses.csv -o q.csv`` reads one
+target per row, in the columns ``fk --out`` writes (x,y,z,qw,qx,qy,qz; x,y,z for positions;
+r11..r33,x,y,z for matrices; an optional header), in chunks, and writes per row the joint
+coordinates, a success flag and the residuals (m, rad), completely or not at all.
+
+``kinchain compensate CALIBRATED --nominal NOMINAL commands.csv -o corrected.csv`` reads joint
+commands (an optional header of joint names, as ``fk --q-file``) and writes, per row, the joint
+coordinates with which the calibrated robot reaches the nominal model's pose of the command
+(`kinchain.deploy.compensate`); ``--poses`` reads target poses instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+import time
+from collections.abc import Iterator
+from typing import Any, TextIO
+
+import numpy as np
+
+from kinchain._atomic import atomic_output
+from kinchain._validation import KinchainError
+from kinchain.cli._common import add_robot_argument, check_outputs, load_robot, parse_float, parse_q
+from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, _chunks, _format_rows, _open_input, _Progress
+from kinchain.kinematics.chain import Chain
+from kinchain.lie import coords
+
+POSE_COLUMNS = {3: ["x", "y", "z"], 7: OUT_COLUMNS["pose"], 12: OUT_COLUMNS["matrix"]}
+
+
+def _add_solver_options(p: argparse.ArgumentParser, seeds: int) -> None:
+    p.add_argument("--seeds", type=int, default=seeds, help=f"seeds per target (default {seeds})")
+    p.add_argument("--random-state", type=int, default=0, help="seed of the random restarts (default 0)")
+    p.add_argument("--tol", type=float, default=1e-10, metavar="TOL",
+                   help="success: position residual <= TOL m and rotation residual <= TOL rad (default 1e-10)")
+    p.add_argument("--max-iter", type=int, default=40, help="iterations per seed (default 40)")
+    p.add_argument("--no-progress", action="store_true", help="no progress display on a terminal")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "ik",
+        help="inverse kinematics: joint values for target poses or positions",
+        description="Inverse kinematics (Levenberg-Marquardt with joint limits and random restarts; "
+        "see docs/deploy.md). Units: m and rad. Quaternions are (w, x, y, z).",
+    )
+    add_robot_argument(p)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--pose", nargs="+", metavar="V", help="x y z [qw qx qy qz] of one target")
+    src.add_argument("--poses-file", metavar="CSV",
+                     help="file with one target per row: x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z ('-' for stdin)")
+    p.add_argument("--q0", nargs="+", metavar="Q", help="first seed (and null-space reference), one per joint")
+    p.add_argument("--frame", help="place this named frame instead of the end-effector")
+    p.add_argument("--json", action="store_true", help="print one JSON object (--pose)")
+    p.add_argument("-o", "--out", metavar="CSV", help="output file for --poses-file (default: stdout)")
+    _add_solver_options(p, 10)
+    p.set_defaults(func=run_ik)
+
+    c = sub.add_parser(
+        "compensate",
+        help="corrected joint commands: the calibrated robot reaches what the nominal model promises",
+        description="For each joint command, the joint values with which the CALIBRATED robot reaches "
+        "the pose that the NOMINAL model gives for the command (inverse kinematics seeded with the "
+        "command, within the joint limits), with the residual per row. CALIBRATED and NOMINAL are "
+        "built-in names, description files or URDFs.",
+    )
+    c.add_argument("calibrated", metavar="CALIBRATED", help="the calibrated robot (description, URDF, name)")
+    c.add_argument("commands", metavar="CSV",
+                   help="joint commands, one row each (header of joint names optional; '-' for stdin)")
+    c.add_argument("--nominal", metavar="NOMINAL", help="the model the commands were planned with")
+    c.add_argument("--poses", action="store_true",
+                   help="CSV holds target poses (x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z) instead of commands")
+    c.add_argument("--base", help="base link of CALIBRATED and NOMINAL (URDF)")
+    c.add_argument("--tip", help="tip link of CALIBRATED and NOMINAL (URDF)")
+    c.add_argument("-o", "--out", metavar="CSV", help="output file (default: stdout)")
+    _add_solver_options(c, 4)
+    c.set_defaults(func=run_compensate)
+
+
+def _check_solver(args: argparse.Namespace) -> dict[str, Any]:
+    if args.seeds < 1:
+        raise KinchainError(f"--seeds expects >= 1, got {args.seeds}")
+    if args.max_iter < 1:
+        raise KinchainError(f"--max-iter expects >= 1, got {args.max_iter}")
+    if not (math.isfinite(args.tol) and args.tol > 0):
+        raise KinchainError(f"--tol expects a positive number, got {args.tol}")
+    return {"seeds": args.seeds, "random_state": args.random_state, "tol_position": args.tol,
+            "tol_rotation": args.tol, "max_iter": args.max_iter}
+
+
+def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
+    """Target poses (N, 4, 4) or positions (N, 3) from rows of 3, 7 or 12 numbers."""
+    k = values.shape[1]
+    if k == 3:
+        return values
+    if k == 7:
+        qn = np.linalg.norm(values[:, 3:], axis=1)
+        bad = np.abs(qn - 1.0) > 1e-6
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise KinchainError(f"{path}: row {i + 1}: expected a unit quaternion (w, x, y, z), got norm {qn[i]:.9g}")
+        T = np.tile(np.eye(4), (values.shape[0], 1, 1))
+        T[:, :3, :3] = coords.matrix_from_quat(values[:, 3:], normalize=True)
+        T[:, :3, 3] = values[:, :3]
+        return T
+    T = np.tile(np.eye(4), (values.shape[0], 1, 1))
+    T[:, :3, :3] = values[:, :9].reshape(-1, 3, 3)
+    T[:, :3, 3] = values[:, 9:]
+    from kinchain._validation import check_transform
+
+    try:
+        check_transform(T, "target")
+    except KinchainError as exc:
+        raise KinchainError(f"{path}: {exc}") from None
+    return T
+
+
+class _Columns:
+    """What `fk_cmd._chunks` needs to read rows of a fixed number of named columns."""
+
+    def __init__(self, names: list[str]) -> None:
+        self.coordinate_names = tuple(names)
+        self.dof = len(names)
+        self.name = "the target file"
+
+
+def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
+    """Chunks of target rows; the number of columns (3, 7 or 12) from the first data line."""
+    head: list[str] = []
+    width = None
+    for line in fh:
+        head.append(line)
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        fields = [f for f in (s.split(",") if "," in s else s.split())]
+        width = len(fields)
+        try:
+            [float(f) for f in fields]
+        except ValueError:  # a header: the next data line decides
+            width = None
+            names = [f.strip() for f in fields]
+            for k, cols in POSE_COLUMNS.items():
+                if sorted(names) == sorted(cols):
+                    width = k
+            if width is None:
+                raise KinchainError(
+                    f"{path}: line {len(head)}: header {names} is none of "
+                    + "; ".join(",".join(c) for c in POSE_COLUMNS.values())
+                ) from None
+        break
+    if width is None:
+        raise KinchainError(f"{path}: no targets found")
+    if width not in POSE_COLUMNS:
+        raise KinchainError(f"{path}: line {len(head)}: expected 3, 7 or 12 values per row, got {width}")
+    rest = itertools.chain(head, fh)
+    yield from _chunks(rest, path, _Columns(POSE_COLUMNS[width]))  # type: ignore[arg-type]
+
+
+def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
+    if out_path and out_path != "-":
+        with atomic_output(out_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
+            out_fh.write(",".join(header) + "\n")
+            return int(produce(out_fh))
+    sys.stdout.write(",".join(header) + "\n")
+    return int(produce(sys.stdout))
+
+
+def _rows(res: Any) -> np.ndarray:
+    return np.concatenate(
+        [res.q, res.success[:, None].astype(float), res.position_error[:, None], res.rotation_error[:, None]],
+        axis=1,
+    )
+
+
+def _format(data: np.ndarray, dof: int) -> str:
+    # the success flag as 0/1, the rest with 17 significant digits (exact round trip)
+    rows, cols = data.shape
+    row = ",".join(["%.17g"] * dof + ["%d", "%.3g", "%.3g"]) + "\n"
+    return (row * rows) % tuple(data.ravel().tolist()) if rows else ""
+
+
+def _report(what: str, n: int, failed: int, dt: float) -> None:
+    rate = n / dt if dt > 0 else math.inf
+    print(f"kinchain: {n:,} {what} in {dt:.2f} s ({rate:,.0f} per second)", file=sys.stderr)
+    if failed:
+        print(f"kinchain: warning: {failed:,} of {n:,} rows not reached within the tolerance "
+              "(success 0 in the output; their q is the best found)", file=sys.stderr)
+
+
+# ------------------------------------------------------------------------------ ik
+def run_ik(args: argparse.Namespace) -> int:
+    opts = _check_solver(args)
+    if args.poses_file is None and args.out is not None:
+        raise KinchainError("--out goes with --poses-file")
+    if args.json and args.poses_file is not None:
+        raise KinchainError("--json is for a single target (--pose); --poses-file writes CSV")
+    check_outputs({"--out": args.out}, [args.poses_file, args.robot])
+    chain = load_robot(args)
+    if args.frame:
+        chain.frame_index(args.frame)
+    q0 = None if args.q0 is None else parse_q(args.q0, chain, False)
+    if q0 is not None:
+        opts["q0"] = q0
+    if args.frame:
+        opts["frame"] = args.frame
+    if args.pose is not None:
+        if len(args.pose) not in (3, 7):
+            raise KinchainError(f"--pose expects x y z or x y z qw qx qy qz, got {len(args.pose)} values")
+        vals = np.array([[parse_float(v, f"--pose value {i + 1}") for i, v in enumerate(args.pose)]])
+        return _ik_single(args, chain, _targets(vals), opts)
+    return _ik_batch(args, chain, opts)
+
+
+def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts: dict[str, Any]) -> int:
+    res = chain.ik(target[0], **opts)
+    r = {
+        "robot": chain.name,
+        "frame": args.frame or chain.frame_names[-1],
+        "joint_names": list(chain.coordinate_names),
+        "q": res.q.tolist(),
+        "success": bool(res.success),
+        "position_error": float(res.position_error),
+        "rotation_error": float(res.rotation_error),
+        "iterations": int(res.iterations),
+        "seeds_used": int(res.seeds_used),
+    }
+    if args.json:
+        print(json.dumps(r, indent=2))
+    else:
+        qs = ", ".join(f"{n}={v:.12g}" for n, v in zip(r["joint_names"], r["q"], strict=True))
+        print(f"robot: {chain.name} ({chain.dof} DOF), frame: {r['frame']}")
+        print(f"q [rad, m]: {qs}")
+        print(f"success: {r['success']}  residual: {r['position_error']:.3g} m, {r['rotation_error']:.3g} rad  "
+              f"({r['iterations']} iterations, {r['seeds_used']} seeds)")
+    if not res.success:
+        print("kinchain: warning: target not reached within the tolerance; q is the best found", file=sys.stderr)
+    return 0
+
+
+def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> int:
+    path = args.poses_file
+    fh = _open_input(path)
+    progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
+    counts = [0, 0]
+    t0 = time.perf_counter()
+
+    def produce(out_fh: TextIO) -> int:
+        for _, vals in _pose_chunks(fh, path):
+            res = chain.ik(_targets(vals, path), **opts)
+            out_fh.write(_format(_rows(res), chain.dof))
+            counts[0] += vals.shape[0]
+            counts[1] += int((~res.success).sum())
+            progress.update(counts[0], None)
+        return counts[0]
+
+    header = [*chain.coordinate_names, "success", "position_error", "rotation_error"]
+    try:
+        _write_stream(args.out, header, produce)
+    finally:
+        progress.close()
+        if fh is not sys.stdin:
+            fh.close()
+    _report("targets", counts[0], counts[1], time.perf_counter() - t0)
+    return 0
+
+
+# ------------------------------------------------------------------------------ compensate
+def run_compensate(args: argparse.Namespace) -> int:
+    from kinchain.deploy import compensate
+    from kinchain.loader import load
+
+    opts = _check_solver(args)
+    if not args.poses and args.nominal is None:
+        raise KinchainError("--nominal NOMINAL is needed to compensate joint commands (or give --poses)")
+    check_outputs({"--out": args.out}, [args.commands, args.calibrated, args.nominal])
+    cal = load(args.calibrated, base=args.base, tip=args.tip)
+    nom = None if args.nominal is None else load(args.nominal, base=args.base, tip=args.tip)
+    if nom is not None and nom.dof != cal.dof:
+        raise KinchainError(
+            f"{args.nominal}: has {nom.dof} joint coordinates, {args.calibrated} has {cal.dof}"
+        )
+    path = args.commands
+    fh = _open_input(path)
+    progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
+    counts = [0, 0]
+    t0 = time.perf_counter()
+
+    def produce(out_fh: TextIO) -> int:
+        chunks = _pose_chunks(fh, path) if args.poses else _chunks(fh, path, cal)
+        for _, vals in chunks:
+            if args.poses:
+                res = compensate(cal, targets=_targets(vals, path), **opts)
+            else:
+                res = compensate(cal, nom, vals, **opts)
+            out_fh.write(_format(_rows(res), cal.dof))
+            counts[0] += vals.shape[0]
+            counts[1] += int((~res.success).sum())
+            progress.update(counts[0], None)
+        if counts[0] == 0:
+            raise KinchainError(f"{path}: no rows found")
+        return counts[0]
+
+    header = [*cal.coordinate_names, "success", "position_error", "rotation_error"]
+    try:
+        _write_stream(args.out, header, produce)
+    finally:
+        progress.close()
+        if fh is not sys.stdin:
+            fh.close()
+    _report("commands" if not args.poses else "targets", counts[0], counts[1], time.perf_counter() - t0)
+    return 0
+
+
+__all__ = ["CHUNK_ROWS", "register"]

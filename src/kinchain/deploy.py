@@ -1,0 +1,147 @@
+"""Deploying a calibration: corrected joint commands (compensation).
+
+A controller that runs the nominal model sends a joint command ``q_c`` expecting the pose
+``T_nom(q_c)``; the real robot, described by the calibrated model, reaches
+``T_cal(q_c)`` instead (millimetres away). `compensate` returns, per command, the joint
+coordinates ``q`` with ``T_cal(q) = T_nom(q_c)``: inverse kinematics of the calibrated chain
+(`kinchain.kinematics.ik.solve_ik`), seeded with the command itself, so that the correction
+is the small one next to it (a few Gauss–Newton iterations) and stays within the joint
+limits. Targets may also be given directly as poses. SI units, radians; ``T_ab`` is the pose
+of frame b in frame a.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError, check_array, check_transform
+from kinchain.kinematics.chain import Chain
+from kinchain.kinematics.ik import TOL_POSITION, TOL_ROTATION, IKResult, solve_ik
+
+__all__ = ["Compensation", "as_chain", "compensate"]
+
+
+@dataclass(frozen=True, eq=False)
+class Compensation:
+    """Corrected commands for a batch of shape ``batch``.
+
+    Attributes
+    ----------
+    q : ndarray (*batch, dof)
+        Joint coordinates for the calibrated robot (rad, m).
+    target : ndarray (*batch, 4, 4) or (*batch, 3)
+        The poses aimed at (the nominal model's pose of each command, or the given poses or
+        positions).
+    success : ndarray of bool (*batch,)
+    position_error, rotation_error : ndarray (*batch,)
+        Residual ``|p_target - p_cal(q)|`` (m) and the angle between the orientations (rad).
+    ik : IKResult
+    """
+
+    q: FloatArray
+    target: FloatArray
+    success: np.ndarray
+    position_error: FloatArray
+    rotation_error: FloatArray
+    ik: IKResult
+
+
+def as_chain(robot: Any, what: str = "robot") -> Chain:
+    """A `Chain` from anything `kinchain.load` accepts, or a calibration `KinematicModel`."""
+    from kinchain.calibration.model import KinematicModel
+    from kinchain.loader import load
+
+    if isinstance(robot, KinematicModel):
+        return robot.to_chain()
+    try:
+        return load(robot)
+    except KinchainError as exc:
+        raise KinchainError(f"{what}: {exc}") from None
+
+
+def compensate(
+    calibrated: Any,
+    nominal: Any = None,
+    commands: Any = None,
+    *,
+    targets: Any = None,
+    tol_position: float = TOL_POSITION,
+    tol_rotation: float = TOL_ROTATION,
+    seeds: int = 4,
+    **ik_options: Any,
+) -> Compensation:
+    """Joint values with which the `calibrated` robot reaches what the `nominal` one promises.
+
+    Parameters
+    ----------
+    calibrated : Chain, KinematicModel, name or file
+        The robot as it is (a calibrated description, URDF, built-in name, ...).
+    nominal : Chain, KinematicModel, name or file, optional
+        The model the commands were planned with (needed with `commands`).
+    commands : array_like (..., dof), optional
+        Joint commands; the target of each is ``nominal.fk(command)`` and the command seeds
+        the solve.
+    targets : array_like (..., 4, 4) or (..., 3), optional
+        Target poses (or positions) instead of commands; seeded from `commands` when both are
+        given, else as in `solve_ik`.
+    tol_position, tol_rotation, seeds, **ik_options
+        As in `kinchain.kinematics.ik.solve_ik` (m, rad).
+
+    Returns
+    -------
+    Compensation
+
+    Examples
+    --------
+    >>> import numpy as np, kinchain
+    >>> from kinchain.calibration import perturb
+    >>> true, _ = perturb("ur5", seed=1)                 # the real robot, ~1 mm / 0.5° off
+    >>> q_c = np.array([0.3, -1.2, 1.0, -0.5, 0.8, 0.1])
+    >>> out = compensate(true, "ur5", q_c)
+    >>> bool(out.success), bool(out.position_error < 1e-9)
+    (True, True)
+    """
+    cal = as_chain(calibrated, "calibrated")
+    if commands is None and targets is None:
+        raise KinchainError("expected `commands` (with `nominal`) or `targets`")
+    q_c = None
+    if commands is not None:
+        q_c = check_array(commands, "commands", (cal.dof,), dtype=np.float64)
+    if targets is None:
+        if nominal is None:
+            raise KinchainError("expected `nominal` with `commands` (the model the commands were planned with)")
+        nom = as_chain(nominal, "nominal")
+        if nom.dof != cal.dof:
+            raise KinchainError(
+                f"expected the nominal and calibrated robots to have the same number of joint "
+                f"coordinates, got {nom.dof} (nominal) and {cal.dof} (calibrated)"
+            )
+        assert q_c is not None
+        tgt = nom.fk(q_c)
+    else:
+        arr = np.asarray(targets)
+        tgt = check_array(targets, "targets", (3,)) if arr.shape[-1:] == (3,) and arr.shape[-2:] != (4, 4) \
+            else check_transform(targets, "targets")
+    q0 = q_c
+    if q0 is not None and cal.coordinate_limits is not None:
+        lim = cal.coordinate_limits
+        out = (q0 < lim[:, 0]) | (q0 > lim[:, 1])
+        if out.any():
+            idx = tuple(int(i) for i in np.argwhere(out)[0])
+            raise KinchainError(
+                f"expected `commands` within the joint limits of {cal.name}, got {q0[idx]} "
+                f"at index {idx} ({cal.coordinate_names[idx[-1]]}: {lim[idx[-1]].tolist()})"
+            )
+    res = solve_ik(cal, tgt, q0, tol_position=tol_position, tol_rotation=tol_rotation, seeds=seeds,
+                   **ik_options)
+    return Compensation(
+        q=res.q,
+        target=tgt,
+        success=res.success,
+        position_error=res.position_error,
+        rotation_error=res.rotation_error,
+        ik=res,
+    )

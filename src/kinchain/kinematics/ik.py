@@ -1,0 +1,464 @@
+"""Inverse kinematics: batched damped least squares (Levenberg–Marquardt) with joint limits,
+random restarts and a null-space secondary objective for redundant arms.
+
+Conventions: SI units and radians. A target is a pose ``T_sd`` (..., 4, 4) of the chosen frame
+(the end-effector by default) in the space frame {s}, or a position ``p_sd`` (..., 3) only.
+The error of a configuration q is ``e = [ω_e; p_e]`` with ``p_e = p_d - p(q)`` (m) and
+``ω_e = log(R_d R(q)ᵀ)`` (rad, the rotation that takes the current orientation to the
+target's, in {s}); its Jacobian is the geometric one, ``J = [J_ω; J_v - [p] J_ω]`` from the
+space Jacobian ``[J_ω; J_v]``, since the space twist's v is the velocity of the point at the
+origin of {s} and the end-effector point moves with ``v + ω × p``. The residuals reported are
+``|p_e|`` (m) and ``|ω_e|`` (rad, the angle between the orientations).
+
+The solver (per target, all targets of a batch at once, in numpy arrays of shape (B, ...)):
+
+1. Levenberg–Marquardt: ``(JᵀJ + λI) Δq = Jᵀe``; a step that lowers ``|e|²`` is taken and λ
+   shrinks (×0.3), one that does not is refused and λ grows (×10); steps are projected onto
+   the joint limits (clipped). Close to a solution λ → 1e-12 and the iteration is Gauss–Newton,
+   quadratically convergent, which is what brings the residual to ~1e-15 rather than 1e-6.
+   (Levenberg 1944, Marquardt 1963; for robots Wampler 1986, Nakamura & Hanafusa 1986.)
+2. A target that is not reached (``|p_e| > tol_position`` or ``|ω_e| > tol_rotation``)
+   after `max_iter` iterations, or whose error stalls (less than halved over 10 iterations),
+   is solved again from the next seed: first `q0` (or the middle of the joint range), then
+   ``seeds - 1`` configurations drawn uniformly within the limits from
+   ``numpy.random.default_rng(random_state)`` (the same sequence for every target, so that a
+   batched call equals the loop over its targets).
+3. Redundant chains (more coordinates than task components: dof > 6, or dof > 3 for a
+   position): once a target is reached, the solution moves in the null space of J towards the
+   reference ``q_ref`` (`q0` or the middle of the range): ``Δq = N z + J⁺ e`` with
+   ``z = gain (q_ref - q)`` and ``N = I - J⁺J``, each move followed by Gauss–Newton
+   corrections and kept only when the target is still met to the tolerances (Liégeois 1977's
+   gradient projection).
+
+The FK and Jacobian of each iteration are evaluated for the whole batch at once by
+`Chain.fk` / `Chain.jacobian` (the compiled kernels when built, see ``docs/speed.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError, check_array, check_transform
+from kinchain.lie.so3 import _log as _so3_log
+
+if TYPE_CHECKING:
+    from kinchain.kinematics.chain import Chain
+
+__all__ = ["IKResult", "seed_range", "solve_ik"]
+
+#: Default tolerances on the residuals (m and rad).
+TOL_POSITION = 1e-10
+TOL_ROTATION = 1e-10
+_LAMBDA0 = 1e-3
+_LAMBDA_MIN = 1e-12
+_LAMBDA_MAX = 1e8
+
+
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """Solutions of `solve_ik` (shapes for a batch of targets with shape ``batch``).
+
+    Attributes
+    ----------
+    q : ndarray (*batch, dof)
+        Joint coordinates (rad, m); for a target that was not reached, the best configuration
+        found (smallest ``|e|²``).
+    success : ndarray of bool (*batch,)
+        Target reached within both tolerances, inside the joint limits.
+    position_error : ndarray (*batch,)
+        ``|p_d - p(q)|`` (m).
+    rotation_error : ndarray (*batch,)
+        Angle of ``R_d R(q)ᵀ`` (rad); 0 for position targets.
+    iterations : ndarray of int (*batch,)
+        Levenberg–Marquardt iterations spent on the target, over all seeds.
+    seeds_used : ndarray of int (*batch,)
+        Seeds tried (1: solved from the first one).
+    """
+
+    q: FloatArray
+    success: np.ndarray
+    position_error: FloatArray
+    rotation_error: FloatArray
+    iterations: np.ndarray
+    seeds_used: np.ndarray
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of the targets reached."""
+        return float(np.mean(self.success)) if self.success.size else 1.0
+
+
+def seed_range(chain: Chain) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds (dof,) from which random seeds are drawn: the coordinate limits
+    where finite; ±π rad (revolute) or ±0.5 m (prismatic) where unbounded; a range of 2π rad
+    or 1 m next to a single finite limit."""
+    rev = _revolute(chain)
+    width = np.where(rev, 2 * math.pi, 1.0)
+    l0, l1 = _bounds(chain)
+    f0, f1 = np.isfinite(l0), np.isfinite(l1)
+    lo = np.where(f0, l0, np.where(f1, l1 - width, -0.5 * width))
+    hi = np.where(f1, l1, np.where(f0, l0 + width, 0.5 * width))
+    return lo, hi
+
+
+def _revolute(chain: Chain) -> np.ndarray:
+    names = chain.coordinate_names
+    return np.array([chain.joint_types[chain.joint_names.index(n)] == "revolute" for n in names])
+
+
+def _bounds(chain: Chain) -> tuple[FloatArray, FloatArray]:
+    lim = chain.coordinate_limits
+    if lim is None:
+        return np.full(chain.dof, -np.inf), np.full(chain.dof, np.inf)
+    return np.asarray(lim[:, 0], dtype=float), np.asarray(lim[:, 1], dtype=float)
+
+
+def _mid(chain: Chain) -> FloatArray:
+    lo, hi = _bounds(chain)
+    return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.clip(0.0, lo, hi))
+
+
+def _rotvec(R: FloatArray) -> FloatArray:
+    """log of rotations (B, 3, 3) as rotation vectors: ``θ / sin θ · vee(R - Rᵀ)/2``, exact near
+    θ = 0 (atan2 of the sine and cosine parts); beyond θ ≈ 2.7 rad, where the axis from the
+    skew part loses digits, the quaternion route of `kinchain.so3.log`."""
+    v = 0.5 * np.stack(
+        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=-1
+    )
+    c = 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0)
+    s = np.sqrt(np.einsum("bi,bi->b", v, v))
+    theta = np.arctan2(s, c)
+    small = s < 1e-8
+    scale = np.where(small, 1.0 + theta * theta / 6.0, theta / np.where(small, 1.0, s))
+    out = scale[:, None] * v
+    far = c < -0.9
+    if far.any():
+        out[far] = _so3_log(R[far])
+    return out
+
+
+class _Task:
+    """Target, frame and error/Jacobian evaluation for a flat batch of B targets."""
+
+    def __init__(self, chain: Chain, target: FloatArray, position_only: bool, frame: int | None) -> None:
+        self.chain = chain
+        self.target = target
+        self.position_only = position_only
+        self.frame = frame
+        self.sub = chain
+        self.cols = chain.dof
+        if frame is not None and frame != len(chain.frame_names) - 1:
+            if chain.coupling is not None:
+                raise KinchainError("IK for a frame other than the end-effector of a chain with mimic joints "
+                                    "is not supported")
+            # the chain up to the frame; the joints after it do not move it (zero columns)
+            self.sub = chain.subchain(None, frame)
+            self.cols = chain.frame_joints[frame]
+        self.m = 3 if position_only else 6
+
+    def fk(self, q: FloatArray) -> FloatArray:
+        return self.sub.fk(q[:, : self.cols])
+
+    def error(self, T: FloatArray, idx: Any = slice(None)) -> FloatArray:
+        tgt = self.target[idx]
+        if self.position_only:
+            return tgt - T[:, :3, 3]
+        ep = tgt[:, :3, 3] - T[:, :3, 3]
+        ew = _rotvec(tgt[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
+        return np.concatenate([ew, ep], axis=1)
+
+    def jacobian(self, q: FloatArray, T: FloatArray) -> FloatArray:
+        """Geometric Jacobian (B, m, dof) of the frame's point and orientation."""
+        Js = self.sub.jacobian(q[:, : self.cols], "space")
+        Jw = Js[:, :3, :]
+        Jv = Js[:, 3:, :] + np.cross(np.swapaxes(Jw, 1, 2), T[:, None, :3, 3]).swapaxes(1, 2)
+        J = Jv if self.position_only else np.concatenate([Jw, Jv], axis=1)
+        if self.cols < self.chain.dof:
+            J = np.concatenate([J, np.zeros((J.shape[0], self.m, self.chain.dof - self.cols))], axis=2)
+        return J
+
+
+def _norms(e: FloatArray, position_only: bool) -> tuple[FloatArray, FloatArray]:
+    if position_only:
+        return np.sqrt(np.einsum("bi,bi->b", e, e)), np.zeros(e.shape[0])
+    ew, ep = e[:, :3], e[:, 3:]
+    return np.sqrt(np.einsum("bi,bi->b", ep, ep)), np.sqrt(np.einsum("bi,bi->b", ew, ew))
+
+
+def _lm(
+    task: _Task,
+    q_first: FloatArray,
+    restarts: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    tol_p: float,
+    tol_r: float,
+    max_iter: int,
+) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt for every target from `q_first` (B, dof), restarting a target that
+    fails from the next row of `restarts` (S, dof) within the same loop, so that the batch stays
+    large. Returns (q, success, |p_e|, |ω_e|, iterations, seeds used), the best attempt for a
+    target that is never reached."""
+    B, dof = q_first.shape
+    q = np.clip(q_first, lo, hi)
+    T = task.fk(q)
+    e = task.error(T)
+    E = 0.5 * np.einsum("bi,bi->b", e, e)
+    pe, re = _norms(e, task.position_only)
+    done = (pe <= tol_p) & (re <= tol_r)
+    best_q, best_E, best_p, best_r = q.copy(), E.copy(), pe.copy(), re.copy()
+    iters = np.zeros(B, dtype=np.int64)
+    since = np.zeros(B, dtype=np.int64)  # iterations from the current seed
+    seed = np.ones(B, dtype=np.int64)  # seeds used so far
+    E_check = E.copy()
+    eye = np.eye(dof)
+    active = np.flatnonzero(~done)
+    while active.size:
+        qa, Ta, ea = q[active], T[active], e[active]
+        J = task.jacobian(qa, Ta)
+        g = np.einsum("bmi,bm->bi", J, ea)
+        # joints at a limit that the descent direction Jᵀe pushes outwards are held there
+        # (their columns dropped), so that the projected step still converges
+        blocked = ((qa <= lo) & (g < 0)) | ((qa >= hi) & (g > 0))
+        if blocked.any():
+            J = J * ~blocked[:, None, :]
+            g = np.where(blocked, 0.0, g)
+        # damping λ = 0.1 E + 1e-9 (Chan & Lawrence 1988's λ ∝ E): strong far from the target,
+        # vanishing at it, so that the last iterations are Gauss–Newton (quadratic)
+        lam = 0.1 * E[active] + 1e-9
+        A = np.einsum("bmi,bmj->bij", J, J) + lam[:, None, None] * eye
+        dq = np.linalg.solve(A, g[:, :, None])[:, :, 0]
+        qn = np.clip(qa + dq, lo, hi)
+        Tn = task.fk(qn)
+        en = task.error(Tn, active)
+        En = 0.5 * np.einsum("bi,bi->b", en, en)
+        q[active], T[active], e[active], E[active] = qn, Tn, en, En
+        iters[active] += 1
+        since[active] += 1
+        pa, ra = _norms(en, task.position_only)
+        pe[active], re[active] = pa, ra
+        ok = (pa <= tol_p) & (ra <= tol_r)
+        done[active[ok]] = True
+        imp = En < best_E[active]
+        upd = active[imp | ok]
+        best_q[upd], best_E[upd], best_p[upd], best_r[upd] = q[upd], E[upd], pe[upd], re[upd]
+        # give up on a seed after max_iter iterations, or when |e|² has not dropped tenfold in
+        # the last 10 (a local minimum, or a target out of reach: converging runs are quadratic)
+        sa = since[active]
+        check = sa % 10 == 0
+        stalled = check & (En > 0.1 * E_check[active])
+        E_check[active[check]] = En[check]
+        give_up = ~ok & ((sa >= max_iter) | stalled)
+        restart = active[give_up & (seed[active] <= restarts.shape[0])]
+        if restart.size:
+            qr = restarts[seed[restart] - 1]
+            seed[restart] += 1
+            since[restart] = 0
+            Tr = task.fk(qr)
+            er = task.error(Tr, restart)
+            q[restart], T[restart], e[restart] = qr, Tr, er
+            E[restart] = 0.5 * np.einsum("bi,bi->b", er, er)
+            E_check[restart] = E[restart]
+        active = active[~ok & (~give_up | np.isin(active, restart))]
+    return best_q, done, best_p, best_r, iters, seed
+
+
+def _nullspace(
+    task: _Task,
+    q: FloatArray,
+    q_ref: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    tol_p: float,
+    tol_r: float,
+    gain: float,
+    max_iter: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Move solved configurations (B, dof) towards q_ref in the null space of the task,
+    keeping each move only when the target is still met; returns (q, |p_e|, |ω_e|)."""
+    B, _ = q.shape
+    T = task.fk(q)
+    e = task.error(T)
+    pe, re = _norms(e, task.position_only)
+    eye_m = np.eye(task.m)
+    active = np.arange(B)
+    for _ in range(max_iter):
+        if active.size == 0:
+            break
+        qa = q[active]
+        J = task.jacobian(qa, T[active])
+        Jt = np.swapaxes(J, 1, 2)
+        JJt = J @ Jt + 1e-12 * eye_m
+        z = gain * (q_ref[active] - qa)
+        Nz = z - (Jt @ np.linalg.solve(JJt, (J @ z[:, :, None])))[:, :, 0]
+        size = np.linalg.norm(Nz, axis=1)
+        Nz *= np.minimum(1.0, 0.3 / np.maximum(size, 1e-300))[:, None]
+        moving = size > 1e-9
+        qn = np.clip(qa + Nz, lo, hi)
+        for _k in range(4):  # Gauss–Newton back onto the target (quadratic convergence)
+            Tn = task.fk(qn)
+            en = task.error(Tn, active)
+            Jn = task.jacobian(qn, Tn)
+            Jnt = np.swapaxes(Jn, 1, 2)
+            step = (Jnt @ np.linalg.solve(Jn @ Jnt + 1e-12 * eye_m, en[:, :, None]))[:, :, 0]
+            qn = np.clip(qn + step, lo, hi)
+        Tn = task.fk(qn)
+        en = task.error(Tn, active)
+        pn, rn = _norms(en, task.position_only)
+        closer = np.linalg.norm(q_ref[active] - qn, axis=1) < np.linalg.norm(q_ref[active] - qa, axis=1)
+        good = moving & (pn <= tol_p) & (rn <= tol_r) & closer
+        acc = active[good]
+        q[acc], T[acc], pe[acc], re[acc] = qn[good], Tn[good], pn[good], rn[good]
+        active = acc
+    return q, pe, re
+
+
+def solve_ik(
+    chain: Chain,
+    target: Any,
+    q0: Any = None,
+    *,
+    frame: str | int | None = None,
+    seeds: int = 10,
+    random_state: int | None = 0,
+    tol_position: float = TOL_POSITION,
+    tol_rotation: float = TOL_ROTATION,
+    max_iter: int = 40,
+    nullspace: bool | Any = True,
+    nullspace_gain: float = 0.5,
+    nullspace_iter: int = 30,
+    wrap: bool = True,
+) -> IKResult:
+    """Joint coordinates with which `chain` puts `frame` at `target` (see the module notes).
+
+    Parameters
+    ----------
+    chain : Chain
+    target : array_like, shape (..., 4, 4) or (..., 3)
+        Target poses ``T_sd`` or positions ``p_sd`` (m) of `frame` in {s}.
+    q0 : array_like, shape (dof,) or (..., dof), optional
+        First seed (broadcast over the targets) and, for redundant chains, the configuration
+        the null-space objective stays near; default: the middle of the joint range (0 where a
+        joint is unbounded).
+    frame : str or int, optional
+        The frame to place (default: the end-effector).
+    seeds : int
+        Seeds to try per target (≥ 1): q0, then random configurations within the limits.
+    random_state : int or None
+        Seed of ``numpy.random.default_rng`` for the random seeds (deterministic by default).
+    tol_position, tol_rotation : float
+        Success: ``|p_e| <= tol_position`` (m) and ``|ω_e| <= tol_rotation`` (rad).
+    max_iter : int
+        Levenberg–Marquardt iterations per seed.
+    nullspace : bool or array_like (dof,) / (..., dof)
+        Redundant chains: move towards q0 (True), towards the given configuration, or not at
+        all (False).
+    nullspace_gain, nullspace_iter : float, int
+        Gain of the null-space step (per iteration, ≤ 0.3 rad/m) and its number of iterations.
+    wrap : bool
+        Give unbounded revolute coordinates within ±π of the reference (q0 or 0).
+
+    Returns
+    -------
+    IKResult
+
+    Examples
+    --------
+    >>> import numpy as np, kinchain
+    >>> ur5 = kinchain.load("ur5")
+    >>> T = ur5.fk([0.1, -1.0, 1.2, -0.3, 0.5, 0.2])
+    >>> r = ur5.ik(T)
+    >>> bool(r.success), bool(np.allclose(ur5.fk(r.q), T, atol=1e-9))
+    (True, True)
+    """
+    from kinchain.kinematics.chain import Chain
+
+    if not isinstance(chain, Chain):
+        raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
+    for nm, v in (("tol_position", tol_position), ("tol_rotation", tol_rotation)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise KinchainError(f"expected `{nm}` to be a positive number, got {v!r}")
+    for nm, v in (("seeds", seeds), ("max_iter", max_iter), ("nullspace_iter", nullspace_iter)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if nm != "nullspace_iter" else 0):
+            raise KinchainError(f"expected `{nm}` to be a positive integer, got {v!r}")
+    arr = np.asarray(target) if not isinstance(target, np.ndarray) else target
+    position_only = arr.ndim >= 1 and arr.shape[-1] == 3 and not (arr.ndim >= 2 and arr.shape[-2:] == (4, 4))
+    if position_only:
+        tgt = check_array(target, "target", (3,), dtype=np.float64)
+        batch = tgt.shape[:-1]
+        flat_t = tgt.reshape(-1, 3)
+    else:
+        if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
+            raise KinchainError(f"expected `target` with shape (..., 4, 4) or (..., 3), got {arr.shape}")
+        tgt = check_transform(target, "target")
+        tgt = np.asarray(tgt, dtype=np.float64)
+        batch = tgt.shape[:-2]
+        flat_t = tgt.reshape(-1, 4, 4)
+    fidx = None if frame is None else chain.frame_index(frame)
+    dof = chain.dof
+    B = flat_t.shape[0]
+    lo, hi = _bounds(chain)
+    mid = _mid(chain)
+    if q0 is None:
+        q_first = np.broadcast_to(mid, (B, dof)).copy()
+        ref_given = False
+    else:
+        q0a = check_array(q0, "q0", (dof,), dtype=np.float64)
+        try:
+            q_first = np.broadcast_to(q0a, (*batch, dof)).reshape(B, dof).copy()
+        except ValueError:
+            raise KinchainError(
+                f"expected `q0` with shape ({dof},) or {(*batch, dof)}, got {q0a.shape}"
+            ) from None
+        out_of = (q_first < lo - 1e-12) | (q_first > hi + 1e-12)
+        if out_of.any():
+            r, c = (int(i) for i in np.argwhere(out_of)[0])
+            raise KinchainError(
+                f"expected `q0` within the joint limits, got {q_first[r, c]} for "
+                f"{chain.coordinate_names[c]!r} (limits [{lo[c]}, {hi[c]}])"
+            )
+        ref_given = True
+    if isinstance(nullspace, (bool, np.bool_)):
+        q_ref = q_first.copy() if nullspace else None
+    else:
+        qr = check_array(nullspace, "nullspace", (dof,), dtype=np.float64)
+        try:
+            q_ref = np.broadcast_to(qr, (*batch, dof)).reshape(B, dof).copy()
+        except ValueError:
+            raise KinchainError(f"expected `nullspace` with shape ({dof},) or {(*batch, dof)}, got {qr.shape}") from None
+    task = _Task(chain, flat_t, position_only, fidx)
+
+    s_lo, s_hi = seed_range(chain)
+    rng = np.random.default_rng(random_state)
+    restarts = rng.uniform(s_lo, s_hi, size=(seeds - 1, dof))
+    restarts = np.clip(restarts, lo, hi)
+    q_out, success, pos_err, rot_err, iters, used = _lm(
+        task, q_first, restarts, lo, hi, tol_position, tol_rotation, int(max_iter)
+    )
+    redundant = dof > task.m
+    if redundant and q_ref is not None and nullspace_iter > 0 and success.any():
+        rows = np.flatnonzero(success)
+        sub = _Task(chain, flat_t[rows], position_only, fidx)
+        qn, pn, rn = _nullspace(
+            sub, q_out[rows].copy(), q_ref[rows], lo, hi, tol_position, tol_rotation,
+            float(nullspace_gain), int(nullspace_iter),
+        )
+        q_out[rows], pos_err[rows], rot_err[rows] = qn, pn, rn
+    if wrap:
+        unb = _revolute(chain) & ~np.isfinite(lo) & ~np.isfinite(hi)
+        if unb.any():
+            ref = q_first if ref_given else np.zeros_like(q_out)
+            d = q_out[:, unb] - ref[:, unb]
+            q_out[:, unb] = ref[:, unb] + (d + math.pi) % (2 * math.pi) - math.pi
+    return IKResult(
+        q=q_out.reshape(*batch, dof),
+        success=success.reshape(batch),
+        position_error=pos_err.reshape(batch),
+        rotation_error=(rot_err if not position_only else np.zeros(B)).reshape(batch),
+        iterations=iters.reshape(batch),
+        seeds_used=used.reshape(batch),
+    )
