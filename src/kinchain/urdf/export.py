@@ -28,8 +28,19 @@ __all__ = ["chain_to_urdf", "origin_from_matrix", "robot_to_urdf", "save_urdf", 
 UNBOUNDED = 1e300
 
 
+#: A value within this of a round number (an integer or a decimal of at most 9 places) is
+#: written as that number: ``0.6799999999999999`` as ``0.68``, ``-3.77e-49`` as ``0``.
+CLEAN_TOL = 1e-12
+
+
 def _num(x: float) -> str:
+    """Shortest text of `x` that reads back exactly (repr), after snapping rounding noise."""
     x = float(x)
+    for k in range(10):
+        r = round(x, k)
+        if abs(x - r) <= CLEAN_TOL:
+            x = r
+            break
     if x == 0.0:
         return "0"
     return repr(x)
