@@ -33,6 +33,7 @@ COMMAND_MODULES = (
     "plot_cmd",
     "view_cmd",
     "ik_cmd",
+    "patch_urdf_cmd",
 )
 
 

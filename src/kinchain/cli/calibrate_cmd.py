@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import KinchainError
+from kinchain.cli import _deploy
 from kinchain.cli._common import (
     add_robot_argument,
     check_description_output,
@@ -104,6 +105,7 @@ def register(sub: Any) -> None:
         help="|α| (mod 180°) below which consecutive axes count as parallel (default 10)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    _deploy.add_patch_option(p)
     p.set_defaults(func=run)
 
 
@@ -123,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
     from kinchain.calibration.solver import DEFAULT_SIGMA_POS, DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
 
-    if args.output:
+    _deploy.check_patch(args)
+    if args.output and not args.patch_urdf:
         check_description_output(
             args.output,
             [args.robot, args.measurements],
@@ -205,7 +208,9 @@ def run(args: argparse.Namespace) -> int:
         n_holdout=0 if holdout is None else holdout.n_poses,
         sigma=(sp, sr),
     )
-    if args.output:
+    if args.output and args.patch_urdf:
+        text += _deploy.write_patched(args, res)
+    elif args.output:
         robot = res.model.to_robot()
         kind = (
             "a DH table"

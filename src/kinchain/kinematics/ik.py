@@ -119,7 +119,8 @@ def _bounds(chain: Chain) -> tuple[FloatArray, FloatArray]:
 
 def _mid(chain: Chain) -> FloatArray:
     lo, hi = _bounds(chain)
-    return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.clip(0.0, lo, hi))
+    both = np.isfinite(lo) & np.isfinite(hi)
+    return np.where(both, 0.5 * (np.where(both, lo, 0.0) + np.where(both, hi, 0.0)), np.clip(0.0, lo, hi))
 
 
 def _rotvec(R: FloatArray) -> FloatArray:

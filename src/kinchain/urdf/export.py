@@ -43,6 +43,8 @@ def _num(x: float) -> str:
             break
     if x == 0.0:
         return "0"
+    if x.is_integer() and abs(x) < 1e15:
+        return str(int(x))
     return repr(x)
 
 
@@ -185,8 +187,12 @@ def chain_to_urdf(chain: Chain, *, name: str | None = None) -> str:
         axis = np.where(np.abs(axis) < 1e-15, 0.0, axis)  # round-off of a rotated unit axis
         axis = axis / np.linalg.norm(axis)
         lo, hi = (-np.inf, np.inf) if chain.limits is None else chain.limits[i]
+        note = ""
         if jtype == "revolute" and np.isinf(lo) and np.isinf(hi):
+            # URDF's revolute joint needs limits; a joint whose source gives none is continuous
+            # (which pinocchio, for one, models with two coordinates, cos and sin)
             utype, limit = "continuous", ""
+            note = "  <!-- continuous: the source gives no limits for this joint -->\n"
         else:
             utype = jtype
             limit = (
@@ -202,7 +208,7 @@ def chain_to_urdf(chain: Chain, *, name: str | None = None) -> str:
                 f'multiplier="{_num(mult)}" offset="{_num(off)}"/>\n'
             )
         joints.append(
-            f'  <joint name={quoteattr(jname)} type="{utype}">\n'
+            f'{note}  <joint name={quoteattr(jname)} type="{utype}">\n'
             f"    <parent link={quoteattr(cur)}/>\n    <child link={quoteattr(child)}/>\n"
             f'{_origin_xml(o, "    ")}    <axis xyz="{_vec(axis)}"/>\n{limit}{mim}  </joint>\n'
         )

@@ -1,0 +1,37 @@
+"""``kinchain patch-urdf ORIGINAL.urdf CALIBRATED -o out.urdf``: write a calibrated model into
+the user's URDF, changing only the joint origins (and axes where needed) of the chain."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from kinchain.cli._common import check_outputs
+from kinchain.cli._deploy import check_patch, write_patched
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "patch-urdf",
+        help="write a calibrated model into an existing URDF (only chain joint origins change)",
+        description="Rewrite the <origin> (and, where needed, <axis>) of the joints on the chain "
+        "--base -> --tip of ORIGINAL so that its forward kinematics equals CALIBRATED (a "
+        "description file, URDF or built-in name, e.g. the output of `kinchain calibrate -o`); "
+        "every other byte of ORIGINAL is kept. See docs/deploy.md.",
+    )
+    p.add_argument("patch_urdf", metavar="ORIGINAL", help="the URDF to patch")
+    p.add_argument("calibrated", metavar="CALIBRATED", help="the calibrated robot")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="patched URDF ('-' for stdout)")
+    p.add_argument("--base", help="base link of the chain in ORIGINAL (default: the root)")
+    p.add_argument("--tip", help="tip link of the chain in ORIGINAL (default: the single leaf)")
+    p.add_argument("--force", action="store_true", help="allow -o to overwrite ORIGINAL")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    check_patch(args)
+    check_outputs({"-o": args.output}, [args.patch_urdf, args.calibrated], args.force)
+    line = write_patched(args, args.calibrated)
+    print(f"kinchain: {line.strip()}", file=sys.stderr)
+    return 0

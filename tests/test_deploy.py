@@ -1,0 +1,102 @@
+"""Compensation (kinchain.deploy.compensate, `kinchain compensate`) and `kinchain ik` on a
+simulated true robot: the corrected commands bring the real pose onto the nominal one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import kinchain
+from kinchain import save_description
+from kinchain.calibration import perturb, random_configurations
+from kinchain.calibration.model import as_model
+from kinchain.cli import main
+from kinchain.deploy import compensate
+
+
+def _commands(name, n, seed):
+    nominal = kinchain.load(name)
+    q = random_configurations(as_model(name), 4 * n, np.random.default_rng(seed), margin=0.05)
+    # away from singular configurations, where a millimetre needs a large joint motion
+    s = np.linalg.svd(nominal.jacobian(q), compute_uv=False)[:, -1]
+    return q[s > 0.05][:n]
+
+
+@pytest.mark.parametrize("name", ["ur5", "puma560", "panda"])
+def test_held_out_commands_reach_the_nominal_pose(name):
+    true, _ = perturb(name, length_dev=5e-4, angle_dev=1e-3, offset_dev=1e-3, seed=11)
+    nominal = kinchain.load(name)
+    q = _commands(name, 100, seed=12)
+    before = np.linalg.norm(true.fk(q)[:, :3, 3] - nominal.fk(q)[:, :3, 3], axis=1)
+    assert 1e-4 < np.median(before) < 2e-2  # millimetres
+    out = compensate(true, name, q)
+    assert out.success.all()
+    T = true.to_chain().fk(out.q)
+    after = np.linalg.norm(T[:, :3, 3] - nominal.fk(q)[:, :3, 3], axis=1)
+    assert after.max() < 1e-9
+    np.testing.assert_allclose(after, out.position_error, atol=1e-12)
+    lim = nominal.coordinate_limits
+    assert np.all(out.q >= lim[:, 0]) and np.all(out.q <= lim[:, 1])
+    assert np.abs(out.q - q).max() < 0.2  # the small correction next to the command
+
+
+def test_targets_instead_of_commands():
+    true, _ = perturb("ur5", length_dev=5e-4, angle_dev=1e-3, offset_dev=1e-3, seed=3)
+    q = _commands("ur5", 20, seed=4)
+    T = kinchain.load("ur5").fk(q)
+    out = compensate(true, targets=T, commands=q)
+    assert out.success.all()
+    np.testing.assert_allclose(true.fk(out.q), T, atol=1e-9)
+
+
+def test_errors():
+    with pytest.raises(kinchain.KinchainError, match="nominal"):
+        compensate("ur5", None, np.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="same number"):
+        compensate("ur5", "panda", np.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="joint limits"):
+        compensate("ur5", "ur5", np.full(6, 10.0))
+
+
+def test_cli_compensate_and_ik(tmp_path, capsys):
+    true, _ = perturb("ur5", length_dev=5e-4, angle_dev=1e-3, offset_dev=1e-3, seed=5)
+    cal = tmp_path / "true.toml"
+    save_description(true.to_robot(), cal)
+    q = _commands("ur5", 30, seed=6)
+    names = kinchain.load("ur5").coordinate_names
+    cmd = tmp_path / "commands.csv"
+    np.savetxt(cmd, q, delimiter=",", header=",".join(names), comments="")
+    out = tmp_path / "corrected.csv"
+    assert main(["compensate", str(cal), "--nominal", "ur5", str(cmd), "-o", str(out)]) == 0
+    head = out.read_text().splitlines()[0].split(",")
+    assert head == [*names, "success", "position_error", "rotation_error"]
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert np.all(data[:, 6] == 1)
+    T = kinchain.load(str(cal)).fk(data[:, :6])
+    np.testing.assert_allclose(T, kinchain.load("ur5").fk(q), atol=1e-9)
+    # ik: the poses `fk --out` writes are read back
+    poses = tmp_path / "poses.csv"
+    assert main(["fk", "ur5", "--q-file", str(cmd), "--out", str(poses)]) == 0
+    qout = tmp_path / "q.csv"
+    assert main(["ik", "ur5", "--poses-file", str(poses), "-o", str(qout)]) == 0
+    got = np.loadtxt(qout, delimiter=",", skiprows=1)
+    assert np.all(got[:, 6] == 1)
+    np.testing.assert_allclose(kinchain.load("ur5").fk(got[:, :6]), kinchain.load("ur5").fk(q), atol=1e-9)
+    capsys.readouterr()
+    assert main(["ik", "ur5", "--pose", "0.3", "0.2", "0.5", "0", "1", "0", "0", "--json"]) == 0
+    assert '"success": true' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["ik", "ur5", "--pose", "1", "2"], "--pose expects"),
+        (["ik", "ur5", "--pose", "0.3", "0.2", "0.5", "1", "1", "0", "0"], "unit quaternion"),
+        (["ik", "ur5", "--pose", "0.3", "0.2", "0.5", "--seeds", "0"], "--seeds"),
+        (["compensate", "ur5", "nothere.csv"], "--nominal"),
+    ],
+)
+def test_cli_errors(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1

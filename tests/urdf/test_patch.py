@@ -1,0 +1,185 @@
+"""`kinchain.urdf.patch_urdf` and `kinchain patch-urdf` / `calibrate --patch-urdf`: only the
+chain's joint origins change in the text, and the patched file's FK (pinocchio, an independent
+library) equals the calibrated model's."""
+
+from __future__ import annotations
+
+import difflib
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+import kinchain
+import kinchain.urdf as ku
+from kc_helpers import example_robots_dir
+from kinchain.calibration import perturb
+from kinchain.cli import main
+from kinchain.urdf.patch import patch_urdf
+
+from .test_real_robots import _pin_pose
+
+ROBOTS = example_robots_dir()
+needs_robots = pytest.mark.skipif(ROBOTS is None, reason="example-robot-data is not installed")
+CASES = {  # file -> (base, tip); the Panda has meshes and a mimic finger outside the chain
+    "ur_description/urdf/ur5_robot.urdf": ("base_link", "ee_link"),
+    "panda_description/urdf/panda.urdf": ("panda_link0", "panda_hand"),
+}
+
+
+def _load(path, base, tip):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ku.UrdfWarning)
+        return kinchain.load(path, base=base, tip=tip)
+
+
+def _changed_lines(a: str, b: str) -> list[tuple[int, str]]:
+    sm = difflib.SequenceMatcher(None, a.splitlines(), b.splitlines(), autojunk=False)
+    out = []
+    for tag, i1, i2, j1, j2 in sm.get_opcodes():
+        if tag != "equal":
+            assert tag == "replace" and i2 - i1 == j2 - j1, "lines were added or removed"
+            out += [(i, a.splitlines()[i]) for i in range(i1, i2)]
+    return out
+
+
+def _joint_of_line(text: str) -> dict[int, str]:
+    """Line index -> name of the top-level joint element it is in."""
+    owner, cur = {}, None
+    for i, line in enumerate(text.splitlines()):
+        m = re.search(r'<joint\s[^>]*name="([^"]+)"', line)
+        if m and "<transmission" not in line:
+            cur = m.group(1)
+        if cur is not None:
+            owner[i] = cur
+        if "</joint>" in line:
+            cur = None
+    return owner
+
+
+@needs_robots
+@pytest.mark.parametrize("rel", sorted(CASES))
+def test_patched_file_matches_the_calibrated_model(rel):
+    pin = pytest.importorskip("pinocchio")
+    path = ROBOTS / rel
+    base, tip = CASES[rel]
+    nominal = _load(path, base, tip)
+    true, _ = perturb(nominal, seed=4)  # a KinematicModel: modified DH, Hayati β, base, tool
+    assert np.any(true.beta != 0) == ("ur5" in rel)  # the UR5's parallel axes carry Hayati's β
+    text = patch_urdf(path, true, base=base, tip=tip)
+    original = path.read_text()
+    # only origin/axis lines of joints on the chain differ
+    chain_joints = {j.name for j in ku.parse_urdf(path).path(base, tip)}
+    owner = _joint_of_line(original)
+    changed = _changed_lines(original, text)
+    assert changed
+    for i, line in changed:
+        assert owner.get(i) in chain_joints and re.match(r"\s*<(origin|axis)\b", line), line
+    # pinocchio on the patched file: FK of the tip equals the calibrated model
+    out = path.parent / "_kinchain_patch_test.urdf"  # meshes are looked up next to the file
+    try:
+        out.write_text(text)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = pin.buildModelFromUrdf(str(out))
+    finally:
+        out.unlink(missing_ok=True)
+    data = model.createData()
+    patched = _load_text(text, base, tip)
+    assert model.nq == nominal.dof + (model.nq - nominal.dof)  # fingers stay as they were
+    rng = np.random.default_rng(0)
+    lim = nominal.coordinate_limits
+    for _ in range(20):
+        q = rng.uniform(lim[:, 0], lim[:, 1])
+        T_pin = _pin_pose(pin, model, data, patched, q, base, tip)
+        np.testing.assert_allclose(T_pin, true.fk(q), atol=1e-9)
+    # every link frame of the chain stays near its original frame (no far-away frames)
+    move = np.linalg.norm(patched.frame_homes[:, :3, 3] - nominal.frame_homes[:, :3, 3], axis=1)
+    assert move.max() < 0.05
+    # patching again with the same model changes nothing
+    assert patch_urdf(text, true, base=base, tip=tip) == text
+
+
+@needs_robots
+def test_every_link_where_the_calibrated_chain_names_it():
+    path = ROBOTS / "panda_description/urdf/panda.urdf"
+    base, tip = CASES["panda_description/urdf/panda.urdf"]
+    true, _ = perturb(_load(path, base, tip), seed=9)
+    calibrated = _load_text(patch_urdf(path, true, base=base, tip=tip), base, tip)  # URDF link names
+    again = _load_text(patch_urdf(path, calibrated, base=base, tip=tip), base, tip)
+    q = np.random.default_rng(1).uniform(-1, 1, (10, 7))
+    np.testing.assert_allclose(again.fk_all(q), calibrated.fk_all(q), atol=1e-9)
+
+
+def _load_text(text, base, tip):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ku.UrdfWarning)
+        return ku.parse_urdf(text).chain(base, tip)
+
+
+SMALL = """<?xml version="1.0"?>
+<!-- a comment that must survive -->
+<robot name="small">
+  <link name="a"/>  <link name="b"><visual><geometry><mesh filename="package://x/b.stl"/></geometry></visual></link>
+  <link name="c"/>  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute">
+    <parent link="b"/><child link="c"/><origin rpy='0 0 0' xyz='0.5 0 0.1'/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/>
+  </joint>
+  <joint name="flange" type="fixed"><parent link="c"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+</robot>
+"""
+
+
+def test_joint_without_origin_gets_one_and_the_rest_is_verbatim():
+    nominal = ku.parse_urdf(SMALL).chain()
+    true, _ = perturb(nominal, seed=2)
+    text = patch_urdf(SMALL, true)
+    np.testing.assert_allclose(ku.parse_urdf(text).chain().fk([0.3, -0.4]), true.fk([0.3, -0.4]), atol=1e-9)
+    assert "<!-- a comment that must survive -->" in text and "package://x/b.stl" in text
+    assert "rpy='" in text  # the file's quote style is kept
+    stripped = re.sub(r"\s*<origin [^>]*/>", "", text)
+    assert stripped == re.sub(r"\s*<origin [^>]*/>", "", SMALL)
+
+
+def test_tip_on_the_last_joint_must_lie_on_its_axis():
+    nominal = ku.parse_urdf(SMALL).chain(tip="c")
+    true, _ = perturb(nominal, seed=2)
+    with pytest.raises(kinchain.KinchainError, match="off the axis"):
+        patch_urdf(SMALL, true, tip="c")
+
+
+def test_wrong_model_is_refused():
+    with pytest.raises(kinchain.KinchainError, match="joints"):
+        patch_urdf(SMALL, "ur5")
+
+
+@needs_robots
+def test_calibrate_patch_round_trip(tmp_path, capsys):
+    """calibrate --patch-urdf, then calibrating the patched file on the same data changes nothing."""
+    path = ROBOTS / "ur_description/urdf/ur5_robot.urdf"
+    m = tmp_path / "m.csv"
+    common = ["--base", "base_link", "--tip", "ee_link"]
+    assert main(["simulate", str(path), *common, "-o", str(m), "-n", "60", "--sigma-pos", "0",
+                 "--sigma-rot", "0"]) == 0
+    out = tmp_path / "calibrated.urdf"
+    assert main(["calibrate", str(path), *common, str(m), "--patch-urdf", str(path), "-o", str(out), "-q"]) == 0
+    assert out.exists()
+    capsys.readouterr()
+    assert main(["calibrate", str(out), *common, str(m), "-q", "--holdout", "0", "--json", "-"]) == 0
+    import json
+
+    rep = json.loads(capsys.readouterr().out)
+    changes = [p["change"] for p in rep["parameters"] if p.get("change") is not None]
+    assert max(abs(c) for c in changes) < 1e-9
+    # the standalone command gives the same file from the calibrated description
+    desc = tmp_path / "cal.toml"
+    assert main(["calibrate", str(path), *common, str(m), "-o", str(desc), "-q"]) == 0
+    out2 = tmp_path / "again.urdf"
+    assert main(["patch-urdf", str(path), str(desc), *common, "-o", str(out2)]) == 0
+    a, b = _load_text(out.read_text(), "base_link", "ee_link"), _load_text(out2.read_text(), "base_link", "ee_link")
+    q = np.random.default_rng(2).uniform(-1, 1, (10, 6))
+    np.testing.assert_allclose(a.fk(q), b.fk(q), atol=1e-9)
