@@ -28,7 +28,7 @@ import numpy as np
 from kinchain._atomic import atomic_output
 from kinchain._validation import KinchainError
 from kinchain.cli._common import add_robot_argument, check_outputs, load_robot, parse_float, parse_q
-from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, _chunks, _format_rows, _open_input, _Progress
+from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, _chunks, _open_input, _Progress
 from kinchain.kinematics.chain import Chain
 from kinchain.lie import coords
 
@@ -182,7 +182,7 @@ def _rows(res: Any) -> np.ndarray:
 
 def _format(data: np.ndarray, dof: int) -> str:
     # the success flag as 0/1, the rest with 17 significant digits (exact round trip)
-    rows, cols = data.shape
+    rows = data.shape[0]
     row = ",".join(["%.17g"] * dof + ["%d", "%.3g", "%.3g"]) + "\n"
     return (row * rows) % tuple(data.ravel().tolist()) if rows else ""
 

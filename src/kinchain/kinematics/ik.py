@@ -391,7 +391,7 @@ def solve_ik(
     if position_only:
         tgt = check_array(target, "target", (3,), dtype=np.float64)
         batch = tgt.shape[:-1]
-        flat_t = tgt.reshape(-1, 3)
+        flat_t: FloatArray = tgt.reshape(-1, 3)
     else:
         if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
             raise KinchainError(f"expected `target` with shape (..., 4, 4) or (..., 3), got {arr.shape}")
@@ -430,7 +430,9 @@ def solve_ik(
         try:
             q_ref = np.broadcast_to(qr, (*batch, dof)).reshape(B, dof).copy()
         except ValueError:
-            raise KinchainError(f"expected `nullspace` with shape ({dof},) or {(*batch, dof)}, got {qr.shape}") from None
+            raise KinchainError(
+                f"expected `nullspace` with shape ({dof},) or {(*batch, dof)}, got {qr.shape}"
+            ) from None
     task = _Task(chain, flat_t, position_only, fidx)
 
     s_lo, s_hi = seed_range(chain)

@@ -134,7 +134,7 @@ def patched_geometry(
                 )
         new_axis = M[:3, :3].T @ w
         assert last_moving == tip
-        if np.abs(new_axis - moving_axes[tip]).max() > _KEEP:  # type: ignore[operator]
+        if np.abs(new_axis - moving_axes[tip]).max() > _KEEP:
             axes[tip] = new_axis
     Hn[tip] = M
     return Hn, axes
