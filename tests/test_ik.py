@@ -116,3 +116,51 @@ def test_bad_inputs(kwargs, match):
     chain = kinchain.load("ur5")
     with pytest.raises(kinchain.KinchainError, match=match):
         solve_ik(chain, **kwargs)
+
+
+MIMIC = """<robot name="m"><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/>
+<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+  <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+<joint name="j2" type="revolute"><parent link="b"/><child link="c"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
+  <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+<joint name="j3" type="revolute"><parent link="c"/><child link="d"/><origin xyz="0.4 0 0"/><axis xyz="0 1 0"/>
+  <limit lower="-2" upper="2" effort="1" velocity="1"/><mimic joint="j2" multiplier="0.5" offset="0.1"/></joint>
+<joint name="j4" type="prismatic"><parent link="d"/><child link="e"/><origin xyz="0.3 0 0"/><axis xyz="1 0 0"/>
+  <limit lower="0" upper="0.2" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+@pytest.mark.skipif(not kinchain.kinematics._fast.available(), reason="compiled kernels not built")
+@pytest.mark.parametrize("name", ["ur5", "panda", "rrprrr", "mimic"])
+def test_compiled_kernel_equals_numpy_reference(name):
+    import kinchain.urdf as ku
+
+    chain = ku.parse_urdf(MIMIC).chain() if name == "mimic" else kinchain.load(name)
+    q, T = _targets(chain, 100, seed=8)
+    target = T[:, :3, 3] if name == "mimic" else T  # 3 coordinates: positions
+    a = chain.ik(target, backend="numpy", nullspace=False)
+    b = chain.ik(target, backend="fast", nullspace=False)
+    assert a.success.mean() >= 0.95
+    same = (a.seeds_used == b.seeds_used) & a.success & b.success
+    assert np.mean(a.success == b.success) >= 0.98 and same.mean() >= 0.95
+    np.testing.assert_allclose(a.q[same], b.q[same], atol=1e-8)
+    np.testing.assert_array_equal(a.iterations[same], b.iterations[same])
+    got = chain.fk(b.q[b.success])
+    if name == "mimic":
+        np.testing.assert_allclose(got[:, :3, 3], target[b.success], atol=1e-10)
+    else:
+        np.testing.assert_allclose(got, T[b.success], atol=1e-9)
+
+
+def test_wrapping_at_half_turn_limits():
+    # limits of exactly ±π: the solution just past π is reached as the angle just past -π
+    ur5 = kinchain.load("ur5")
+    c = kinchain.Chain.from_poe(ur5.screws, ur5.home, limits=np.tile([-np.pi, np.pi], (6, 1)))
+    q = np.array([3.1, -1.0, 1.2, -0.3, 0.5, -3.1])
+    # from q0 the steps of joints 1 and 6 cross ∓π; clipped there they would stall
+    r = c.ik(c.fk(q), q0=np.array([-3.0, -1.0, 1.2, -0.3, 0.5, 3.0]), seeds=1, backend="numpy")
+    assert r.success
+    np.testing.assert_allclose(r.q, q, atol=1e-9)
+    r = c.ik(c.fk(q), q0=np.array([-3.0, -1.0, 1.2, -0.3, 0.5, 3.0]), seeds=1)
+    assert r.success
+    np.testing.assert_allclose(r.q, q, atol=1e-9)

@@ -270,6 +270,331 @@ static void rel_buf(kc_buf *b) {
     if (b->is_view) PyBuffer_Release(&b->view);
 }
 
+/* ------------------------------------------------------------------ inverse kinematics */
+/* Levenberg-Marquardt per target (scalar code; see kinchain/kinematics/ik.py for the method,
+ * which the numpy path there implements for whole batches): the same error, damping,
+ * active-set limit handling, restarts and stall test, so that both paths agree. */
+#define IK_MAX 64
+
+/* Pose (R row-major, p) of frame f and, with J, the geometric Jacobian (6 x dof, row-major,
+ * rows ω then the velocity of the frame's origin) at coordinates q. */
+static void kc_fk_jac(const chain_t *c, Py_ssize_t f, const double *q, double *Rout, double *pout,
+                      double *J) {
+    const Py_ssize_t n = c->n, dof = c->dof, m = c->fm[f];
+    double z[3 * IK_MAX], o[3 * IK_MAX];
+    double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, p[3] = {0, 0, 0};
+    for (Py_ssize_t i = 0; i < m; i++) {
+        double t0;
+        if (c->coupled) {
+            t0 = c->off[i];
+            for (Py_ssize_t kk = 0; kk < dof; kk++) t0 += c->A[i * dof + kk] * q[kk];
+        } else {
+            t0 = q[i];
+        }
+        const double *x = c->X + 12 * i;
+        double r[9], t[3];
+        for (int a = 0; a < 3; a++) {
+            const double b0 = R[3 * a], b1 = R[3 * a + 1], b2 = R[3 * a + 2];
+            r[3 * a] = b0 * x[0] + b1 * x[3] + b2 * x[6];
+            r[3 * a + 1] = b0 * x[1] + b1 * x[4] + b2 * x[7];
+            r[3 * a + 2] = b0 * x[2] + b1 * x[5] + b2 * x[8];
+            t[a] = b0 * x[9] + b1 * x[10] + b2 * x[11] + p[a];
+        }
+        const double tz = c->tr[i] * t0;
+        for (int a = 0; a < 3; a++) {
+            z[3 * i + a] = r[3 * a + 2];
+            o[3 * i + a] = t[a];
+            p[a] = t[a] + tz * r[3 * a + 2];
+            R[3 * a + 2] = r[3 * a + 2];
+        }
+        if (c->rot[i] != 0.0) {
+            double sv, cv;
+            kc_sincos_base(&t0, &sv, &cv, 1);
+            for (int a = 0; a < 3; a++) {
+                const double u = r[3 * a], w = r[3 * a + 1];
+                R[3 * a] = cv * u + sv * w;
+                R[3 * a + 1] = cv * w - sv * u;
+            }
+        } else {
+            for (int a = 0; a < 3; a++) {
+                R[3 * a] = r[3 * a];
+                R[3 * a + 1] = r[3 * a + 1];
+            }
+        }
+    }
+    const double *d = c->D + 12 * f;
+    for (int a = 0; a < 3; a++) {
+        const double b0 = R[3 * a], b1 = R[3 * a + 1], b2 = R[3 * a + 2];
+        Rout[3 * a] = b0 * d[0] + b1 * d[3] + b2 * d[6];
+        Rout[3 * a + 1] = b0 * d[1] + b1 * d[4] + b2 * d[7];
+        Rout[3 * a + 2] = b0 * d[2] + b1 * d[5] + b2 * d[8];
+        pout[a] = b0 * d[9] + b1 * d[10] + b2 * d[11] + p[a];
+    }
+    if (!J) return;
+    double Jt[6 * IK_MAX]; /* per joint: ω (3), v (3) */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double *col = Jt + 6 * i;
+        if (i >= m) {
+            for (int a = 0; a < 6; a++) col[a] = 0.0;
+            continue;
+        }
+        const double *zi = z + 3 * i, *oi = o + 3 * i;
+        if (c->rot[i] != 0.0) {
+            const double dx = pout[0] - oi[0], dy = pout[1] - oi[1], dz = pout[2] - oi[2];
+            col[0] = zi[0]; col[1] = zi[1]; col[2] = zi[2];
+            col[3] = zi[1] * dz - zi[2] * dy + c->tr[i] * zi[0];
+            col[4] = zi[2] * dx - zi[0] * dz + c->tr[i] * zi[1];
+            col[5] = zi[0] * dy - zi[1] * dx + c->tr[i] * zi[2];
+        } else {
+            col[0] = col[1] = col[2] = 0.0;
+            col[3] = c->tr[i] * zi[0]; col[4] = c->tr[i] * zi[1]; col[5] = c->tr[i] * zi[2];
+        }
+    }
+    for (int a = 0; a < 6; a++) {
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            double v;
+            if (c->coupled) {
+                v = 0.0;
+                for (Py_ssize_t i = 0; i < n; i++) v += Jt[6 * i + a] * c->A[i * dof + j];
+            } else {
+                v = Jt[6 * j + a];
+            }
+            J[a * dof + j] = v;
+        }
+    }
+}
+
+/* log of R_d R^T as a rotation vector, through the quaternion (Shepperd's branch choice). */
+static void kc_rotvec(const double *Rd, const double *R, double *w) {
+    double M[9];
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            M[3 * a + b] = Rd[3 * a] * R[3 * b] + Rd[3 * a + 1] * R[3 * b + 1] + Rd[3 * a + 2] * R[3 * b + 2];
+    const double tr = M[0] + M[4] + M[8];
+    double qw, qx, qy, qz;
+    if (tr >= M[0] && tr >= M[4] && tr >= M[8]) {
+        qw = 0.5 * sqrt(1.0 + tr);
+        const double k = 0.25 / qw;
+        qx = (M[7] - M[5]) * k; qy = (M[2] - M[6]) * k; qz = (M[3] - M[1]) * k;
+    } else if (M[0] >= M[4] && M[0] >= M[8]) {
+        qx = 0.5 * sqrt(1.0 + M[0] - M[4] - M[8]);
+        const double k = 0.25 / qx;
+        qw = (M[7] - M[5]) * k; qy = (M[1] + M[3]) * k; qz = (M[2] + M[6]) * k;
+    } else if (M[4] >= M[8]) {
+        qy = 0.5 * sqrt(1.0 - M[0] + M[4] - M[8]);
+        const double k = 0.25 / qy;
+        qw = (M[2] - M[6]) * k; qx = (M[1] + M[3]) * k; qz = (M[5] + M[7]) * k;
+    } else {
+        qz = 0.5 * sqrt(1.0 - M[0] - M[4] + M[8]);
+        const double k = 0.25 / qz;
+        qw = (M[3] - M[1]) * k; qx = (M[2] + M[6]) * k; qy = (M[5] + M[7]) * k;
+    }
+    if (qw < 0) { qw = -qw; qx = -qx; qy = -qy; qz = -qz; }
+    const double s = sqrt(qx * qx + qy * qy + qz * qz);
+    const double scale = s > 0.0 ? 2.0 * atan2(s, qw) / s : 2.0;
+    w[0] = scale * qx; w[1] = scale * qy; w[2] = scale * qz;
+}
+
+typedef struct {
+    const chain_t *c;
+    Py_ssize_t f, S, max_iter;
+    int posonly;
+    const double *lo, *hi, *per, *restarts;
+    double tolp, tolr;
+} ik_prob;
+
+/* error e (3 or 6), J (m x dof) at q; returns E = ½|e|², sets |p_e|, |ω_e| */
+static double kc_ik_eval(const ik_prob *P, const double *tgt, const double *q, double *e, double *J,
+                         double *pe, double *re) {
+    const Py_ssize_t dof = P->c->dof;
+    double R[9], p[3], Jf[6 * IK_MAX];
+    kc_fk_jac(P->c, P->f, q, R, p, J ? Jf : NULL);
+    double ep[3], ew[3] = {0, 0, 0};
+    if (P->posonly) {
+        for (int a = 0; a < 3; a++) ep[a] = tgt[a] - p[a];
+    } else {
+        double Rd[9];
+        for (int a = 0; a < 9; a++) Rd[a] = tgt[a];
+        for (int a = 0; a < 3; a++) ep[a] = tgt[9 + a] - p[a];
+        kc_rotvec(Rd, R, ew);
+    }
+    *pe = sqrt(ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2]);
+    *re = sqrt(ew[0] * ew[0] + ew[1] * ew[1] + ew[2] * ew[2]);
+    if (P->posonly) {
+        for (int a = 0; a < 3; a++) e[a] = ep[a];
+        if (J) memcpy(J, Jf + 3 * dof, sizeof(double) * 3 * (size_t)dof);
+    } else {
+        for (int a = 0; a < 3; a++) { e[a] = ew[a]; e[3 + a] = ep[a]; }
+        if (J) memcpy(J, Jf, sizeof(double) * 6 * (size_t)dof);
+    }
+    double E = 0.0;
+    for (int a = 0; a < (P->posonly ? 3 : 6); a++) E += e[a] * e[a];
+    return 0.5 * E;
+}
+
+/* q within the limits: wrapped by whole turns where per > 0 (as ik.py's _project), else clipped */
+static void kc_clip(const ik_prob *P, double *q) {
+    for (Py_ssize_t j = 0; j < P->c->dof; j++) {
+        double v = q[j];
+        const double per = P->per[j];
+        if (per > 0 && (v < P->lo[j] || v > P->hi[j])) {
+            double r = fmod(v - P->lo[j], per);
+            if (r < 0) r += per;
+            v = P->lo[j] + r;
+        }
+        q[j] = fmin(fmax(v, P->lo[j]), P->hi[j]);
+    }
+}
+
+/* One target. res: success, |p_e|, |ω_e|, iterations, seeds used. */
+static void kc_ik_one(const ik_prob *P, const double *tgt, const double *q0, double *qout, double *res) {
+    const Py_ssize_t dof = P->c->dof;
+    const int m = P->posonly ? 3 : 6;
+    double q[IK_MAX], qb[IK_MAX], e[6], J[6 * IK_MAX], A[IK_MAX * IK_MAX], g[IK_MAX];
+    memcpy(q, q0, sizeof(double) * (size_t)dof);
+    kc_clip(P, q);
+    double pe, re;
+    double E = kc_ik_eval(P, tgt, q, e, J, &pe, &re);
+    double bE = E, bp = pe, br = re;
+    memcpy(qb, q, sizeof(double) * (size_t)dof);
+    Py_ssize_t iters = 0, since = 0, seed = 1;
+    double Echeck = E;
+    int ok = pe <= P->tolp && re <= P->tolr;
+    while (!ok) {
+        /* step: (JᵀJ + λI) Δq = Jᵀe, joints at a limit pushed outwards held */
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            double v = 0.0;
+            for (int a = 0; a < m; a++) v += J[a * dof + j] * e[a];
+            int blocked = P->per[j] == 0.0 && ((q[j] <= P->lo[j] && v < 0) || (q[j] >= P->hi[j] && v > 0));
+            if (blocked) {
+                for (int a = 0; a < m; a++) J[a * dof + j] = 0.0;
+                v = 0.0;
+            }
+            g[j] = v;
+        }
+        const double lam = 0.1 * E + 1e-9;
+        for (Py_ssize_t i = 0; i < dof; i++) {
+            for (Py_ssize_t j = 0; j <= i; j++) {
+                double v = 0.0;
+                for (int a = 0; a < m; a++) v += J[a * dof + i] * J[a * dof + j];
+                A[i * dof + j] = v + (i == j ? lam : 0.0);
+            }
+        }
+        /* Cholesky A = L Lᵀ in place (lower), then the two triangular solves */
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            double d = A[j * dof + j];
+            for (Py_ssize_t k = 0; k < j; k++) d -= A[j * dof + k] * A[j * dof + k];
+            d = d > 1e-300 ? sqrt(d) : 1e-150;
+            A[j * dof + j] = d;
+            for (Py_ssize_t i = j + 1; i < dof; i++) {
+                double v = A[i * dof + j];
+                for (Py_ssize_t k = 0; k < j; k++) v -= A[i * dof + k] * A[j * dof + k];
+                A[i * dof + j] = v / d;
+            }
+        }
+        for (Py_ssize_t i = 0; i < dof; i++) {
+            double v = g[i];
+            for (Py_ssize_t k = 0; k < i; k++) v -= A[i * dof + k] * g[k];
+            g[i] = v / A[i * dof + i];
+        }
+        for (Py_ssize_t i = dof - 1; i >= 0; i--) {
+            double v = g[i];
+            for (Py_ssize_t k = i + 1; k < dof; k++) v -= A[k * dof + i] * g[k];
+            g[i] = v / A[i * dof + i];
+        }
+        for (Py_ssize_t j = 0; j < dof; j++) q[j] += g[j];
+        kc_clip(P, q);
+        E = kc_ik_eval(P, tgt, q, e, J, &pe, &re);
+        iters++;
+        since++;
+        ok = pe <= P->tolp && re <= P->tolr;
+        if (E < bE || ok) {
+            bE = E; bp = pe; br = re;
+            memcpy(qb, q, sizeof(double) * (size_t)dof);
+        }
+        if (ok) break;
+        int stalled = 0;
+        if (since % 10 == 0) {
+            stalled = E > 0.1 * Echeck;
+            Echeck = E;
+        }
+        if (since >= P->max_iter || stalled) {
+            if (seed > P->S) break;
+            memcpy(q, P->restarts + (seed - 1) * dof, sizeof(double) * (size_t)dof);
+            kc_clip(P, q);
+            seed++;
+            since = 0;
+            E = kc_ik_eval(P, tgt, q, e, J, &pe, &re);
+            Echeck = E;
+            ok = pe <= P->tolp && re <= P->tolr;
+            if (ok) {
+                bE = E; bp = pe; br = re;
+                memcpy(qb, q, sizeof(double) * (size_t)dof);
+            }
+        }
+    }
+    memcpy(qout, qb, sizeof(double) * (size_t)dof);
+    res[0] = ok ? 1.0 : 0.0;
+    res[1] = bp; res[2] = br;
+    res[3] = (double)iters; res[4] = (double)seed;
+}
+
+/* ik(cap, frame, posonly, targets, q0, restarts, lo, hi, per, tolp, tolr, max_iter, q_out,
+ * res_out, i0, i1): rows [i0, i1) of a batch (float64 buffers; targets B x 12 (R row-major, p) or B x 3) */
+static PyObject *py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 16) {
+        PyErr_SetString(PyExc_TypeError, "ik expects 16 arguments");
+        return NULL;
+    }
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[0], CAPSULE_NAME);
+    if (!c) return NULL;
+    ik_prob P;
+    P.c = c;
+    P.f = PyLong_AsSsize_t(args[1]);
+    P.posonly = (int)PyLong_AsLong(args[2]);
+    P.tolp = PyFloat_AsDouble(args[9]);
+    P.tolr = PyFloat_AsDouble(args[10]);
+    P.max_iter = PyLong_AsSsize_t(args[11]);
+    Py_ssize_t i0 = PyLong_AsSsize_t(args[14]), i1 = PyLong_AsSsize_t(args[15]);
+    if (PyErr_Occurred()) return NULL;
+    if (P.f < 0 || P.f >= c->k || c->n > IK_MAX || c->dof > IK_MAX || c->dof < 1) {
+        PyErr_SetString(PyExc_ValueError, "ik: bad frame or chain too large");
+        return NULL;
+    }
+    kc_buf b[8];
+    int got = 0, bad = 0;
+    const int idx[8] = {3, 4, 5, 6, 7, 12, 13, 8};
+    for (; got < 8; got++) {
+        if (get_buf(args[idx[got]], &b[got], got == 5 || got == 6) < 0) { bad = 1; break; }
+        if (b[got].f32) { bad = 2; got++; break; }
+    }
+    Py_ssize_t dof = c->dof, tw = P.posonly ? 3 : 12;
+    if (!bad) {
+        Py_ssize_t B = b[1].len / 8 / dof;
+        P.S = b[2].len / 8 / dof;
+        if (b[0].len / 8 != B * tw || b[3].len / 8 != dof || b[4].len / 8 != dof || b[7].len / 8 != dof ||
+            b[5].len / 8 != B * dof || b[6].len / 8 != B * 5 || i0 < 0 || i1 < i0 || i1 > B)
+            bad = 2;
+    }
+    if (bad) {
+        for (int j = 0; j < got; j++) rel_buf(&b[j]);
+        if (bad == 2) PyErr_SetString(PyExc_ValueError, "ik: buffers do not match the chain or the range");
+        return NULL;
+    }
+    P.lo = (const double *)b[3].buf;
+    P.hi = (const double *)b[4].buf;
+    P.restarts = (const double *)b[2].buf;
+    P.per = (const double *)b[7].buf;
+    const double *T = (const double *)b[0].buf, *Q0 = (const double *)b[1].buf;
+    double *QO = (double *)b[5].buf, *RO = (double *)b[6].buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = i0; r < i1; r++)
+        kc_ik_one(&P, T + r * tw, Q0 + r * dof, QO + r * dof, RO + 5 * r);
+    Py_END_ALLOW_THREADS
+    for (int j = 0; j < 8; j++) rel_buf(&b[j]);
+    Py_RETURN_NONE;
+}
+
 /* run(cap, mode, frame, q, out, i0, i1) -> -1 or the flat index of a non-finite q entry */
 static PyObject *py_run(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 7) {
@@ -410,6 +735,9 @@ static PyMethodDef methods[] = {
      "run(chain, mode, frame, q, out, i0, i1) -> -1 or index of a non-finite q entry"},
     {"one", (PyCFunction)(void (*)(void))py_one, METH_FASTCALL,
      "one(chain, mode, frame, q) -> the result for one configuration, or None"},
+    {"ik", (PyCFunction)(void (*)(void))py_ik, METH_FASTCALL,
+     "ik(chain, frame, posonly, targets, q0, restarts, lo, hi, per, tolp, tolr, max_iter, q_out, "
+     "res_out, i0, i1) -> None (Levenberg-Marquardt inverse kinematics per row)"},
     {NULL, NULL, 0, NULL},
 };
 
