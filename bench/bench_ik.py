@@ -1,4 +1,5 @@
-"""Inverse kinematics, side by side in one run: kinchain `Chain.ik` (batched numpy), Robotics
+"""Inverse kinematics, side by side in one run: kinchain `Chain.ik` (compiled kernel, and the
+batched numpy reference), Robotics
 Toolbox for Python's compiled `ik_LM` / `ik_NR` (C++ behind `ETS`), and pinocchio's CLIK loop
 (the damped-pseudo-inverse loop of pinocchio's documentation, in Python over pinocchio's C++
 FK/Jacobian).
@@ -98,7 +99,7 @@ def run_pin(chain, T, lo, hi, n_seeds=10):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=500)
+    ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--n-pin", type=int, default=100)
     args = ap.parse_args()
     import roboticstoolbox as rtb
@@ -116,12 +117,17 @@ def main():
         T = chain.fk(qt)
         assert np.abs(np.array([r.fkine(q).A for q in qt[:20]]) - T[:20]).max() < 1e-12
         rows = []
-        t0 = time.perf_counter()
-        res = chain.ik(T, seeds=10)
-        rows.append(("kinchain Chain.ik (batched numpy)", res.q, time.perf_counter() - t0, len(T)))
-        t0 = time.perf_counter()
-        res = chain.ik(T, seeds=10, nullspace=False)
-        rows.append(("kinchain Chain.ik, no null-space phase", res.q, time.perf_counter() - t0, len(T)))
+        variants = [
+            ("kinchain Chain.ik, compiled, 1 thread", {"backend": "fast"}, "1"),
+            ("kinchain Chain.ik, compiled, all threads", {"backend": "fast"}, ""),
+            ("kinchain Chain.ik, numpy reference", {"backend": "numpy"}, "1"),
+        ]
+        for label, kw, threads in variants:
+            os.environ["KINCHAIN_NUM_THREADS"] = threads
+            t0 = time.perf_counter()
+            res = chain.ik(T, seeds=10, **kw)
+            rows.append((label, res.q, time.perf_counter() - t0, len(T)))
+        os.environ["KINCHAIN_NUM_THREADS"] = ""
         for m in ("ik_LM", "ik_NR"):
             q, dt = run_rtb(r, chain, T, lo, hi, m)
             rows.append((f"RTB {m} (C++)", q, dt, len(T)))
