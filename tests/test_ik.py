@@ -136,7 +136,7 @@ def test_compiled_kernel_equals_numpy_reference(name):
     import kinchain.urdf as ku
 
     chain = ku.parse_urdf(MIMIC).chain() if name == "mimic" else kinchain.load(name)
-    q, T = _targets(chain, 100, seed=8)
+    _, T = _targets(chain, 100, seed=8)
     target = T[:, :3, 3] if name == "mimic" else T  # 3 coordinates: positions
     a = chain.ik(target, backend="numpy", nullspace=False)
     b = chain.ik(target, backend="fast", nullspace=False)

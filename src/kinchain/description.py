@@ -67,7 +67,7 @@ __all__ = ["YAML_SUFFIXES", "dumps_description", "load_description", "loads_desc
 #: Suffixes read and written as YAML; every other description file is TOML.
 YAML_SUFFIXES = (".yaml", ".yml")
 
-_DH_FIELDS = {"name", "type", "a", "alpha", "d", "theta", "limits"}
+_DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits"}
 _POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home"}
 _TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format"}
 
@@ -171,9 +171,10 @@ def _limits(v: Any, where: str) -> list[float]:
     return [lo, hi]
 
 
-def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
+def load_description(path: str | os.PathLike[str], *, as_model: bool = False) -> Any:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
-    (kind "dh") or a `Chain` (kind "poe")."""
+    (kind "dh"; the exact `Chain` for a table with a non-zero ``beta``), or a `Chain` (kind
+    "poe"); with `as_model`, a DH file as a `kinchain.calibration.KinematicModel`."""
     p = str(path)
     try:
         text = Path(p).read_text(encoding="utf-8")
@@ -181,12 +182,14 @@ def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
         raise DescriptionError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DescriptionError(f"{p}: cannot read: {exc}") from None
-    return loads_description(text, p, fmt=description_format(p))
+    return loads_description(text, p, fmt=description_format(p), as_model=as_model)
 
 
-def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -> Chain | DHRobot:
+def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml", as_model: bool = False) -> Any:
     """Parse description text (see `load_description`); `path` is used in messages, `fmt` is
-    ``"toml"`` or ``"yaml"``."""
+    ``"toml"`` or ``"yaml"``. A DH table may carry Hayati's ``beta`` per joint (modified
+    convention): it then loads as the exact `Chain` (a `DHRobot` when every β is 0), or with
+    `as_model` as the `kinchain.calibration.KinematicModel` (the table as data)."""
     if fmt == "toml":
         path = _Source(path, text)
         try:
@@ -239,7 +242,9 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
     lim = np.array(limits) if any_limits else None
     try:
         if kind == "dh":
-            return _load_dh(data, joints, names, types, lim, name, path)
+            return _load_dh(data, joints, names, types, lim, name, path, as_model)
+        if as_model:
+            raise DescriptionError(f"{path}: expected kind = \"dh\" for a DH model, got \"poe\"")
         return _load_poe(data, joints, names, types, lim, name, path)
     except DescriptionError:
         raise
@@ -248,7 +253,7 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
 
 
 def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str], types: list[str],
-             lim: np.ndarray | None, name: str, path: str) -> DHRobot:
+             lim: np.ndarray | None, name: str, path: str, as_model: bool = False) -> Any:
     extra = {"M"} & set(data)
     if extra:
         raise DescriptionError(f"{path}: field 'M' belongs to kind = \"poe\", not \"dh\"")
@@ -265,6 +270,27 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
             cols[k].append(_number(j[k], _where(path, i, names[i], k)))
     base = _matrix(data["base"], _where(path, field="base")) if "base" in data else np.eye(4)
     tool = _matrix(data["tool"], _where(path, field="tool")) if "tool" in data else np.eye(4)
+    beta = np.array([_number(j.get("beta", 0.0), _where(path, i, names[i], "beta")) for i, j in enumerate(joints)])
+    if any("beta" in j for j in joints):
+        # Hayati's β (a calibrated table): T = Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ)
+        if conv != "modified":
+            raise DescriptionError(f"{_where(path, field='convention')}: a 'beta' column needs \"modified\"")
+        from kinchain.calibration.model import KinematicModel
+
+        model = KinematicModel(a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), beta=beta,
+                               d=np.array(cols["d"]), theta=np.array(cols["theta"]),
+                               hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
+                               joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name)
+        if as_model:
+            return model
+        return model.to_robot()  # a DHRobot when every β is 0, else the exact Chain
+    if as_model:
+        from kinchain.calibration.model import KinematicModel
+
+        return KinematicModel.from_dh(DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]),
+                                              d=np.array(cols["d"]), theta=np.array(cols["theta"]),
+                                              joint_types=tuple(types), joint_names=tuple(names), limits=lim,
+                                              base=base, tool=tool, name=name), hayati=False)
     return DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), d=np.array(cols["d"]),
                    theta=np.array(cols["theta"]),
                    joint_types=tuple(types), joint_names=tuple(names), limits=lim,
@@ -383,11 +409,27 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
 Value = str | float | list[float] | list[list[float]]
 
 
-def _document(robot: Chain | DHRobot) -> tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]:
+def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]:
     """The fields of a description (top level, then one list per joint), in writing order."""
     top: list[tuple[str, Value]] = []
     joints: list[list[tuple[str, Value]]] = []
-    if isinstance(robot, DHRobot):
+    if hasattr(robot, "beta") and hasattr(robot, "hayati"):  # a calibration KinematicModel
+        top += [("kind", "dh"), ("name", robot.name), ("convention", "modified")]
+        for key in ("base", "tool"):
+            if not np.array_equal(getattr(robot, key), np.eye(4)):
+                top.append((key, np.asarray(getattr(robot, key)).tolist()))
+        for i in range(robot.dof):
+            row: list[tuple[str, Value]] = [
+                ("name", robot.joint_names[i]), ("type", robot.joint_types[i]),
+                ("a", float(robot.a[i])), ("alpha", float(robot.alpha[i])),
+            ]
+            if robot.hayati[i] or robot.beta[i] != 0.0:
+                row.append(("beta", float(robot.beta[i])))
+            row += [("d", float(robot.d[i])), ("theta", float(robot.theta[i]))]
+            if robot.limits is not None:
+                row.append(("limits", np.asarray(robot.limits[i]).tolist()))
+            joints.append(row)
+    elif isinstance(robot, DHRobot):
         top += [("kind", "dh"), ("name", robot.name), ("convention", robot.convention)]
         if not np.array_equal(robot.base, np.eye(4)):
             top.append(("base", robot.base.tolist()))
@@ -422,7 +464,7 @@ def _document(robot: Chain | DHRobot) -> tuple[list[tuple[str, Value]], list[lis
                 j.append(("limits", robot.limits[i].tolist()))
             joints.append(j)
     else:
-        raise KinchainError(f"expected a Chain or DHRobot, got {type(robot).__name__}")
+        raise KinchainError(f"expected a Chain or DHRobot (or a KinematicModel), got {type(robot).__name__}")
     return top, joints
 
 
@@ -446,8 +488,9 @@ def _value_text(v: Value, yaml: bool) -> str:
 _HEADER = "# kinchain robot description (units: m, rad); schema in the kinchain README"
 
 
-def dumps_description(robot: Chain | DHRobot, fmt: str = "toml") -> str:
-    """Description text (``fmt`` "toml" or "yaml") for a `DHRobot` or a PoE `Chain`; the
+def dumps_description(robot: Any, fmt: str = "toml") -> str:
+    """Description text (``fmt`` "toml" or "yaml") for a `DHRobot`, a PoE `Chain` or a
+    calibration `KinematicModel` (a DH table with a ``beta`` column on its Hayati rows); the
     inverse of `loads_description`, exact for every float."""
     if fmt not in ("toml", "yaml"):
         raise KinchainError(f"expected `fmt` to be 'toml' or 'yaml', got {fmt!r}")
@@ -472,7 +515,7 @@ def description_format(path: str | os.PathLike[str]) -> str:
     return "yaml" if os.fspath(path).lower().endswith(YAML_SUFFIXES) else "toml"
 
 
-def save_description(robot: Chain | DHRobot, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+def save_description(robot: Any, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
     """Write `robot` as a description (YAML for ``.yaml``/``.yml``, else TOML), atomically."""
     text = dumps_description(robot, description_format(path))
     write_atomic(path, text, overwrite=overwrite)

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from kinchain.cli import _deploy
 from kinchain.cli._common import add_robot_argument, check_description_output, load_robot
 from kinchain.description import save_description
 from kinchain.kinematics.derive import DerivedDH, derive_dh
@@ -254,6 +255,9 @@ def _scalar(v: Any) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.output:
         check_description_output(args.output, [args.robot], force=args.force)
+    beta = _deploy.beta_model(args)  # a calibrated table with Hayati's β: printed as it is
+    if beta is not None:
+        return _deploy.print_beta_table(args, beta)
     chain = load_robot(args)
     res = derive_dh(chain, args.convention, tol=args.tol, samples=args.samples)
     if args.format == "table":
