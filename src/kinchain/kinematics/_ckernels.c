@@ -446,6 +446,51 @@ static void kc_clip(const ik_prob *P, double *q) {
     }
 }
 
+/* Solve A x = b in place (b <- x) for a symmetric positive definite n x n A (row-major; its
+ * lower triangle is overwritten by the Cholesky factor L, A = L Lᵀ). */
+static void kc_chol_solve(double *A, double *b, Py_ssize_t n) {
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double d = A[j * n + j];
+        for (Py_ssize_t k = 0; k < j; k++) d -= A[j * n + k] * A[j * n + k];
+        d = d > 1e-300 ? sqrt(d) : 1e-150;
+        A[j * n + j] = d;
+        for (Py_ssize_t i = j + 1; i < n; i++) {
+            double v = A[i * n + j];
+            for (Py_ssize_t k = 0; k < j; k++) v -= A[i * n + k] * A[j * n + k];
+            A[i * n + j] = v / d;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = b[i];
+        for (Py_ssize_t k = 0; k < i; k++) v -= A[i * n + k] * b[k];
+        b[i] = v / A[i * n + i];
+    }
+    for (Py_ssize_t i = n - 1; i >= 0; i--) {
+        double v = b[i];
+        for (Py_ssize_t k = i + 1; k < n; k++) v -= A[k * n + i] * b[k];
+        b[i] = v / A[i * n + i];
+    }
+}
+
+/* y <- Jᵀ (J Jᵀ + 1e-12 I)⁻¹ r for J (m x dof): the minimum-norm solution of J y = r */
+static void kc_min_norm(const double *J, const double *r, Py_ssize_t m, Py_ssize_t dof, double *y) {
+    double G[36], t[6];
+    for (Py_ssize_t a = 0; a < m; a++) {
+        t[a] = r[a];
+        for (Py_ssize_t b = 0; b <= a; b++) {
+            double v = 0.0;
+            for (Py_ssize_t j = 0; j < dof; j++) v += J[a * dof + j] * J[b * dof + j];
+            G[a * m + b] = v + (a == b ? 1e-12 : 0.0);
+        }
+    }
+    kc_chol_solve(G, t, m);
+    for (Py_ssize_t j = 0; j < dof; j++) {
+        double v = 0.0;
+        for (Py_ssize_t a = 0; a < m; a++) v += J[a * dof + j] * t[a];
+        y[j] = v;
+    }
+}
+
 /* One target. res: success, |p_e|, |ω_e|, iterations, seeds used. */
 static void kc_ik_one(const ik_prob *P, const double *tgt, const double *q0, double *qout, double *res) {
     const Py_ssize_t dof = P->c->dof;
@@ -480,28 +525,7 @@ static void kc_ik_one(const ik_prob *P, const double *tgt, const double *q0, dou
                 A[i * dof + j] = v + (i == j ? lam : 0.0);
             }
         }
-        /* Cholesky A = L Lᵀ in place (lower), then the two triangular solves */
-        for (Py_ssize_t j = 0; j < dof; j++) {
-            double d = A[j * dof + j];
-            for (Py_ssize_t k = 0; k < j; k++) d -= A[j * dof + k] * A[j * dof + k];
-            d = d > 1e-300 ? sqrt(d) : 1e-150;
-            A[j * dof + j] = d;
-            for (Py_ssize_t i = j + 1; i < dof; i++) {
-                double v = A[i * dof + j];
-                for (Py_ssize_t k = 0; k < j; k++) v -= A[i * dof + k] * A[j * dof + k];
-                A[i * dof + j] = v / d;
-            }
-        }
-        for (Py_ssize_t i = 0; i < dof; i++) {
-            double v = g[i];
-            for (Py_ssize_t k = 0; k < i; k++) v -= A[i * dof + k] * g[k];
-            g[i] = v / A[i * dof + i];
-        }
-        for (Py_ssize_t i = dof - 1; i >= 0; i--) {
-            double v = g[i];
-            for (Py_ssize_t k = i + 1; k < dof; k++) v -= A[k * dof + i] * g[k];
-            g[i] = v / A[i * dof + i];
-        }
+        kc_chol_solve(A, g, dof);
         for (Py_ssize_t j = 0; j < dof; j++) q[j] += g[j];
         kc_clip(P, q);
         E = kc_ik_eval(P, tgt, q, e, J, &pe, &re);
@@ -592,6 +616,113 @@ static PyObject *py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs) 
         kc_ik_one(&P, T + r * tw, Q0 + r * dof, QO + r * dof, RO + 5 * r);
     Py_END_ALLOW_THREADS
     for (int j = 0; j < 8; j++) rel_buf(&b[j]);
+    Py_RETURN_NONE;
+}
+
+
+/* Null-space phase for one solved target (as ik.py's _nullspace): move towards qref in the null
+ * space of J, each move followed by 4 Gauss-Newton corrections and kept only while the target
+ * is met and q gets closer to qref. res: |p_e|, |ω_e|. */
+static void kc_ns_one(const ik_prob *P, const double *tgt, const double *qref, double *q, double gain,
+                      Py_ssize_t iters, double *res) {
+    const Py_ssize_t dof = P->c->dof;
+    const Py_ssize_t m = P->posonly ? 3 : 6;
+    double e[6], J[6 * IK_MAX], z[IK_MAX], Jz[6], y[IK_MAX], qn[IK_MAX], en[6], Jn[6 * IK_MAX];
+    double pe, re, pn, rn;
+    kc_ik_eval(P, tgt, q, e, J, &pe, &re);
+    for (Py_ssize_t it = 0; it < iters; it++) {
+        for (Py_ssize_t j = 0; j < dof; j++) z[j] = gain * (qref[j] - q[j]);
+        for (Py_ssize_t a = 0; a < m; a++) {
+            double v = 0.0;
+            for (Py_ssize_t j = 0; j < dof; j++) v += J[a * dof + j] * z[j];
+            Jz[a] = v;
+        }
+        kc_min_norm(J, Jz, m, dof, y);
+        double size = 0.0;
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            z[j] -= y[j];
+            size += z[j] * z[j];
+        }
+        size = sqrt(size);
+        if (!(size > 1e-6)) break;
+        const double sc = size > 0.3 ? 0.3 / size : 1.0;
+        for (Py_ssize_t j = 0; j < dof; j++) qn[j] = q[j] + sc * z[j];
+        kc_clip(P, qn);
+        for (int k = 0; k < 4; k++) {
+            kc_ik_eval(P, tgt, qn, en, Jn, &pn, &rn);
+            kc_min_norm(Jn, en, m, dof, y);
+            for (Py_ssize_t j = 0; j < dof; j++) qn[j] += y[j];
+            kc_clip(P, qn);
+        }
+        kc_ik_eval(P, tgt, qn, en, Jn, &pn, &rn);
+        double d0 = 0.0, d1 = 0.0;
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            d0 += (qref[j] - q[j]) * (qref[j] - q[j]);
+            d1 += (qref[j] - qn[j]) * (qref[j] - qn[j]);
+        }
+        if (!(pn <= P->tolp && rn <= P->tolr && d1 < d0)) break;
+        memcpy(q, qn, sizeof(double) * (size_t)dof);
+        memcpy(J, Jn, sizeof(double) * (size_t)(m * dof));
+        pe = pn;
+        re = rn;
+    }
+    res[0] = pe;
+    res[1] = re;
+}
+
+/* ik_null(cap, frame, posonly, targets, q (in/out), qref, lo, hi, per, tolp, tolr, gain, iters,
+ * res_out (B x 2), i0, i1) */
+static PyObject *py_ik_null(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 16) {
+        PyErr_SetString(PyExc_TypeError, "ik_null expects 16 arguments");
+        return NULL;
+    }
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[0], CAPSULE_NAME);
+    if (!c) return NULL;
+    ik_prob P;
+    memset(&P, 0, sizeof P);
+    P.c = c;
+    P.f = PyLong_AsSsize_t(args[1]);
+    P.posonly = (int)PyLong_AsLong(args[2]);
+    P.tolp = PyFloat_AsDouble(args[9]);
+    P.tolr = PyFloat_AsDouble(args[10]);
+    const double gain = PyFloat_AsDouble(args[11]);
+    const Py_ssize_t iters = PyLong_AsSsize_t(args[12]);
+    Py_ssize_t i0 = PyLong_AsSsize_t(args[14]), i1 = PyLong_AsSsize_t(args[15]);
+    if (PyErr_Occurred()) return NULL;
+    if (P.f < 0 || P.f >= c->k || c->n > IK_MAX || c->dof > IK_MAX || c->dof < 1) {
+        PyErr_SetString(PyExc_ValueError, "ik_null: bad frame or chain too large");
+        return NULL;
+    }
+    kc_buf b[7];
+    int got = 0, bad = 0;
+    const int idx[7] = {3, 4, 5, 6, 7, 8, 13};
+    for (; got < 7; got++) {
+        if (get_buf(args[idx[got]], &b[got], got == 1 || got == 6) < 0) { bad = 1; break; }
+        if (b[got].f32) { bad = 2; got++; break; }
+    }
+    const Py_ssize_t dof = c->dof, tw = P.posonly ? 3 : 12;
+    if (!bad) {
+        Py_ssize_t B = b[1].len / 8 / dof;
+        if (b[0].len / 8 != B * tw || b[2].len / 8 != B * dof || b[3].len / 8 != dof || b[4].len / 8 != dof ||
+            b[5].len / 8 != dof || b[6].len / 8 != B * 2 || i0 < 0 || i1 < i0 || i1 > B)
+            bad = 2;
+    }
+    if (bad) {
+        for (int j = 0; j < got; j++) rel_buf(&b[j]);
+        if (bad == 2) PyErr_SetString(PyExc_ValueError, "ik_null: buffers do not match the chain or the range");
+        return NULL;
+    }
+    P.lo = (const double *)b[3].buf;
+    P.hi = (const double *)b[4].buf;
+    P.per = (const double *)b[5].buf;
+    const double *T = (const double *)b[0].buf, *QR = (const double *)b[2].buf;
+    double *Q = (double *)b[1].buf, *RO = (double *)b[6].buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = i0; r < i1; r++)
+        kc_ns_one(&P, T + r * tw, QR + r * dof, Q + r * dof, gain, iters, RO + 2 * r);
+    Py_END_ALLOW_THREADS
+    for (int j = 0; j < 7; j++) rel_buf(&b[j]);
     Py_RETURN_NONE;
 }
 
@@ -738,6 +869,9 @@ static PyMethodDef methods[] = {
     {"ik", (PyCFunction)(void (*)(void))py_ik, METH_FASTCALL,
      "ik(chain, frame, posonly, targets, q0, restarts, lo, hi, per, tolp, tolr, max_iter, q_out, "
      "res_out, i0, i1) -> None (Levenberg-Marquardt inverse kinematics per row)"},
+    {"ik_null", (PyCFunction)(void (*)(void))py_ik_null, METH_FASTCALL,
+     "ik_null(chain, frame, posonly, targets, q, qref, lo, hi, per, tolp, tolr, gain, iters, res_out, "
+     "i0, i1) -> None (null-space phase of the inverse kinematics per row; q updated in place)"},
     {NULL, NULL, 0, NULL},
 };
 

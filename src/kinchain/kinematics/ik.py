@@ -316,6 +316,42 @@ def _use_kernel(chain: Chain, backend: str | None) -> bool:
     return chain.n_joints <= 64
 
 
+def _pack(target: FloatArray, position_only: bool) -> FloatArray:
+    """Targets as the kernel reads them: (B, 3) positions or (B, 12) rows of R (row-major), p."""
+    if position_only:
+        return np.ascontiguousarray(target, dtype=np.float64)
+    B = target.shape[0]
+    return np.ascontiguousarray(
+        np.concatenate([target[:, :3, :3].reshape(B, 9), target[:, :3, 3]], axis=1), dtype=np.float64
+    )
+
+
+def _run_pieces(B: int, piece: Any) -> None:
+    """piece(i0, i1) over [0, B), split over the kernels' thread pool for larger batches (each
+    target is solved on its own, so the split does not change any result)."""
+    from kinchain.kinematics import _fast
+
+    nt = _fast._num_threads() if B >= 64 else 1
+    if nt <= 1:
+        piece(0, B)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    if _fast._pool is None or _fast._pool._max_workers < nt - 1:
+        _fast._pool = ThreadPoolExecutor(max_workers=nt - 1, thread_name_prefix="kinchain")
+    step = max(16, -(-B // (8 * nt)))
+    pieces = iter([(i, min(i + step, B)) for i in range(0, B, step)])
+
+    def work() -> None:
+        for i0, i1 in pieces:  # next() on a list iterator is atomic under the GIL
+            piece(i0, i1)
+
+    futs = [_fast._pool.submit(work) for _ in range(nt - 1)]
+    work()
+    for fu in futs:
+        fu.result()
+
+
 def _lm_compiled(
     chain: Chain,
     frame: int | None,
@@ -335,45 +371,50 @@ def _lm_compiled(
     kern = _fast.kernels(chain)
     B, dof = q_first.shape
     f = len(chain.frame_names) - 1 if frame is None else frame
-    if position_only:
-        tg = np.ascontiguousarray(target, dtype=np.float64)
-    else:
-        tg = np.ascontiguousarray(
-            np.concatenate([target[:, :3, :3].reshape(B, 9), target[:, :3, 3]], axis=1), dtype=np.float64
-        )
+    tg = _pack(target, position_only)
     q0 = np.ascontiguousarray(q_first, dtype=np.float64)
     rs = np.ascontiguousarray(restarts, dtype=np.float64).reshape(-1)
-    lo_c = np.ascontiguousarray(lo, dtype=np.float64)
-    hi_c = np.ascontiguousarray(hi, dtype=np.float64)
+    lo_c, hi_c = np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64)
     per = np.ascontiguousarray(_periods(chain, lo, hi), dtype=np.float64)
     q_out = np.empty((B, dof))
     res = np.empty((B, 5))
-
-    def piece(i0: int, i1: int) -> None:
-        _fast._ck.ik(kern.cap, f, int(position_only), tg, q0, rs, lo_c, hi_c, per, float(tol_p),
-                     float(tol_r), max_iter, q_out, res, i0, i1)
-
-    nt = _fast._num_threads() if B >= 64 else 1
-    if nt <= 1:
-        piece(0, B)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        if _fast._pool is None or _fast._pool._max_workers < nt - 1:
-            _fast._pool = ThreadPoolExecutor(max_workers=nt - 1, thread_name_prefix="kinchain")
-        step = max(16, -(-B // (8 * nt)))
-        pieces = iter([(lo_i, min(lo_i + step, B)) for lo_i in range(0, B, step)])
-
-        def work() -> None:
-            for i0, i1 in pieces:
-                piece(i0, i1)
-
-        futs = [_fast._pool.submit(work) for _ in range(nt - 1)]
-        work()
-        for fu in futs:
-            fu.result()
+    _run_pieces(B, lambda i0, i1: _fast._ck.ik(
+        kern.cap, f, int(position_only), tg, q0, rs, lo_c, hi_c, per, float(tol_p), float(tol_r), max_iter,
+        q_out, res, i0, i1))
     return (q_out, res[:, 0] > 0.5, res[:, 1].copy(), res[:, 2].copy(), res[:, 3].astype(np.int64),
             res[:, 4].astype(np.int64))
+
+
+def _nullspace_compiled(
+    chain: Chain,
+    frame: int | None,
+    position_only: bool,
+    target: FloatArray,
+    q: FloatArray,
+    q_ref: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    tol_p: float,
+    tol_r: float,
+    gain: float,
+    iters: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """`_nullspace` in the compiled kernel."""
+    from kinchain.kinematics import _fast
+
+    kern = _fast.kernels(chain)
+    B = q.shape[0]
+    f = len(chain.frame_names) - 1 if frame is None else frame
+    tg = _pack(target, position_only)
+    qo = np.array(q, dtype=np.float64, order="C", copy=True)
+    qr = np.ascontiguousarray(q_ref, dtype=np.float64)
+    lo_c, hi_c = np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64)
+    per = np.ascontiguousarray(_periods(chain, lo, hi), dtype=np.float64)
+    res = np.empty((B, 2))
+    _run_pieces(B, lambda i0, i1: _fast._ck.ik_null(
+        kern.cap, f, int(position_only), tg, qo, qr, lo_c, hi_c, per, float(tol_p), float(tol_r), gain, iters,
+        res, i0, i1))
+    return qo, res[:, 0].copy(), res[:, 1].copy()
 
 
 def _nullspace(
@@ -389,6 +430,7 @@ def _nullspace(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Move solved configurations (B, dof) towards q_ref in the null space of the task,
     keeping each move only when the target is still met; returns (q, |p_e|, |ω_e|)."""
+    per = _periods(task.chain, lo, hi)
     B, _ = q.shape
     T = task.fk(q)
     e = task.error(T)
@@ -406,15 +448,15 @@ def _nullspace(
         Nz = z - (Jt @ np.linalg.solve(JJt, (J @ z[:, :, None])))[:, :, 0]
         size = np.linalg.norm(Nz, axis=1)
         Nz *= np.minimum(1.0, 0.3 / np.maximum(size, 1e-300))[:, None]
-        moving = size > 1e-9
-        qn = np.clip(qa + Nz, lo, hi)
+        moving = size > 1e-6  # the secondary objective to 1e-6 (rad, m): no need for more
+        qn = _project(qa + Nz, lo, hi, per)
         for _k in range(4):  # Gauss–Newton back onto the target (quadratic convergence)
             Tn = task.fk(qn)
             en = task.error(Tn, active)
             Jn = task.jacobian(qn, Tn)
             Jnt = np.swapaxes(Jn, 1, 2)
             step = (Jnt @ np.linalg.solve(Jn @ Jnt + 1e-12 * eye_m, en[:, :, None]))[:, :, 0]
-            qn = np.clip(qn + step, lo, hi)
+            qn = _project(qn + step, lo, hi, per)
         Tn = task.fk(qn)
         en = task.error(Tn, active)
         pn, rn = _norms(en, task.position_only)
@@ -438,7 +480,7 @@ def solve_ik(
     tol_rotation: float = TOL_ROTATION,
     max_iter: int = 40,
     nullspace: bool | Any = True,
-    nullspace_gain: float = 0.5,
+    nullspace_gain: float = 1.0,
     nullspace_iter: int = 30,
     wrap: bool = True,
     backend: str | None = None,
@@ -563,11 +605,17 @@ def solve_ik(
     redundant = dof > task.m
     if redundant and q_ref is not None and nullspace_iter > 0 and success.any():
         rows = np.flatnonzero(success)
-        sub = _Task(chain, flat_t[rows], position_only, fidx)
-        qn, pn, rn = _nullspace(
-            sub, q_out[rows].copy(), q_ref[rows], lo, hi, tol_position, tol_rotation,
-            float(nullspace_gain), int(nullspace_iter),
-        )
+        if _use_kernel(chain, backend):
+            qn, pn, rn = _nullspace_compiled(
+                chain, fidx, position_only, flat_t[rows], q_out[rows], q_ref[rows], lo, hi, tol_position,
+                tol_rotation, float(nullspace_gain), int(nullspace_iter),
+            )
+        else:
+            sub = _Task(chain, flat_t[rows], position_only, fidx)
+            qn, pn, rn = _nullspace(
+                sub, q_out[rows].copy(), q_ref[rows], lo, hi, tol_position, tol_rotation,
+                float(nullspace_gain), int(nullspace_iter),
+            )
         q_out[rows], pos_err[rows], rot_err[rows] = qn, pn, rn
     if wrap:
         unb = _revolute(chain) & ~np.isfinite(lo) & ~np.isfinite(hi)
