@@ -183,3 +183,41 @@ def test_calibrate_patch_round_trip(tmp_path, capsys):
     a, b = _load_text(out.read_text(), "base_link", "ee_link"), _load_text(out2.read_text(), "base_link", "ee_link")
     q = np.random.default_rng(2).uniform(-1, 1, (10, 6))
     np.testing.assert_allclose(a.fk(q), b.fk(q), atol=1e-9)
+
+
+MORE = {  # more arms of example-robot-data: long fixed chains, grippers, other conventions
+    "ur_description/urdf/ur10_robot.urdf": ("base_link", "ee_link"),
+    "kinova_description/robots/kinova.urdf": (None, "j2s6s200_end_effector"),
+    "xarm_description/urdf/xarm7.urdf": (None, None),
+    "talos_data/robots/talos_left_arm.urdf": (None, "gripper_left_fingertip_1_link"),
+    "baxter_description/urdf/baxter.urdf": ("torso", "left_gripper"),
+}
+
+
+@needs_robots
+@pytest.mark.parametrize("rel", sorted(MORE))
+def test_more_arms(rel):
+    from .conftest import pose_error, reference_fk
+
+    path = ROBOTS / rel
+    base, tip = MORE[rel]
+    nominal = _load(path, base, tip)
+    true, _ = perturb(nominal, length_dev=5e-4, angle_dev=2e-3, offset_dev=2e-3, seed=7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ku.UrdfWarning)
+        text = patch_urdf(path, true, base=base, tip=tip)
+        again = patch_urdf(text, true, base=base, tip=tip)
+    patched = _load_text(text, base, tip)
+    q = np.random.default_rng(3).uniform(-1.5, 1.5, (10, nominal.dof))
+    b, t = patched.frame_names[0], patched.frame_names[-1]
+    for qi in q:  # the spec-only reference composition of conftest, on the patched text
+        theta = dict(zip(patched.joint_names, patched.joint_values(qi), strict=True))
+        rot, trans = pose_error(reference_fk(text, b, t, theta), true.fk(qi))
+        assert rot < 1e-9 and trans < 1e-9
+    assert again == text
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ku.UrdfWarning)
+        chain_joints = {j.name for j in ku.parse_urdf(path).path(b, t)}
+    owner = _joint_of_line(path.read_text())
+    for i, line in _changed_lines(path.read_text(), text):
+        assert owner.get(i) in chain_joints and re.match(r"\s*<(origin|axis)\b", line), line

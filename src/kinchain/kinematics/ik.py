@@ -304,13 +304,19 @@ def _lm(
 def _use_kernel(chain: Chain, backend: str | None) -> bool:
     from kinchain.kinematics import _fast
 
+    # an extension built before the IK kernels were added has no `ik`: the numpy path serves
     if backend is None:
-        return _fast.ENABLED and chain.n_joints <= 64
+        return _fast.ENABLED and chain.n_joints <= 64 and hasattr(_fast._ck, "ik_null")
     _fast.check_backend(backend)
     if backend == "numpy":
         return False
-    if not _fast.available():
+    if not _fast.available() or not hasattr(_fast._ck, "ik_null"):
         if backend == "fast":
+            if _fast.available():
+                raise KinchainError(
+                    "the compiled kernels of kinchain predate the IK kernel; rebuild them "
+                    "(pip install --force-reinstall --no-deps kinchain, or python setup.py build_ext --inplace)"
+                )
             _fast.set_backend("fast")  # raises the explanatory error
         return False
     return chain.n_joints <= 64

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 import xml.parsers.expat
 from typing import Any
 
@@ -46,12 +47,14 @@ from kinchain.kinematics.chain import Chain
 from kinchain.lie.se3 import _inv, _screw_line
 from kinchain.urdf.chain import chain_from_urdf
 from kinchain.urdf.export import _num, origin_from_matrix
-from kinchain.urdf.parse import parse_urdf, read_urdf_text
+from kinchain.urdf.parse import UrdfWarning, parse_urdf, read_urdf_text
 
 __all__ = ["patch_urdf", "patched_geometry"]
 
-#: Changes below this (m, rad, per matrix entry) leave an origin's text as it was.
-_KEEP = 1e-13
+#: Changes below this (m, rad, per matrix entry) leave an origin's text as it was: far below
+#: what a calibration resolves, and above the rounding that carrying frames through long fixed
+#: chains accumulates (~1e-13), so that patching a patched file again changes no byte.
+_KEEP = 1e-11
 
 
 def _minimal_rotation(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -321,7 +324,9 @@ def patch_urdf(
 
 def _check(text: bytes, cal: Chain, base: str, tip: str, tol: float) -> None:
     """The patched file's FK equals the calibrated chain's at the tip (random q and q = 0)."""
-    got = chain_from_urdf(parse_urdf(text), base, tip)
+    with warnings.catch_warnings():  # the original's warnings were issued once already
+        warnings.simplefilter("ignore", UrdfWarning)
+        got = chain_from_urdf(parse_urdf(text), base, tip)
     rng = np.random.default_rng(0)
     q = np.concatenate([np.zeros((1, cal.dof)), rng.uniform(-np.pi, np.pi, (64, cal.dof))])
     err = np.abs(got.fk(q) - cal.fk(q)).max()
