@@ -23,7 +23,9 @@ def _quiet():
         yield
 
 
-def _same_fk(c1, c2, rng, n=25, tol=1e-12, frames=None):
+def _same_fk(c1, c2, rng, n=25, tol=1e-11, frames=None):
+    # 1e-11, not 1e-12: export writes values within 1e-12 of a round number as that number
+    # (issue 13 item 2; e.g. an axis component 8e-13 as 0), which moves poses by ~1e-12 per joint
     assert c1.dof == c2.dof
     for _ in range(n):
         q = rng.uniform(-3, 3, c1.dof)

@@ -19,7 +19,7 @@ from kinchain.urdf.export import _num
 @pytest.mark.parametrize(
     ("x", "text"),
     [(0.6799999999999999, "0.68"), (-3.77e-49, "0"), (1.5707963267948966, "1.5707963267948966"),
-     (2.0000000000001, "2"), (-0.0, "0"), (0.1 + 0.2, "0.3"), (1e-9, "1e-09"), (123456.7, "123456.7")],
+     (2.0000000000001, "2"), (-0.0, "0"), (0.1 + 0.2, "0.3"), (1e-9, "1e-09"), (0.1234567, "0.1234567"), (0.1234567000000004, "0.1234567000000004"), (123456.7, "123456.7")],
 )
 def test_clean_numbers(x, text):
     assert _num(x) == text
@@ -37,7 +37,7 @@ def test_exported_arm_loads_in_pinocchio_with_nq_dof(name, tmp_path):
     for m in re.finditer(r'(?:xyz|rpy|lower|upper)="([^"]+)"', text):
         for v in m.group(1).split():
             x = float(v)
-            assert len(v) <= 8 or abs(x - round(x, 9)) > 1e-12, v  # no 0.6799999999999999
+            assert len(v) <= 8 or abs(x - round(x, 6)) > 1e-12, v  # no 0.6799999999999999
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = pin.buildModelFromUrdf(str(out))

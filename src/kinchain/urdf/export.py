@@ -5,8 +5,10 @@ each named frame becomes a link; a moving joint's child link is the first frame 
 that frame lies on the joint axis (always so for chains read from URDF, so a round trip keeps
 the links), otherwise an extra link ``<joint>_axis`` is placed on the axis, at the point nearest
 the previous link's origin, with the previous link's orientation, and the named frame hangs from
-it by a fixed joint. Origins are written as ``xyz``/``rpy`` with 17 significant digits, so that
-the URDF forward kinematics equals the chain's to ~1e-15.
+it by a fixed joint. Origins are written as ``xyz``/``rpy`` with the shortest text that reads back exactly (17
+significant digits at most), values within 1e-12 of an integer or a short decimal as that
+number (``0.68``, not ``0.6799999999999999``), so that the URDF forward kinematics equals the
+chain's to ~1e-12.
 """
 
 from __future__ import annotations
@@ -28,15 +30,17 @@ __all__ = ["chain_to_urdf", "origin_from_matrix", "robot_to_urdf", "save_urdf", 
 UNBOUNDED = 1e300
 
 
-#: A value within this of a round number (an integer or a decimal of at most 9 places) is
-#: written as that number: ``0.6799999999999999`` as ``0.68``, ``-3.77e-49`` as ``0``.
+#: A value within this of a round number (an integer or a decimal of at most 6 places) is
+#: written as that number: ``0.6799999999999999`` as ``0.68``, ``-3.77e-49`` as ``0``. (A
+#: value that is not rounding noise lands that close to a 6-place decimal with a chance of
+#: 2e-6, so measured geometry is left as it is.)
 CLEAN_TOL = 1e-12
 
 
 def _num(x: float) -> str:
     """Shortest text of `x` that reads back exactly (repr), after snapping rounding noise."""
     x = float(x)
-    for k in range(10):
+    for k in range(7):
         r = round(x, k)
         if abs(x - r) <= CLEAN_TOL:
             x = r
