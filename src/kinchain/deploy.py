@@ -50,10 +50,13 @@ class Compensation:
 
 
 def as_chain(robot: Any, what: str = "robot") -> Chain:
-    """A `Chain` from anything `kinchain.load` accepts, or a calibration `KinematicModel`."""
+    """A `Chain` from anything `kinchain.load` accepts, a calibration `KinematicModel` or a
+    `CalibrationResult` (its calibrated model)."""
     from kinchain.calibration.model import KinematicModel
     from kinchain.loader import load
 
+    if isinstance(getattr(robot, "model", None), KinematicModel):
+        robot = robot.model
     if isinstance(robot, KinematicModel):
         return robot.to_chain()
     try:

@@ -221,3 +221,36 @@ def test_more_arms(rel):
     owner = _joint_of_line(path.read_text())
     for i, line in _changed_lines(path.read_text(), text):
         assert owner.get(i) in chain_joints and re.match(r"\s*<(origin|axis)\b", line), line
+
+
+@needs_robots
+def test_python_api_calibrate_then_patch():
+    """kinchain.calibration.calibrate on simulated data of the Panda URDF (meshes, a mimic
+    finger outside the chain), its result straight into kinchain.urdf.patch_urdf."""
+    pin = pytest.importorskip("pinocchio")
+    from kinchain.calibration import calibrate, simulate
+
+    path = ROBOTS / "panda_description/urdf/panda.urdf"
+    base, tip = CASES["panda_description/urdf/panda.urdf"]
+    nominal = _load(path, base, tip)
+    sim = simulate(nominal, 80, seed=5)
+    res = calibrate(nominal, sim.measurements)
+    text = ku.patch_urdf(path, res, base=base, tip=tip)
+    out = path.parent / "_kinchain_patch_api_test.urdf"
+    try:
+        out.write_text(text)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = pin.buildModelFromUrdf(str(out))
+    finally:
+        out.unlink(missing_ok=True)
+    data = model.createData()
+    patched = _load_text(text, base, tip)
+    q = np.random.default_rng(4).uniform(-1, 1, (10, 7))
+    for qi in q:
+        np.testing.assert_allclose(_pin_pose(pin, model, data, patched, qi, base, tip), res.model.fk(qi), atol=1e-9)
+        # and the calibration found the simulated truth
+        np.testing.assert_allclose(res.model.fk(qi)[:3, 3], sim.true_model.fk(qi)[:3, 3], atol=1e-8)
+    # the fingers (outside the chain, one a mimic) are untouched
+    assert re.findall(r"<joint name=\"panda_finger_joint.*?</joint>", text, re.S) == re.findall(
+        r"<joint name=\"panda_finger_joint.*?</joint>", path.read_text(), re.S)

@@ -41,6 +41,7 @@ from kinchain.urdf.parse import Problem as Problem
 from kinchain.urdf.parse import UrdfWarning as UrdfWarning
 from kinchain.urdf.parse import check_urdf as check_urdf
 from kinchain.urdf.parse import parse_urdf as parse_urdf
+from kinchain.urdf.patch import patch_urdf as patch_urdf
 
 __all__ = [
     "Collision",
@@ -65,6 +66,7 @@ __all__ = [
     "load_urdf",
     "origin_from_matrix",
     "parse_urdf",
+    "patch_urdf",
     "robot_to_urdf",
     "save_urdf",
     "to_urdf",

@@ -235,9 +235,10 @@ def patch_urdf(
     original : path or str or bytes
         The user's URDF file (a ``.urdf`` path) or its text. A xacro file is refused: patch the
         URDF it expands to.
-    calibrated : KinematicModel, Chain, name or file
-        The calibrated robot: a `kinchain.calibration.KinematicModel` (e.g. ``result.model``),
-        a `Chain`, or anything `kinchain.load` takes (a calibrated description file). Its joints
+    calibrated : CalibrationResult, KinematicModel, Chain, name or file
+        The calibrated robot: a `kinchain.calibration.calibrate` result or its
+        `KinematicModel` (``result.model``), a `Chain`, or anything `kinchain.load` takes (a
+        calibrated description file). Its joints
         are those of the chain `base` -> `tip` of the URDF, in order, in the same base frame.
     base, tip : str, optional
         The chain in the URDF (defaults as in `kinchain.load`).
