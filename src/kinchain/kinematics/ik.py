@@ -1,5 +1,5 @@
 """Inverse kinematics: batched damped least squares (Levenberg–Marquardt) with joint limits,
-random restarts and a null-space secondary objective for redundant arms.
+restarts and a null-space secondary objective for redundant arms.
 
 Conventions: SI units and radians. A target is a pose ``T_sd`` (..., 4, 4) of the chosen frame
 (the end-effector by default) in the space frame {s}, or a position ``p_sd`` (..., 3) only.
@@ -10,28 +10,34 @@ space Jacobian ``[J_ω; J_v]``, since the space twist's v is the velocity of the
 origin of {s} and the end-effector point moves with ``v + ω × p``. The residuals reported are
 ``|p_e|`` (m) and ``|ω_e|`` (rad, the angle between the orientations).
 
-The solver (per target, all targets of a batch at once, in numpy arrays of shape (B, ...)):
+The method, per target:
 
-1. Levenberg–Marquardt: ``(JᵀJ + λI) Δq = Jᵀe``; a step that lowers ``|e|²`` is taken and λ
-   shrinks (×0.3), one that does not is refused and λ grows (×10); steps are projected onto
-   the joint limits (clipped). Close to a solution λ → 1e-12 and the iteration is Gauss–Newton,
-   quadratically convergent, which is what brings the residual to ~1e-15 rather than 1e-6.
-   (Levenberg 1944, Marquardt 1963; for robots Wampler 1986, Nakamura & Hanafusa 1986.)
-2. A target that is not reached (``|p_e| > tol_position`` or ``|ω_e| > tol_rotation``)
-   after `max_iter` iterations, or whose error stalls (less than halved over 10 iterations),
-   is solved again from the next seed: first `q0` (or the middle of the joint range), then
-   ``seeds - 1`` configurations drawn uniformly within the limits from
-   ``numpy.random.default_rng(random_state)`` (the same sequence for every target, so that a
-   batched call equals the loop over its targets).
-3. Redundant chains (more coordinates than task components: dof > 6, or dof > 3 for a
+1. Levenberg–Marquardt: ``(JᵀJ + λI) Δq = Jᵀe`` with ``λ = 0.1·½|e|² + 1e-9`` (damping
+   proportional to the squared error, after Chan & Lawrence 1988 and Sugihara 2011): strong far
+   from the target, vanishing at it, so that the last iterations are Gauss–Newton and converge
+   quadratically (residuals ~1e-15, not 1e-6). Every step is taken.
+2. Joint limits: a step past a limit is clipped to it, and a joint at a limit that the descent
+   direction ``Jᵀe`` pushes outwards is held there (its column dropped from J), so that the
+   projected iteration still converges on the other joints. A revolute coordinate whose range
+   spans a full turn (±π, ±2π) is wrapped by whole turns into its range instead of clipped.
+3. Seeds: first `q0` (or the middle of the joint range), then ``seeds - 1`` configurations of
+   a scrambled Halton sequence over the limits (scrambling seeded by `random_state`; the same
+   sequence for every target, so that a batched call equals the loop over its targets). A seed
+   is given up after `max_iter` iterations, or when ``|e|²`` has not dropped tenfold in the
+   last 10 (a local minimum or an unreachable target: converging runs are quadratic).
+   Success: ``|p_e| <= tol_position`` and ``|ω_e| <= tol_rotation``.
+4. Redundant chains (more coordinates than task components: dof > 6, or dof > 3 for a
    position): once a target is reached, the solution moves in the null space of J towards the
-   reference ``q_ref`` (`q0` or the middle of the range): ``Δq = N z + J⁺ e`` with
-   ``z = gain (q_ref - q)`` and ``N = I - J⁺J``, each move followed by Gauss–Newton
-   corrections and kept only when the target is still met to the tolerances (Liégeois 1977's
-   gradient projection).
+   reference ``q_ref`` (`q0` or the middle of the range), ``Δq = N z`` with
+   ``z = gain (q_ref - q)``, ``N = I - J⁺J`` (at most 0.3 per move), each move followed by 4
+   Gauss–Newton steps ``J⁺e`` and kept only while the target is still met and q gets closer
+   (Liégeois 1977's gradient projection).
 
-The FK and Jacobian of each iteration are evaluated for the whole batch at once by
-`Chain.fk` / `Chain.jacobian` (the compiled kernels when built, see ``docs/speed.md``).
+Two implementations of the same method: a compiled kernel (C, one target at a time, batches
+split over threads; ``backend='fast'``, the default when the extension is built) and the numpy
+reference (``backend='numpy'``: all targets of a batch in arrays of shape (B, ...), with FK and
+Jacobians from `Chain.fk` / `Chain.jacobian`). They take the same iterations and agree to
+rounding.
 """
 
 from __future__ import annotations
@@ -53,9 +59,6 @@ __all__ = ["IKResult", "seed_range", "solve_ik"]
 #: Default tolerances on the residuals (m and rad).
 TOL_POSITION = 1e-10
 TOL_ROTATION = 1e-10
-_LAMBDA0 = 1e-3
-_LAMBDA_MIN = 1e-12
-_LAMBDA_MAX = 1e8
 
 
 @dataclass(frozen=True, eq=False)
