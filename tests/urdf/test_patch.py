@@ -254,3 +254,21 @@ def test_python_api_calibrate_then_patch():
     # the fingers (outside the chain, one a mimic) are untouched
     assert re.findall(r"<joint name=\"panda_finger_joint.*?</joint>", text, re.S) == re.findall(
         r"<joint name=\"panda_finger_joint.*?</joint>", path.read_text(), re.S)
+
+
+def test_multiline_tags_crlf_and_transmissions_are_kept():
+    text = SMALL.replace("<origin rpy='0 0 0' xyz='0.5 0 0.1'/>", "<origin\n      xyz = \"0.5 0 0.1\"\n      rpy=\"0 0 0\" />")
+    text = text.replace(
+        "</robot>",
+        '  <transmission name="t1"><joint name="j2"><hardwareInterface>x</hardwareInterface></joint>'
+        "</transmission>\n</robot>",
+    )
+    text = text.replace("\n", "\r\n")
+    nominal = ku.parse_urdf(text).chain()
+    true, _ = perturb(nominal, seed=5)
+    out = patch_urdf(text, true)
+    assert out.count("\r\n") == text.count("\r\n") + 1  # the one added <origin> line of j1
+    assert '<transmission name="t1"><joint name="j2"><hardwareInterface>x</hardwareInterface></joint>' in out
+    assert re.search(r'<origin\r\n      xyz = "[^"]+"\r\n      rpy="[^"]+" />', out)
+    q = np.array([0.2, -0.7])
+    np.testing.assert_allclose(ku.parse_urdf(out).chain().fk(q), true.fk(q), atol=1e-9)

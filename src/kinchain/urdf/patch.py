@@ -288,6 +288,7 @@ def patch_urdf(
     Hn, new_axes = patched_geometry(nominal, moving_axes, cal)
 
     where = _locate(data)
+    nl = b"\r\n" if b"\r\n" in data else b"\n"  # an added element follows the file's line ends
     edits: list[tuple[int, int, bytes]] = []
     for f, j in enumerate(path, start=1):
         old = j.origin.matrix
@@ -305,7 +306,7 @@ def patch_urdf(
                 a, b = _start_tag(data, loc["joint"])
                 ind = _line_indent(data, a)
                 elem = f'<origin xyz="{vals["xyz"]}" rpy="{vals["rpy"]}"/>'.encode()
-                edits.append((b, b, b"\n" + ind + b"  " + elem))
+                edits.append((b, b, nl + ind + b"  " + elem))
         ax = new_axes[f]
         if ax is not None:
             if "axis" in loc:
@@ -314,7 +315,7 @@ def patch_urdf(
             else:
                 a, b = _start_tag(data, loc["joint"])
                 ind = _line_indent(data, a)
-                edits.append((b, b, b"\n" + ind + b"  " + f'<axis xyz="{_vec(ax)}"/>'.encode()))
+                edits.append((b, b, nl + ind + b"  " + f'<axis xyz="{_vec(ax)}"/>'.encode()))
     out = bytearray(data)
     for a, b, rep in sorted(edits, key=lambda e: e[0], reverse=True):
         out[a:b] = rep
