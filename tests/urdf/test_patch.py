@@ -257,7 +257,8 @@ def test_python_api_calibrate_then_patch():
 
 
 def test_multiline_tags_crlf_and_transmissions_are_kept():
-    text = SMALL.replace("<origin rpy='0 0 0' xyz='0.5 0 0.1'/>", "<origin\n      xyz = \"0.5 0 0.1\"\n      rpy=\"0 0 0\" />")
+    multiline = '<origin\n      xyz = "0.5 0 0.1"\n      rpy="0 0 0" />'
+    text = SMALL.replace("<origin rpy='0 0 0' xyz='0.5 0 0.1'/>", multiline)
     text = text.replace(
         "</robot>",
         '  <transmission name="t1"><joint name="j2"><hardwareInterface>x</hardwareInterface></joint>'
