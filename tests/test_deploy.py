@@ -69,9 +69,17 @@ def test_cli_compensate_and_ik(tmp_path, capsys):
     out = tmp_path / "corrected.csv"
     assert main(["compensate", str(cal), "--nominal", "ur5", str(cmd), "-o", str(out)]) == 0
     head = out.read_text().splitlines()[0].split(",")
-    assert head == [*names, "success", "position_error", "rotation_error"]
+    assert head == [*names, "success", "position_error", "rotation_error", "max_correction"]
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert np.all(data[:, 6] == 1)
+    np.testing.assert_allclose(data[:, 9], np.abs(data[:, :6] - q).max(axis=1), rtol=1e-2)
+    # --degrees: commands and output in degrees, the same correction
+    cmd_deg = tmp_path / "commands_deg.csv"
+    np.savetxt(cmd_deg, np.rad2deg(q), delimiter=",", header=",".join(names), comments="")
+    out_deg = tmp_path / "corrected_deg.csv"
+    assert main(["compensate", str(cal), "--nominal", "ur5", str(cmd_deg), "-o", str(out_deg), "--degrees"]) == 0
+    np.testing.assert_allclose(np.deg2rad(np.loadtxt(out_deg, delimiter=",", skiprows=1)[:, :6]), data[:, :6],
+                               atol=1e-9)
     T = kinchain.load(str(cal)).fk(data[:, :6])
     np.testing.assert_allclose(T, kinchain.load("ur5").fk(q), atol=1e-9)
     # ik: the poses `fk --out` writes are read back

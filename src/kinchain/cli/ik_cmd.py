@@ -9,7 +9,9 @@ coordinates, a success flag and the residuals (m, rad), completely or not at all
 ``kinchain compensate CALIBRATED --nominal NOMINAL commands.csv -o corrected.csv`` reads joint
 commands (an optional header of joint names, as ``fk --q-file``) and writes, per row, the joint
 coordinates with which the calibrated robot reaches the nominal model's pose of the command
-(`kinchain.deploy.compensate`); ``--poses`` reads target poses instead.
+(`kinchain.deploy.compensate`), the success flag, the residuals and the largest joint change
+``max_correction`` (rad or m; a large one means another IK branch); ``--poses`` reads target
+poses instead.
 """
 
 from __future__ import annotations
@@ -27,7 +29,15 @@ import numpy as np
 
 from kinchain._atomic import atomic_output
 from kinchain._validation import KinchainError
-from kinchain.cli._common import add_robot_argument, check_outputs, load_robot, parse_float, parse_q
+from kinchain.cli._common import (
+    add_robot_argument,
+    check_outputs,
+    load_robot,
+    parse_float,
+    parse_q,
+    revolute_mask,
+    to_radians,
+)
 from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, _chunks, _open_input, _Progress
 from kinchain.kinematics.chain import Chain
 from kinchain.lie import coords
@@ -80,6 +90,8 @@ def register(sub: Any) -> None:
     c.add_argument("--base", help="base link of CALIBRATED and NOMINAL (URDF)")
     c.add_argument("--tip", help="tip link of CALIBRATED and NOMINAL (URDF)")
     c.add_argument("-o", "--out", metavar="CSV", help="output file (default: stdout)")
+    c.add_argument("--degrees", action="store_true",
+                   help="revolute joint values in degrees, in the commands and in the output")
     _add_solver_options(c, 4)
     c.set_defaults(func=run_compensate)
 
@@ -181,9 +193,9 @@ def _rows(res: Any) -> np.ndarray:
 
 
 def _format(data: np.ndarray, dof: int) -> str:
-    # the success flag as 0/1, the rest with 17 significant digits (exact round trip)
-    rows = data.shape[0]
-    row = ",".join(["%.17g"] * dof + ["%d", "%.3g", "%.3g"]) + "\n"
+    # the success flag as 0/1, the joint values with 17 significant digits (exact round trip)
+    rows, cols = data.shape
+    row = ",".join(["%.17g"] * dof + ["%d"] + ["%.3g"] * (cols - dof - 1)) + "\n"
     return (row * rows) % tuple(data.ravel().tolist()) if rows else ""
 
 
@@ -298,9 +310,16 @@ def run_compensate(args: argparse.Namespace) -> int:
         for _, vals in chunks:
             if args.poses:
                 res = compensate(cal, targets=_targets(vals, path), **opts)
+                data = _rows(res)
             else:
+                if args.degrees:
+                    vals = to_radians(vals, cal)
                 res = compensate(cal, nom, vals, **opts)
-            out_fh.write(_format(_rows(res), cal.dof))
+                # the largest joint change: a jump to another IK branch stands out
+                data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
+            if args.degrees:
+                data[:, : cal.dof] = np.where(revolute_mask(cal), np.rad2deg(data[:, : cal.dof]), data[:, : cal.dof])
+            out_fh.write(_format(data, cal.dof))
             counts[0] += vals.shape[0]
             counts[1] += int((~res.success).sum())
             progress.update(counts[0], None)
@@ -309,6 +328,8 @@ def run_compensate(args: argparse.Namespace) -> int:
         return counts[0]
 
     header = [*cal.coordinate_names, "success", "position_error", "rotation_error"]
+    if not args.poses:
+        header.append("max_correction")
     try:
         _write_stream(args.out, header, produce)
     finally:
