@@ -599,9 +599,14 @@ def solve_ik(
             ) from None
     task = _Task(chain, flat_t, position_only, fidx)
 
-    s_lo, s_hi = seed_range(chain)
-    restarts = _restart_seeds(s_lo, s_hi, seeds - 1, random_state)
-    restarts = np.clip(restarts, lo, hi)
+    key = ("ik_restarts", int(seeds), random_state)
+    restarts = chain._cache.get(key) if random_state is not None else None
+    if restarts is None:  # generating the sequence costs ~1 ms: kept on the chain
+        s_lo, s_hi = seed_range(chain)
+        restarts = np.clip(_restart_seeds(s_lo, s_hi, seeds - 1, random_state), lo, hi)
+        restarts.setflags(write=False)
+        if random_state is not None:
+            chain._cache[key] = restarts
     if _use_kernel(chain, backend):
         q_out, success, pos_err, rot_err, iters, used = _lm_compiled(
             chain, fidx, position_only, flat_t, q_first, restarts, lo, hi, tol_position, tol_rotation,
