@@ -599,7 +599,7 @@ def solve_ik(
             ) from None
     task = _Task(chain, flat_t, position_only, fidx)
 
-    key = ("ik_restarts", int(seeds), random_state)
+    key = f"ik_restarts:{int(seeds)}:{random_state}"
     restarts = chain._cache.get(key) if random_state is not None else None
     if restarts is None:  # generating the sequence costs ~1 ms: kept on the chain
         s_lo, s_hi = seed_range(chain)
