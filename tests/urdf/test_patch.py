@@ -273,3 +273,48 @@ def test_multiline_tags_crlf_and_transmissions_are_kept():
     assert re.search(r'<origin\r\n      xyz = "[^"]+"\r\n      rpy="[^"]+" />', out)
     q = np.array([0.2, -0.7])
     np.testing.assert_allclose(ku.parse_urdf(out).chain().fk(q), true.fk(q), atol=1e-9)
+
+
+def _random_calibrated(chain, rng, size=1e-2):
+    """`chain` with every joint line moved (axis tilted, line shifted) and the tip moved: a
+    generic calibrated Chain (not a DH model)."""
+    from kinchain.lie.se3 import _exp
+
+    S = chain.screws.copy()
+    for i, t in enumerate(chain.joint_types):
+        G = _exp(rng.normal(0, size, 6))  # a small rigid motion of the joint line
+        R, p = G[:3, :3], G[:3, 3]
+        if t == "revolute":
+            w, v = R @ S[i, :3], R @ S[i, 3:] + np.cross(p, R @ S[i, :3])
+            S[i] = np.r_[w, v]
+        else:
+            S[i, 3:] = R @ S[i, 3:]
+    M = chain.home @ _exp(rng.normal(0, size, 6))
+    return kinchain.Chain.from_poe(S, M, joint_types=chain.joint_types, limits=chain.limits)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_chains_with_generic_calibrated_chains(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 7))
+    types = ["prismatic" if rng.random() < 0.25 else "revolute" for _ in range(n)]
+    S = []
+    for t in types:
+        w = rng.normal(size=3)
+        w /= np.linalg.norm(w)
+        S.append(np.r_[w, -np.cross(w, rng.uniform(-1, 1, 3))] if t == "revolute" else np.r_[0, 0, 0, w])
+    M = ku.Origin(tuple(rng.uniform(-1, 1, 3)), tuple(rng.uniform(-3, 3, 3))).matrix
+    nominal = kinchain.Chain.from_poe(S, M, joint_types=types)
+    flange = np.eye(4)
+    flange[:3, 3] = [0.0, 0.0, 0.1]
+    original = ku.chain_to_urdf(nominal.with_tool(flange, "flange"))  # a fixed tool link at the tip
+    urdf_chain = _load_text(original, None, "flange")
+    calibrated = _random_calibrated(urdf_chain, rng)
+    text = patch_urdf(original, calibrated)
+    got = _load_text(text, None, "flange")
+    q = rng.uniform(-2, 2, (20, n))
+    np.testing.assert_allclose(got.fk(q), calibrated.fk(q), atol=1e-9)
+    # frames move by about the calibration's size, not more (no far-away frames)
+    move = np.linalg.norm(got.frame_homes[:, :3, 3] - urdf_chain.frame_homes[:, :3, 3], axis=1)
+    assert move.max() < 0.2
+    assert patch_urdf(text, calibrated) == text
