@@ -321,7 +321,11 @@ def patch_urdf(
         out[a:b] = rep
     text = bytes(out)
     _check(text, cal, base, tip, check_tol)
-    return text.decode("utf-8")
+    try:
+        return text.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise KinchainError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                            "convert the URDF to UTF-8 to patch it") from None
 
 
 def _check(text: bytes, cal: Chain, base: str, tip: str, tol: float) -> None:
