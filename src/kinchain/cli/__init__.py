@@ -33,6 +33,8 @@ COMMAND_MODULES = (
     "evaluate_cmd",
     "plot_cmd",
     "view_cmd",
+    "ik_cmd",
+    "patch_urdf_cmd",
 )
 
 

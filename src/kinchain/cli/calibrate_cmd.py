@@ -15,6 +15,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import parse_column_map
 from kinchain.calibration.solver import DEFAULT_SIGMA_POS
+from kinchain.cli import _deploy
 from kinchain.cli._common import (
     add_robot_argument,
     check_description_output,
@@ -153,6 +154,7 @@ def register(sub: Any) -> None:
         help="|α| (mod 180°) below which consecutive axes count as parallel (default 10)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    _deploy.add_patch_option(p)
     p.set_defaults(func=run)
 
 
@@ -172,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
     from kinchain.calibration.solver import DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
 
-    if args.output:
+    _deploy.check_patch(args)
+    if args.output and not args.patch_urdf:
         check_description_output(
             args.output,
             [args.robot, args.measurements],
@@ -290,30 +293,17 @@ def run(args: argparse.Namespace) -> int:
         unused=meas.unused_columns,
         units=meas.units,
     )
-    if args.output:
-        robot = res.model.to_robot()
-        kind = (
-            "a DH table"
-            if res.model.is_plain_dh
-            else "an exact PoE description, since a DH table has no place for Hayati's beta"
-        )
+    if args.output and args.patch_urdf:
+        text += _deploy.write_patched(args, res)
+    elif args.output:
+        # The calibrated table itself: modified DH with the Hayati rows' beta column, base and
+        # tool, which kinchain reads back (load_description; as_model=True for the model).
+        kind = "a modified DH table" + ("" if res.model.is_plain_dh else " with Hayati's beta column")
         header = [
             f"# calibrated by `kinchain calibrate` from {args.measurements}: {kind}",
-            f"# converged: {res.converged} ({res.reason})",
+            f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
-        if not res.model.is_plain_dh:
-            header.append(
-                "# calibrated modified-DH + Hayati rows (a, alpha, beta, d, theta; m, rad):"
-            )
-            for i in range(res.model.dof):
-                header.append(
-                    f"#   row {i + 1}: "
-                    + ", ".join(
-                        repr(float(getattr(res.model, k)[i]))
-                        for k in ("a", "alpha", "beta", "d", "theta")
-                    )
-                )
-        text_out = dumps_description(robot, description_format(args.output))
+        text_out = dumps_description(res.model, description_format(args.output))
         write_output(args.output, "\n".join(header) + "\n" + text_out)
         text += f"\ncalibrated model written to {args.output} ({kind})\n"
     if args.plot:
