@@ -287,43 +287,73 @@ def _clean(x: Any) -> Any:
 
 
 def plot_report(
-    res: CalibrationResult, fit: Measurements, path: str, holdout: Measurements | None = None
+    res: CalibrationResult,
+    fit: Measurements,
+    path: str,
+    holdout: Measurements | None = None,
+    sigma: tuple[float, float | None] | None = None,
 ) -> None:
-    """Residuals before/after (per pose) and the singular values, to a .png/.svg/.pdf file,
-    in the house style of `kinchain.plot.style` (the same fonts, grid and colours as the chain
-    drawings), written atomically."""
+    """The calibration figure, to a .png/.svg/.pdf file (house style of `kinchain.plot.style`,
+    written atomically).
+
+    Panels: the position (and rotation) error per pose before (nominal, registered: open
+    circles) and after (filled), the fitting poses on the left and the held-out poses on the
+    right of a gap, each set in its own colour, with the stated measurement noise (the RMS a
+    perfect model would show, √3 σ) as a dashed line; and the singular values of the scaled
+    calibration matrix of the estimated parameters at the calibrated model.
+    """
+    from kinchain.calibration.identifiability import weighted_matrix
     from kinchain.plot import style
 
     target = style.check_output_path(path)
     rows = 3 if fit.r == 6 else 2
-    fig, _ = style.new_figure("2d", size=(8.0, 3.2 * rows), dpi=110.0)
+    fig, _ = style.new_figure("2d", size=(8.5, 3.2 * rows), dpi=110.0)
     fig.clear()
     axes = [style.apply(fig.add_subplot(rows, 1, k + 1)) for k in range(rows)]
-    sets = [("fit", fit)] + ([("held out", holdout)] if holdout is not None else [])
-    colors = iter(style.SERIES_COLORS)
-    for label, ms in sets:
+    sets = [("fitting poses", fit)] + ([("held-out poses", holdout)] if holdout is not None else [])
+    x0 = 0
+    ticks = []
+    for (label, ms), color in zip(sets, style.SERIES_COLORS, strict=False):
         pb, rb = pose_errors(res.registered or res.nominal, ms)
         pa, ra = pose_errors(res.model, ms)
-        x = np.arange(ms.n_poses)
-        c_before, c_after = next(colors), next(colors)
-        axes[0].semilogy(x, pb * 1e3, ".", ms=3, color=c_before, label=f"{label}, before")
-        axes[0].semilogy(x, pa * 1e3, ".", ms=3, color=c_after, label=f"{label}, after")
+        x = x0 + np.arange(ms.n_poses)
+        ticks.append((x0 + (ms.n_poses - 1) / 2, f"{label} ({ms.n_poses})"))
+        panels = [(axes[0], pb * 1e3, pa * 1e3)]
         if rows == 3 and rb is not None and ra is not None:
-            axes[1].semilogy(x, rb * _DEG, ".", ms=3, color=c_before, label=f"{label}, before")
-            axes[1].semilogy(x, ra * _DEG, ".", ms=3, color=c_after, label=f"{label}, after")
-    axes[0].set_ylabel("position error [mm]")
-    axes[0].set_xlabel("pose")
-    axes[0].legend(fontsize=style.FONT_SIZE - 2)
-    if rows == 3:
-        axes[1].set_ylabel("rotation error [deg]")
-        axes[1].set_xlabel("pose")
-        axes[1].legend(fontsize=style.FONT_SIZE - 2)
-    s = res.identifiability.singular_values
+            panels.append((axes[1], rb * _DEG, ra * _DEG))
+        for ax, before, after in panels:
+            ax.semilogy(x, before, "o", ms=4, mfc="none", mec=color, mew=0.8, label=f"{label}, before")
+            ax.semilogy(x, after, "o", ms=3.5, color=color, label=f"{label}, after")
+        x0 += ms.n_poses + max(3, ms.n_poses // 10)  # a gap between the sets
+    if sigma is not None:
+        sp, sr = sigma
+        axes[0].axhline(math.sqrt(3) * sp * 1e3, color="grey", ls="--", lw=0.9, label="stated noise (√3 σ)")
+        if rows == 3 and sr is not None:
+            axes[1].axhline(math.sqrt(3) * sr * _DEG, color="grey", ls="--", lw=0.9, label="stated noise (√3 σ)")
+    for k, ax in enumerate(axes[:-1]):
+        ax.set_ylabel("position error [mm]" if k == 0 else "rotation error [deg]")
+        ax.set_xticks([t for t, _ in ticks], [lab for _, lab in ticks])
+        ax.legend(fontsize=style.FONT_SIZE - 3, ncol=2)
+    # Singular values of the estimated subset, at the calibrated model (what the fit used).
+    est = [p["name"] for p in res.parameters if p["status"] == "estimated"]
+    names = res.model.param_names()
+    cols = [names.index(n) for n in est if n in names]
     ax = axes[-1]
-    ax.semilogy(np.arange(1, len(s) + 1), np.maximum(s, 1e-17), "o-", ms=3, color=style.LINK_COLOR)
-    ax.axvline(res.identifiability.rank + 0.5, color="grey", ls="--", lw=0.8)
-    ax.set_xlabel("index (dashed: numerical rank)")
+    if cols:
+        l = fit.n_poses
+        sp_ = fit.sigma_pos if fit.sigma_pos is not None else np.full(l, sigma[0] if sigma else 1e-4)
+        sr_ = fit.sigma_rot if fit.sigma_rot is not None else np.full(l, (sigma[1] or 1e-4) if sigma else 1e-4)
+        A, _ = weighted_matrix(res.model, fit.q, fit.r, sp_, sr_)
+        A = A[:, cols]
+        A = A / np.where(np.linalg.norm(A, axis=0) > 0, np.linalg.norm(A, axis=0), 1.0)
+        s = np.linalg.svd(A, compute_uv=False)
+        ax.semilogy(np.arange(1, len(s) + 1), np.maximum(s, 1e-17), "o-", ms=3, color=style.LINK_COLOR)
+        ax.set_title(
+            f"{len(cols)} estimated parameters at the calibrated model: condition number {s[0] / s[-1]:.3g}",
+            fontsize=style.FONT_SIZE,
+        )
+    ax.set_xlabel("index")
     ax.set_ylabel("singular value (scaled Φ̄)")
-    fig.suptitle(f"kinchain calibration of {res.nominal.name}", fontsize=style.TITLE_SIZE)
+    fig.suptitle(f"kinchain calibration of {res.nominal.name} (level {res.level})", fontsize=style.TITLE_SIZE)
     fig.tight_layout()
     style.save_figure(fig, target)

@@ -307,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
         write_output(args.output, "\n".join(header) + "\n" + text_out)
         text += f"\ncalibrated model written to {args.output} ({kind})\n"
     if args.plot:
-        plot_report(res, fit, args.plot, holdout)
+        plot_report(res, fit, args.plot, holdout, sigma=(sp, sr))
         text += f"figure written to {args.plot}\n"
     if args.json:
         payload = json.dumps(
