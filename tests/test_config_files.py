@@ -141,3 +141,16 @@ def test_plan_poses_and_simulate_write_joint_names_that_fk_and_calibrate_read(tm
 def test_plan_poses_refuses_fewer_equations_than_parameters(capsys):
     code, _, err = run(capsys, "plan-poses", "ur5", "-k", "3")
     assert code == 2 and "3 poses give 18 equations for the 30 identifiable parameters" in err
+
+
+def test_a_huge_field_is_one_line_with_its_line_number(tmp_path, capsys):
+    f = tmp_path / "q.csv"
+    f.write_text('q1,q2,q3\n0,0,0\n"' + "1" * 200_000 + '",0,0\n')
+    code, out, err = run(capsys, "fk", "planar3r", "--q-file", f)
+    assert code == 2 and "line 3" in err and err.count("\n") == 1 and out == ""
+    from kinchain.calibration import MeasurementError, read_measurements
+
+    m = tmp_path / "m.csv"
+    m.write_text('q1,q2,q3,x,y,z\n0,0,0,1,2,3\n0,0,0,1,2,"' + "3" * 200_000 + '"\n')
+    with pytest.raises(MeasurementError, match="line 3"):
+        read_measurements(m, n_joints=3)
