@@ -122,6 +122,12 @@ class Identifiability:
     rank_tol: float = DEFAULT_RANK_TOL
     warnings: list[str] = field(default_factory=list)
 
+    def __repr__(self) -> str:
+        return (
+            f"<Identifiability: {self.n_identifiable} of {len(self.names)} parameters identifiable from "
+            f"{self.n_poses} poses (r = {self.r}), rank {self.rank}, condition number {self.condition_number:.4g}>"
+        )
+
     @property
     def n_identifiable(self) -> int:
         return len(self.identifiable)

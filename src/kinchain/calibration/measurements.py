@@ -133,6 +133,11 @@ class Measurements:
         lines = np.arange(1, l + 1) if self.lines is None else np.asarray(self.lines, dtype=int)
         object.__setattr__(self, "lines", lines)
 
+    def __repr__(self) -> str:
+        kind = "full poses" if self.rotation is not None else "positions"
+        unused = f", {len(self.unused_columns)} columns not used" if self.unused_columns else ""
+        return f"<Measurements from {self.source}: {self.n_poses} {kind}, {self.q.shape[1]} joints{unused}>"
+
     @property
     def n_poses(self) -> int:
         return int(self.q.shape[0])

@@ -115,6 +115,11 @@ class KinematicModel:
                 raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
             object.__setattr__(self, key, readonly_array(T))
 
+    def __repr__(self) -> str:
+        kinds = "".join("R" if t == "revolute" else "P" for t in self.joint_types)
+        hay = f", Hayati rows {self.hayati_rows}" if self.hayati_rows else ""
+        return f"KinematicModel({self.name!r}, {kinds}, modified DH{hay}, {len(self.param_names())} parameters)"
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_dh(
