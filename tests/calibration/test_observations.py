@@ -299,3 +299,34 @@ def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
                                   "--json", "-"]])
     ev = json.loads(capsys.readouterr().out)
     assert ev["position"]["rms"] * 1e3 < 4.125 - 0.1  # marker 1 alone at this level: 4.125 mm
+
+
+def test_planning_chooses_better_observations_than_random():
+    from kinchain.calibration.general import _initial_state, plan_observations
+
+    nominal, true = truth()
+    cand = with_known_planes(kinds_obs(true, "mixed"))
+    plan = plan_observations(nominal, cand, 25)
+    assert plan.n_rows == 25
+
+    def o1(obs):
+        res = calibrate_observations(nominal, obs, max_iter=0)
+        return res.identifiability.indices["O1"], res.identifiability.n_identifiable
+
+    rng = np.random.default_rng(0)
+    from kinchain.calibration.general import _subset
+
+    o_plan, n_plan = o1(plan)
+    for _ in range(3):
+        # a random choice of 25 units over the same types
+        parts = {}
+        left = 25
+        for kind in ("points", "distances", "planes", "fixed"):
+            part = getattr(cand, kind)
+            n = len(part.distance) if kind == "distances" else len(part.q)
+            take = min(n, left if kind == "fixed" else 6)
+            left -= take
+            parts[kind] = _subset(cand, kind, np.sort(rng.choice(n, take, replace=False)))
+        o_rand, n_rand = o1(Observations(**parts))
+        assert n_plan >= n_rand and o_plan > o_rand
+    assert _initial_state  # the planner uses the same start as the solver

@@ -34,7 +34,7 @@ from kinchain.calibration.model import KinematicModel, as_model
 from kinchain.calibration.observations import Observations
 from kinchain.calibration.regressor import _columns
 
-__all__ = ["GeneralResult", "calibrate_observations", "observation_matrix"]
+__all__ = ["GeneralResult", "calibrate_observations", "observation_matrix", "plan_observations"]
 
 
 def tool_points(model: KinematicModel, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -498,3 +498,90 @@ def _lm(
     except np.linalg.LinAlgError:
         cov = None
     return state, ident, free, cov, converged, reason, it
+
+
+def _subset(obs: Observations, kind: str, idx: Any) -> Any:
+    """The rows `idx` of one observation type of `obs`."""
+    from dataclasses import replace as dc_replace
+
+    part = getattr(obs, kind)
+    idx = np.asarray(idx, dtype=int)
+    if kind == "points":
+        return dc_replace(part, q=part.q[idx], points=part.points[idx], sigma=part.sigma[idx], lines=part.lines[idx])
+    if kind == "distances":
+        return dc_replace(part, q_a=part.q_a[idx], q_b=part.q_b[idx], distance=part.distance[idx],
+                          sigma=part.sigma[idx], lines=part.lines[idx])
+    if kind == "planes":
+        return dc_replace(part, q=part.q[idx], plane=tuple(part.plane[i] for i in idx), sigma=part.sigma[idx],
+                          lines=part.lines[idx])
+    return dc_replace(part, q=part.q[idx], group=tuple(part.group[i] for i in idx), sigma=part.sigma[idx],
+                      lines=part.lines[idx])
+
+
+def plan_observations(robot: Any, candidates: Observations, k: int, *, register: bool = False) -> Observations:
+    """Choose `k` of the candidate observations (rows; pairs for distances) that make the
+    parameters best identifiable: greedy D-optimal selection (the O1 index, the product of the
+    singular values) on the scaled calibration matrix of every type, at the nominal model.
+
+    The candidates are observations that can be made (configurations that reach the plane or the
+    socket, pairs within the ballbar's reach); their measured values are not used, only where
+    the rows are. Returns the chosen subset, of the same types.
+    """
+    nominal = as_model(robot)
+    state, _ = _initial_state(nominal, candidates, register)
+    names = nominal.param_names() + extra_names(candidates)
+    held = {f"d{i}" for i in nominal.hayati_d_rows}
+    if candidates.points is not None and candidates.points.k > 1:
+        held |= {"tool.rx", "tool.ry", "tool.rz"}
+    if candidates.points is None and candidates.fixed is None and candidates.planes is None:
+        held |= {f"base.{c}" for c in ("rx", "ry", "rz", "x", "y", "z")}
+    _, A, w, _ = observation_matrix(state, candidates)
+    Aw = A * w[:, None]
+    _, free, scale = _identify(Aw, names, held, [], DEFAULT_RANK_TOL, candidates.n_rows, nominal)
+    As = Aw[:, free] / scale[free]
+    # the rows of each unit (a row of a type; a pair for distances), in observation_matrix order
+    units: list[tuple[str, int, Any]] = []
+    r0 = 0
+    if candidates.points is not None:
+        pr = candidates.points
+        row_of = np.full(pr.points.shape[:2], -1)
+        for kk in range(pr.k):
+            rows = np.flatnonzero(pr.seen[:, kk])
+            row_of[rows, kk] = r0 + 3 * np.arange(rows.size)
+            r0 += 3 * rows.size
+        for i in range(len(pr.q)):
+            idx = np.concatenate([np.arange(s, s + 3) for s in row_of[i] if s >= 0])
+            units.append(("points", i, idx))
+    for kind, per in (("distances", 1), ("planes", 1), ("fixed", 3)):
+        part = getattr(candidates, kind)
+        if part is None:
+            continue
+        n = len(part.distance) if kind == "distances" else len(part.q)
+        for i in range(n):
+            units.append((kind, i, np.arange(r0 + per * i, r0 + per * (i + 1))))
+        r0 += per * n
+    k = int(k)
+    if not 1 <= k <= len(units):
+        raise KinchainError(f"expected 1 <= k <= {len(units)} (the candidates), got {k}")
+    p = As.shape[1]
+    H = 1e-9 * np.eye(p)
+    chosen: list[int] = []
+    for _ in range(k):
+        Hinv = np.linalg.inv(H)
+        best, best_gain = -1, -np.inf
+        for u, (_, _, idx) in enumerate(units):
+            if u in chosen:
+                continue
+            B = As[idx]
+            gain = np.linalg.slogdet(np.eye(len(idx)) + B @ Hinv @ B.T)[1]  # determinant lemma
+            if gain > best_gain:
+                best, best_gain = u, gain
+        chosen.append(best)
+        B = As[units[best][2]]
+        H = H + B.T @ B
+    parts: dict[str, Any] = {}
+    for kind in ("points", "distances", "planes", "fixed"):
+        sel = sorted(i for u in chosen for (kd, i, _) in [units[u]] if kd == kind)
+        if sel:
+            parts[kind] = _subset(candidates, kind, sel)
+    return Observations(**parts, source=f"{candidates.source} (planned: {k} of {len(units)})")
