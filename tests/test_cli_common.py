@@ -55,8 +55,8 @@ def test_simulate_refuses_a_bad_true_model_before_writing(tmp_path: Path, capsys
 
 def test_plan_poses_dash_is_stdout(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
-    assert main(["plan-poses", "planar3r", "-k", "3", "--candidates", "30", "-o", "-"]) == 0
-    assert capsys.readouterr().out.splitlines()[2] == "q1,q2,q3"
+    assert main(["plan-poses", "planar3r", "-k", "10", "--candidates", "30", "-o", "-"]) == 0
+    assert capsys.readouterr().out.splitlines()[2] == "joint1,joint2,joint3"
     assert list(tmp_path.iterdir()) == []
 
 

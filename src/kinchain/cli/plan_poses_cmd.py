@@ -68,6 +68,14 @@ def run(args: argparse.Namespace) -> int:
         fixed=fixed,
         seed=args.seed,
     )
+    r = 3 if args.position_only else 6
+    if args.k * r <= plan.identifiability.n_identifiable:
+        n_id = plan.identifiability.n_identifiable
+        raise KinchainError(
+            f"-k {args.k}: {args.k} poses give {args.k * r} equations for the {n_id} "
+            f"identifiable parameters: choose -k {n_id // r + 1} or more (several times that "
+            "for a useful calibration)"
+        )
     out = io.StringIO()
     out.write(
         f"# kinchain plan-poses for {model.name}: {args.k} configurations maximising {args.index}\n"
@@ -79,13 +87,6 @@ def run(args: argparse.Namespace) -> int:
         w.writerow([repr(float(x)) for x in row])
     write_output(args.output or "-", out.getvalue())
     idf = plan.identifiability
-    r = 3 if args.position_only else 6
-    if args.k * r <= idf.n_identifiable:
-        raise KinchainError(
-            f"-k {args.k}: {args.k} poses give {args.k * r} equations for the {idf.n_identifiable} "
-            f"identifiable parameters: choose -k {idf.n_identifiable // r + 1} or more (several times that "
-            "for a useful calibration)"
-        )
     sel, rnd = plan.indices, plan.random_indices
     msg = (
         f"kinchain: {idf.n_identifiable} identifiable parameters; selected {args.index} = "
