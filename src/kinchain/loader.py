@@ -17,13 +17,15 @@ URDF_SUFFIXES = (".urdf", ".xacro", ".urdf.xacro")
 DESCRIPTION_SUFFIXES = (".toml", ".yaml", ".yml")
 
 
-def load_model(source: Any, **params: Any) -> Chain | DHRobot:
+def load_model(source: Any, *, allow_xacro: bool = False, **params: Any) -> Chain | DHRobot:
     """The robot as it is described: a `DHRobot` for DH sources, otherwise a `Chain`.
 
     `source` is a built-in robot name (see `kinchain.robots.names`), a path to a TOML or
     YAML description file (``.toml``, ``.yaml``, ``.yml``), a URDF or xacro file
     (``xacro_args={...}`` passes xacro arguments), or a `Chain`/`DHRobot` (returned as is).
     `params` go to a built-in robot's builder (link lengths) or to the URDF loader.
+    A ``.xacro`` file is refused unless ``allow_xacro=True``: expanding it evaluates the
+    Python expressions in the file (see docs/security.md).
     """
     if isinstance(source, (Chain, DHRobot)):
         if params:
@@ -47,7 +49,7 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
             urdf = importlib.import_module("kinchain.urdf")
         except ImportError as exc:  # pragma: no cover - the URDF module ships with kinchain
             raise KinchainError(f"{text}: URDF support is unavailable: {exc}") from exc
-        return urdf.load_urdf(path, **params)
+        return urdf.load_urdf(path, allow_xacro=allow_xacro, **params)
     if lower.endswith(DESCRIPTION_SUFFIXES):
         if params:
             raise KinchainError(f"parameters {sorted(params)} are not accepted for a description file")
@@ -63,7 +65,9 @@ def load_model(source: Any, **params: Any) -> Chain | DHRobot:
     )
 
 
-def load(source: Any, *, base: str | None = None, tip: str | None = None, **params: Any) -> Chain:
+def load(
+    source: Any, *, base: str | None = None, tip: str | None = None, allow_xacro: bool = False, **params: Any
+) -> Chain:
     """Load a robot as a `Chain` from a built-in name, a file path, or a model.
 
     Parameters
@@ -74,6 +78,10 @@ def load(source: Any, *, base: str | None = None, tip: str | None = None, **para
     base, tip : str, optional
         Frames (link names) between which to take the chain; the result is expressed in the
         `base` frame. For a URDF these pick the chain in the tree.
+    allow_xacro : bool
+        Expand a ``.xacro`` file (refused otherwise): xacro evaluates the Python expressions in
+        the file, so only for files you trust; kinchain runs them restricted, in a separate
+        process with time and memory limits.
     **params
         Link lengths of a parameterised built-in robot (``load("planar3r", L1=0.5)``) or
         options of the URDF loader.
@@ -87,7 +95,7 @@ def load(source: Any, *, base: str | None = None, tip: str | None = None, **para
     if isinstance(source, (str, os.PathLike)):
         lower = os.fspath(source).lower()
         if lower.endswith(URDF_SUFFIXES):
-            model = load_model(source, base=base, tip=tip, **params)
+            model = load_model(source, base=base, tip=tip, allow_xacro=allow_xacro, **params)
             base = tip = None
         else:
             model = load_model(source, **params)

@@ -169,6 +169,7 @@ def test_export_tree_expands_xacro(capsys, tmp_path):
         "--tree",
         "--xacro-arg",
         "upper:=2.0",
+        "--allow-xacro",
         "-o",
         str(out_path),
     )
@@ -189,7 +190,7 @@ def test_common_robot_loading_with_base_tip_and_xacro_arg():
         assert chain.frame_names == ("link3", "link4")
         assert _common.load_robot_model(args).frame_names == ("link3", "link4")
     if importlib.util.find_spec("xacro"):
-        args = p.parse_args([str(DATA / "arm.urdf.xacro"), "--xacro-arg", "upper:=1.0"])
+        args = p.parse_args([str(DATA / "arm.urdf.xacro"), "--xacro-arg", "upper:=1.0", "--allow-xacro"])
         np.testing.assert_allclose(_common.load_robot(args).home[:3, 3], [1.4, 0, 0.1], atol=1e-15)
 
 

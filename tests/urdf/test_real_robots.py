@@ -40,7 +40,8 @@ needs_robots = pytest.mark.skipif(ROBOTS is None, reason="example-robot-data is 
 def _load(path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ku.UrdfWarning)
-        return ku.parse_urdf(path)
+        warnings.simplefilter("ignore", ku.XacroWarning)
+        return ku.parse_urdf(path, allow_xacro=True)  # published robots from a package we trust
 
 
 def _pin_pose(pin, model, data, chain, q, base, tip):
@@ -151,7 +152,9 @@ def test_rtb_data_robots_against_pinocchio(rel, tmp_path):
     assert RTB is not None
     robot = _load(RTB / rel)
     urdf_path = tmp_path / "expanded.urdf"  # pinocchio reads xacro's own output
-    urdf_path.write_bytes(read_urdf_text(RTB / rel)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ku.XacroWarning)
+        urdf_path.write_bytes(read_urdf_text(RTB / rel, allow_xacro=True)[0])
     model = pin.buildModelFromUrdf(str(urdf_path if rel.endswith(".xacro") else RTB / rel))
     data = model.createData()
     rng = np.random.default_rng(3)

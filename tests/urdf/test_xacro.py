@@ -19,7 +19,7 @@ ARM = DATA / "arm.urdf.xacro"
 
 def test_xacro_expands_with_defaults():
     pytest.importorskip("xacro")
-    chain = kinchain.load(ARM)
+    chain = kinchain.load(ARM, allow_xacro=True)
     assert chain.frame_names == ("base", "upper_arm", "forearm", "hand")
     np.testing.assert_allclose(chain.home[:3, 3], [0.9, 0, 0.1], atol=1e-15)
     np.testing.assert_allclose(chain.limits[0], [-np.pi, np.pi])
@@ -27,9 +27,9 @@ def test_xacro_expands_with_defaults():
 
 def test_xacro_arguments():
     pytest.importorskip("xacro")
-    chain = kinchain.load(ARM, xacro_args={"upper": "1.25"})
+    chain = kinchain.load(ARM, xacro_args={"upper": "1.25"}, allow_xacro=True)
     np.testing.assert_allclose(chain.fk([np.pi / 2, 0])[:3, 3], [0, 1.65, 0.1], atol=1e-12)
-    robot = ku.parse_urdf(ARM, xacro_args={"upper": "1.25"})
+    robot = ku.parse_urdf(ARM, xacro_args={"upper": "1.25"}, allow_xacro=True)
     assert robot.link("upper_arm").visuals[0].geometry.size == (1.25, 0.05, 0.05)
 
 
@@ -43,7 +43,7 @@ def test_xacro_error_is_one_line(tmp_path):
     with pytest.raises(
         KinchainError, match=r"bad.xacro: xacro failed: .*undefined_property"
     ) as exc:
-        ku.parse_urdf(p)
+        ku.parse_urdf(p, allow_xacro=True)
     assert "\n" not in str(exc.value)
 
 
@@ -54,7 +54,7 @@ def test_xacro_with_a_dtd_is_refused_before_xacro(tmp_path):
         '<robot name="&x;"/>'
     )
     with pytest.raises(KinchainError, match="DOCTYPE"):
-        ku.parse_urdf(p)
+        ku.parse_urdf(p, allow_xacro=True)
 
 
 def test_missing_xacro_says_what_to_install(monkeypatch):
@@ -70,7 +70,7 @@ def test_missing_xacro_says_what_to_install(monkeypatch):
     with pytest.raises(
         KinchainError, match=r"needs xacro, which is not installed: pip install 'kinchain\[xacro\]'"
     ):
-        kinchain.load(ARM)
+        kinchain.load(ARM, allow_xacro=True)
 
 
 def test_xacro_args_for_a_plain_urdf_are_refused():
@@ -95,7 +95,7 @@ def test_find_package_without_ros(tmp_path, monkeypatch):
         '<joint name="j" type="fixed"><parent link="a"/><child link="b"/>'
         '<origin xyz="${reach} 0 0"/></joint></robot>'
     )
-    assert kinchain.load(main).home[0, 3] == 0.75
+    assert kinchain.load(main, allow_xacro=True).home[0, 3] == 0.75
     main.write_text(main.read_text().replace("$(find my_robot_description)", "$(find nowhere_pkg)"))
     with pytest.raises(KinchainError, match=r"xacro failed: \$\(find nowhere_pkg\): no folder"):
-        kinchain.load(main)
+        kinchain.load(main, allow_xacro=True)

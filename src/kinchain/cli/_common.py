@@ -32,6 +32,10 @@ def add_robot_argument(p: argparse.ArgumentParser) -> None:
                    help="link length of a parameterised built-in robot, e.g. --param L1=0.5 (m)")
     p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
                    help="argument passed to xacro when ROBOT is a .xacro file")
+    p.add_argument("--allow-xacro", action="store_true",
+                   help="expand a .xacro ROBOT (refused otherwise): xacro runs the Python "
+                   "expressions in the file, so only for files you trust (they run restricted, "
+                   "in a separate time- and memory-limited process)")
 
 
 def robot_params(args: argparse.Namespace) -> dict[str, Any]:
@@ -66,18 +70,25 @@ def parse_robot_urdf(args: argparse.Namespace) -> UrdfRobot:
     """The whole URDF tree of ROBOT (a URDF/xacro file), expanded with --xacro-arg."""
     from kinchain.urdf import parse_urdf
 
-    return parse_urdf(args.robot, xacro_args=robot_params(args).get("xacro_args"))
+    return parse_urdf(
+        args.robot, xacro_args=robot_params(args).get("xacro_args"), allow_xacro=allow_xacro(args)
+    )
+
+
+def allow_xacro(args: argparse.Namespace) -> bool:
+    """Whether --allow-xacro was given."""
+    return bool(getattr(args, "allow_xacro", False))
 
 
 def load_robot(args: argparse.Namespace) -> Chain:
     """The `Chain` that ROBOT, --base, --tip, --param and --xacro-arg select."""
-    return load(args.robot, base=args.base, tip=args.tip, **robot_params(args))
+    return load(args.robot, base=args.base, tip=args.tip, allow_xacro=allow_xacro(args), **robot_params(args))
 
 
 def load_robot_model(args: argparse.Namespace) -> Chain | DHRobot:
     """The robot as described (a `DHRobot` for DH sources); --base/--tip refused for DH."""
     if args.base is None and args.tip is None:
-        return load_model(args.robot, **robot_params(args))
+        return load_model(args.robot, allow_xacro=allow_xacro(args), **robot_params(args))
     return load_robot(args)
 
 

@@ -7,7 +7,7 @@ import warnings
 from typing import Any
 
 from kinchain._validation import KinchainError
-from kinchain.cli._common import add_robot_argument, is_urdf, robot_params
+from kinchain.cli._common import add_robot_argument, allow_xacro, is_urdf, robot_params
 from kinchain.loader import URDF_SUFFIXES
 
 
@@ -36,7 +36,9 @@ def run(args: argparse.Namespace) -> int:
     params = robot_params(args)
     if set(params) - {"xacro_args"}:
         raise KinchainError("--param is for built-in robots, not for URDF files")
-    robot, problems = check_and_build(args.robot, xacro_args=params.get("xacro_args"))
+    robot, problems = check_and_build(
+        args.robot, xacro_args=params.get("xacro_args"), allow_xacro=allow_xacro(args)
+    )
     chain_note = ""
     if robot is not None and (args.base is not None or args.tip is not None):
         try:

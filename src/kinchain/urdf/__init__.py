@@ -39,6 +39,7 @@ from kinchain.urdf.model import Visual as Visual
 from kinchain.urdf.parse import DEFAULT_MAX_BYTES
 from kinchain.urdf.parse import Problem as Problem
 from kinchain.urdf.parse import UrdfWarning as UrdfWarning
+from kinchain.urdf.parse import XacroWarning as XacroWarning
 from kinchain.urdf.parse import check_urdf as check_urdf
 from kinchain.urdf.parse import parse_urdf as parse_urdf
 
@@ -57,6 +58,7 @@ __all__ = [
     "UrdfRobot",
     "UrdfWarning",
     "Visual",
+    "XacroWarning",
     "chain_from_urdf",
     "chain_to_urdf",
     "check_urdf",
@@ -78,18 +80,22 @@ def load_urdf(
     *,
     xacro_args: Mapping[str, str] | None = None,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    allow_xacro: bool = False,
     **unknown: Any,
 ) -> Chain:
     """The `Chain` from link `base` to link `tip` of a URDF or xacro robot.
 
-    ``parse_urdf(src, xacro_args=..., max_bytes=...).chain(base, tip)``; `base` defaults to
-    the root link, `tip` to the single leaf below `base` (several leaves: an error lists them).
+    ``parse_urdf(src, xacro_args=..., max_bytes=..., allow_xacro=...).chain(base, tip)``;
+    `base` defaults to the root link, `tip` to the single leaf below `base` (several leaves: an
+    error lists them). A ``.xacro`` file needs ``allow_xacro=True`` (its expressions are run).
     """
     if unknown:
         from kinchain._validation import KinchainError
 
         raise KinchainError(
             f"unknown URDF loader options {sorted(unknown)}; "
-            "expected base, tip, xacro_args, max_bytes"
+            "expected base, tip, xacro_args, max_bytes, allow_xacro"
         )
-    return parse_urdf(src, xacro_args=xacro_args, max_bytes=max_bytes).chain(base, tip)
+    return parse_urdf(
+        src, xacro_args=xacro_args, max_bytes=max_bytes, allow_xacro=allow_xacro
+    ).chain(base, tip)

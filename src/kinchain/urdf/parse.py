@@ -14,12 +14,12 @@ One pass over that tree both builds the model and collects every problem (`Probl
 
 from __future__ import annotations
 
-import contextlib
+import json
 import math
 import os
-import re
+import sys
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -48,6 +48,7 @@ __all__ = [
     "DEFAULT_MAX_BYTES",
     "Problem",
     "UrdfWarning",
+    "XacroWarning",
     "check_urdf",
     "parse_urdf",
     "read_urdf_text",
@@ -197,11 +198,14 @@ def read_urdf_text(
     *,
     xacro_args: Mapping[str, str] | None = None,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    allow_xacro: bool = False,
 ) -> tuple[bytes, str]:
     """The URDF bytes of `src` and a name for messages.
 
     `src` is a path to a ``.urdf`` file, a ``.xacro`` file (expanded with the `xacro`
-    package, passing `xacro_args`), or URDF text (a string starting with ``<``, or bytes).
+    package, passing `xacro_args`, only with ``allow_xacro=True``: expansion evaluates the
+    file's Python expressions; see `_expand_xacro`), or URDF text (a string starting with
+    ``<``, or bytes).
     """
     if not isinstance(max_bytes, int) or max_bytes <= 0:
         raise KinchainError(f"expected `max_bytes` to be a positive integer, got {max_bytes!r}")
@@ -219,79 +223,138 @@ def read_urdf_text(
     path = Path(src)
     data = _read_bytes(path, max_bytes)
     if path.name.lower().endswith(".xacro"):
-        return _expand_xacro(path, data, xacro_args, max_bytes), f"{path} (xacro output)"
+        return _expand_xacro(path, data, xacro_args, max_bytes, allow_xacro), f"{path} (xacro output)"
     if xacro_args:
         raise KinchainError(f"{path}: xacro arguments given for a file that is not .xacro")
     return data, str(path)
 
 
-def _expand_xacro(path: Path, data: bytes, args: Mapping[str, str] | None, max_bytes: int) -> bytes:
+class XacroWarning(UserWarning):
+    """Expanding a xacro file (with ``allow_xacro=True``): its Python expressions are run."""
+
+
+#: Wall-clock and CPU seconds, and address space in bytes, of the process that expands a xacro
+#: file (see `kinchain.urdf._xacro_sandbox`); published robots expand in well under a second.
+XACRO_TIMEOUT_S = 10
+XACRO_MEMORY_BYTES = 1024**3
+
+_XACRO_REFUSED = (
+    "refusing to expand a xacro file without an explicit opt-in: xacro evaluates the Python "
+    "expressions in the file, so a hostile file can run code; pass allow_xacro=True "
+    "(command line: --allow-xacro) for a file you trust"
+)
+
+
+def _expand_xacro(
+    path: Path, data: bytes, args: Mapping[str, str] | None, max_bytes: int, allow: bool
+) -> bytes:
+    if not allow:
+        raise KinchainError(f"{path}: {_XACRO_REFUSED}")
     _parse_xml(data, str(path))  # the same refusals (DTD, entities) before xacro sees the file
     xacro: Any = require("xacro", "xacro", f"{path}: expanding a .xacro file")
-    mappings = {str(k): str(v) for k, v in (args or {}).items()}
-    try:
-        with _package_finder(path):
-            doc = xacro.process_file(str(path), mappings=mappings)
-        text = doc.toxml()
-    except SystemExit as exc:  # xacro exits on some errors
-        raise KinchainError(f"{path}: xacro failed (exit {exc.code})") from None
-    except Exception as exc:  # xacro raises assorted exception types
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        msg = re.sub(r"^<class '[\w.]+'>: ", "", msg)  # xacro wraps our own errors so
-        raise KinchainError(f"{path}: xacro failed: {msg.strip()}") from None
-    out = text.encode("utf-8")
-    if len(out) > max_bytes:
-        raise KinchainError(
-            f"{path}: the xacro output is larger than {max_bytes} bytes (max_bytes)"
-        )
+    warnings.warn(
+        f"{path}: expanding xacro runs the Python expressions in the file (allow_xacro); they run "
+        f"restricted, in a separate process limited to {XACRO_TIMEOUT_S} s and "
+        f"{XACRO_MEMORY_BYTES >> 20} MiB",
+        XacroWarning,
+        stacklevel=4,
+    )
+    request = {
+        "path": str(path),
+        "args": {str(k): str(v) for k, v in (args or {}).items()},
+        "max_bytes": max_bytes,
+        "cpu_s": XACRO_TIMEOUT_S,
+        "memory": XACRO_MEMORY_BYTES,
+        # the worker runs isolated (-I -S): give it our module path (xacro may come from
+        # PYTHONPATH, as in a ROS installation) and the folder holding xacro first
+        "sys_path": [str(Path(xacro.__file__).resolve().parent.parent), *sys.path],
+    }
+    out, err, code = _run_limited(
+        [sys.executable, "-I", "-S", str(Path(__file__).with_name("_xacro_sandbox.py"))],
+        json.dumps(request).encode("utf-8"),
+        timeout=XACRO_TIMEOUT_S,
+        max_out=max_bytes,
+        env={k: v for k, v in os.environ.items() if k.startswith(("ROS_", "AMENT_"))},
+    )
+    if code == "timeout":
+        raise KinchainError(f"{path}: xacro expansion took longer than {XACRO_TIMEOUT_S} s; stopped")
+    if code == "too large":
+        raise KinchainError(f"{path}: the xacro output is larger than {max_bytes} bytes (max_bytes)")
+    lines = err.decode("utf-8", "replace").splitlines()
+    from kinchain.urdf._xacro_sandbox import ERROR_PREFIX
+
+    mine = [ln[len(ERROR_PREFIX) :] for ln in lines if ln.startswith(ERROR_PREFIX)]
+    if code != 0 or mine:
+        if mine:
+            raise KinchainError(f"{path}: {mine[-1]}")
+        why = "ran out of its time or memory limit" if code in (-9, -24, 137, 152) else f"exit {code}"
+        raise KinchainError(f"{path}: xacro expansion failed ({why})")
+    for ln in [ln for ln in lines if ln.strip()][:5]:
+        warnings.warn(f"{path}: xacro: {ln.strip()}", XacroWarning, stacklevel=4)
     return out
 
 
-def _find_package(pkg: str, start: Path) -> str | None:
-    """Directory of ROS package `pkg` without ROS: a folder named `pkg` that is the xacro file's
-    ancestor or a child of one, or one in ``ROS_PACKAGE_PATH``."""
-    roots = [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
-    for d in start.resolve().parents:
-        if d.name == pkg:
-            return str(d)
-        if (d / pkg).is_dir():
-            return str(d / pkg)
-    for r in roots:
-        if (Path(r) / pkg).is_dir():
-            return str(Path(r) / pkg)
-    return None
+def _run_limited(
+    cmd: list[str], stdin: bytes, *, timeout: float, max_out: int, env: dict[str, str]
+) -> tuple[bytes, bytes, int | str]:
+    """Run `cmd`, feeding `stdin`; its stdout (at most `max_out` bytes), stderr (at most 64 KiB)
+    and exit code, or "timeout"/"too large" (the process is killed)."""
+    import selectors
+    import subprocess
+    import time
 
-
-@contextlib.contextmanager
-def _package_finder(path: Path) -> Iterator[None]:
-    """Let xacro's ``$(find pkg)`` work without a ROS installation (see `_find_package`)."""
+    proc = subprocess.Popen(
+        cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
+    )
+    assert proc.stdin and proc.stdout and proc.stderr
     try:
-        from xacro import substitution_args as sa
-    except ImportError:  # pragma: no cover - another xacro layout: leave it alone
-        yield
-        return
-    original = getattr(sa, "_eval_find", None)
-    if original is None:  # pragma: no cover
-        yield
-        return
-
-    def find(pkg: str) -> str:
-        try:
-            return str(original(pkg))
-        except Exception:  # no ament/rospkg, or the package is unknown to them
-            found = _find_package(pkg, path)
-            if found is None:
-                raise KinchainError(
-                    f"$(find {pkg}): no folder {pkg!r} next to or above {path}, nor in "
-                    "ROS_PACKAGE_PATH"
-                ) from None
-            return found
-
-    sa._eval_find = find
+        proc.stdin.write(stdin)
+        proc.stdin.close()
+    except BrokenPipeError:  # pragma: no cover - the worker died at once
+        pass
+    out_fd, err_fd = proc.stdout.fileno(), proc.stderr.fileno()
+    bufs: dict[int, bytearray] = {out_fd: bytearray(), err_fd: bytearray()}
+    caps = {out_fd: max_out, err_fd: 65536}
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    sel.register(proc.stderr, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout
+    result: int | str | None = None
     try:
-        yield
+        while sel.get_map():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                result = "timeout"
+                break
+            for key, _ in sel.select(min(left, 1.0)):
+                chunk = os.read(key.fd, 65536)
+                if not chunk:
+                    sel.unregister(key.fileobj)
+                    continue
+                buf = bufs[key.fd]
+                buf += chunk
+                if len(buf) > caps[key.fd]:
+                    if key.fd == out_fd:
+                        result = "too large"
+                        break
+                    del buf[caps[key.fd] :]
+            if result is not None:
+                break
     finally:
-        sa._eval_find = original
+        sel.close()
+        if result is not None:
+            proc.kill()
+        try:
+            code = proc.wait(timeout=max(1.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:  # pragma: no cover - closed its pipes but runs on
+            proc.kill()
+            code = proc.wait()
+            result = result or "timeout"
+        proc.stdout.close()
+        proc.stderr.close()
+    if result is not None:
+        return b"", b"", result
+    return bytes(bufs[out_fd]), bytes(bufs[err_fd]), code
 
 
 # ------------------------------------------------------------------------------ model layer
@@ -751,9 +814,11 @@ def _cycles(nxt: dict[str, str]) -> list[list[str]]:
 
 
 def _build(
-    src: Any, xacro_args: Mapping[str, str] | None, max_bytes: int
+    src: Any, xacro_args: Mapping[str, str] | None, max_bytes: int, allow_xacro: bool = False
 ) -> tuple[UrdfRobot | None, list[Problem]]:
-    data, source = read_urdf_text(src, xacro_args=xacro_args, max_bytes=max_bytes)
+    data, source = read_urdf_text(
+        src, xacro_args=xacro_args, max_bytes=max_bytes, allow_xacro=allow_xacro
+    )
     root = _parse_xml(data, source)
     b = _Builder(source)
     robot = b.robot(root)
@@ -765,6 +830,7 @@ def parse_urdf(
     *,
     xacro_args: Mapping[str, str] | None = None,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    allow_xacro: bool = False,
 ) -> UrdfRobot:
     """Parse a URDF file, a xacro file or URDF text into a `UrdfRobot`.
 
@@ -777,6 +843,10 @@ def parse_urdf(
         xacro arguments (``name -> value``) for a ``.xacro`` file.
     max_bytes : int
         Inputs larger than this are refused.
+    allow_xacro : bool
+        A ``.xacro`` file is refused unless this is True: xacro evaluates the Python
+        expressions in the file. With it, expansion runs in a separate, restricted,
+        time- and memory-limited process and a `XacroWarning` says so.
 
     Raises
     ------
@@ -793,7 +863,7 @@ def parse_urdf(
     >>> robot.root, robot.leaves, robot.dof
     ('a', ('b',), 1)
     """
-    robot, problems = _build(src, xacro_args, max_bytes)
+    robot, problems = _build(src, xacro_args, max_bytes, allow_xacro)
     # detection order: element errors come before the tree errors they cause
     errors = [p for p in problems if p.severity == "error"]
     if errors:
@@ -815,6 +885,7 @@ def check_urdf(
     *,
     xacro_args: Mapping[str, str] | None = None,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    allow_xacro: bool = False,
 ) -> list[Problem]:
     """Every problem in a URDF: a list of `Problem` (errors and warnings), empty if none.
 
@@ -822,7 +893,7 @@ def check_urdf(
     since nothing after that point can be read. A file that cannot be read raises
     `KinchainError`.
     """
-    return check_and_build(src, xacro_args=xacro_args, max_bytes=max_bytes)[1]
+    return check_and_build(src, xacro_args=xacro_args, max_bytes=max_bytes, allow_xacro=allow_xacro)[1]
 
 
 def check_and_build(
@@ -830,11 +901,12 @@ def check_and_build(
     *,
     xacro_args: Mapping[str, str] | None = None,
     max_bytes: int = DEFAULT_MAX_BYTES,
+    allow_xacro: bool = False,
 ) -> tuple[UrdfRobot | None, list[Problem]]:
     """`check_urdf`'s problems and, when none is an error, the `UrdfRobot` (else None), from
     one read (and xacro expansion) of the file; warnings are listed, not issued."""
     try:
-        robot, problems = _build(src, xacro_args, max_bytes)
+        robot, problems = _build(src, xacro_args, max_bytes, allow_xacro)
         problems = _by_line(problems)
     except KinchainError as exc:
         text = str(exc)
@@ -845,7 +917,7 @@ def check_and_build(
         ):
             raise
         source, line, msg = _split_location(text)
-        element = "<xacro>" if msg.startswith(("xacro", "the xacro")) else "<xml>"
+        element = "<xacro>" if "xacro" in msg.split(":")[0] else "<xml>"
         return None, [Problem("error", msg, element, line, source)]
     return robot, problems
 
