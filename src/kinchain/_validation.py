@@ -7,6 +7,7 @@ the argument, what was expected and what came, in the style of scipy's `Rotation
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -15,11 +16,47 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.floating[Any]]
 
 
+#: Longest error message kinchain gives, in characters (the middle of a longer one is cut).
+MAX_MESSAGE_CHARS = 2000
+
+# C0 and C1 controls, DEL, and the Unicode format characters that reorder or hide text
+# (bidirectional overrides and isolates, zero-width characters, line/paragraph separators)
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u200b-\u200f\u2028-\u202e\u2060-\u2069\ufeff]")
+_CONTROL_BUT_LINES = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028-\u202e\u2060-\u2069\ufeff]")
+
+
+def _escape(m: re.Match[str]) -> str:
+    c = m.group()
+    return {"\n": "\\n", "\r": "\\r", "\t": "\\t"}.get(c) or (
+        f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}"
+    )
+
+
+def safe_text(text: str, limit: int | None = MAX_MESSAGE_CHARS, *, keep_lines: bool = False) -> str:
+    """`text` fit for a terminal: control characters (escape sequences, carriage returns,
+    newlines unless `keep_lines`, bidirectional overrides) written as ``\\xNN``/``\\uNNNN``,
+    and the middle of a text longer than `limit` characters cut out.
+
+    Hostile files carry names that clear the screen or fake further lines of output; every
+    message kinchain gives and every name it prints goes through here.
+    """
+    text = (_CONTROL_BUT_LINES if keep_lines else _CONTROL).sub(_escape, text)
+    if limit is not None and len(text) > limit:
+        half = (limit - 40) // 2
+        text = f"{text[:half]} ...({len(text) - 2 * half} characters cut)... {text[-half:]}"
+    return text
+
+
 class KinchainError(ValueError):
     """An input that kinchain refuses: bad shapes, bad numbers, bad files.
 
-    A subclass of `ValueError`, so ``except ValueError`` keeps working.
+    A subclass of `ValueError`, so ``except ValueError`` keeps working. The message is one
+    line of at most `MAX_MESSAGE_CHARS` characters, control characters escaped
+    (`safe_text`), whatever names from a file it quotes.
     """
+
+    def __init__(self, *args: object) -> None:
+        super().__init__(*(safe_text(a) if isinstance(a, str) else a for a in args))
 
 
 def readonly_array(a: Any, dtype: Any = np.float64) -> FloatArray:

@@ -9,14 +9,17 @@ traceback reaches the user.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 from kinchain import __version__
-from kinchain._validation import KinchainError
+from kinchain._validation import KinchainError, safe_text
 
 #: Modules of this package that register subcommands, in the order of ``kinchain --help``.
 COMMAND_MODULES = (
@@ -52,6 +55,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP: raised in the main thread so that the work unwinds like on Ctrl-C
+    (temporary output files are removed by `kinchain._atomic`)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated(signum)
+
+
+@contextlib.contextmanager
+def _signals_unwind() -> Iterator[None]:
+    old = {}
+    for sig in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)):
+        if sig is None:
+            continue
+        try:
+            old[sig] = signal.signal(sig, _raise_terminated)
+        except ValueError:  # not the main thread (main() called from a thread): leave it
+            pass
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+class _SafeStream:
+    """A text stream whose writes have their control characters escaped (newlines and tabs
+    kept): names from hostile files cannot send terminal escape sequences."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        return int(self._stream.write(safe_text(text, None, keep_lines=True)))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``kinchain`` script; returns the exit status."""
     parser = build_parser()
@@ -59,26 +106,49 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
-    with warnings.catch_warnings():
-        warnings.simplefilter("default")
-        warnings.showwarning = _show_warning
-        try:
-            return int(args.func(args) or 0)
-        except BrokenPipeError:
-            # The reader of our stdout went away (e.g. `| head`): stop quietly, as cat does.
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-            return 0
-        except (KinchainError, OSError, ValueError) as exc:
-            print(f"kinchain: error: {exc}", file=sys.stderr)
-        except KeyboardInterrupt:
-            print("kinchain: interrupted", file=sys.stderr)
-            return 130
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _SafeStream(out), _SafeStream(err)  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings(), _signals_unwind():
+            warnings.simplefilter("default")
+            warnings.showwarning = _show_warning
+            return _run(args)
+    finally:
+        sys.stdout, sys.stderr = out, err
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        return int(args.func(args) or 0)
+    except BrokenPipeError:
+        # The reader of our stdout went away (e.g. `| head`): stop quietly, as cat does.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except (KinchainError, OSError, ValueError) as exc:
+        _error(str(exc) or type(exc).__name__)
+    except RecursionError:
+        _error("the input nests too deeply")
+    except MemoryError:
+        _error("out of memory (the input asks for more than this machine has)")
+    except KeyboardInterrupt:
+        print("kinchain: interrupted", file=sys.stderr)
+        return 130
+    except _Terminated as exc:
+        name = signal.Signals(exc.signum).name
+        print(f"kinchain: stopped by {name}", file=sys.stderr)
+        return 128 + exc.signum
+    except Exception as exc:  # a bug: still one line, never a traceback
+        _error(f"internal error: {type(exc).__name__}: {exc} (please report this)")
     return 2
 
 
+def _error(message: str) -> None:
+    print(f"kinchain: error: {safe_text(message)}", file=sys.stderr)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"kinchain: warning: {message}", file=sys.stderr)
+    print(f"kinchain: warning: {safe_text(str(message))}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -160,46 +160,53 @@ def split_names(items: Iterable[str]) -> list[str]:
 def check_description_output(
     path: str, inputs: Iterable[str] = (), *, force: bool = False, what: str = "a description file"
 ) -> None:
-    """Refuse an output path that is not a description file (.toml, .yaml, .yml) and, without
-    `force`, one that is the same file as one of `inputs`; call before any work is done."""
+    """Refuse an output path that is not a description file (.toml, .yaml, .yml), one that
+    `check_outputs` refuses and, without `force`, one that is the same file as one of
+    `inputs`; call before any work is done."""
     if not path.lower().endswith(DESCRIPTION_SUFFIXES):
         raise KinchainError(
             f"{path}: expected {what} ending in {', '.join(DESCRIPTION_SUFFIXES)} (TOML or YAML)"
         )
-    out = Path(path)
-    if force or not out.exists():
-        return
-    for src in inputs:
-        if Path(src).exists() and os.path.samefile(out, src):
-            raise KinchainError(
-                f"{path}: is the input file {src}; refusing to overwrite it (use --force)"
-            )
+    check_outputs({"the output": path}, inputs, force)
 
 
 def check_outputs(
     outputs: dict[str, str | None], inputs: Iterable[str | None], force: bool | None = None
 ) -> None:
-    """Refuse two outputs on one path, an output in a missing folder and an output on an input
-    file (unless `force`; None: the command has no --force). Run before anything is written,
-    so that a command writes every output file or none. ``-`` (stdout) is always fine."""
+    """Refuse two outputs on one path, an output in a missing folder, an output that cannot be
+    written (a directory, a socket, a read-only file: `kinchain._atomic.check_writable`) and
+    an output on an input file, through symbolic or hard links too (unless `force`; None: the
+    command has no --force). Run before anything is written, so that a command writes every
+    output file or none. ``-`` (stdout) is always fine."""
+    from kinchain._atomic import check_writable
+
     seen: dict[str, str] = {}
-    inputs = list(inputs)
+    inputs = [src for src in inputs if src and src != "-"]
     for flag, path in outputs.items():
         if path is None or path == "-":
             continue
         out = Path(path)
-        key = os.path.abspath(out)
+        key = os.path.realpath(out)
         if key in seen:
             raise KinchainError(f"{path}: given to both {seen[key]} and {flag}")
         seen[key] = flag
-        if not out.parent.is_dir():
+        if not Path(key).parent.is_dir():
             raise KinchainError(f"{path}: cannot write {flag}: no folder {str(out.parent)!r}")
+        check_writable(out)
         if force or not out.exists():
             continue
         for src in inputs:
-            if src and Path(src).exists() and os.path.samefile(out, src):
+            if _same_file(out, src):
                 hint = " (use --force)" if force is not None else ""
                 raise KinchainError(f"{path}: is the input file {src}; refusing to overwrite it{hint}")
+
+
+def _same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file (links followed); False when either is missing."""
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
 
 
 def write_output(path: str, text: str) -> bool:

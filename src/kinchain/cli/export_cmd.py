@@ -9,6 +9,7 @@ from typing import Any
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    check_outputs,
     is_urdf,
     load_robot,
     parse_robot_urdf,
@@ -43,6 +44,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kinchain import urdf
+
+    check_outputs({"-o": args.output}, [args.robot])
     if args.tree:
         if not is_urdf(args):
             raise KinchainError("--tree is for URDF/xacro robots")

@@ -13,6 +13,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    check_outputs,
     load_robot,
     load_robot_model,
     parse_float,
@@ -131,10 +132,15 @@ def _write_figure(args: argparse.Namespace, draw: Callable[[], Any]) -> int:
     from kinchain.plot import style
 
     out = style.check_output_path(args.output)
+    check_outputs({"-o": args.output}, [args.robot, getattr(args, "q_file", None)])
     style.require_matplotlib()
     style.save_figure(draw(), out)
     print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+#: Largest --q-file of `kinchain plot` (a figure shows at most some thousand configurations).
+MAX_Q_FILE_BYTES = 64 * 1024 * 1024
 
 
 def read_q_file(path: str, chain: Chain, degrees: bool) -> np.ndarray:
@@ -142,9 +148,16 @@ def read_q_file(path: str, chain: Chain, degrees: bool) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise KinchainError(f"{path}: no such file")
+    size = p.stat().st_size
+    if size > MAX_Q_FILE_BYTES:
+        raise KinchainError(
+            f"{path}: {size} bytes, more than the {MAX_Q_FILE_BYTES} bytes a figure's --q-file may hold"
+        )
     if p.suffix.lower() == ".npy":
         try:
-            raw = np.load(p, allow_pickle=False)
+            # memory-mapped first: a header that claims more data than the file holds fails
+            # here, before anything of that size is allocated
+            raw = np.array(np.load(p, allow_pickle=False, mmap_mode="r"))
         except (ValueError, EOFError) as exc:  # not a .npy file, empty, or pickled objects
             raise KinchainError(f"{path}: not a numeric .npy array: {exc}") from None
         if raw.dtype.kind not in "biuf":
