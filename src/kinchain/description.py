@@ -92,9 +92,32 @@ class _Source(str):
         return obj
 
     def line_of(self, joint: int | None, field: str | None) -> int | None:
-        if self.yaml_lines is None:
-            return _line(self.text, joint, field)
+        if self.yaml_lines is None:  # TOML: index the lines once (a lookup per field stays O(1))
+            self.yaml_lines = _toml_lines(self.text)
         return self.yaml_lines.get((joint, field), self.yaml_lines.get((joint, None)))
+
+
+def _toml_lines(text: str) -> dict[tuple[int | None, str | None], int]:
+    """The 1-based lines of the keys of a TOML description, as `_parse_yaml` gives them for
+    YAML: ``(None, key)`` at the top, ``(i, key)`` in the i-th [[joints]] table, ``(i, None)``
+    for its header; one pass over the text (what `_line` finds, for every key at once)."""
+    out: dict[tuple[int | None, str | None], int] = {}
+    joint: int | None = None
+    in_other = False
+    key = re.compile(r"^\s*[\"']?([^\"'=\s]+)[\"']?\s*=")
+    for k, line in enumerate(text.splitlines()):
+        if _JOINT_TABLE.match(line):
+            joint = 0 if joint is None else joint + 1
+            in_other = False
+            out[(joint, None)] = k + 1
+            continue
+        if _TABLE.match(line):
+            in_other = True
+            continue
+        m = key.match(line)
+        if m and not in_other:
+            out.setdefault((joint, m.group(1)), k + 1)
+    return out
 
 
 _TABLE = re.compile(r"^\s*\[")
@@ -138,7 +161,10 @@ def _where(path: str, joint: int | None = None, jname: str | None = None, field:
 def _number(v: Any, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise DescriptionError(f"{where}: expected a number, got {v!r}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # a 400-digit integer
+        raise DescriptionError(f"{where}: expected a finite number, got an integer of {len(str(abs(v)))} digits") from None
     if not math.isfinite(x):
         raise DescriptionError(f"{where}: expected a finite number, got {v!r}")
     return x
@@ -165,18 +191,37 @@ def _matrix(v: Any, where: str) -> np.ndarray:
 def _limits(v: Any, where: str) -> list[float]:
     if not isinstance(v, list) or len(v) != 2:
         raise DescriptionError(f"{where}: expected [lower, upper], got {v!r}")
-    lo, hi = (float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else None for x in v)
+    lo, hi = (_float_or_none(x) for x in v)
     if lo is None or hi is None or math.isnan(lo) or math.isnan(hi) or lo > hi:
         raise DescriptionError(f"{where}: expected numbers with lower <= upper, got {v!r}")
     return [lo, hi]
 
 
+#: Largest description accepted, in bytes (16 MiB: a 20000-joint chain takes about 3 MiB), and
+#: the most nodes a YAML document may expand to through its aliases (``*name``), which is what
+#: an "alias bomb" (a kilobyte that expands to gigabytes) inflates.
+MAX_DESCRIPTION_BYTES = 16 * 1024 * 1024
+MAX_YAML_NODES = 1_000_000
+
+
+def _float_or_none(x: Any) -> float | None:
+    """`x` as a float (an integer too large for one: ±inf), None if it is not a number."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    try:
+        return float(x)
+    except OverflowError:
+        return math.copysign(math.inf, x)
+
+
 def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
-    (kind "dh") or a `Chain` (kind "poe")."""
+    (kind "dh") or a `Chain` (kind "poe"). Files over `MAX_DESCRIPTION_BYTES` are refused."""
     p = str(path)
     try:
-        text = Path(p).read_text(encoding="utf-8")
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise DescriptionError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -187,11 +232,17 @@ def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
 def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -> Chain | DHRobot:
     """Parse description text (see `load_description`); `path` is used in messages, `fmt` is
     ``"toml"`` or ``"yaml"``."""
+    if len(text) > MAX_DESCRIPTION_BYTES:
+        raise DescriptionError(f"{path}: larger than the limit of {MAX_DESCRIPTION_BYTES} bytes")
     if fmt == "toml":
         path = _Source(path, text)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
+            raise DescriptionError(f"{path}: invalid TOML: {exc}") from None
+        except RecursionError:
+            raise DescriptionError(f"{path}: invalid TOML: arrays or tables nest too deeply") from None
+        except ValueError as exc:  # e.g. an integer past Python's digit limit
             raise DescriptionError(f"{path}: invalid TOML: {exc}") from None
     elif fmt == "yaml":
         data, lines = _parse_yaml(text, path)
@@ -235,7 +286,9 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml") -
         else:
             limits.append([-math.inf, math.inf])
     if len(set(names)) != len(names):
-        raise DescriptionError(f"{path}: duplicate joint names {sorted({n for n in names if names.count(n) > 1})}")
+        seen: set[str] = set()
+        dups = {n for n in names if n in seen or seen.add(n)}  # type: ignore[func-returns-value]
+        raise DescriptionError(f"{path}: duplicate joint names {sorted(dups)}")
     lim = np.array(limits) if any_limits else None
     try:
         if kind == "dh":
@@ -360,12 +413,24 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
     loader = _yaml_loader()
     try:
         root = yaml.compose(text, Loader=loader)
+        nodes = _expanded_nodes(root, yaml)
+        if nodes > MAX_YAML_NODES:
+            raise DescriptionError(
+                f"{path}: refused YAML: its aliases expand it to more than {MAX_YAML_NODES} "
+                "nodes (an alias bomb?)"
+            )
         data = yaml.load(text, Loader=loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else path
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise DescriptionError(f"{where}: invalid YAML: {problem}") from None
+    except RecursionError:
+        raise DescriptionError(f"{path}: invalid YAML: sequences or mappings nest too deeply") from None
+    except ValueError as exc:  # e.g. an integer past Python's digit limit
+        if isinstance(exc, KinchainError):
+            raise
+        raise DescriptionError(f"{path}: invalid YAML: {exc}") from None
     lines: dict[tuple[int | None, str | None], int] = {}
     if isinstance(root, yaml.MappingNode):
         for key, value in root.value:
@@ -377,6 +442,36 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
                         for k, _ in item.value:
                             lines[(i, str(k.value))] = k.start_mark.line + 1
     return data, lines
+
+
+def _expanded_nodes(root: Any, yaml: Any) -> int:
+    """How many nodes the YAML node graph `root` has with every alias expanded (a node that
+    aliases share counts once per use), in time linear in the graph, without expanding it."""
+    if root is None:
+        return 0
+    size: dict[int, int] = {}
+    open_: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in size:
+            continue
+        if not done and id(node) in open_:  # an alias to an enclosing node: infinite
+            return MAX_YAML_NODES + 1
+        if isinstance(node, yaml.MappingNode):
+            kids = [n for pair in node.value for n in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            kids = list(node.value)
+        else:
+            size[id(node)] = 1
+            continue
+        if done:
+            size[id(node)] = min(1 + sum(size[id(k)] for k in kids), MAX_YAML_NODES + 1)
+        else:
+            open_.add(id(node))
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in size)
+    return size[id(root)]
 
 
 # ------------------------------------------------------------------------------------ writing

@@ -46,10 +46,11 @@ def joints_table(chain: Chain) -> str:
     """The joints of a chain: name, type, axis and a point on it (in {s}, q = 0), limits."""
     head = ["#", "name", "type", "axis in {s}", "point on axis [m]", "limits"]
     rows = []
+    points = np.cross(chain.screws[:, :3], chain.screws[:, 3:])  # all at once: long chains
     for i, (name, t) in enumerate(zip(chain.joint_names, chain.joint_types, strict=True)):
         w, v = chain.screws[i, :3], chain.screws[i, 3:]
         if t == "revolute":
-            axis, point = _fmt_vec(w), _fmt_vec(np.cross(w, v))
+            axis, point = _fmt_vec(w), _fmt_vec(points[i])
             unit = "rad"
         else:
             axis, point = _fmt_vec(v), "-"

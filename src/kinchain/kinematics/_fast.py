@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
-from kinchain.lie.se3 import _inv, _screw_line
+from kinchain.lie.se3 import _inv, _screw_line, cross3
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -125,7 +125,7 @@ def _axis_frame(z: FloatArray, origin: FloatArray) -> FloatArray:
     a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = a - np.dot(a, z) * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     G = np.eye(4)
     G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, y, z, origin
     return G

@@ -88,12 +88,11 @@ def _plane_normal(chain: Chain) -> FloatArray | None:
         if len(s) >= 3 and s[2] > GEOM_TOL * s[0]:
             return None
         u = vt[-1] if V.shape[0] >= 2 else _any_perp(V[0])
-    for i in rev:
-        if np.linalg.norm(np.cross(S[i, :3], u)) > GEOM_TOL:
-            return None
-    for i in pri:
-        if abs(np.dot(S[i, 3:], u)) > GEOM_TOL:
-            return None
+    # all joints at once (a loop of np.cross calls dominated `info` on long chains)
+    if rev and np.any(np.linalg.norm(np.cross(S[rev, :3], u), axis=-1) > GEOM_TOL):
+        return None
+    if pri and np.any(np.abs(S[pri, 3:] @ u) > GEOM_TOL):
+        return None
     # canonical sign: the largest component positive
     return u if u[np.argmax(np.abs(u))] > 0 else -u
 
@@ -186,10 +185,15 @@ def parse_task(task: str | Sequence[str] | None, chain: Chain) -> tuple[list[str
 
 
 # ------------------------------------------------------------------------------ sampling
+#: Numbers per chunk of sampled Jacobians in `redundancy` (32 MB of float64).
+_CHUNK_VALUES = 4_000_000
+
+
 def _sample_coords(chain: Chain, samples: int, seed: int, L: float) -> FloatArray:
     dof = chain.dof
     names = chain.coordinate_names
-    rev = np.array([chain.joint_types[chain.joint_names.index(c)] == "revolute" for c in names])
+    index = {n: k for k, n in enumerate(chain.joint_names)}  # one pass: chains of 1e5 joints
+    rev = np.array([chain.joint_types[index[c]] == "revolute" for c in names], dtype=bool)
     lo, hi = _sample_box(rev, chain.coordinate_limits, L)
     rng = np.random.default_rng(seed)
     # a quarter on the grid {0, ±π/2} (revolute) / {0, ±L/2} (prismatic), clipped to the limits,
@@ -211,9 +215,18 @@ def point_jacobian(chain: Chain, q: Any) -> FloatArray:
     return np.concatenate([Jp, Jw], axis=-2)
 
 
+def _singular_values(J: FloatArray) -> FloatArray:
+    """Singular values of a batch of (m, n) matrices; for n much larger than m those of the
+    (m, m) triangular factor R of J^T = Q R (the same values, Golub & Van Loan §8.6.2: the
+    "R-SVD"), which is linear in n where a full SVD of a 6 x 60000 Jacobian is not."""
+    if J.shape[-1] > 4 * J.shape[-2]:
+        J = np.linalg.qr(np.swapaxes(J, -1, -2), mode="r")
+    return np.linalg.svd(J, compute_uv=False)
+
+
 def _ranks(J: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Ranks (batch,) and singular values (batch, k) of scaled Jacobians."""
-    s = np.linalg.svd(J, compute_uv=False)
+    s = _singular_values(J)
     if s.shape[-1] == 0:
         return np.zeros(J.shape[0], dtype=int), s
     smax = s[..., :1]
@@ -356,7 +369,7 @@ def redundancy(
     """
     if not isinstance(chain, Chain):
         raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
-    _check_sampling(samples, seed, 1)
+    _check_sampling(samples, seed, 1, chain.dof)
     names, A = parse_task(task, chain)
     u = _plane_normal(chain)
     n = chain.dof
@@ -364,15 +377,21 @@ def redundancy(
     r = len(names)
     L = _chain_scale(chain)
     q = _sample_coords(chain, samples, seed, L)
-    J = point_jacobian(chain, q)  # (k, 6, n)
     scale = np.array([1 / L] * 3 + [1.0] * 3)
-    full_rank, _ = _ranks(J * scale[:, None])
-    Jt = A @ J
     Ascaled = A * scale
-    task_rank_k, _ = _ranks(Ascaled @ J)
+    # the (k, 6, n) Jacobians in chunks of about _CHUNK_VALUES numbers: memory stays bounded
+    # for long chains and many samples (only ranks and singular values are kept)
+    step = max(1, _CHUNK_VALUES // (6 * max(n, 1)))
+    ranks_full, ranks_task, svs = [], [], []
+    for lo in range(0, q.shape[0], step):
+        J = point_jacobian(chain, q[lo : lo + step])  # (k, 6, n)
+        ranks_full.append(_ranks(J * scale[:, None])[0])
+        ranks_task.append(_ranks(Ascaled @ J)[0])
+        svs.append(_singular_values(A @ J))
+    full_rank, task_rank_k = np.concatenate(ranks_full), np.concatenate(ranks_task)
+    s_raw = np.concatenate(svs)
     jr, tr = int(full_rank.max()), int(task_rank_k.max())
     sing = task_rank_k < tr
-    s_raw = np.linalg.svd(Jt, compute_uv=False)
     min_sv = float(s_raw[:, tr - 1].min()) if tr > 0 else 0.0
     return RedundancyReport(
         n=n,

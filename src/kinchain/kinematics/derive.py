@@ -285,7 +285,7 @@ def derive_dh(
         )
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
         raise KinchainError(f"expected `tol` to be a positive number, got {tol!r}")
-    _check_sampling(samples, seed, 0)
+    _check_sampling(samples, seed, 0, chain.n_joints)
     if chain.coupling is not None:
         raise KinchainError(
             f"chain {chain.name!r} has mimic joints (a coupling θ = A q + b); a DH table has one "
@@ -490,12 +490,24 @@ def derive_dh(
     )
 
 
-def _check_sampling(samples: Any, seed: Any, minimum: int) -> None:
-    """Refuse a `samples` count below `minimum` and a `seed` that is not an integer >= 0."""
+#: Most sampled coordinate values (samples x coordinates) an analysis takes: bounds its time
+#: and memory before anything is allocated (200 samples of a 60000-joint chain is 1.2e7).
+MAX_SAMPLED_VALUES = 50_000_000
+
+
+def _check_sampling(samples: Any, seed: Any, minimum: int, dof: int = 1) -> None:
+    """Refuse a `samples` count below `minimum`, one whose ``samples x dof`` passes
+    `MAX_SAMPLED_VALUES`, and a `seed` that is not an integer >= 0."""
     for key, value, low in (("samples", samples, minimum), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             what = "a positive" if low == 1 else "a non-negative"
             raise KinchainError(f"expected `{key}` to be {what} integer, got {value!r}")
+    most = MAX_SAMPLED_VALUES // max(int(dof), 1)
+    if samples > most:
+        raise KinchainError(
+            f"expected `samples` at most {most} for {dof} coordinates (samples x coordinates "
+            f"<= {MAX_SAMPLED_VALUES:.0e} bounds time and memory), got {samples}"
+        )
 
 
 def _sample_box(

@@ -221,7 +221,15 @@ def _screw_line(S: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     pitch ``h = ω̂ · v`` (the inverse of `screw_axis`)."""
     z = S[:3] / np.linalg.norm(S[:3])
     v = S[3:]
-    return z, np.cross(z, v), float(np.dot(z, v))
+    return z, cross3(z, v), float(np.dot(z, v))
+
+
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a × b`` of two 3-vectors (internal): np.cross costs ~10x more for one pair, which
+    adds up in per-joint loops over chains of 1e5 joints."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _foot(point: FloatArray, p: FloatArray, z: FloatArray) -> FloatArray:

@@ -19,6 +19,7 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
+from kinchain.lie.se3 import cross3
 from kinchain.urdf.model import Joint, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning
 
@@ -120,7 +121,7 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
             if j.type == "prismatic":
                 s = np.concatenate([np.zeros(3), a])
             else:
-                s = np.concatenate([a, -np.cross(a, T[:3, 3])])
+                s = np.concatenate([a, -cross3(a, T[:3, 3])])
             screws.append(s)
             moving.append(j)
         homes.append(T)

@@ -9,6 +9,11 @@ from kinchain.urdf.model import Joint, UrdfRobot
 
 __all__ = ["describe_tree"]
 
+#: Deepest indentation of the tree text, and most candidate chains listed (a hostile or huge
+#: tree must not make the text quadratic in its size).
+MAX_INDENT = 40
+MAX_CHAINS = 200
+
 
 def _fmt(x: float) -> str:
     if math.isinf(x):
@@ -53,13 +58,18 @@ def describe_tree(robot: UrdfRobot) -> str:
     stack = [(j, 2) for j in reversed(robot.child_joints(robot.root))]
     while stack:
         j, depth = stack.pop()
-        pad = "  " * depth
+        # indentation stops growing at MAX_INDENT levels (the depth is then written out), so
+        # that the text of a deep chain stays linear in its length
+        pad = "  " * depth if depth <= MAX_INDENT else "  " * MAX_INDENT + f"(depth {depth - 1}) "
         lines.append(f"{pad}-[{j.name}: {_joint_text(j)}]-> {j.child}")
         stack.extend((c, depth + 1) for c in reversed(robot.child_joints(j.child)))
     lines.append(f"leaves: {', '.join(robot.leaves)}")
     lines.append("candidate chains (base -> tip: moving joints):")
-    for base, tip, n in robot.chains():
+    chains = robot.chains()
+    for base, tip, n in chains[:MAX_CHAINS]:
         refused = [j.name for j in robot.path(base, tip) if j.type in ("floating", "planar")]
         note = f"  (not serial: {', '.join(refused)})" if refused else ""
         lines.append(f"  {base} -> {tip}: {n}{note}")
+    if len(chains) > MAX_CHAINS:
+        lines.append(f"  ... and {len(chains) - MAX_CHAINS} more (one per leaf)")
     return "\n".join(lines)

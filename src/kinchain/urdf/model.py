@@ -275,8 +275,10 @@ class UrdfRobot:
     @property
     def leaves(self) -> tuple[str, ...]:
         """Links without child joints, in file order."""
-        ch = self._index["children"]
-        return tuple(lk.name for lk in self.links if not ch[lk.name])
+        if "leaves" not in self._index:
+            ch = self._index["children"]
+            self._index["leaves"] = tuple(lk.name for lk in self.links if not ch[lk.name])
+        return tuple(self._index["leaves"])
 
     def link(self, name: str) -> Link:
         try:
@@ -315,9 +317,15 @@ class UrdfRobot:
         return tuple(reversed(out))
 
     def leaves_below(self, link: str) -> tuple[str, ...]:
-        """Leaves of the subtree under `link` (itself if it is a leaf)."""
+        """Leaves of the subtree under `link` (itself if it is a leaf), in file order."""
         self.link(link)
-        return tuple(lf for lf in self.leaves if link in self.ancestors(lf))
+        ch = self._index["children"]
+        below, stack = set(), [link]  # one walk of the subtree: O(its size)
+        while stack:
+            lk = stack.pop()
+            below.add(lk)
+            stack.extend(j.child for j in ch[lk])
+        return tuple(lf for lf in self.leaves if lf in below)
 
     def path(self, base: str, tip: str) -> tuple[Joint, ...]:
         """The joints from link `base` down to link `tip`, in order.
@@ -339,10 +347,23 @@ class UrdfRobot:
 
     def chains(self) -> tuple[tuple[str, str, int], ...]:
         """Candidate chains ``(root, leaf, number of moving joints)``, one per leaf."""
-        return tuple(
-            (self.root, lf, sum(j.is_moving for j in self.path(self.root, lf)))
-            for lf in self.leaves
-        )
+        moving = self._moving_depth()
+        return tuple((self.root, lf, moving[lf]) for lf in self.leaves)
+
+    def _moving_depth(self) -> dict[str, int]:
+        """Moving joints from the root to each link, from one walk of the tree (O(n), where a
+        path per leaf would be O(leaves x depth))."""
+        if "moving_depth" not in self._index:
+            ch = self._index["children"]
+            depth = {self.root: 0}
+            stack = [self.root]
+            while stack:
+                lk = stack.pop()
+                for j in ch[lk]:
+                    depth[j.child] = depth[lk] + int(j.is_moving)
+                    stack.append(j.child)
+            self._index["moving_depth"] = depth
+        return dict(self._index["moving_depth"])
 
     @property
     def moving_joints(self) -> tuple[Joint, ...]:
