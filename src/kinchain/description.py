@@ -164,7 +164,8 @@ def _number(v: Any, where: str) -> float:
     try:
         x = float(v)
     except OverflowError:  # a 400-digit integer
-        raise DescriptionError(f"{where}: expected a finite number, got an integer of {len(str(abs(v)))} digits") from None
+        digits = len(str(abs(v)))
+        raise DescriptionError(f"{where}: expected a finite number, got an integer of {digits} digits") from None
     if not math.isfinite(x):
         raise DescriptionError(f"{where}: expected a finite number, got {v!r}")
     return x

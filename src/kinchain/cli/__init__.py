@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     out, err = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _SafeStream(out), _SafeStream(err)  # type: ignore[assignment]
+    sys.stdout, sys.stderr = _SafeStream(out), _SafeStream(err)
     try:
         with warnings.catch_warnings(), _signals_unwind():
             warnings.simplefilter("default")

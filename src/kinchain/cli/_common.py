@@ -181,7 +181,7 @@ def check_outputs(
     from kinchain._atomic import check_writable
 
     seen: dict[str, str] = {}
-    inputs = [src for src in inputs if src and src != "-"]
+    sources = [src for src in inputs if src and src != "-"]
     for flag, path in outputs.items():
         if path is None or path == "-":
             continue
@@ -195,7 +195,7 @@ def check_outputs(
         check_writable(out)
         if force or not out.exists():
             continue
-        for src in inputs:
+        for src in sources:
             if _same_file(out, src):
                 hint = " (use --force)" if force is not None else ""
                 raise KinchainError(f"{path}: is the input file {src}; refusing to overwrite it{hint}")
@@ -207,6 +207,21 @@ def _same_file(a: str | Path, b: str | Path) -> bool:
         return os.path.samefile(a, b)
     except (OSError, ValueError):
         return False
+
+
+def dumps_json(obj: Any, what: str = "the result", **kwargs: Any) -> str:
+    """`json.dumps` that refuses non-finite numbers: JSON has no Infinity or NaN (Python's
+    default writes them, and strict readers reject the file). `what` names the data in the
+    one-line error (e.g. a pose that overflowed)."""
+    import json
+
+    try:
+        return json.dumps(obj, allow_nan=False, **kwargs)
+    except ValueError:
+        raise KinchainError(
+            f"{what} holds non-finite numbers (inf or nan, e.g. an overflow), which JSON cannot "
+            "represent; refusing to write invalid JSON"
+        ) from None
 
 
 def write_output(path: str, text: str) -> bool:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from typing import Any
 
-from kinchain.cli._common import check_outputs, write_output
+from kinchain.cli._common import check_outputs, dumps_json, write_output
 
 
 def register(sub: Any) -> None:
@@ -60,8 +59,10 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     if args.json:
-        payload = json.dumps(
-            {"measurements": args.measurements, "units": "m, rad", **rep.to_dict()}, indent=2
+        payload = dumps_json(
+            {"measurements": args.measurements, "units": "m, rad", **rep.to_dict()},
+            "the accuracy report",
+            indent=2,
         )
         if not write_output(args.json, payload + "\n"):
             return 0  # the JSON went to stdout, alone

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from kinchain.cli._common import add_robot_argument, check_description_output, load_robot
+from kinchain.cli._common import add_robot_argument, check_description_output, dumps_json, load_robot
 from kinchain.description import save_description
 from kinchain.kinematics.derive import DerivedDH, derive_dh
 
@@ -261,7 +261,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.format == "csv":
         text = format_csv(res, args.degrees)
     elif args.format == "json":
-        text = json.dumps(as_dict(res), indent=2, ensure_ascii=False)
+        text = dumps_json(as_dict(res), "the DH table", indent=2, ensure_ascii=False)
     else:
         text = format_yaml(as_dict(res))
     if args.output:

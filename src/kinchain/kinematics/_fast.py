@@ -115,6 +115,8 @@ def compiled(chain: Chain, backend: str | None, mode: int, frame: int, q: Any) -
                 set_backend("fast")  # raises the explanatory error
             return None
         kern = kernels(chain)
+    if isinstance(q, np.ndarray) and not (q.flags.aligned and q.flags.c_contiguous):
+        q = np.require(q, requirements=["C", "A"])  # e.g. a view into a packed buffer
     out = _ck.one(kern.cap, mode, frame, q)  # one configuration: the hot case
     return out if out is not None else kern.run(mode, frame, q)
 

@@ -220,7 +220,7 @@ def _singular_values(J: FloatArray) -> FloatArray:
     (m, m) triangular factor R of J^T = Q R (the same values, Golub & Van Loan §8.6.2: the
     "R-SVD"), which is linear in n where a full SVD of a 6 x 60000 Jacobian is not."""
     if J.shape[-1] > 4 * J.shape[-2]:
-        J = np.linalg.qr(np.swapaxes(J, -1, -2), mode="r")
+        J = np.asarray(np.linalg.qr(np.swapaxes(J, -1, -2), mode="r"))
     return np.linalg.svd(J, compute_uv=False)
 
 

@@ -27,6 +27,7 @@ from kinchain._validation import (
     readonly_array,
 )
 from kinchain.kinematics import _fast, poe
+from kinchain.kinematics._chunks import over_batch
 from kinchain.lie.se3 import _adjoint_rows, _foot, _inv, _screw_line
 
 __all__ = ["JOINT_TYPES", "Chain"]
@@ -322,12 +323,13 @@ class Chain:
         else:
             _fast.check_backend(backend)
         theta = self.joint_values(q)
+        n = self.n_joints
         if frame is not None:
             m = self.frame_joints[j]
-            return poe.fk_space(self.screws[:m], self.frame_homes[j], theta[..., :m])
+            return over_batch(lambda t: poe.fk_space(self.screws[:m], self.frame_homes[j], t[..., :m]), theta, n)
         if method == "body":
-            return poe.fk_body(self.body_screws, self.home, theta)
-        return poe.fk_space(self.screws, self.home, theta)
+            return over_batch(lambda t: poe.fk_body(self.body_screws, self.home, t), theta, n)
+        return over_batch(lambda t: poe.fk_space(self.screws, self.home, t), theta, n)
 
     def fk_all(self, q: Any, *, backend: str | None = None) -> FloatArray:
         """Poses of every named frame, shape (..., k, 4, 4), in the order of `frame_names`
@@ -335,7 +337,9 @@ class Chain:
         out = _fast.compiled(self, backend, _fast.MODE_ALL, 0, q)
         if out is not None:
             return out
-        theta = self.joint_values(q)
+        return over_batch(self._fk_all_numpy, self.joint_values(q), self.n_joints)
+
+    def _fk_all_numpy(self, theta: FloatArray) -> FloatArray:
         E = poe.joint_exponentials(self.screws, theta)
         batch = theta.shape[:-1]
         out = np.empty((*batch, len(self.frame_names), 4, 4), dtype=theta.dtype)
@@ -363,9 +367,9 @@ class Chain:
             return J
         theta = self.joint_values(q)
         if frame == "space":
-            J = poe.jacobian_space(self.screws, theta)
+            J = over_batch(lambda t: poe.jacobian_space(self.screws, t), theta, self.n_joints)
         else:
-            J = poe.jacobian_body(self.body_screws, theta)
+            J = over_batch(lambda t: poe.jacobian_body(self.body_screws, t), theta, self.n_joints)
         if self.coupling is not None:
             J = J @ self.coupling.astype(J.dtype)
         return J

@@ -176,11 +176,12 @@ def main() -> int:
     sys.path[:] = [p for p in request["sys_path"] if p]
     path = request["path"]
     try:
+        import xml.dom.expatbuilder
+        import xml.dom.minidom
+        import xml.parsers.expat  # noqa: F401
+
         import xacro
         import xacro.substitution_args as sa
-        import xml.dom.expatbuilder  # noqa: F401 - imported before imports are closed
-        import xml.dom.minidom  # noqa: F401
-        import xml.parsers.expat  # noqa: F401
 
         try:
             import yaml  # noqa: F401 - xacro.load_yaml imports it lazily
@@ -215,7 +216,8 @@ def main() -> int:
         print(f"{ERROR_PREFIX}xacro failed: {msg.strip()}", file=sys.stderr)
         return 1
     if len(out) > int(request["max_bytes"]):
-        print(f"{ERROR_PREFIX}the xacro output is larger than {request['max_bytes']} bytes (max_bytes)", file=sys.stderr)
+        limit = request["max_bytes"]
+        print(f"{ERROR_PREFIX}the xacro output is larger than {limit} bytes (max_bytes)", file=sys.stderr)
         return 1
     sys.stdout.buffer.write(out)
     sys.stdout.flush()
