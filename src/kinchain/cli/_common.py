@@ -209,6 +209,23 @@ def _same_file(a: str | Path, b: str | Path) -> bool:
         return False
 
 
+def check_count(n: int, flag: str, per_item: int, *, minimum: int = 1, what: str = "samples") -> None:
+    """Refuse a count option below `minimum`, or one whose ``n x per_item`` numbers (what one
+    sample, pose or row costs) pass `kinchain.kinematics.derive.MAX_SAMPLED_VALUES`; checked
+    before anything is allocated, so ``-n 1000000000`` is one line, not a MemoryError."""
+    from kinchain.kinematics.derive import MAX_SAMPLED_VALUES
+
+    if n < minimum:
+        expected = f"a positive number of {what}" if minimum == 1 else f"at least {minimum} {what}"
+        raise KinchainError(f"{flag}: expected {expected}, got {n}")
+    most = MAX_SAMPLED_VALUES // max(int(per_item), 1)
+    if n > most:
+        raise KinchainError(
+            f"{flag}: at most {most} for this robot ({per_item} numbers each; "
+            f"{MAX_SAMPLED_VALUES:.0e} in all bounds time and memory), got {n}"
+        )
+
+
 def dumps_json(obj: Any, what: str = "the result", **kwargs: Any) -> str:
     """`json.dumps` that refuses non-finite numbers: JSON has no Infinity or NaN (Python's
     default writes them, and strict readers reject the file). `what` names the data in the

@@ -7,7 +7,14 @@ import io
 from typing import Any
 
 from kinchain._validation import KinchainError
-from kinchain.cli._common import add_robot_argument, check_outputs, load_robot_model, split_names, write_output
+from kinchain.cli._common import (
+    add_robot_argument,
+    check_count,
+    check_outputs,
+    load_robot_model,
+    split_names,
+    write_output,
+)
 
 
 def register(sub: Any) -> None:
@@ -53,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs({"-o": args.output}, [args.robot, args.candidates_file])
     model = as_model(load_robot_model(args))
+    # each candidate costs its identification Jacobian (6 rows of about 6 (dof + 1) parameters)
+    check_count(args.candidates, "--candidates", 36 * (model.dof + 1), what="candidates")
     cand: Any = args.candidates
     if args.candidates_file:
         cand = read_configurations(args.candidates_file, model.dof)

@@ -13,6 +13,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    check_count,
     check_outputs,
     load_robot,
     load_robot_model,
@@ -225,9 +226,8 @@ def run_workspace(args: argparse.Namespace) -> int:
 def _draw_workspace(args: argparse.Namespace) -> Any:
     from kinchain.plot import workspace
 
-    if args.samples < 1:
-        raise KinchainError(f"-n: expected a positive number of samples, got {args.samples}")
     chain = load_robot(args)
+    check_count(args.samples, "-n/--samples", 4 * (chain.dof + 16))  # q, poses, drawing
     return workspace.plot_workspace(
         chain,
         args.samples,

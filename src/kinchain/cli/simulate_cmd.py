@@ -11,6 +11,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    check_count,
     check_description_output,
     check_outputs,
     load_robot_model,
@@ -87,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
     if args.true_model:
         check_description_output(args.true_model, [args.robot])
     nominal = as_model(load_robot_model(args))
+    # a row is q, the pose (16) and the CSV text; the poses are checked before any is drawn
+    check_count(args.poses, "-n/--poses", (nominal.dof + 16) * max(args.repeat, 1), what="poses")
     true, _ = perturb(
         nominal,
         length_dev=args.length_dev,
