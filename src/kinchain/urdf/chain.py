@@ -115,7 +115,14 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
     screws: list[np.ndarray] = []
     moving: list[Joint] = []
     for j in path:
-        T = T @ j.origin.matrix
+        with np.errstate(over="ignore", invalid="ignore"):
+            T = T @ j.origin.matrix
+        if not np.isfinite(T).all():
+            # huge but finite origins (1e300) compose to inf: say which joint, in which file
+            raise KinchainError(
+                f"{robot.source}:{j.line}: joint {j.name!r}: the pose of link {j.child!r} overflows "
+                "(its origins add up past the largest float)"
+            )
         if j.is_moving:
             a = T[:3, :3] @ np.asarray(j.axis)
             if j.type == "prismatic":

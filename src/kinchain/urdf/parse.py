@@ -56,9 +56,6 @@ __all__ = [
 
 #: Largest URDF (or xacro) input accepted, in bytes (16 MiB; published robots are under 1 MiB).
 DEFAULT_MAX_BYTES = 16 * 1024 * 1024
-#: Largest |x|, |y|, |z| of an <origin>, in m: a million km is no robot, and offsets near the
-#: float limit overflow when the frames are composed.
-MAX_COORDINATE = 1e9
 #: |axis| may differ from 1 by this much before normalising it warns.
 AXIS_WARN_TOL = 1e-6
 
@@ -451,15 +448,6 @@ class _Builder:
         o = nodes[0]
         xyz = self.floats(o, "xyz", 3, (0.0, 0.0, 0.0), what)
         rpy = self.floats(o, "rpy", 3, (0.0, 0.0, 0.0), what)
-        if max(map(abs, xyz)) > MAX_COORDINATE:
-            # composing such offsets overflows to inf far from the file; say where it comes from
-            self.error(
-                what,
-                o.line,
-                f'<origin xyz="{_clip(o.attrib.get("xyz", ""), 80)}">: a coordinate beyond '
-                f"{MAX_COORDINATE:g} m",
-            )
-            xyz = (0.0, 0.0, 0.0)
         return Origin(xyz=(xyz[0], xyz[1], xyz[2]), rpy=(rpy[0], rpy[1], rpy[2]))
 
     # ---- links
