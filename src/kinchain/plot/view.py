@@ -14,11 +14,13 @@ The server runs in background threads; `ChainViewer.serve_forever` blocks until 
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import logging
 import os
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +48,55 @@ def require_viser() -> Any:
 def _rgb(hex_color: str) -> tuple[int, int, int]:
     h = hex_color.lstrip("#")
     return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
+
+
+def _allowed(port: int) -> tuple[set[str], set[str]]:
+    """The Host headers and the Origins of this server's own page on `port`."""
+    hosts = {f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"}
+    return hosts, {f"http://{h}" for h in hosts}
+
+
+def _guard_request(inner: Any) -> Any:
+    """A websockets ``process_request`` that refuses (403) a request whose Host header is not
+    this loopback server's (DNS rebinding: a foreign name that resolves to 127.0.0.1) and one
+    whose Origin, which browsers send with every websocket handshake, is not the page's own
+    (another web site open in the same browser); then hands over to viser's own handler.
+    Clients that send no Origin (not browsers: local programs, which could connect anyway)
+    pass the Origin check."""
+    import http
+
+    def process_request(connection: Any, request: Any) -> Any:
+        local = connection.local_address
+        hosts, origins = _allowed(int(local[1]) if local else 0)
+        host = (request.headers.get("Host") or "").lower()
+        origin = request.headers.get("Origin")
+        if host not in hosts or (origin is not None and origin.lower() not in origins):
+            return connection.respond(
+                http.HTTPStatus.FORBIDDEN, "kinchain view: refused a foreign Host or Origin\n"
+            )
+        return None if inner is None else inner(connection, request)
+
+    return process_request
+
+
+@contextlib.contextmanager
+def _origin_guard() -> Iterator[None]:
+    """While viser starts its server, give `websockets.asyncio.server.serve` (which viser calls
+    by that name) the `_guard_request` check in front of viser's request handler; viser has no
+    option for it. The server keeps the check after the patch is undone."""
+    import websockets.asyncio.server as wss
+
+    original = wss.serve
+
+    def serve(*args: Any, **kwargs: Any) -> Any:
+        kwargs["process_request"] = _guard_request(kwargs.get("process_request"))
+        return original(*args, **kwargs)
+
+    wss.serve = serve  # type: ignore[assignment,misc]
+    try:
+        yield
+    finally:
+        wss.serve = original  # type: ignore[misc]
 
 
 def _check_loopback(host: str) -> str:
@@ -196,7 +247,8 @@ class ChainViewer:
         self._q = q0.copy()
         self.L = scene_scale(chain, q0)
 
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        with _origin_guard():
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
         try:
             self._build_scene(viser, urdf)
             self._build_gui(ranges)
