@@ -340,6 +340,9 @@ def _run_limited(
                     del buf[caps[key.fd] :]
             if result is not None:
                 break
+    except BaseException:  # an interrupt or SIGTERM: the worker must not outlive us
+        result = "interrupted"
+        raise
     finally:
         sel.close()
         if result is not None:
