@@ -219,6 +219,8 @@ def load_description(path: str | os.PathLike[str]) -> Chain | DHRobot:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
     (kind "dh") or a `Chain` (kind "poe"). Files over `MAX_DESCRIPTION_BYTES` are refused."""
     p = str(path)
+    if Path(p).exists() and not Path(p).is_file():  # a FIFO would block, /dev/zero never end
+        raise DescriptionError(f"{p}: not a regular file")
     try:
         with open(p, "rb") as fh:
             raw = fh.read(MAX_DESCRIPTION_BYTES + 1)

@@ -252,3 +252,22 @@ def test_overflowing_origins_name_the_file():
     )
     with pytest.raises(KinchainError, match=r"<string>:3: joint 'k': the pose of link 'c' overflows"):
         ku.load_urdf(xml)
+
+
+@pytest.mark.parametrize("name", ["z.toml", "z.yaml", "z.urdf"])
+def test_devices_and_fifos_are_not_read_as_robots(tmp_path, name, capsys):
+    import os
+
+    (tmp_path / name).symlink_to("/dev/zero")
+    fifo = tmp_path / ("fifo" + name[1:])
+    os.mkfifo(fifo)
+    for p in (tmp_path / name, fifo):
+        assert main(["info", str(p)]) == 2
+        assert "not a regular file" in capsys.readouterr().err
+
+
+def test_workspace_sampling_api_is_bounded():
+    from kinchain.plot.workspace import sample_configurations
+
+    with pytest.raises(KinchainError, match="at most"):
+        sample_configurations(kinchain.load("ur5"), 10**12)

@@ -55,6 +55,13 @@ def sample_configurations(
     chain = as_chain(robot)
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise KinchainError(f"expected `n` to be a positive integer, got {n!r}")
+    from kinchain.kinematics.derive import MAX_SAMPLED_VALUES
+
+    if n * max(chain.dof, 1) > MAX_SAMPLED_VALUES:  # checked before allocating
+        raise KinchainError(
+            f"expected `n` at most {MAX_SAMPLED_VALUES // max(chain.dof, 1)} for {chain.dof} "
+            f"coordinates (n x coordinates <= {MAX_SAMPLED_VALUES:.0e}), got {n}"
+        )
     r = sampling_ranges(chain, prismatic_range)
     rng = np.random.default_rng(seed)
     return r[:, 0] + (r[:, 1] - r[:, 0]) * rng.random((int(n), chain.dof))
