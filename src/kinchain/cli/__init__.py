@@ -106,15 +106,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
-    out, err = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _SafeStream(out), _SafeStream(err)
+    # stdout carries names from files (tables, trees, problems); stderr carries kinchain's
+    # own lines, whose names are escaped in `_error`/`_show_warning`, and fk's progress line,
+    # whose carriage return must stay one
+    out = sys.stdout
+    sys.stdout = _SafeStream(out)
     try:
         with warnings.catch_warnings(), _signals_unwind():
             warnings.simplefilter("default")
             warnings.showwarning = _show_warning
             return _run(args)
     finally:
-        sys.stdout, sys.stderr = out, err
+        sys.stdout = out
 
 
 def _run(args: argparse.Namespace) -> int:
