@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Mapping
@@ -276,7 +277,7 @@ def _expand_xacro(
         max_out=max_bytes,
         env={k: v for k, v in os.environ.items() if k.startswith(("ROS_", "AMENT_"))},
     )
-    if code == "timeout":
+    if code == "timeout" or code == -getattr(signal, "SIGXCPU", 24):  # wall clock, or RLIMIT_CPU
         raise KinchainError(f"{path}: xacro expansion took longer than {XACRO_TIMEOUT_S} s; stopped")
     if code == "too large":
         raise KinchainError(f"{path}: the xacro output is larger than {max_bytes} bytes (max_bytes)")
