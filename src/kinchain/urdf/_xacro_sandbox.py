@@ -71,18 +71,20 @@ def _limit(max_cpu_s: int, max_memory: int) -> None:
     except ImportError:  # pragma: no cover - not POSIX: only the parent's timeout applies
         return
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a file write fails (EFBIG), no core dump
-    for name, value in (
-        ("RLIMIT_CPU", max_cpu_s),
-        ("RLIMIT_AS", max_memory),
-        ("RLIMIT_FSIZE", 0),
-        ("RLIMIT_CORE", 0),
-        ("RLIMIT_NPROC", 0),
+    # CPU: the soft limit sends SIGXCPU (the parent reports the time limit); the hard limit,
+    # two seconds later, SIGKILL (with soft == hard Linux sends SIGKILL at once)
+    for name, soft, hard in (
+        ("RLIMIT_CPU", max_cpu_s, max_cpu_s + 2),
+        ("RLIMIT_AS", max_memory, max_memory),
+        ("RLIMIT_FSIZE", 0, 0),
+        ("RLIMIT_CORE", 0, 0),
+        ("RLIMIT_NPROC", 0, 0),
     ):
         which = getattr(resource, name, None)
         if which is None:  # pragma: no cover
             continue
         try:
-            resource.setrlimit(which, (value, value))
+            resource.setrlimit(which, (soft, hard))
         except (ValueError, OSError):  # pragma: no cover - a hard limit below ours
             pass
 

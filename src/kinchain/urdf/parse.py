@@ -308,6 +308,16 @@ def _run_limited(
         cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
     )
     assert proc.stdin and proc.stdout and proc.stderr
+    if os.name == "nt":  # pragma: no cover - selectors do not take pipes on Windows
+        try:
+            out, err = proc.communicate(stdin, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            return b"", b"", "timeout"
+        if len(out) > max_out:
+            return b"", b"", "too large"
+        return out, err[:65536], proc.returncode
     try:
         proc.stdin.write(stdin)
         proc.stdin.close()
