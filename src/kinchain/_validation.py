@@ -40,7 +40,10 @@ def safe_text(text: str, limit: int | None = MAX_MESSAGE_CHARS, *, keep_lines: b
     Hostile files carry names that clear the screen or fake further lines of output; every
     message kinchain gives and every name it prints goes through here.
     """
-    text = (_CONTROL_BUT_LINES if keep_lines else _CONTROL).sub(_escape, text)
+    if keep_lines and text.replace("\n", "").replace("\t", "").isprintable():
+        pass  # the common case (numbers, tables) without the regex: a C-speed check
+    else:
+        text = (_CONTROL_BUT_LINES if keep_lines else _CONTROL).sub(_escape, text)
     if limit is not None and len(text) > limit:
         half = (limit - 40) // 2
         text = f"{text[:half]} ...({len(text) - 2 * half} characters cut)... {text[-half:]}"
