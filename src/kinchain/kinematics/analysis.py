@@ -385,6 +385,10 @@ def redundancy(
     ranks_full, ranks_task, svs = [], [], []
     for lo in range(0, q.shape[0], step):
         J = point_jacobian(chain, q[lo : lo + step])  # (k, 6, n)
+        if n > 6:
+            # J^T = Q R with Q (n, 6) orthonormal: B J = B R^T Q^T has the singular values of
+            # B R^T for any B, so one QR of each long Jacobian serves the three rank tests
+            J = np.swapaxes(np.asarray(np.linalg.qr(np.swapaxes(J, -1, -2), mode="r")), -1, -2)
         ranks_full.append(_ranks(J * scale[:, None])[0])
         ranks_task.append(_ranks(Ascaled @ J)[0])
         svs.append(_singular_values(A @ J))
