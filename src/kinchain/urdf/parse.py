@@ -97,7 +97,7 @@ class Problem:
 
 
 # ------------------------------------------------------------------------------ XML layer
-@dataclass
+@dataclass(slots=True)  # hundreds of thousands of them for a large robot
 class _Node:
     tag: str
     attrib: dict[str, str]
@@ -128,7 +128,7 @@ class _TreeBuilder(ContentHandler):
         return int(self.locator.getLineNumber()) if self.locator is not None else 0
 
     def startElement(self, name: str, attrs: Any) -> None:
-        node = _Node(name, {k: attrs[k] for k in attrs.getNames()}, self.line())
+        node = _Node(name, dict(attrs.items()), self.line())
         if self.stack:
             self.stack[-1].children.append(node)
         else:
