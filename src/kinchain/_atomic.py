@@ -16,8 +16,8 @@ What "goes to the target" means depends on what the target is:
 * a device, a FIFO (named pipe) or another non-regular file (``/dev/null``, ``/dev/stdout``):
   written through, never replaced (the temporary file then lies in the system's temporary
   folder); a socket is refused;
-* a directory, or an existing file without write permission (for its owner, also when
-  running as root): refused with a `KinchainError`, before anything is written.
+* a directory, or an existing file without write permission (for root: without any write
+  bit): refused with a `KinchainError`, before anything is written.
 """
 
 from __future__ import annotations
@@ -78,7 +78,9 @@ def check_writable(
         raise KinchainError(f"{target}: is a socket; refusing to write to it")
     if not overwrite:
         raise KinchainError(f"{target}: exists; refusing to overwrite it")
-    if stat.S_ISREG(st.st_mode) and (not st.st_mode & stat.S_IWUSR or not os.access(real, os.W_OK)):
+    # os.access says yes to root for any file, so root honours the write bits themselves
+    root = hasattr(os, "geteuid") and os.geteuid() == 0
+    if stat.S_ISREG(st.st_mode) and (not st.st_mode & 0o222 if root else not os.access(real, os.W_OK)):
         raise KinchainError(f"{target}: is read-only; refusing to overwrite it")
     return real, st, not same or not stat.S_ISREG(st.st_mode) or st.st_nlink > 1
 
