@@ -200,7 +200,8 @@ def _limits(v: Any, where: str) -> list[float]:
 
 #: Largest description accepted, in bytes (16 MiB: a 20000-joint chain takes about 3 MiB), and
 #: the most nodes a YAML document may expand to through its aliases (``*name``), which is what
-#: an "alias bomb" (a kilobyte that expands to gigabytes) inflates.
+#: an "alias bomb" (a kilobyte that expands to gigabytes) inflates; a larger document is still
+#: accepted when its aliases at most double it.
 MAX_DESCRIPTION_BYTES = 16 * 1024 * 1024
 MAX_YAML_NODES = 1_000_000
 
@@ -391,13 +392,17 @@ _YAML_LOADER: Any = None
 
 
 def _yaml_loader() -> Any:
-    """PyYAML's SafeLoader, plus YAML 1.2 floats: PyYAML follows YAML 1.1, where ``1e-05``
+    """PyYAML's safe loader (libyaml's C one where available), plus YAML 1.2 floats: PyYAML follows YAML 1.1, where ``1e-05``
     (no dot; what ``repr`` writes) is a string."""
     global _YAML_LOADER
     if _YAML_LOADER is None:
         yaml = _require_yaml()
 
-        class Loader(yaml.SafeLoader):  # type: ignore[name-defined]
+        # libyaml's C loader when PyYAML has it (about 10x faster; its parser refuses nesting
+        # deeper than 1000), else the pure-Python one; both build no Python objects
+        base = getattr(yaml, "CSafeLoader", None) or yaml.SafeLoader
+
+        class Loader(base):  # type: ignore[valid-type,misc]
             pass
 
         Loader.add_implicit_resolver(
@@ -414,15 +419,17 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
     top, ``(i, key)`` in joint i, ``(i, None)`` for the start of joint i."""
     yaml = _require_yaml()
     loader = _yaml_loader()
+    parser = loader(text)
     try:
-        root = yaml.compose(text, Loader=loader)
-        nodes = _expanded_nodes(root, yaml)
-        if nodes > MAX_YAML_NODES:
+        # one parse: the node graph is checked for alias bombs, then constructed
+        root = parser.get_single_node()
+        expanded, distinct = _expanded_nodes(root, yaml)
+        if expanded > max(MAX_YAML_NODES, 2 * distinct):  # a large file is fine, a bomb is not
             raise DescriptionError(
-                f"{path}: refused YAML: its aliases expand it to more than {MAX_YAML_NODES} "
-                "nodes (an alias bomb?)"
+                f"{path}: refused YAML: its aliases expand {distinct} nodes to more than "
+                f"{max(MAX_YAML_NODES, 2 * distinct)} (an alias bomb?)"
             )
-        data = yaml.load(text, Loader=loader)
+        data = None if root is None else parser.construct_document(root)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else path
@@ -434,6 +441,8 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
         if isinstance(exc, KinchainError):
             raise
         raise DescriptionError(f"{path}: invalid YAML: {exc}") from None
+    finally:
+        parser.dispose()
     lines: dict[tuple[int | None, str | None], int] = {}
     if isinstance(root, yaml.MappingNode):
         for key, value in root.value:
@@ -447,11 +456,12 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
     return data, lines
 
 
-def _expanded_nodes(root: Any, yaml: Any) -> int:
+def _expanded_nodes(root: Any, yaml: Any) -> tuple[float, int]:
     """How many nodes the YAML node graph `root` has with every alias expanded (a node that
-    aliases share counts once per use), in time linear in the graph, without expanding it."""
+    aliases share counts once per use; inf for a recursive alias), and how many distinct
+    nodes it has; in time linear in the graph, without expanding it."""
     if root is None:
-        return 0
+        return 0, 0
     size: dict[int, int] = {}
     open_: set[int] = set()
     stack: list[tuple[Any, bool]] = [(root, False)]
@@ -460,7 +470,7 @@ def _expanded_nodes(root: Any, yaml: Any) -> int:
         if id(node) in size:
             continue
         if not done and id(node) in open_:  # an alias to an enclosing node: infinite
-            return MAX_YAML_NODES + 1
+            return math.inf, len(size)
         if isinstance(node, yaml.MappingNode):
             kids = [n for pair in node.value for n in pair]
         elif isinstance(node, yaml.SequenceNode):
@@ -469,12 +479,12 @@ def _expanded_nodes(root: Any, yaml: Any) -> int:
             size[id(node)] = 1
             continue
         if done:
-            size[id(node)] = min(1 + sum(size[id(k)] for k in kids), MAX_YAML_NODES + 1)
+            size[id(node)] = 1 + sum(size[id(k)] for k in kids)  # exact: ints do not overflow
         else:
             open_.add(id(node))
             stack.append((node, True))
             stack.extend((k, False) for k in kids if id(k) not in size)
-    return size[id(root)]
+    return size[id(root)], len(size)
 
 
 # ------------------------------------------------------------------------------------ writing

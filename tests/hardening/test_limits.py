@@ -58,9 +58,13 @@ def test_recursive_yaml_alias_is_refused():
 
 
 def test_moderate_aliases_are_fine():
-    pytest.importorskip("yaml")
     text = kinchain.description.dumps_description(kinchain.load("ur5"), "yaml")
-    assert kd._expanded_nodes(__import__("yaml").compose(text), __import__("yaml")) < 1000
+    yaml = pytest.importorskip("yaml")
+    expanded, distinct = kd._expanded_nodes(yaml.compose(text), yaml)
+    assert expanded == distinct < 1000
+    shared = "limits: &l [-1, 1]\n" + "".join(f"x{i}: *l\n" for i in range(100))
+    expanded, distinct = kd._expanded_nodes(yaml.compose(shared), yaml)
+    assert (expanded, distinct) == (1 + 101 + 101 * 3, 1 + 101 + 3)  # root, keys, the shared [-1, 1]
 
 
 @pytest.mark.parametrize("fmt", ["toml", "yaml"])
@@ -68,7 +72,7 @@ def test_deep_nesting_is_one_line(fmt):
     if fmt == "yaml":
         pytest.importorskip("yaml")
     text = ("kind = " if fmt == "toml" else "kind: ") + "[" * 5000 + "]" * 5000 + "\n"
-    with pytest.raises(KinchainError, match="nest too deeply") as exc:
+    with pytest.raises(KinchainError, match="nest too deeply|nesting depth") as exc:
         loads_description(text, f"deep.{fmt}", fmt=fmt)
     _one_line(exc.value)
 
