@@ -392,8 +392,8 @@ _YAML_LOADER: Any = None
 
 
 def _yaml_loader() -> Any:
-    """PyYAML's safe loader (libyaml's C one where available), plus YAML 1.2 floats: PyYAML follows YAML 1.1, where ``1e-05``
-    (no dot; what ``repr`` writes) is a string."""
+    """PyYAML's safe loader (libyaml's C one where available), plus YAML 1.2 floats: PyYAML
+    follows YAML 1.1, where ``1e-05`` (no dot; what ``repr`` writes) is a string."""
     global _YAML_LOADER
     if _YAML_LOADER is None:
         yaml = _require_yaml()

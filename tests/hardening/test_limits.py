@@ -72,7 +72,7 @@ def test_deep_nesting_is_one_line(fmt):
     if fmt == "yaml":
         pytest.importorskip("yaml")
     text = ("kind = " if fmt == "toml" else "kind: ") + "[" * 5000 + "]" * 5000 + "\n"
-    with pytest.raises(KinchainError, match="nest too deeply|nesting depth") as exc:
+    with pytest.raises(KinchainError, match=r"nest too deeply|nesting depth") as exc:
         loads_description(text, f"deep.{fmt}", fmt=fmt)
     _one_line(exc.value)
 
