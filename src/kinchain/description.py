@@ -118,9 +118,32 @@ class _Source(str):
         return obj
 
     def line_of(self, joint: int | None, field: str | None) -> int | None:
-        if self.yaml_lines is None:
-            return _line(self.text, joint, field)
+        if self.yaml_lines is None:  # TOML: index the lines once (a lookup per field stays O(1))
+            self.yaml_lines = _toml_lines(self.text)
         return self.yaml_lines.get((joint, field), self.yaml_lines.get((joint, None)))
+
+
+def _toml_lines(text: str) -> dict[tuple[int | None, str | None], int]:
+    """The 1-based lines of the keys of a TOML description, as `_parse_yaml` gives them for
+    YAML: ``(None, key)`` at the top, ``(i, key)`` in the i-th [[joints]] table, ``(i, None)``
+    for its header; one pass over the text (what `_line` finds, for every key at once)."""
+    out: dict[tuple[int | None, str | None], int] = {}
+    joint: int | None = None
+    in_other = False
+    key = re.compile(r"^\s*[\"']?([^\"'=\s]+)[\"']?\s*=")
+    for k, line in enumerate(text.splitlines()):
+        if _JOINT_TABLE.match(line):
+            joint = 0 if joint is None else joint + 1
+            in_other = False
+            out[(joint, None)] = k + 1
+            continue
+        if _TABLE.match(line):
+            in_other = True
+            continue
+        m = key.match(line)
+        if m and not in_other:
+            out.setdefault((joint, m.group(1)), k + 1)
+    return out
 
 
 _TABLE = re.compile(r"^\s*\[")
@@ -164,7 +187,11 @@ def _where(path: str, joint: int | None = None, jname: str | None = None, field:
 def _number(v: Any, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise DescriptionError(f"{where}: expected a number, got {v!r}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # a 400-digit integer
+        digits = len(str(abs(v)))
+        raise DescriptionError(f"{where}: expected a finite number, got an integer of {digits} digits") from None
     if not math.isfinite(x):
         raise DescriptionError(f"{where}: expected a finite number, got {v!r}")
     return x
@@ -191,10 +218,28 @@ def _matrix(v: Any, where: str) -> np.ndarray:
 def _limits(v: Any, where: str) -> list[float]:
     if not isinstance(v, list) or len(v) != 2:
         raise DescriptionError(f"{where}: expected [lower, upper], got {v!r}")
-    lo, hi = (float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else None for x in v)
+    lo, hi = (_float_or_none(x) for x in v)
     if lo is None or hi is None or math.isnan(lo) or math.isnan(hi) or lo > hi:
         raise DescriptionError(f"{where}: expected numbers with lower <= upper, got {v!r}")
     return [lo, hi]
+
+
+#: Largest description accepted, in bytes (16 MiB: a 20000-joint chain takes about 3 MiB), and
+#: the most nodes a YAML document may expand to through its aliases (``*name``), which is what
+#: an "alias bomb" (a kilobyte that expands to gigabytes) inflates; a larger document is still
+#: accepted when its aliases at most double it.
+MAX_DESCRIPTION_BYTES = 16 * 1024 * 1024
+MAX_YAML_NODES = 1_000_000
+
+
+def _float_or_none(x: Any) -> float | None:
+    """`x` as a float (an integer too large for one: ±inf), None if it is not a number."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    try:
+        return float(x)
+    except OverflowError:
+        return math.copysign(math.inf, x)
 
 
 def _units(data: dict[str, Any], path: str) -> tuple[str, str]:
@@ -214,10 +259,7 @@ def read_units(path: str | os.PathLike[str]) -> tuple[str, str]:
     """The units ``(length_unit, angle_unit)`` that a description file states, e.g.
     ``("mm", "deg")``; ``("m", "rad")`` where it states none."""
     p = str(path)
-    try:
-        text = Path(p).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DescriptionError(f"{p}: cannot read: {exc}") from None
+    text = _read_text(p)
     if description_format(p) == "toml":
         try:
             data = tomllib.loads(text)
@@ -240,15 +282,27 @@ def _scale_translation(T: np.ndarray, factor: float) -> np.ndarray:
 def load_description(path: str | os.PathLike[str], *, as_model: bool = False) -> Any:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
     (kind "dh"; the exact `Chain` for a table with a non-zero ``beta``), or a `Chain` (kind
-    "poe"); with `as_model`, a DH file as a `kinchain.calibration.KinematicModel`."""
+    "poe"); with `as_model`, a DH file as a `kinchain.calibration.KinematicModel`. Files over
+    `MAX_DESCRIPTION_BYTES` are refused."""
     p = str(path)
+    return loads_description(_read_text(p), p, fmt=description_format(p), as_model=as_model)
+
+
+def _read_text(p: str) -> str:
+    """The text of description file `p`, read with the size limit (one error naming it)."""
+    if Path(p).exists() and not Path(p).is_file():  # a FIFO would block, /dev/zero never end
+        raise DescriptionError(f"{p}: not a regular file")
     try:
-        text = Path(p).read_text(encoding="utf-8")
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_DESCRIPTION_BYTES + 1)
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise DescriptionError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DescriptionError(f"{p}: cannot read: {exc}") from None
-    return loads_description(text, p, fmt=description_format(p), as_model=as_model)
+    if len(text) > MAX_DESCRIPTION_BYTES:
+        raise DescriptionError(f"{p}: larger than the limit of {MAX_DESCRIPTION_BYTES} bytes")
+    return text
 
 
 def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml", as_model: bool = False) -> Any:
@@ -256,11 +310,17 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml", a
     ``"toml"`` or ``"yaml"``. A DH table may carry Hayati's ``beta`` per joint (modified
     convention): it then loads as the exact `Chain` (a `DHRobot` when every β is 0), or with
     `as_model` as the `kinchain.calibration.KinematicModel` (the table as data)."""
+    if len(text) > MAX_DESCRIPTION_BYTES:
+        raise DescriptionError(f"{path}: larger than the limit of {MAX_DESCRIPTION_BYTES} bytes")
     if fmt == "toml":
         path = _Source(path, text)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
+            raise DescriptionError(f"{path}: invalid TOML: {exc}") from None
+        except RecursionError:
+            raise DescriptionError(f"{path}: invalid TOML: arrays or tables nest too deeply") from None
+        except ValueError as exc:  # e.g. an integer past Python's digit limit
             raise DescriptionError(f"{path}: invalid TOML: {exc}") from None
     elif fmt == "yaml":
         data, lines = _parse_yaml(text, path)
@@ -306,7 +366,9 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml", a
         else:
             limits.append([-math.inf, math.inf])
     if len(set(names)) != len(names):
-        raise DescriptionError(f"{path}: duplicate joint names {sorted({n for n in names if names.count(n) > 1})}")
+        seen: set[str] = set()
+        dups = {n for n in names if n in seen or seen.add(n)}  # type: ignore[func-returns-value]
+        raise DescriptionError(f"{path}: duplicate joint names {sorted(dups)}")
     lim = None
     if any_limits:  # revolute limits are angles, prismatic ones lengths
         lim = np.array(limits) * np.where(np.array(types) == "revolute", af, lf)[:, None]
@@ -438,13 +500,17 @@ _YAML_LOADER: Any = None
 
 
 def _yaml_loader() -> Any:
-    """PyYAML's SafeLoader, plus YAML 1.2 floats: PyYAML follows YAML 1.1, where ``1e-05``
-    (no dot; what ``repr`` writes) is a string."""
+    """PyYAML's safe loader (libyaml's C one where available), plus YAML 1.2 floats: PyYAML
+    follows YAML 1.1, where ``1e-05`` (no dot; what ``repr`` writes) is a string."""
     global _YAML_LOADER
     if _YAML_LOADER is None:
         yaml = _require_yaml()
 
-        class Loader(yaml.SafeLoader):  # type: ignore[name-defined]
+        # libyaml's C loader when PyYAML has it (about 10x faster; its parser refuses nesting
+        # deeper than 1000), else the pure-Python one; both build no Python objects
+        base = getattr(yaml, "CSafeLoader", None) or yaml.SafeLoader
+
+        class Loader(base):  # type: ignore[valid-type,misc]
             pass
 
         Loader.add_implicit_resolver(
@@ -461,14 +527,30 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
     top, ``(i, key)`` in joint i, ``(i, None)`` for the start of joint i."""
     yaml = _require_yaml()
     loader = _yaml_loader()
+    parser = loader(text)
     try:
-        root = yaml.compose(text, Loader=loader)
-        data = yaml.load(text, Loader=loader)
+        # one parse: the node graph is checked for alias bombs, then constructed
+        root = parser.get_single_node()
+        expanded, distinct = _expanded_nodes(root, yaml)
+        if expanded > max(MAX_YAML_NODES, 2 * distinct):  # a large file is fine, a bomb is not
+            raise DescriptionError(
+                f"{path}: refused YAML: its aliases expand {distinct} nodes to more than "
+                f"{max(MAX_YAML_NODES, 2 * distinct)} (an alias bomb?)"
+            )
+        data = None if root is None else parser.construct_document(root)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else path
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise DescriptionError(f"{where}: invalid YAML: {problem}") from None
+    except RecursionError:
+        raise DescriptionError(f"{path}: invalid YAML: sequences or mappings nest too deeply") from None
+    except ValueError as exc:  # e.g. an integer past Python's digit limit
+        if isinstance(exc, KinchainError):
+            raise
+        raise DescriptionError(f"{path}: invalid YAML: {exc}") from None
+    finally:
+        parser.dispose()
     lines: dict[tuple[int | None, str | None], int] = {}
     if isinstance(root, yaml.MappingNode):
         for key, value in root.value:
@@ -480,6 +562,37 @@ def _parse_yaml(text: str, path: str) -> tuple[Any, dict[tuple[int | None, str |
                         for k, _ in item.value:
                             lines[(i, str(k.value))] = k.start_mark.line + 1
     return data, lines
+
+
+def _expanded_nodes(root: Any, yaml: Any) -> tuple[float, int]:
+    """How many nodes the YAML node graph `root` has with every alias expanded (a node that
+    aliases share counts once per use; inf for a recursive alias), and how many distinct
+    nodes it has; in time linear in the graph, without expanding it."""
+    if root is None:
+        return 0, 0
+    size: dict[int, int] = {}
+    open_: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in size:
+            continue
+        if not done and id(node) in open_:  # an alias to an enclosing node: infinite
+            return math.inf, len(size)
+        if isinstance(node, yaml.MappingNode):
+            kids = [n for pair in node.value for n in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            kids = list(node.value)
+        else:
+            size[id(node)] = 1
+            continue
+        if done:
+            size[id(node)] = 1 + sum(size[id(k)] for k in kids)  # exact: ints do not overflow
+        else:
+            open_.add(id(node))
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in size)
+    return size[id(root)], len(size)
 
 
 # ------------------------------------------------------------------------------------ writing

@@ -18,7 +18,9 @@ MJCF_SUFFIXES = (".xml", ".mjcf")
 DESCRIPTION_SUFFIXES = (".toml", ".yaml", ".yml")
 
 
-def load_model(source: str | os.PathLike[str] | Chain | DHRobot, **params: Any) -> Chain | DHRobot:
+def load_model(
+    source: str | os.PathLike[str] | Chain | DHRobot, *, allow_xacro: bool = False, **params: Any
+) -> Chain | DHRobot:
     """The robot as it is described: a `DHRobot` for DH sources, otherwise a `Chain`.
 
     `source` is a built-in robot name (see `kinchain.robots.names`), a path to a TOML or
@@ -26,6 +28,8 @@ def load_model(source: str | os.PathLike[str] | Chain | DHRobot, **params: Any) 
     (``xacro_args={...}`` passes xacro arguments), a MuJoCo MJCF file (``.xml``, ``.mjcf``),
     or a `Chain`/`DHRobot` (returned as is).
     `params` go to a built-in robot's builder (link lengths) or to the URDF loader.
+    A ``.xacro`` file is refused unless ``allow_xacro=True``: expanding it evaluates the
+    Python expressions in the file (see docs/security.md).
     """
     if isinstance(source, (Chain, DHRobot)):
         if params:
@@ -49,7 +53,7 @@ def load_model(source: str | os.PathLike[str] | Chain | DHRobot, **params: Any) 
             urdf = importlib.import_module("kinchain.urdf")
         except ImportError as exc:  # pragma: no cover - the URDF module ships with kinchain
             raise KinchainError(f"{text}: URDF support is unavailable: {exc}") from exc
-        return urdf.load_urdf(path, **params)
+        return urdf.load_urdf(path, allow_xacro=allow_xacro, **params)
     if lower.endswith(MJCF_SUFFIXES):
         if not path.exists():
             raise KinchainError(f"{text}: no such file")
@@ -77,6 +81,7 @@ def load(
     *,
     base: str | None = None,
     tip: str | None = None,
+    allow_xacro: bool = False,
     **params: Any,
 ) -> Chain:
     """Load a robot as a `Chain` from a built-in name, a file path, or a model.
@@ -91,6 +96,10 @@ def load(
         Frames (link names) between which to take the chain; the result is expressed in the
         `base` frame. For a URDF these pick the chain in the tree, for MJCF they name bodies
         or sites.
+    allow_xacro : bool
+        Expand a ``.xacro`` file (refused otherwise): xacro evaluates the Python expressions in
+        the file, so only for files you trust; kinchain runs them restricted, in a separate
+        process with time and memory limits.
     **params
         Link lengths of a parameterised built-in robot (``load("planar3r", L1=0.5)``) or
         options of the URDF loader.
@@ -104,7 +113,7 @@ def load(
     if isinstance(source, (str, os.PathLike)):
         lower = os.fspath(source).lower()
         if lower.endswith(URDF_SUFFIXES + MJCF_SUFFIXES):
-            model = load_model(source, base=base, tip=tip, **params)
+            model = load_model(source, base=base, tip=tip, allow_xacro=allow_xacro, **params)
             base = tip = None
         else:
             model = load_model(source, **params)

@@ -32,6 +32,10 @@ def add_robot_argument(p: argparse.ArgumentParser) -> None:
                    help="link length of a parameterised built-in robot, e.g. --param L1=0.5 (m)")
     p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
                    help="argument passed to xacro when ROBOT is a .xacro file")
+    p.add_argument("--allow-xacro", action="store_true",
+                   help="expand a .xacro ROBOT (refused otherwise): xacro runs the Python "
+                   "expressions in the file, so only for files you trust (they run restricted, "
+                   "in a separate time- and memory-limited process)")
 
 
 def robot_params(args: argparse.Namespace) -> dict[str, Any]:
@@ -71,18 +75,25 @@ def parse_robot_urdf(args: argparse.Namespace) -> UrdfRobot:
     """The whole URDF tree of ROBOT (a URDF/xacro file), expanded with --xacro-arg."""
     from kinchain.urdf import parse_urdf
 
-    return parse_urdf(args.robot, xacro_args=robot_params(args).get("xacro_args"))
+    return parse_urdf(
+        args.robot, xacro_args=robot_params(args).get("xacro_args"), allow_xacro=allow_xacro(args)
+    )
+
+
+def allow_xacro(args: argparse.Namespace) -> bool:
+    """Whether --allow-xacro was given."""
+    return bool(getattr(args, "allow_xacro", False))
 
 
 def load_robot(args: argparse.Namespace) -> Chain:
     """The `Chain` that ROBOT, --base, --tip, --param and --xacro-arg select."""
-    return load(args.robot, base=args.base, tip=args.tip, **robot_params(args))
+    return load(args.robot, base=args.base, tip=args.tip, allow_xacro=allow_xacro(args), **robot_params(args))
 
 
 def load_robot_model(args: argparse.Namespace) -> Chain | DHRobot:
     """The robot as described (a `DHRobot` for DH sources); --base/--tip refused for DH."""
     if args.base is None and args.tip is None:
-        return load_model(args.robot, **robot_params(args))
+        return load_model(args.robot, allow_xacro=allow_xacro(args), **robot_params(args))
     return load_robot(args)
 
 
@@ -163,46 +174,85 @@ def split_names(items: Iterable[str]) -> list[str]:
 def check_description_output(
     path: str, inputs: Iterable[str] = (), *, force: bool = False, what: str = "a description file"
 ) -> None:
-    """Refuse an output path that is not a description file (.toml, .yaml, .yml) and, without
-    `force`, one that is the same file as one of `inputs`; call before any work is done."""
+    """Refuse an output path that is not a description file (.toml, .yaml, .yml), one that
+    `check_outputs` refuses and, without `force`, one that is the same file as one of
+    `inputs`; call before any work is done."""
     if not path.lower().endswith(DESCRIPTION_SUFFIXES):
         raise KinchainError(
             f"{path}: expected {what} ending in {', '.join(DESCRIPTION_SUFFIXES)} (TOML or YAML)"
         )
-    out = Path(path)
-    if force or not out.exists():
-        return
-    for src in inputs:
-        if Path(src).exists() and os.path.samefile(out, src):
-            raise KinchainError(
-                f"{path}: is the input file {src}; refusing to overwrite it (use --force)"
-            )
+    check_outputs({"the output": path}, inputs, force)
 
 
 def check_outputs(
     outputs: dict[str, str | None], inputs: Iterable[str | None], force: bool | None = None
 ) -> None:
-    """Refuse two outputs on one path, an output in a missing folder and an output on an input
-    file (unless `force`; None: the command has no --force). Run before anything is written,
-    so that a command writes every output file or none. ``-`` (stdout) is always fine."""
+    """Refuse two outputs on one path, an output in a missing folder, an output that cannot be
+    written (a directory, a socket, a read-only file: `kinchain._atomic.check_writable`) and
+    an output on an input file, through symbolic or hard links too (unless `force`; None: the
+    command has no --force). Run before anything is written, so that a command writes every
+    output file or none. ``-`` (stdout) is always fine."""
+    from kinchain._atomic import check_writable
+
     seen: dict[str, str] = {}
-    inputs = list(inputs)
+    sources = [src for src in inputs if src and src != "-"]
     for flag, path in outputs.items():
         if path is None or path == "-":
             continue
         out = Path(path)
-        key = os.path.abspath(out)
+        key = os.path.realpath(out)
         if key in seen:
             raise KinchainError(f"{path}: given to both {seen[key]} and {flag}")
         seen[key] = flag
-        if not out.parent.is_dir():
+        if not Path(key).parent.is_dir():
             raise KinchainError(f"{path}: cannot write {flag}: no folder {str(out.parent)!r}")
+        check_writable(out)
         if force or not out.exists():
             continue
-        for src in inputs:
-            if src and Path(src).exists() and os.path.samefile(out, src):
+        for src in sources:
+            if _same_file(out, src):
                 hint = " (use --force)" if force is not None else ""
                 raise KinchainError(f"{path}: is the input file {src}; refusing to overwrite it{hint}")
+
+
+def _same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file (links followed); False when either is missing."""
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_count(n: int, flag: str, per_item: int, *, minimum: int = 1, what: str = "samples") -> None:
+    """Refuse a count option below `minimum`, or one whose ``n x per_item`` numbers (what one
+    sample, pose or row costs) pass `kinchain.kinematics.derive.MAX_SAMPLED_VALUES`; checked
+    before anything is allocated, so ``-n 1000000000`` is one line, not a MemoryError."""
+    from kinchain.kinematics.derive import MAX_SAMPLED_VALUES
+
+    if n < minimum:
+        expected = f"a positive number of {what}" if minimum == 1 else f"at least {minimum} {what}"
+        raise KinchainError(f"{flag}: expected {expected}, got {n}")
+    most = MAX_SAMPLED_VALUES // max(int(per_item), 1)
+    if n > most:
+        raise KinchainError(
+            f"{flag}: at most {most} for this robot ({per_item} numbers each; "
+            f"{MAX_SAMPLED_VALUES:.0e} in all bounds time and memory), got {n}"
+        )
+
+
+def dumps_json(obj: Any, what: str = "the result", **kwargs: Any) -> str:
+    """`json.dumps` that refuses non-finite numbers: JSON has no Infinity or NaN (Python's
+    default writes them, and strict readers reject the file). `what` names the data in the
+    one-line error (e.g. a pose that overflowed)."""
+    import json
+
+    try:
+        return json.dumps(obj, allow_nan=False, **kwargs)
+    except ValueError:
+        raise KinchainError(
+            f"{what} holds non-finite numbers (inf or nan, e.g. an overflow), which JSON cannot "
+            "represent; refusing to write invalid JSON"
+        ) from None
 
 
 def write_output(path: str, text: str) -> bool:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from kinchain.cli import _deploy
-from kinchain.cli._common import add_robot_argument, check_description_output, geom_tolerance, load_robot
+from kinchain.cli._common import add_robot_argument, check_description_output, dumps_json, geom_tolerance, load_robot
 from kinchain.description import save_description
 from kinchain.kinematics.derive import GEOM_TOL, DerivedDH, derive_dh
 
@@ -311,7 +311,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.format == "csv":
         text = format_csv(res, args.degrees, args.mm)
     elif args.format == "json":
-        text = json.dumps(as_dict(res, args.degrees, args.mm), indent=2, ensure_ascii=False)
+        text = dumps_json(as_dict(res, args.degrees, args.mm), "the DH table", indent=2, ensure_ascii=False)
     else:
         text = format_yaml(as_dict(res, args.degrees, args.mm))
     if args.output:

@@ -9,6 +9,7 @@ from typing import Any
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
+    check_outputs,
     is_mjcf,
     is_urdf,
     load_robot,
@@ -44,6 +45,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kinchain import urdf
+
+    check_outputs({"-o": args.output}, [args.robot])
     if args.tree:
         if not is_urdf(args) and not is_mjcf(args):
             raise KinchainError("--tree is for URDF/xacro and MJCF robots")

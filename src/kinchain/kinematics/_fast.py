@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
-from kinchain.lie.se3 import _inv, _screw_line
+from kinchain.lie.se3 import _inv, _screw_line, cross3
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
@@ -115,6 +115,8 @@ def compiled(chain: Chain, backend: str | None, mode: int, frame: int, q: Any) -
                 set_backend("fast")  # raises the explanatory error
             return None
         kern = kernels(chain)
+    if isinstance(q, np.ndarray) and not (q.flags.aligned and q.flags.c_contiguous):
+        q = np.require(q, requirements=["C", "A"])  # e.g. a view into a packed buffer
     out = _ck.one(kern.cap, mode, frame, q)  # one configuration: the hot case
     return out if out is not None else kern.run(mode, frame, q)
 
@@ -125,7 +127,7 @@ def _axis_frame(z: FloatArray, origin: FloatArray) -> FloatArray:
     a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = a - np.dot(a, z) * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     G = np.eye(4)
     G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, y, z, origin
     return G

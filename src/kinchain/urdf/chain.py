@@ -19,6 +19,7 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
+from kinchain.lie.se3 import cross3
 from kinchain.urdf.model import Joint, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning
 
@@ -114,13 +115,20 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
     screws: list[np.ndarray] = []
     moving: list[Joint] = []
     for j in path:
-        T = T @ j.origin.matrix
+        with np.errstate(over="ignore", invalid="ignore"):
+            T = T @ j.origin.matrix
+        if not np.isfinite(T).all():
+            # huge but finite origins (1e300) compose to inf: say which joint, in which file
+            raise KinchainError(
+                f"{robot.source}:{j.line}: joint {j.name!r}: the pose of link {j.child!r} overflows "
+                "(its origins add up past the largest float)"
+            )
         if j.is_moving:
             a = T[:3, :3] @ np.asarray(j.axis)
             if j.type == "prismatic":
                 s = np.concatenate([np.zeros(3), a])
             else:
-                s = np.concatenate([a, -np.cross(a, T[:3, 3])])
+                s = np.concatenate([a, -cross3(a, T[:3, 3])])
             screws.append(s)
             moving.append(j)
         homes.append(T)
