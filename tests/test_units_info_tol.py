@@ -240,7 +240,7 @@ def test_xarm_urdfs_with_rounded_right_angles_are_articulated(capsys):
     x7 = kinchain.load(_data_file("erd", *XARM7))
     c7 = classify(x7)
     assert c7.arm_type == "articulated" and c7.joints == (1, 2, 4), c7.reason
-    x6 = kinchain.load(_data_file("rtbdata", *XARM6))
+    x6 = kinchain.load(_data_file("rtbdata", *XARM6), allow_xacro=True)
     c6 = classify(x6)
     assert c6.arm_type == "articulated" and "⊥" in c6.reason, c6.reason
     # with a tolerance tighter than the files' rounding (3.7e-6 rad) they are not, and the
@@ -248,9 +248,9 @@ def test_xarm_urdfs_with_rounded_right_angles_are_articulated(capsys):
     tight = classify(x6, tol=1e-7)
     assert tight.arm_type == "other"
     assert "outside the tolerance" in tight.reason and "at 90° (" not in tight.reason
-    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6), "--geom-tol", "1e-7")
+    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6), "--geom-tol", "1e-7", "--allow-xacro")
     assert "arm type: other" in out
-    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6))
+    _rc, out, _ = run(capsys, "info", _data_file("rtbdata", *XARM6), "--allow-xacro")
     assert "arm type: articulated" in out
 
 

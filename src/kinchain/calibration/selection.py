@@ -23,14 +23,14 @@ from kinchain.calibration.model import KinematicModel, as_model
 __all__ = ["DEFAULT_CANDIDATES", "Selection", "cross_validate", "select_model"]
 
 #: Candidates tried by ``level="auto"`` (keywords of `calibrate`): the three levels by least
-#: squares, the full model with parameter selection (t thresholds), and the full model with
-#: the default prior at strengths a factor √2 apart (factors of `DEFAULT_PRIOR`).
+#: squares, the full model with parameter selection (t < 2), and the full model with the
+#: default prior at strengths a factor √2 apart, × 0.5 … 4 (factors of `DEFAULT_PRIOR`).
 DEFAULT_CANDIDATES: tuple[dict[str, Any], ...] = (
     {"level": "registration"},
     {"level": "offsets"},
     {"level": "full"},
     {"level": "full", "select": 2.0},
-    *({"level": "full", "prior": round(2.0 ** (k / 2), 3)} for k in range(-2, 4)),
+    *({"level": "full", "prior": round(2.0 ** (k / 2), 3)} for k in range(-2, 5)),
 )
 
 
@@ -130,6 +130,28 @@ def cross_validate(
     return pos, rot
 
 
+def estimated_noise(nominal: KinematicModel, meas: Measurements, options: dict[str, Any]) -> dict[str, float]:
+    """``{"sigma_pos": …, "sigma_rot": …}`` from the residual of an offsets-level fit, for the
+    components whose noise neither the file (sigma columns) nor `options` states; {} if stated."""
+    from kinchain.calibration.solver import calibrate
+
+    want_pos = meas.sigma_pos is None and options.get("sigma_pos") is None
+    want_rot = meas.rotation is not None and meas.sigma_rot is None and options.get("sigma_rot") is None
+    if not (want_pos or want_rot):
+        return {}
+    res = calibrate(nominal, meas, **{**options, "level": "offsets", "checks": False, "callback": None})
+    n_est = sum(1 for p in res.parameters if p["status"] == "estimated")
+    r = 3 if meas.rotation is None or options.get("position_only") else 6
+    dof = max(meas.n_poses * r - n_est, 1)
+    share = meas.n_poses * r / dof  # the residual's degrees of freedom
+    out: dict[str, float] = {}
+    if want_pos:
+        out["sigma_pos"] = max(float(res.fit_after.pos_rms) * np.sqrt(share / 3.0), 1e-9)
+    if want_rot and res.fit_after.rot_rms is not None:
+        out["sigma_rot"] = max(float(res.fit_after.rot_rms) * np.sqrt(share / 3.0), 1e-12)
+    return out
+
+
 def select_model(
     robot: Any,
     meas: Measurements,
@@ -155,6 +177,19 @@ def select_model(
         raise KinchainError(f"{meas.source}: model choice by cross-validation needs at least 3 poses")
     table: list[dict[str, Any]] = []
     notes: list[str] = []
+    # A prior's strength is relative to the stated measurement noise (the MAP cost is
+    # Σ(e/σ)² + Σ(δ/σ_prior)²): where none is stated, use the noise the data show at the offsets
+    # level, so that the prior factors mean the same whatever default σ would have applied.
+    noise = estimated_noise(nominal, meas, options)
+    options.update(noise)
+    if noise:
+        notes.append(
+            "no measurement noise stated: using the residual noise of the offsets-level fit, "
+            + ", ".join(
+                f"sigma_pos = {v * 1e3:.4g} mm" if key == "sigma_pos" else f"sigma_rot = {v:.4g} rad"
+                for key, v in noise.items()
+            )
+        )
     for cand in candidates:
         c = {"level": "full", **dict(cand)}
         try:
@@ -170,4 +205,5 @@ def select_model(
         raise KinchainError(f"{meas.source}: no candidate model could be cross-validated: {'; '.join(notes)}")
     choice = {key: best[key] for key in ("level", "prior", "select") if best.get(key) is not None}
     choice.setdefault("level", "full")
+    choice.update(noise)  # the final fit uses the same noise as the candidates
     return Selection(table=table, choice=choice, k=k, repeats=int(repeats), notes=notes)

@@ -267,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr)
 
         sel = select_model(nominal, fit, progress=cv_progress, **common)
-        res = calibrate(nominal, fit, holdout=holdout, callback=progress, **sel.choice, **common)
+        res = calibrate(nominal, fit, holdout=holdout, callback=progress, **{**common, **sel.choice})
         res = replace(res, cross_validation=sel)
     else:
         res = calibrate(

@@ -213,7 +213,19 @@ def _header_order(
     return idx, len(fields)
 
 
-def _lines(fh: TextIO, path: str) -> Iterator[tuple[int, int, str]]:
+class Prepended:
+    """A text stream that first gives back `head` (lines already read, e.g. to look at the
+    header) and then reads on from `fh`, with `readline(limit)` as `_lines` needs."""
+
+    def __init__(self, head: list[str], fh: TextIO) -> None:
+        self.head = list(head)
+        self.fh = fh
+
+    def readline(self, limit: int = -1) -> str:
+        return self.head.pop(0) if self.head else self.fh.readline(limit)
+
+
+def _lines(fh: Any, path: str) -> Iterator[tuple[int, int, str]]:
     """``(line number, characters read so far, stripped text)`` of every data line."""
     consumed = 0
     lineno = 0
@@ -234,7 +246,7 @@ def _lines(fh: TextIO, path: str) -> Iterator[tuple[int, int, str]]:
             yield lineno, consumed, s
 
 
-def _chunks(fh: TextIO, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]]:
+def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]]:
     """Yield (characters read so far, q array (rows, dof)) chunks; bad rows raise with their line."""
     n = chain.dof
     order: list[int] | None = None

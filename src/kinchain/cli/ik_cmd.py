@@ -17,7 +17,6 @@ poses instead.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
 import sys
@@ -28,6 +27,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from kinchain._atomic import atomic_output
+from kinchain._table import MAX_LINE
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
@@ -38,7 +38,7 @@ from kinchain.cli._common import (
     revolute_mask,
     to_radians,
 )
-from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, _chunks, _open_input, _Progress
+from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, Prepended, _chunks, _open_input, _Progress
 from kinchain.kinematics.chain import Chain
 from kinchain.lie import coords
 
@@ -147,7 +147,9 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
     """Chunks of target rows; the number of columns (3, 7 or 12) from the first data line."""
     head: list[str] = []
     width = None
-    for line in fh:
+    while line := fh.readline(MAX_LINE + 1):
+        if len(line) > MAX_LINE:
+            raise KinchainError(f"{path}: line {len(head) + 1}: longer than {MAX_LINE:,} characters")
         head.append(line)
         s = line.strip()
         if not s or s.startswith("#"):
@@ -172,8 +174,7 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
         raise KinchainError(f"{path}: no targets found")
     if width not in POSE_COLUMNS:
         raise KinchainError(f"{path}: line {len(head)}: expected 3, 7 or 12 values per row, got {width}")
-    rest = itertools.chain(head, fh)
-    yield from _chunks(rest, path, _Columns(POSE_COLUMNS[width]))  # type: ignore[arg-type]
+    yield from _chunks(Prepended(head, fh), path, _Columns(POSE_COLUMNS[width]))  # type: ignore[arg-type]
 
 
 def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
