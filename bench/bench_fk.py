@@ -352,7 +352,7 @@ def bench_robot(name: str, sizes: list[int], repeats: int, anchors: dict[str, An
     other = alternate({
         "fk float32": (lambda: chain.fk(Q32), 1, N),
         "fk_all": (lambda: chain.fk_all(Q), 1, N),
-        "jacobian body": (lambda: chain.jacobian(Q, "body"), 1, N),
+        "jacobian body": (lambda: chain.jacobian(Q, kind="body"), 1, N),
     }, repeats)
     found["other"] = other
 

@@ -96,8 +96,8 @@ def test_jacobians_match_finite_differences_on_the_manifold(name):
     rng = np.random.default_rng(1)
     for q in random_q(rng, chain, (5,)):
         Js_fd, Jb_fd = _central_twists(chain, q)
-        assert_close(chain.jacobian(q, "space"), Js_fd, atol=1e-8)
-        assert_close(chain.jacobian(q, frame="body"), Jb_fd, atol=1e-8)
+        assert_close(chain.jacobian(q, kind="space"), Js_fd, atol=1e-8)
+        assert_close(chain.jacobian(q, kind="body"), Jb_fd, atol=1e-8)
 
 
 @given(seeds)
@@ -121,12 +121,12 @@ def test_first_order_motion_T_q_plus_delta(seed):
 def test_body_jacobian_is_adjoint_of_space_jacobian(name):
     chain = kinchain.load(name)
     q = random_q(np.random.default_rng(2), chain, (100,))
-    Js, Jb = chain.jacobian(q, "space"), chain.jacobian(q, "body")
+    Js, Jb = chain.jacobian(q, kind="space"), chain.jacobian(q, kind="body")
     Ad_bs = se3.adjoint(se3.inv(chain.fk(q)))
     assert_close(Jb, Ad_bs @ Js, atol=ATOL)
     # the methods' reference path is exactly the functional form
-    assert_close(jacobian_space(chain.screws, q), chain.jacobian(q, "space", backend="numpy"), atol=0)
-    assert_close(jacobian_body(chain.body_screws, q), chain.jacobian(q, "body", backend="numpy"), atol=0)
+    assert_close(jacobian_space(chain.screws, q), chain.jacobian(q, kind="space", backend="numpy"), atol=0)
+    assert_close(jacobian_body(chain.body_screws, q), chain.jacobian(q, kind="body", backend="numpy"), atol=0)
     assert_close(jacobian_space(chain.screws, q), Js, atol=ATOL)
 
 
@@ -134,7 +134,7 @@ def test_jacobian_at_home_columns_are_screws():
     chain = kinchain.load("ur5")
     q0 = np.zeros(6)
     np.testing.assert_array_equal(chain.jacobian(q0), chain.screws.T)
-    assert_close(chain.jacobian(q0, "body"), chain.body_screws.T, atol=1e-15)
+    assert_close(chain.jacobian(q0, kind="body"), chain.body_screws.T, atol=1e-15)
 
 
 # ----------------------------------------------------------------------------- batches
@@ -146,8 +146,8 @@ def test_batched_call_equals_loop(shape, what):
         "fk_space": lambda q: chain.fk(q),
         "fk_body": lambda q: chain.fk(q, method="body"),
         "fk_all": chain.fk_all,
-        "jac_s": lambda q: chain.jacobian(q, "space"),
-        "jac_b": lambda q: chain.jacobian(q, "body"),
+        "jac_s": lambda q: chain.jacobian(q, kind="space"),
+        "jac_b": lambda q: chain.jacobian(q, kind="body"),
         "frame": lambda q: chain.fk(q, frame="frame4"),
     }
     f = calls[what]
@@ -211,8 +211,8 @@ def test_with_base_and_with_tool(seed):
     # spatial twists transform with Ad_{T_s0}; body twists of the tool with Ad_{T_nb^-1}
     assert_close(mounted.jacobian(q), se3.adjoint(T_s0) @ chain.jacobian(q),
                                atol=1e-11)
-    assert_close(mounted.jacobian(q, "body"),
-                               se3.adjoint(se3.inv(T_nb)) @ chain.jacobian(q, "body"), atol=1e-11)
+    assert_close(mounted.jacobian(q, kind="body"),
+                               se3.adjoint(se3.inv(T_nb)) @ chain.jacobian(q, kind="body"), atol=1e-11)
     assert mounted.frame_names[-1] == "tool" and "tool_flange" in mounted.frame_names
 
 
@@ -362,7 +362,8 @@ def test_chain_constructor_validation():
     (lambda c: c.fk([0, 0, 0, 0, 0, np.nan]), "`q`.*finite"),
     (lambda c: c.fk("000000"), "`q`"),
     (lambda c: c.fk(np.zeros(6), method="dh"), "`method`"),
-    (lambda c: c.jacobian(np.zeros(6), frame="world"), "`frame`"),
+    (lambda c: c.jacobian(np.zeros(6), kind="sideways"), "`kind`"),
+    (lambda c: c.jacobian(np.zeros(6), frame="world"), "unknown frame"),
     (lambda c: c.jacobian(np.zeros(3)), "`q`"),
     (lambda c: c.fk_all(np.zeros(4)), "`q`"),
 ])

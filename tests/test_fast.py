@@ -55,7 +55,7 @@ def _assert_all_routes(chain: Chain, q: np.ndarray, tol: float = TOL) -> None:
     np.testing.assert_allclose(chain.fk_all(q), chain.fk_all(q, backend="numpy"), rtol=0, atol=tol)
     for frame in ("space", "body"):
         np.testing.assert_allclose(
-            chain.jacobian(q, frame), chain.jacobian(q, frame, backend="numpy"), rtol=0, atol=tol
+            chain.jacobian(q, kind=frame), chain.jacobian(q, kind=frame, backend="numpy"), rtol=0, atol=tol
         )
 
 
@@ -82,7 +82,7 @@ def test_single_configuration_routes(name: str) -> None:
         for variant in (q, q.tolist()):
             for frame in ("space", "body"):
                 np.testing.assert_allclose(
-                    chain.jacobian(variant, frame), chain.jacobian(q, frame, backend="numpy"),
+                    chain.jacobian(variant, kind=frame), chain.jacobian(q, kind=frame, backend="numpy"),
                     rtol=0, atol=TOL,
                 )
             np.testing.assert_allclose(
@@ -191,10 +191,10 @@ def test_threaded_batches_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -
     ref = ur5.fk(q, backend="numpy")
     monkeypatch.setenv("KINCHAIN_NUM_THREADS", "3")
     np.testing.assert_allclose(ur5.fk(q), ref, atol=TOL)
-    Jt = ur5.jacobian(q, "body")
+    Jt = ur5.jacobian(q, kind="body")
     monkeypatch.setenv("KINCHAIN_NUM_THREADS", "1")
     np.testing.assert_array_equal(ur5.fk(q), ur5.fk(q))
-    np.testing.assert_array_equal(ur5.jacobian(q, "body"), Jt)  # threads change nothing
+    np.testing.assert_array_equal(ur5.jacobian(q, kind="body"), Jt)  # threads change nothing
 
 
 @pytest.mark.parametrize("shape", [(6,), (5, 6), (_fast.PARALLEL_MIN + 5, 6)])
@@ -242,7 +242,7 @@ def test_float32_accuracy() -> None:
         for got, ref in (
             (chain.fk(q32), exact),
             (chain.fk_all(q32), chain.fk_all(q32.astype(np.float64), backend="numpy")),
-            (chain.jacobian(q32, "body"), chain.jacobian(q32.astype(np.float64), "body",
+            (chain.jacobian(q32, kind="body"), chain.jacobian(q32.astype(np.float64), kind="body",
                                                           backend="numpy")),
         ):
             assert got.dtype == np.float32
@@ -348,7 +348,7 @@ def test_batched_calls_allocate_only_their_output() -> None:
     mimic.jacobian(Qm)
     tracemalloc.start()
     try:
-        J = mimic.jacobian(Qm, "body")
+        J = mimic.jacobian(Qm, kind="body")
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -413,7 +413,7 @@ def test_batched_calls_equal_the_loop_bit_for_bit() -> None:
         chain = kinchain.load(name)
         Q = _random_q(chain, (_fast.PARALLEL_MIN + 77,), seed=14)
         F, A = chain.fk(Q), chain.fk_all(Q)
-        Js, Jb = chain.jacobian(Q), chain.jacobian(Q, "body")
+        Js, Jb = chain.jacobian(Q), chain.jacobian(Q, kind="body")
         F32 = chain.fk(Q.astype(np.float32))
         for i in range(0, len(Q), 331):
             np.testing.assert_array_equal(F[i], chain.fk(Q[i]))
@@ -421,5 +421,5 @@ def test_batched_calls_equal_the_loop_bit_for_bit() -> None:
             np.testing.assert_array_equal(F[i], chain.fk(Q[i : i + 1])[0])
             np.testing.assert_array_equal(A[i], chain.fk_all(Q[i]))
             np.testing.assert_array_equal(Js[i], chain.jacobian(Q[i]))
-            np.testing.assert_array_equal(Jb[i], chain.jacobian(Q[i], "body"))
+            np.testing.assert_array_equal(Jb[i], chain.jacobian(Q[i], kind="body"))
             np.testing.assert_array_equal(F32[i], chain.fk(Q[i].astype(np.float32)))

@@ -122,7 +122,7 @@ def test_phi_without_rotation_error_is_the_adjoint_twist():
     names = model.param_names()
     cols = [names.index(f"theta{i + 1}") for i in range(6)]
     for k in range(4):
-        Js = chain.jacobian(q[k], frame="space")
+        Js = chain.jacobian(q[k], kind="space")
         w, v = Js[:3], Js[3:]
         vel = v + np.cross(w.T, Tb[k, :3, 3]).T
         np.testing.assert_allclose(Phi[k, :3, cols], w.T, atol=1e-12)

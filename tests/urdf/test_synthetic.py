@@ -133,5 +133,5 @@ def test_mimic_against_pinocchio_mimic_model(tmp_path):
         J = pin.computeFrameJacobian(
             model, data, qp, model.getFrameId("d", pin.FrameType.BODY), pin.LOCAL
         )
-        Jb = chain.jacobian(q, frame="body")  # [ω; v] rows, pinocchio is [v; ω]
+        Jb = chain.jacobian(q, kind="body")  # [ω; v] rows, pinocchio is [v; ω]
         np.testing.assert_allclose(Jb, np.vstack([J[3:], J[:3]]), atol=1e-12)

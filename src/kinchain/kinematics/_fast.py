@@ -256,6 +256,8 @@ class Kernels:
     def run(self, mode: int, frame: int, q: Any) -> FloatArray | None:
         """Batched kernel; None when q needs the reference path's checks (bad shape/type)."""
         if type(q) is not np.ndarray:
+            if type(q).__module__.startswith(("torch", "jax")):
+                return None  # tensors: the caller's autodiff path
             try:
                 q = np.asarray(q)
             except (TypeError, ValueError):

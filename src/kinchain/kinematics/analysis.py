@@ -204,7 +204,7 @@ def _sample_coords(chain: Chain, samples: int, seed: int, L: float) -> FloatArra
 def point_jacobian(chain: Chain, q: Any) -> FloatArray:
     """``[ṗ; ω]`` Jacobian (..., 6, dof): velocity of the body-fixed point at the origin of {b}
     and angular velocity, both in {s} (``ṗ = v_s + ω_s × p``)."""
-    J = chain.jacobian(q, frame="space")
+    J = chain.jacobian(q, kind="space")
     p = chain.fk(q)[..., :3, 3]
     Jw, Jv = J[..., :3, :], J[..., 3:, :]
     Jp = Jv + np.swapaxes(np.cross(np.swapaxes(Jw, -1, -2), p[..., None, :]), -1, -2)

@@ -12,6 +12,7 @@ chain has mimic joints). Units: m and rad.
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -26,7 +27,7 @@ from kinchain._validation import (
     check_transform,
     readonly_array,
 )
-from kinchain.kinematics import _fast, poe
+from kinchain.kinematics import _fast, autodiff, derivatives, poe
 from kinchain.lie.se3 import _adjoint_rows, _foot, _inv, _screw_line
 
 __all__ = ["JOINT_TYPES", "Chain"]
@@ -301,6 +302,9 @@ class Chain:
         the default set by ``KINCHAIN_BACKEND`` / `kinchain.set_backend`, or 'auto', 'fast',
         'numpy'; see ``docs/speed.md``); they agree with the numpy path to ~1e-15.
 
+        A torch tensor or JAX array q gives a tensor of its kind, dtype and device, in the
+        autodiff graph (see `kinchain.kinematics.autodiff` and ``docs/autodiff.md``).
+
         Examples
         --------
         >>> import kinchain
@@ -321,6 +325,8 @@ class Chain:
                 return out
         else:
             _fast.check_backend(backend)
+        if autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "fk", q, j, "space", backend)
         theta = self.joint_values(q)
         if frame is not None:
             m = self.frame_joints[j]
@@ -335,6 +341,8 @@ class Chain:
         out = _fast.compiled(self, backend, _fast.MODE_ALL, 0, q)
         if out is not None:
             return out
+        if autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "fk_all", q, 0, "space", backend)
         theta = self.joint_values(q)
         E = poe.joint_exponentials(self.screws, theta)
         batch = theta.shape[:-1]
@@ -349,26 +357,168 @@ class Chain:
         return out
 
     def jacobian(
-        self, q: Any, frame: Literal["space", "body"] = "space", *, backend: str | None = None
+        self,
+        q: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] | None = None,
+        backend: str | None = None,
     ) -> FloatArray:
-        """Space (``V_s = J_s q̇``) or body (``V_b = J_b q̇``) Jacobian, shape (..., 6, dof).
+        """Jacobian (..., 6, dof) of the end-effector (default) or of a named `frame`.
 
+        `kind` 'space' (default): ``V_s = J_s q̇``, the spatial twist ``[ω_s; v_s]``; 'body':
+        ``V_b = J_b q̇``, the twist in the frame's own axes (pinocchio's LOCAL); 'world':
+        ``[ω_s; ṗ_f]``, world-aligned axes at the frame's origin (pinocchio's
+        LOCAL_WORLD_ALIGNED, RTB's ``jacob0``). Columns of joints after the frame are zero.
         With mimic joints the column of a mimicking joint is added to its reference's column
-        times the multiplier (``J_q = J_θ @ coupling``). `backend` as in `fk`.
+        times the multiplier (``J_q = J_θ @ coupling``). `backend` as in `fk`; tensors as in
+        `fk`. The old spelling ``jacobian(q, "body")`` / ``frame="space"`` (the kind) still
+        works for one release with a `FutureWarning`.
         """
-        if frame not in ("space", "body"):
-            raise KinchainError(f"expected `frame` to be 'space' or 'body', got {frame!r}")
-        J = _fast.compiled(self, backend, _fast.MODE_JS if frame == "space" else _fast.MODE_JB, 0, q)
-        if J is not None:
-            return J
-        theta = self.joint_values(q)
-        if frame == "space":
-            J = poe.jacobian_space(self.screws, theta)
+        if frame is None and kind is None:
+            j, kind = len(self.frame_names) - 1, "space"
         else:
-            J = poe.jacobian_body(self.body_screws, theta)
+            j, kind = self._jacobian_args(frame, kind)
+        if autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "jacobian", q, j, kind, backend)
+        return self._jacobian_np(q, j, kind, backend)
+
+    def _jacobian_args(self, frame: str | int | None, kind: str | None) -> tuple[int, str]:
+        if isinstance(frame, str) and frame in ("space", "body") and frame not in self.frame_names:
+            if kind is not None and kind != frame:
+                raise KinchainError(f"expected `kind` only, got frame={frame!r} (the old spelling) and kind={kind!r}")
+            warnings.warn(
+                f"jacobian(q, frame={frame!r}) is deprecated: `frame` names a frame of the chain "
+                f"now; write jacobian(q, kind={frame!r})",
+                FutureWarning,
+                stacklevel=3,
+            )
+            frame, kind = None, frame
+        kind = derivatives.check_kind("space" if kind is None else kind)
+        j = len(self.frame_names) - 1 if frame is None else self.frame_index(frame)
+        return j, kind
+
+    def _jacobian_np(self, q: Any, j: int, kind: str, backend: str | None) -> FloatArray:
+        """`jacobian` of frame index j on numpy-like q (the numpy and compiled paths)."""
+        if j == len(self.frame_names) - 1 and kind != "world":
+            J = _fast.compiled(self, backend, _fast.MODE_JS if kind == "space" else _fast.MODE_JB, 0, q)
+            if J is not None:
+                return J
+            theta = self.joint_values(q)
+            if kind == "space":
+                J = poe.jacobian_space(self.screws, theta)
+            else:
+                J = poe.jacobian_body(self.body_screws, theta)
+        else:
+            J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+            if kind != "space":
+                J = derivatives.space_to_kind(J, self.fk(q, frame=j, backend=backend), kind)
         if self.coupling is not None:
             J = J @ self.coupling.astype(J.dtype)
         return J
+
+    def _space_jacobian_theta(
+        self, q: Any, backend: str | None, m: int | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Space Jacobian in the joint values θ (..., 6, n), columns from m on zeroed, and θ."""
+        theta = self.joint_values(q)
+        plain = self
+        if self.coupling is not None:
+            plain = self._cache.get("uncoupled")  # type: ignore[assignment]
+            if plain is None:
+                plain = self._replace(coupling=None, coupling_offset=None)
+                self._cache["uncoupled"] = plain
+        J = _fast.compiled(plain, backend, _fast.MODE_JS, 0, theta)
+        if J is None:
+            J = poe.jacobian_space(self.screws, theta)
+        if m is not None and m < self.n_joints:
+            J[..., m:] = 0.0
+        return J, theta
+
+    def _derivative_args(self, q: Any, frame: str | int | None, kind: str, what: str) -> tuple[int, str]:
+        if autodiff.is_tensor(q):
+            raise KinchainError(
+                f"{what} takes numpy arrays; for tensors differentiate `jacobian` with autodiff "
+                "(torch.func.jacfwd, jax.jacfwd)"
+            )
+        return len(self.frame_names) - 1 if frame is None else self.frame_index(frame), derivatives.check_kind(kind)
+
+    def hessian(
+        self,
+        q: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] = "space",
+        backend: str | None = None,
+    ) -> FloatArray:
+        """Kinematic Hessian ``H[..., :, i, j] = ∂J_i/∂q_j`` (..., 6, dof, dof) of the `kind`
+        Jacobian of `frame` (as `jacobian`); closed forms in `kinchain.kinematics.derivatives`,
+        vectorised numpy on the compiled space Jacobian.
+        """
+        j, kind = self._derivative_args(q, frame, kind, "hessian")
+        J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+        T = self.fk(q, frame=j, backend=backend)
+        H = derivatives.hessian_from_space(J, T, kind)
+        return derivatives.couple_hessian(H, self.coupling)
+
+    def jacobian_dot(
+        self,
+        q: Any,
+        qdot: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] = "space",
+        backend: str | None = None,
+    ) -> FloatArray:
+        """Time derivative ``J̇(q, q̇) = Σ_j ∂J/∂q_j q̇_j`` (..., 6, dof) of the `kind` Jacobian
+        of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``."""
+        j, kind = self._derivative_args(q, frame, kind, "jacobian_dot")
+        J, theta = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+        qd = check_array(qdot, "qdot", (self.dof,), dtype=theta.dtype)
+        if self.coupling is not None:
+            qd = qd @ self.coupling.T.astype(qd.dtype)
+        qd = np.broadcast_to(qd, theta.shape)
+        T = self.fk(q, frame=j, backend=backend)
+        D = derivatives.jdot_from_space(J, T, qd, kind)
+        if self.coupling is not None:
+            D = D @ self.coupling.astype(D.dtype)
+        return D
+
+    def analytic_jacobian(
+        self,
+        q: Any,
+        rep: str = "quat",
+        *,
+        seq: str | None = None,
+        frame: str | int | None = None,
+        return_singular: bool = False,
+        backend: str | None = None,
+    ) -> Any:
+        """Analytic Jacobian ``ẋ = J_a q̇`` (..., k + 3, dof) of the minimum coordinates
+        ``x = [φ; p] = kinchain.coords.coords_from_pose(T_sf(q), rep, seq=seq)``.
+
+        `rep` as in `coords_from_pose`: 'quat' / 'quat_xyzw' (k = 4; no singularity, but the
+        canonical sign w ≥ 0 flips at w = 0), 'euler' (with `seq`) / 'rpy' (k = 3; singular
+        at a gimbal lock, where ``ω = E(φ) φ̇`` has no inverse), 'rotvec' (k = 3; the chart
+        wraps at θ = π). Singular configurations (within 1e-7 rad) have NaN orientation rows
+        (Euler, rpy) and are flagged: ``return_singular=True`` returns ``(J_a, singular)``,
+        otherwise a `kinchain.coords.GimbalLockWarning` is issued.
+        """
+        derivatives.check_rep(rep, seq)
+        j, _ = self._derivative_args(q, frame, "world", "analytic_jacobian")
+        Jw = self._jacobian_np(q, j, "world", backend)
+        T = self.fk(q, frame=j, backend=backend)
+        Ja, singular = derivatives.analytic_from_world(Jw, T, rep, seq)
+        if return_singular:
+            return Ja, singular
+        derivatives.warn_singular(singular, rep)
+        return Ja
+
+    def parameters(self, like: Any) -> autodiff.ChainParameters:
+        """The screws, frame home poses and coupling as tensors of `like`'s library, dtype and
+        device (copies), for `kinchain.kinematics.autodiff.fk` / `fk_all` / `jacobian` with
+        ``params=``: gradients with respect to the geometry (learning, calibration)."""
+        return autodiff.parameters(self, like)
 
     # ---------------------------------------------------------------- base and tool
     def with_base(self, T_s0: Any) -> Chain:

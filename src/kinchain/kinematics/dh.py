@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError, check_array, check_limits, check_transform, readonly_array
+from kinchain.kinematics import autodiff
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
 from kinchain.lie.se3 import _adjoint
 
@@ -117,6 +118,8 @@ class DHRobot:
 
     def fk_all(self, q: Any) -> FloatArray:
         """Poses ``T_s0 T_0i`` of frames {0}, {1}, …, {n} and the tool {b}: (..., n + 2, 4, 4)."""
+        if autodiff.is_tensor(q):
+            return autodiff.fk_all_dh(self, q)  # type: ignore[no-any-return]
         return compose_all(self.base, dh_link_transforms(self, q), self.tool)
 
     def to_chain(self) -> Chain:
@@ -158,6 +161,8 @@ def dh_link_transforms(robot: DHRobot, q: Any) -> FloatArray:
     """The link transforms ``T_{i-1,i}(q_i)`` of every row, shape (..., n, 4, 4)."""
     if not isinstance(robot, DHRobot):
         raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
+    if autodiff.is_tensor(q):
+        return autodiff.dh_link_transforms(robot, q)  # type: ignore[no-any-return]
     q = check_array(q, "q", (robot.dof,))
     prism = np.array([t == "prismatic" for t in robot.joint_types])
     ang = robot.theta + np.where(prism, 0.0, q)
@@ -207,7 +212,14 @@ def compose_all(base: FloatArray, links: FloatArray, tool: FloatArray) -> FloatA
 
 
 def fk_dh(robot: DHRobot, q: Any) -> FloatArray:
-    """DH forward kinematics ``T_sb(q) = T_s0 T_01(q_1) ⋯ T_{n-1,n}(q_n) T_nb`` (..., 4, 4)."""
+    """DH forward kinematics ``T_sb(q) = T_s0 T_01(q_1) ⋯ T_{n-1,n}(q_n) T_nb`` (..., 4, 4).
+
+    A torch tensor or JAX array q gives that kind of array, differentiable
+    (`kinchain.kinematics.autodiff.fk_dh`, which also takes the DH numbers as tensors)."""
+    if autodiff.is_tensor(q):
+        if not isinstance(robot, DHRobot):
+            raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
+        return autodiff.fk_dh(robot, q)  # type: ignore[no-any-return]
     links = dh_link_transforms(robot, q)  # checks `robot` and `q` first
     return compose(robot.base, links, robot.tool)
 

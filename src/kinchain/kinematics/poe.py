@@ -5,6 +5,8 @@ Conventions: screws are rows ``[ω; v]`` of an ``(n, 6)`` array, expressed in th
 ``M = T_sb(0)``; joint values ``q`` have shape ``(..., n)`` (rad for revolute, m for prismatic).
 Jacobians are ``(..., 6, n)`` with rows ``[ω; v]``. Formulas are those of Lynch & Park,
 *Modern Robotics* (2017), eqs. 4.14 (space form), 4.16 (body form), 5.11 (J_s) and 5.18 (J_b).
+When any argument is a torch tensor or JAX array the call goes to the differentiable
+array-API twin in `kinchain.kinematics.autodiff` and returns that kind of array.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import FloatArray, check_array, check_transform
+from kinchain.kinematics import autodiff
 from kinchain.lie.se3 import _adjoint, _adjoint_rows, _exp, _inv
 
 __all__ = [
@@ -65,6 +68,8 @@ def fk_space(S: Any, M: Any, q: Any) -> FloatArray:
     >>> np.round(fk_space(S, M, [np.pi / 2, 0.0])[:3, 3], 12) + 0.0
     array([0., 2., 0.])
     """
+    if autodiff.is_tensor(S, M, q):
+        return autodiff.fk_space(S, M, q)
     S = _check_screws(S, "S")
     M = _check_home(M)
     q = _check_q(q, S.shape[0])
@@ -77,6 +82,8 @@ def fk_space(S: Any, M: Any, q: Any) -> FloatArray:
 
 def fk_body(B: Any, M: Any, q: Any) -> FloatArray:
     """Body-form PoE: ``T_sb(q) = M e^{[B_1] q_1} ⋯ e^{[B_n] q_n}`` (shapes as `fk_space`)."""
+    if autodiff.is_tensor(B, M, q):
+        return autodiff.fk_body(B, M, q)
     B = _check_screws(B, "B")
     M = _check_home(M)
     q = _check_q(q, B.shape[0])
@@ -95,6 +102,8 @@ def jacobian_space(S: Any, q: Any) -> FloatArray:
     ndarray, shape (..., 6, n)
         ``V_s = J_s q̇``, the spatial twist ``[ω_s; v_s]`` of the end-effector.
     """
+    if autodiff.is_tensor(S, q):
+        return autodiff.jacobian_space(S, q)
     S = _check_screws(S, "S")
     q = _check_q(q, S.shape[0])
     n = S.shape[0]
@@ -115,6 +124,8 @@ def jacobian_body(B: Any, q: Any) -> FloatArray:
     ndarray, shape (..., 6, n)
         ``V_b = J_b q̇``, the body twist of the end-effector in {b}.
     """
+    if autodiff.is_tensor(B, q):
+        return autodiff.jacobian_body(B, q)
     B = _check_screws(B, "B")
     q = _check_q(q, B.shape[0])
     n = B.shape[0]

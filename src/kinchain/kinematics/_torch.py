@@ -1,0 +1,110 @@
+"""Torch CPU tensors through the compiled kernels, with analytic backward passes (internal).
+
+For float32/float64 CPU tensors in eager mode, `Chain.fk`, `fk_all` and `jacobian` run the
+compiled kernels on the tensor's memory (no copy) inside a `torch.autograd.Function`, whose
+backward is the analytic one: for a scalar loss L of poses ``T_f(q)``,
+``∂T_f/∂θ_i = [J_s,i] T_f`` (i below the frame's joint count), so
+``∂L/∂θ_i = J_s,iᵀ g_f`` with g_f the 6-vector of ``G_f T_fᵀ`` paired with the twist's hat
+(``G_f = ∂L/∂T_f``); for a loss of a Jacobian, the kinematic Hessian is contracted instead.
+The backward is first order (`once_differentiable`); `torch.compile`, `torch.func`
+transforms, other devices and ``backend="numpy"`` take the array-API path of
+`kinchain.kinematics.autodiff`, which autograd differentiates to any order.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from kinchain.kinematics import _fast
+
+if TYPE_CHECKING:
+    from kinchain.kinematics.chain import Chain
+
+
+def usable(q: Any, backend: str | None) -> bool:
+    """Whether `q` goes through the compiled kernels here."""
+    if backend == "numpy" or _fast._ck is None or (backend is None and not _fast.ENABLED):
+        return False
+    if q.device.type != "cpu" or q.dtype not in (torch.float32, torch.float64) or q.layout != torch.strided:
+        return False
+    if torch.compiler.is_compiling():
+        return False
+    active = getattr(torch._C._functorch, "are_transforms_active", None)
+    return not (active is not None and active())
+
+
+def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """The 6-vector g with ``<G, [V] T> = g · V`` for every twist V (see module doc)."""
+    A = G @ np.swapaxes(T, -1, -2)
+    return np.stack(
+        [A[..., 2, 1] - A[..., 1, 2], A[..., 0, 2] - A[..., 2, 0], A[..., 1, 0] - A[..., 0, 1],
+         A[..., 0, 3], A[..., 1, 3], A[..., 2, 3]], axis=-1)  # fmt: skip
+
+
+def _pose_vjp(chain: Chain, q: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int, j: int) -> np.ndarray:
+    Js, _ = chain._space_jacobian_theta(q, None)  # (..., 6, n), in θ
+    n = chain.n_joints
+    if mode == _fast.MODE_FK:
+        w = (np.arange(n) < chain.frame_joints[j]).astype(Js.dtype)
+        gth = np.einsum("...ai,...a->...i", Js, _g6(G, T)) * w
+    else:
+        W = (np.asarray(chain.frame_joints)[:, None] > np.arange(n)[None, :]).astype(Js.dtype)
+        gsum = np.einsum("...fa,fi->...ai", _g6(G, T), W)
+        gth = np.sum(Js * gsum, axis=-2)
+    if chain.coupling is not None:
+        gth = gth @ chain.coupling.astype(gth.dtype)
+    return gth
+
+
+class _Pose(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: Any, q: torch.Tensor, chain: Chain, mode: int, j: int) -> torch.Tensor:  # type: ignore[override]
+        qn = q.detach().numpy()
+        out = _fast.kernels(chain).run(mode, j, qn)
+        ctx.chain, ctx.mode, ctx.j, ctx.qn, ctx.out = chain, mode, j, qn, out
+        return torch.from_numpy(out)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:  # type: ignore[override]
+        g = _pose_vjp(ctx.chain, ctx.qn, ctx.out, G.detach().numpy(), ctx.mode, ctx.j)
+        return torch.from_numpy(np.ascontiguousarray(g, dtype=ctx.qn.dtype)), None, None, None
+
+
+class _Jac(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: Any, q: torch.Tensor, chain: Chain, j: int, kind: str) -> torch.Tensor:  # type: ignore[override]
+        qn = q.detach().numpy()
+        out = chain._jacobian_np(qn, j, kind, None)
+        ctx.chain, ctx.j, ctx.kind, ctx.qn = chain, j, kind, qn
+        return torch.from_numpy(np.ascontiguousarray(out))
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:  # type: ignore[override]
+        qn, Gn = ctx.qn, G.detach().numpy()
+        batch = qn.shape[:-1]
+        qf, Gf = qn.reshape(-1, qn.shape[-1]), Gn.reshape(-1, *Gn.shape[-2:])
+        out = np.empty_like(qf)
+        step = 8192  # bounds the (rows, 6, dof, dof) Hessian in memory
+        for lo in range(0, qf.shape[0], step):
+            H = ctx.chain.hessian(qf[lo:lo + step], frame=ctx.j, kind=ctx.kind)
+            out[lo:lo + step] = np.einsum("...ai,...aij->...j", Gf[lo:lo + step], H)
+        return torch.from_numpy(out.reshape(*batch, -1)), None, None, None
+
+
+def pose(chain: Chain, q: torch.Tensor, mode: int, j: int) -> torch.Tensor:
+    """`Chain.fk` (mode FK, frame j) or `fk_all` (mode ALL) of a CPU tensor."""
+    if q.requires_grad and torch.is_grad_enabled():
+        return _Pose.apply(q, chain, mode, j)  # type: ignore[no-any-return]
+    return torch.from_numpy(_fast.kernels(chain).run(mode, j, q.detach().numpy()))
+
+
+def jacobian(chain: Chain, q: torch.Tensor, j: int, kind: str) -> torch.Tensor:
+    """`Chain.jacobian` of a CPU tensor."""
+    if q.requires_grad and torch.is_grad_enabled():
+        return _Jac.apply(q, chain, j, kind)  # type: ignore[no-any-return]
+    return torch.from_numpy(np.ascontiguousarray(chain._jacobian_np(q.detach().numpy(), j, kind, None)))
