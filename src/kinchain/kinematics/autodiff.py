@@ -33,6 +33,7 @@ import numpy as np
 
 from kinchain._optional import require
 from kinchain._validation import KinchainError
+from kinchain.kinematics import _fast
 from kinchain.lie.so3 import SMALL_ANGLE
 
 if TYPE_CHECKING:
@@ -68,21 +69,40 @@ def is_tensor(*xs: Any) -> bool:
     return False
 
 
+_NS: dict[str, Any] = {}  # library -> namespace, filled on first use (no imports while tracing)
+
+
 def _compat() -> Any:
     return require("array_api_compat", "torch", "kinematics on torch tensors or JAX arrays")
 
 
+def _lib_namespace(lib: str) -> Any:
+    xp = _NS.get(lib)
+    if xp is None:
+        _compat()
+        if lib == "torch":
+            from array_api_compat import torch as xp
+        elif lib == "jax":
+            import jax.numpy as xp
+        else:
+            from array_api_compat import numpy as xp
+        _NS[lib] = xp
+    return xp
+
+
 def namespace(*xs: Any) -> Any:
-    """The array-API namespace of the tensor arguments (numpy ones are converted to it)."""
-    ac = _compat()
-    ts = [x for x in xs if is_tensor(x)]
-    if not ts:
-        return ac.array_namespace(np.empty(0))
-    try:
-        return ac.array_namespace(*ts)
-    except TypeError as exc:
-        kinds = sorted({type(x).__module__.split(".", 1)[0] for x in ts})
-        raise KinchainError(f"expected arrays of one library, got a mix of {kinds}") from exc
+    """The array-API namespace of the tensor arguments (numpy ones are converted to it):
+    `array_api_compat.torch` for torch, `jax.numpy` (array-API compliant) for JAX. Picked by
+    module name, not by `array_api_compat.array_namespace`, whose cached type lookup breaks
+    `torch.compile` graphs."""
+    libs = {type(x).__module__.split(".", 1)[0] for x in xs if is_tensor(x)}
+    if libs == {"torch"}:
+        return _lib_namespace("torch")
+    if libs and libs <= {"jax", "jaxlib"}:
+        return _lib_namespace("jax")
+    if not libs:
+        return _lib_namespace("numpy")
+    raise KinchainError(f"expected arrays of one library, got a mix of {sorted(libs)}")
 
 
 def _ref(*xs: Any) -> Any:
@@ -471,14 +491,15 @@ def chain_call(chain: Chain, op: str, q: Any, j: int, kind: str, backend: str | 
     """`Chain.fk` ("fk", frame index j), `fk_all` or `jacobian` (frame j, `kind`) of a tensor:
     CPU float torch tensors in eager mode through the compiled kernels (`_torch`), everything
     else through the array-API code above."""
-    from kinchain.kinematics import _fast
-
     _fast.check_backend(backend)
     xp = namespace(q)
     q = _float_q(xp, q, chain.dof)
     if type(q).__module__.startswith("torch"):
-        from kinchain.kinematics import _torch
+        _torch = _NS.get("_torch")
+        if _torch is None:
+            from kinchain.kinematics import _torch
 
+            _NS["_torch"] = _torch
         if _torch.usable(q, backend):
             if op == "jacobian":
                 return _torch.jacobian(chain, q, j, kind)

@@ -319,14 +319,14 @@ class Chain:
         if method not in ("space", "body"):
             raise KinchainError(f"expected `method` to be 'space' or 'body', got {method!r}")
         j = len(self.frame_names) - 1 if frame is None else self.frame_index(frame)
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):  # before any numpy work (compile)
+            return autodiff.chain_call(self, "fk", q, j, "space", backend)
         if method == "space":
             out = _fast.compiled(self, backend, _fast.MODE_FK, j, q)
             if out is not None:
                 return out
         else:
             _fast.check_backend(backend)
-        if autodiff.is_tensor(q):
-            return autodiff.chain_call(self, "fk", q, j, "space", backend)
         theta = self.joint_values(q)
         if frame is not None:
             m = self.frame_joints[j]
@@ -338,11 +338,11 @@ class Chain:
     def fk_all(self, q: Any, *, backend: str | None = None) -> FloatArray:
         """Poses of every named frame, shape (..., k, 4, 4), in the order of `frame_names`
         (`backend` as in `fk`)."""
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "fk_all", q, 0, "space", backend)
         out = _fast.compiled(self, backend, _fast.MODE_ALL, 0, q)
         if out is not None:
             return out
-        if autodiff.is_tensor(q):
-            return autodiff.chain_call(self, "fk_all", q, 0, "space", backend)
         theta = self.joint_values(q)
         E = poe.joint_exponentials(self.screws, theta)
         batch = theta.shape[:-1]
@@ -379,7 +379,7 @@ class Chain:
             j, kind = len(self.frame_names) - 1, "space"
         else:
             j, kind = self._jacobian_args(frame, kind)
-        if autodiff.is_tensor(q):
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):
             return autodiff.chain_call(self, "jacobian", q, j, kind, backend)
         return self._jacobian_np(q, j, kind, backend)
 
