@@ -38,21 +38,24 @@ def usable(q: Any, backend: str | None) -> bool:
 
 def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
     """The 6-vector g with ``<G, [V] T> = g · V`` for every twist V (see module doc)."""
-    A = G @ np.swapaxes(T, -1, -2)
-    return np.stack(
-        [A[..., 2, 1] - A[..., 1, 2], A[..., 0, 2] - A[..., 2, 0], A[..., 1, 0] - A[..., 0, 1],
-         A[..., 0, 3], A[..., 1, 3], A[..., 2, 3]], axis=-1)  # fmt: skip
+    A = G[..., :3, :] @ np.swapaxes(T, -1, -2)  # rows 0-2 of G Tᵀ
+    g = np.empty((*A.shape[:-2], 6), dtype=A.dtype)
+    g[..., 0] = A[..., 2, 1] - A[..., 1, 2]
+    g[..., 1] = A[..., 0, 2] - A[..., 2, 0]
+    g[..., 2] = A[..., 1, 0] - A[..., 0, 1]
+    g[..., 3:] = A[..., :3, 3]
+    return g
 
 
 def _pose_vjp(chain: Chain, q: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int, j: int) -> np.ndarray:
-    Js, _ = chain._space_jacobian_theta(q, None)  # (..., 6, n), in θ
     n = chain.n_joints
     if mode == _fast.MODE_FK:
-        w = (np.arange(n) < chain.frame_joints[j]).astype(Js.dtype)
-        gth = np.einsum("...ai,...a->...i", Js, _g6(G, T)) * w
+        Js, _ = chain._space_jacobian_theta(q, None, chain.frame_joints[j])  # (..., 6, n), in θ
+        gth = (_g6(G, T)[..., None, :] @ Js)[..., 0, :]
     else:
+        Js, _ = chain._space_jacobian_theta(q, None)
         W = (np.asarray(chain.frame_joints)[:, None] > np.arange(n)[None, :]).astype(Js.dtype)
-        gsum = np.einsum("...fa,fi->...ai", _g6(G, T), W)
+        gsum = np.swapaxes(_g6(G, T), -1, -2) @ W  # (..., 6, n): Σ over the frames each joint moves
         gth = np.sum(Js * gsum, axis=-2)
     if chain.coupling is not None:
         gth = gth @ chain.coupling.astype(gth.dtype)

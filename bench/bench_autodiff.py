@@ -1,0 +1,156 @@
+"""kinchain on torch tensors against pytorch_kinematics, side by side in one run.
+
+For each robot, dtype (float32, float64) and batch (1, 1e3, 1e5): FK of the tip, the tip's
+Jacobian, and FK + backward of a loss on the tip pose (``(T * W).sum()``, W fixed), for
+
+- kinchain, default path (CPU tensors through the compiled kernels, analytic backward),
+- kinchain, ``backend="numpy"`` (the pure array-API torch code: what runs on a GPU, under
+  ``torch.compile`` and ``torch.func``),
+- pytorch_kinematics (built from a URDF of the same kinematics, as in bench_fk.py).
+
+Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
+(kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
+between the ``bench_autodiff`` markers (replacing an earlier run's section).
+
+    python bench/bench_autodiff.py [--robots ur5 panda] [--device cpu] [--write]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import torch  # noqa: E402
+
+import kinchain  # noqa: E402
+from bench_fk import machine, urdf_text  # noqa: E402
+
+BATCHES = (1, 1000, 100_000)
+BUDGET_S = 0.4  # per measurement
+
+
+def best_time(f, sync) -> float:
+    f()
+    sync()
+    t0 = time.perf_counter()
+    f()
+    sync()
+    first = time.perf_counter() - t0
+    reps = int(max(3, min(300, BUDGET_S / max(first, 1e-7))))
+    best = first
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        f()
+        sync()
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e6
+
+
+def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
+    import pytorch_kinematics as pk
+
+    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    rows = []
+    for name in robots:
+        chain = kinchain.load(name)
+        text = urdf_text(chain).encode()
+        for dtype in (torch.float32, torch.float64):
+            pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            rng = np.random.default_rng(0)
+            for B in BATCHES:
+                q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (B, chain.dof)), dtype=dtype, device=device)
+                W = torch.as_tensor(rng.normal(size=(B, 4, 4)), dtype=dtype, device=device)
+                # the same poses, or the comparison means nothing
+                with torch.no_grad():
+                    Tk = chain.fk(q).cpu().double().numpy()
+                    Tp = pkc.forward_kinematics(q).get_matrix().cpu().double().numpy()
+                tol = 1e-4 if dtype == torch.float32 else 1e-10
+                assert np.abs(Tk - Tp).max() < tol, (name, dtype, np.abs(Tk - Tp).max())
+
+                def k_fk(backend=None):
+                    with torch.no_grad():
+                        chain.fk(q, backend=backend)
+
+                def k_jac(backend=None):
+                    with torch.no_grad():
+                        chain.jacobian(q, backend=backend)
+
+                def k_bwd(backend=None):
+                    x = q.detach().requires_grad_(True)
+                    (chain.fk(x, backend=backend) * W).sum().backward()
+
+                def p_fk():
+                    with torch.no_grad():
+                        pkc.forward_kinematics(q).get_matrix()
+
+                def p_jac():
+                    with torch.no_grad():
+                        pkc.jacobian(q)
+
+                def p_bwd():
+                    x = q.detach().requires_grad_(True)
+                    (pkc.forward_kinematics(x).get_matrix() * W).sum().backward()
+
+                for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian", k_jac, p_jac), ("FK+backward", k_bwd, p_bwd)):
+                    tk = best_time(kf, sync)
+                    tx = best_time(lambda kf=kf: kf("numpy"), sync)
+                    tp = best_time(pf, sync)
+                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp))
+                    print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
+                          f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
+                          flush=True)
+    return machine(), rows
+
+
+def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple) -> str:
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    out = ["<!-- bench_autodiff:start -->", "", "## kinchain on torch tensors vs pytorch_kinematics "
+           "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
+    out += [f"- {x}" for x in info]
+    out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
+            "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
+            "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain.", "",
+            "| robot | dtype | batch | operation | kinchain µs | array API µs | pytorch_kinematics µs | ratio |",
+            "|---|---|---:|---|---:|---:|---:|---:|"]
+    for name, dt, B, op, tk, tx, tp in rows:
+        out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x |")
+    ratios = [tp / tk for *_, tk, _, tp in rows]
+    out += ["", f"Smallest ratio {min(ratios):.1f}x, largest {max(ratios):.1f}x. Load average before / after: "
+            f"{load[0]:.2f} / {load[1]:.2f} (the machine is shared). Wall time {wall:.0f} s.", "",
+            "<!-- bench_autodiff:end -->", ""]
+    return "\n".join(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    ap.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    ap.add_argument("--write", action="store_true", help="append the tables to bench/RESULTS.md")
+    args = ap.parse_args()
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit("bench_autodiff: --device cuda, but torch sees no CUDA device")
+    l0 = os.getloadavg()[0]
+    t0 = time.time()
+    info, rows = run(args.robots, args.device)
+    text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]))
+    print(text)
+    if args.write:
+        path = Path(__file__).parent / "RESULTS.md"
+        old = path.read_text()
+        if "<!-- bench_autodiff:start -->" in old:
+            head, rest = old.split("<!-- bench_autodiff:start -->", 1)
+            old = head + rest.split("<!-- bench_autodiff:end -->", 1)[1].lstrip("\n")
+        tmp = path.with_suffix(".md.tmp")
+        tmp.write_text(old.rstrip("\n") + "\n\n" + text)
+        tmp.replace(path)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,260 @@
+"""Kinematics on torch tensors and JAX arrays: outputs equal the numpy path, kind/dtype are
+kept, gradients equal the analytic Jacobian (1e-12, float64) — also at θ = 0 — and through the
+geometric parameters (against finite differences), jit / vmap / torch.compile on batches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import kinchain
+from kc_helpers import BATCH_SHAPES
+from kinchain import se3
+from kinchain.kinematics import autodiff, dh
+
+torch = pytest.importorskip("torch")
+jax = pytest.importorskip("jax")
+jnp = pytest.importorskip("jax.numpy")
+
+
+@pytest.fixture(autouse=True)
+def _x64():
+    jax.config.update("jax_enable_x64", True)
+    yield
+
+
+def _chains():
+    mixed = kinchain.Chain.from_poe(
+        [[0, 0, 1, 0, 0, 0], [0, 0, 0, 0.6, 0, 0.8], [1, 0, 0, 0, 0.3, -0.2]],
+        se3.exp([0.1, -0.2, 0.3, 0.4, 0.5, 0.6]),
+    )
+    ur5 = kinchain.load("ur5")
+    A = np.zeros((6, 5))
+    A[:5, :5] = np.eye(5)
+    A[5, 1] = -0.5
+    mimic = ur5._replace(coupling=A, coupling_offset=np.array([0, 0, 0, 0, 0, 0.2]))
+    return {"ur5": ur5, "mixed": mixed, "mimic": mimic}
+
+
+CHAINS = _chains()
+KINDS = ("space", "body", "world")
+
+
+def _q(chain, shape, seed=0):
+    return np.random.default_rng(seed).uniform(-2, 2, (*shape, chain.dof))
+
+
+def _np(x):
+    return x.detach().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+
+
+TORCH_BACKENDS = [None, "numpy"]  # compiled kernels + analytic backward / the array-API path
+
+
+# JAX compiles every op for every new shape on first use: every shape for the small chain,
+# the largest batch shape for the others
+OUTPUT_CASES = [(name, shape, lib) for name in sorted(CHAINS) for shape in BATCH_SHAPES
+                for lib in ("torch-fast", "torch-xp", "jax")
+                if lib != "jax" or name == "mixed" or shape == BATCH_SHAPES[-1]]
+
+
+@pytest.mark.parametrize("name, shape, lib", OUTPUT_CASES)
+def test_outputs_equal_the_numpy_path(name, shape, lib):
+    chain = CHAINS[name]
+    q = _q(chain, shape)
+    backend = "numpy" if lib == "torch-xp" else None
+    dtypes = ((np.float64, 1e-13), (np.float32, 2e-6))
+    for dtype, tol in dtypes if lib != "jax" or name == "mixed" else dtypes[:1]:
+        x = q.astype(dtype)
+        t = torch.from_numpy(x.copy()) if lib.startswith("torch") else jnp.asarray(x)
+        calls = {
+            "fk": (lambda a, **k: chain.fk(a, **k), {}),
+            "fk frame": (lambda a, **k: chain.fk(a, frame=2, **k), {}),
+            "fk_all": (lambda a, **k: chain.fk_all(a, **k), {}),
+            **{f"jac {kind} {f}": ((lambda a, f=f, kind=kind, **k: chain.jacobian(a, f, kind=kind, **k)), {})
+               for kind in KINDS for f in (None, 2)},
+        }
+        for what, (f, _) in calls.items():
+            out = f(t, backend=backend)
+            assert type(out) is type(t), what
+            assert str(out.dtype).endswith("float64" if dtype == np.float64 else "float32"), what
+            ref = f(x.astype(np.float64), backend="numpy")
+            assert out.shape == ref.shape, what
+            np.testing.assert_allclose(_np(out).astype(np.float64), ref, atol=tol, err_msg=what)
+
+
+def _dT_from_jacobian(chain, q, frame=None):
+    """∂T/∂q_i = [J_s,i] T (..., dof, 4, 4), from the analytic space Jacobian (numpy)."""
+    Js = chain.jacobian(q, frame)
+    T = chain.fk(q, frame=frame)
+    return se3.hat(np.swapaxes(Js, -1, -2)) @ T[..., None, :, :]
+
+
+@pytest.mark.parametrize("name", sorted(CHAINS))
+@pytest.mark.parametrize("backend", TORCH_BACKENDS)
+def test_torch_pose_gradients_equal_the_analytic_jacobian(name, backend):
+    chain = CHAINS[name]
+    rng = np.random.default_rng(1)
+    q = _q(chain, (3, 2), seed=1)
+    for frame in (None, 2):
+        W = rng.normal(size=(3, 2, 4, 4))
+        qt = torch.tensor(q, requires_grad=True)
+        loss = (chain.fk(qt, frame=frame, backend=backend) * torch.from_numpy(W)).sum()
+        (g,) = torch.autograd.grad(loss, qt)
+        ref = np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q, frame), W)
+        np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+    # fk_all: the sum over the frames
+    W = rng.normal(size=(3, 2, len(chain.frame_names), 4, 4))
+    qt = torch.tensor(q, requires_grad=True)
+    (g,) = torch.autograd.grad((chain.fk_all(qt, backend=backend) * torch.from_numpy(W)).sum(), qt)
+    ref = sum(np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q, f), W[..., f, :, :])
+              for f in range(len(chain.frame_names)))
+    np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("name", sorted(CHAINS))
+def test_torch_jacobian_gradients_equal_the_hessian(name):
+    chain = CHAINS[name]
+    q = _q(chain, (2,), seed=2)
+    W = np.random.default_rng(3).normal(size=(2, 6, chain.dof))
+    for kind in KINDS:
+        ref = np.einsum("...ai,...aij->...j", W, chain.hessian(q, 2, kind=kind))
+        for backend in TORCH_BACKENDS:
+            qt = torch.tensor(q, requires_grad=True)
+            (g,) = torch.autograd.grad((chain.jacobian(qt, 2, kind=kind, backend=backend) * torch.from_numpy(W)).sum(), qt)
+            np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0, err_msg=f"{kind} {backend}")
+
+
+@pytest.mark.parametrize("name", ["mixed", "mimic"])
+def test_jax_gradients_equal_the_analytic_jacobian(name):
+    chain = CHAINS[name]
+    q = _q(chain, (4,), seed=4)
+    dT = jax.jit(jax.vmap(jax.jacfwd(lambda x: chain.fk(x, frame=2))))(jnp.asarray(q))  # (4, 4, 4, dof)
+    np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), _dT_from_jacobian(chain, q, 2), atol=1e-12)
+    g = jax.grad(lambda x: chain.fk(x)[..., :3, 3].sum())(jnp.asarray(q))
+    np.testing.assert_allclose(np.asarray(g), chain.jacobian(q, kind="world")[..., 3:, :].sum(-2), atol=1e-12)
+    H = jax.jit(jax.vmap(jax.jacfwd(lambda x: chain.jacobian(x, kind="body"))))(jnp.asarray(q))
+    np.testing.assert_allclose(np.asarray(H), chain.hessian(q, kind="body"), atol=1e-12)
+
+
+def test_gradients_at_zero_are_finite_and_exact():
+    # θ = 0 exactly: the small-angle series' branch; a prismatic joint's ω = 0 always
+    chain = CHAINS["mixed"]
+    z = np.zeros(chain.dof)
+    ref = _dT_from_jacobian(chain, z)
+    dT = jax.jacfwd(lambda x: chain.fk(x))(jnp.zeros(chain.dof))
+    np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), ref, atol=1e-15)
+    dT = jax.jacrev(lambda x: chain.fk(x))(jnp.zeros(chain.dof))
+    np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), ref, atol=1e-15)
+    qt = torch.zeros(chain.dof, dtype=torch.float64)
+    J = torch.autograd.functional.jacobian(lambda x: chain.fk(x, backend="numpy"), qt)
+    np.testing.assert_allclose(np.moveaxis(J.numpy(), -1, -3), ref, atol=1e-15)
+    # second derivatives at 0 too: the Hessian of the tip Jacobian
+    H = jax.jacfwd(lambda x: chain.jacobian(x))(jnp.zeros(chain.dof))
+    np.testing.assert_allclose(np.asarray(H), chain.hessian(z), atol=1e-15)
+    # and a screw exponent of any size through the parameters: gradient w.r.t. S at q = 0
+    S, M = chain.screws, chain.home
+    gS = jax.grad(lambda s: kinchain.fk_space(s, M, jnp.zeros(3))[:3, 3].sum())(jnp.asarray(S))
+    assert np.all(np.isfinite(np.asarray(gS)))
+
+
+def test_gradients_through_screws_and_home_against_finite_differences():
+    chain = CHAINS["ur5"]
+    q = _q(chain, (3,), seed=5)
+    W = np.random.default_rng(6).normal(size=(3, 4, 4))
+
+    def loss_np(S, M):
+        return float(np.sum(kinchain.fk_space(S, M, q) * W))
+
+    S0, M0 = np.array(chain.screws), np.array(chain.home)
+    St = torch.tensor(S0, requires_grad=True)
+    Mt = torch.tensor(M0, requires_grad=True)
+    loss = (kinchain.fk_space(St, Mt, torch.from_numpy(q)) * torch.from_numpy(W)).sum()
+    gS, gM = torch.autograd.grad(loss, (St, Mt))
+    h = 1e-6
+    fdS = np.zeros_like(S0)
+    for idx in np.ndindex(*S0.shape):
+        E = np.zeros_like(S0)
+        E[idx] = h
+        fdS[idx] = (loss_np(S0 + E, M0) - loss_np(S0 - E, M0)) / (2 * h)
+    np.testing.assert_allclose(gS.numpy(), fdS, atol=1e-7)
+    P = chain.fk(q) @ np.linalg.inv(M0)  # T = P M, so ∂L/∂M = Σ Pᵀ W
+    np.testing.assert_allclose(gM.numpy()[:3], (np.swapaxes(P, -1, -2) @ W).sum(0)[:3], atol=1e-12)
+    assert np.all(gM.numpy()[3] == 0)  # the constant row [0 0 0 1] of a transform is not read
+    # the same through a chain's parameters (JAX): fk with params equals fk, grads finite
+    P = chain.parameters(jnp.zeros(1))
+    f = jax.jit(lambda P, x: autodiff.fk(chain, x, params=P)[..., :3, 3].sum())
+    np.testing.assert_allclose(float(f(P, jnp.asarray(q))), chain.fk(q)[..., :3, 3].sum(), atol=1e-12)
+    gP = jax.grad(f)(P, jnp.asarray(q))
+    assert np.all(np.isfinite(np.asarray(gP.screws))) and np.asarray(gP.frame_homes).shape == P.frame_homes.shape
+    # body form and the body Jacobian through B
+    Bt = torch.tensor(np.array(chain.body_screws), requires_grad=True)
+    Jb = kinchain.jacobian_body(Bt, torch.from_numpy(q))
+    np.testing.assert_allclose(Jb.detach().numpy(), chain.jacobian(q, kind="body"), atol=1e-13)
+    np.testing.assert_allclose(kinchain.fk_body(Bt, M0, torch.from_numpy(q)).detach().numpy(), chain.fk(q), atol=1e-13)
+
+
+def test_dh_on_tensors_and_gradients_through_the_table():
+    robot = dh.dh_robot("modified", [[0, 0, 0.1, 0], [0.4, -np.pi / 2, 0, 0.2], [0.3, 0, 0.05, 0]],
+                        joint_types=["revolute", "prismatic", "revolute"], base=se3.exp([0, 0, 0.3, 0.1, 0, 0.2]))
+    q = _q(robot, (2, 3), seed=7)
+    for conv in ("modified", "standard"):
+        r = robot.replace(convention=conv)
+        qt = torch.from_numpy(q)
+        np.testing.assert_allclose(r.fk(qt).numpy(), r.fk(q), atol=1e-13)
+        np.testing.assert_allclose(r.fk_all(jnp.asarray(q)), r.fk_all(q), atol=1e-13)
+        np.testing.assert_allclose(dh.fk_dh(r, jnp.asarray(q)), dh.fk_dh(r, q), atol=1e-13)
+        P = autodiff.dh_parameters(r, torch.zeros(1, dtype=torch.float64))
+        for p in P:
+            p.requires_grad_(True)
+        loss = autodiff.fk_dh(r, qt, params=P)[..., :3, 3].sum()
+        g = torch.autograd.grad(loss, list(P))
+        h = 1e-6
+        for field, gf in zip(P._fields[:4], g[:4], strict=True):
+            base = np.array(getattr(r, field))
+            fd = np.zeros_like(base)
+            for i in range(base.size):
+                e = np.zeros_like(base)
+                e[i] = h
+                up = r.replace(**{field: base + e}).fk(q)[..., :3, 3].sum()
+                dn = r.replace(**{field: base - e}).fk(q)[..., :3, 3].sum()
+                fd[i] = (up - dn) / (2 * h)
+            np.testing.assert_allclose(gf.numpy(), fd, atol=1e-7, err_msg=f"{conv} {field}")
+
+
+def test_jit_vmap_and_torch_compile_on_batches():
+    chain = CHAINS["mimic"]
+    q = _q(chain, (5, 2), seed=8)
+    f = jax.jit(jax.vmap(lambda x: chain.jacobian(x, 3, kind="world")))
+    np.testing.assert_allclose(f(jnp.asarray(q)), chain.jacobian(q, 3, kind="world"), atol=1e-13)
+    np.testing.assert_allclose(jax.jit(chain.fk_all)(jnp.asarray(q)), chain.fk_all(q), atol=1e-13)
+    small = CHAINS["mixed"]
+    qs = _q(small, (4,), seed=9)
+    exp = torch._dynamo.explain(lambda x: small.fk(x))(torch.from_numpy(qs))
+    assert exp.graph_break_count == 0 and exp.graph_count == 1
+    T = torch.compile(lambda x: small.fk(x), backend="inductor", dynamic=False)(torch.from_numpy(qs))
+    np.testing.assert_allclose(T.numpy(), small.fk(qs), atol=1e-13)  # generated C++ (gcc)
+    compiled = torch.compile(lambda x: small.jacobian(x, kind="body"), backend="aot_eager")
+    qt = torch.tensor(qs, requires_grad=True)
+    J = compiled(qt)
+    np.testing.assert_allclose(J.detach().numpy(), small.jacobian(qs, kind="body"), atol=1e-13)
+    (g,) = torch.autograd.grad(J.sum(), qt)
+    np.testing.assert_allclose(g.numpy(), small.hessian(qs, kind="body").sum(axis=(-3, -2)), atol=1e-12)
+
+
+def test_bad_tensor_inputs_are_refused():
+    chain = CHAINS["ur5"]
+    with pytest.raises(kinchain.KinchainError, match=r"expected `q` with shape \(\.\.\., 6\), got \(5,\)"):
+        chain.fk(torch.zeros(5, dtype=torch.float64))
+    with pytest.raises(kinchain.KinchainError, match=r"`q` with shape"):
+        chain.jacobian(jnp.zeros((2, 3)))
+    with pytest.raises(kinchain.KinchainError, match="one library"):
+        kinchain.fk_space(torch.tensor(np.array(chain.screws)), np.eye(4), jnp.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="`S` with shape"):
+        kinchain.fk_space(torch.zeros((6, 5)), np.eye(4), torch.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="hessian takes numpy"):
+        chain.hessian(torch.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="`backend`"):
+        chain.fk(torch.zeros(6), backend="gpu")
+    # integer tensors are joint values like any other
+    np.testing.assert_allclose(chain.fk(torch.zeros(6, dtype=torch.int64)).numpy(), chain.fk(np.zeros(6)))
