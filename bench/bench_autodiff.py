@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-import torch  # noqa: E402
+import torch
+from bench_fk import machine, urdf_text
 
-import kinchain  # noqa: E402
-from bench_fk import machine, urdf_text  # noqa: E402
+import kinchain
 
 BATCHES = (1, 1000, 100_000)
 BUDGET_S = 0.4  # per measurement
@@ -62,7 +62,12 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
         chain = kinchain.load(name)
         text = urdf_text(chain).encode()
         for dtype in (torch.float32, torch.float64):
-            pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            default = torch.get_default_dtype()
+            torch.set_default_dtype(torch.float64)  # pk builds its frames in the default dtype
+            try:
+                pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            finally:
+                torch.set_default_dtype(default)
             rng = np.random.default_rng(0)
             for B in BATCHES:
                 q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (B, chain.dof)), dtype=dtype, device=device)

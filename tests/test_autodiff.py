@@ -121,7 +121,8 @@ def test_torch_jacobian_gradients_equal_the_hessian(name):
         ref = np.einsum("...ai,...aij->...j", W, chain.hessian(q, 2, kind=kind))
         for backend in TORCH_BACKENDS:
             qt = torch.tensor(q, requires_grad=True)
-            (g,) = torch.autograd.grad((chain.jacobian(qt, 2, kind=kind, backend=backend) * torch.from_numpy(W)).sum(), qt)
+            J = chain.jacobian(qt, 2, kind=kind, backend=backend)
+            (g,) = torch.autograd.grad((J * torch.from_numpy(W)).sum(), qt)
             np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0, err_msg=f"{kind} {backend}")
 
 

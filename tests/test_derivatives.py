@@ -262,7 +262,7 @@ def test_hessian_and_jdot_against_pinocchio(rel):
         # overwrites `data`)
         Hp = _pin_hessian(pin.getJointKinematicHessian(model, data, jid, pin.WORLD), model.nv)
 
-        def jac(x):
+        def jac(x, jid=jid):
             pin.computeJointJacobians(model, data, x)
             return pin.getJointJacobian(model, data, jid, pin.WORLD)
 

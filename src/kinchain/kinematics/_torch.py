@@ -47,15 +47,19 @@ def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
     return g
 
 
-def _pose_vjp(chain: Chain, q: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int, j: int) -> np.ndarray:
-    n = chain.n_joints
+def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray:
+    """The space Jacobian in θ that the backward of `_Pose` contracts (..., 6, n)."""
+    return chain._space_jacobian_theta(q, None, chain.frame_joints[j] if mode == _fast.MODE_FK else None)[0]
+
+
+def _pose_vjp(chain: Chain, Js: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int) -> np.ndarray:
+    g = _g6(G, T)
     if mode == _fast.MODE_FK:
-        Js, _ = chain._space_jacobian_theta(q, None, chain.frame_joints[j])  # (..., 6, n), in θ
-        gth = (_g6(G, T)[..., None, :] @ Js)[..., 0, :]
+        gth = np.sum(g[..., :, None] * Js, axis=-2)
     else:
-        Js, _ = chain._space_jacobian_theta(q, None)
+        n = chain.n_joints
         W = (np.asarray(chain.frame_joints)[:, None] > np.arange(n)[None, :]).astype(Js.dtype)
-        gsum = np.swapaxes(_g6(G, T), -1, -2) @ W  # (..., 6, n): Σ over the frames each joint moves
+        gsum = np.swapaxes(g, -1, -2) @ W  # (..., 6, n): Σ over the frames each joint moves
         gth = np.sum(Js * gsum, axis=-2)
     if chain.coupling is not None:
         gth = gth @ chain.coupling.astype(gth.dtype)
@@ -64,22 +68,23 @@ def _pose_vjp(chain: Chain, q: np.ndarray, T: np.ndarray, G: np.ndarray, mode: i
 
 class _Pose(torch.autograd.Function):
     @staticmethod
-    def forward(ctx: Any, q: torch.Tensor, chain: Chain, mode: int, j: int) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx: Any, q: torch.Tensor, chain: Chain, mode: int, j: int) -> torch.Tensor:
         qn = q.detach().numpy()
         out = _fast.kernels(chain).run(mode, j, qn)
-        ctx.chain, ctx.mode, ctx.j, ctx.qn, ctx.out = chain, mode, j, qn, out
+        ctx.chain, ctx.mode, ctx.out, ctx.dtype = chain, mode, out, qn.dtype
+        ctx.Js = _pose_jacobian(chain, qn, mode, j)  # one more kernel call, ~the cost of the FK
         return torch.from_numpy(out)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
-    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:  # type: ignore[override]
-        g = _pose_vjp(ctx.chain, ctx.qn, ctx.out, G.detach().numpy(), ctx.mode, ctx.j)
-        return torch.from_numpy(np.ascontiguousarray(g, dtype=ctx.qn.dtype)), None, None, None
+    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
+        g = _pose_vjp(ctx.chain, ctx.Js, ctx.out, G.detach().numpy(), ctx.mode)
+        return torch.from_numpy(np.ascontiguousarray(g, dtype=ctx.dtype)), None, None, None
 
 
 class _Jac(torch.autograd.Function):
     @staticmethod
-    def forward(ctx: Any, q: torch.Tensor, chain: Chain, j: int, kind: str) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx: Any, q: torch.Tensor, chain: Chain, j: int, kind: str) -> torch.Tensor:
         qn = q.detach().numpy()
         out = chain._jacobian_np(qn, j, kind, None)
         ctx.chain, ctx.j, ctx.kind, ctx.qn = chain, j, kind, qn
@@ -87,7 +92,7 @@ class _Jac(torch.autograd.Function):
 
     @staticmethod
     @torch.autograd.function.once_differentiable
-    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:  # type: ignore[override]
+    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
         qn, Gn = ctx.qn, G.detach().numpy()
         batch = qn.shape[:-1]
         qf, Gf = qn.reshape(-1, qn.shape[-1]), Gn.reshape(-1, *Gn.shape[-2:])
@@ -102,12 +107,12 @@ class _Jac(torch.autograd.Function):
 def pose(chain: Chain, q: torch.Tensor, mode: int, j: int) -> torch.Tensor:
     """`Chain.fk` (mode FK, frame j) or `fk_all` (mode ALL) of a CPU tensor."""
     if q.requires_grad and torch.is_grad_enabled():
-        return _Pose.apply(q, chain, mode, j)  # type: ignore[no-any-return]
+        return _Pose.apply(q, chain, mode, j)
     return torch.from_numpy(_fast.kernels(chain).run(mode, j, q.detach().numpy()))
 
 
 def jacobian(chain: Chain, q: torch.Tensor, j: int, kind: str) -> torch.Tensor:
     """`Chain.jacobian` of a CPU tensor."""
     if q.requires_grad and torch.is_grad_enabled():
-        return _Jac.apply(q, chain, j, kind)  # type: ignore[no-any-return]
+        return _Jac.apply(q, chain, j, kind)
     return torch.from_numpy(np.ascontiguousarray(chain._jacobian_np(q.detach().numpy(), j, kind, None)))

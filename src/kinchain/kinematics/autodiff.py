@@ -495,11 +495,11 @@ def chain_call(chain: Chain, op: str, q: Any, j: int, kind: str, backend: str | 
     xp = namespace(q)
     q = _float_q(xp, q, chain.dof)
     if type(q).__module__.startswith("torch"):
-        _torch = _NS.get("_torch")
+        _torch: Any = _NS.get("_torch")
         if _torch is None:
-            from kinchain.kinematics import _torch
+            from kinchain.kinematics import _torch as _torch_module
 
-            _NS["_torch"] = _torch
+            _torch = _NS["_torch"] = _torch_module
         if _torch.usable(q, backend):
             if op == "jacobian":
                 return _torch.jacobian(chain, q, j, kind)

@@ -376,12 +376,12 @@ class Chain:
         works for one release with a `FutureWarning`.
         """
         if frame is None and kind is None:
-            j, kind = len(self.frame_names) - 1, "space"
+            j, how = len(self.frame_names) - 1, "space"
         else:
-            j, kind = self._jacobian_args(frame, kind)
+            j, how = self._jacobian_args(frame, kind)
         if type(q) is not np.ndarray and autodiff.is_tensor(q):
-            return autodiff.chain_call(self, "jacobian", q, j, kind, backend)
-        return self._jacobian_np(q, j, kind, backend)
+            return autodiff.chain_call(self, "jacobian", q, j, how, backend)
+        return self._jacobian_np(q, j, how, backend)
 
     def _jacobian_args(self, frame: str | int | None, kind: str | None) -> tuple[int, str]:
         if isinstance(frame, str) and frame in ("space", "body") and frame not in self.frame_names:
@@ -455,10 +455,10 @@ class Chain:
         Jacobian of `frame` (as `jacobian`); closed forms in `kinchain.kinematics.derivatives`,
         vectorised numpy on the compiled space Jacobian.
         """
-        j, kind = self._derivative_args(q, frame, kind, "hessian")
+        j, how = self._derivative_args(q, frame, kind, "hessian")
         J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
         T = self.fk(q, frame=j, backend=backend)
-        H = derivatives.hessian_from_space(J, T, kind)
+        H = derivatives.hessian_from_space(J, T, how)
         return derivatives.couple_hessian(H, self.coupling)
 
     def jacobian_dot(
@@ -472,14 +472,14 @@ class Chain:
     ) -> FloatArray:
         """Time derivative ``J̇(q, q̇) = Σ_j ∂J/∂q_j q̇_j`` (..., 6, dof) of the `kind` Jacobian
         of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``."""
-        j, kind = self._derivative_args(q, frame, kind, "jacobian_dot")
+        j, how = self._derivative_args(q, frame, kind, "jacobian_dot")
         J, theta = self._space_jacobian_theta(q, backend, self.frame_joints[j])
         qd = check_array(qdot, "qdot", (self.dof,), dtype=theta.dtype)
         if self.coupling is not None:
             qd = qd @ self.coupling.T.astype(qd.dtype)
         qd = np.broadcast_to(qd, theta.shape)
         T = self.fk(q, frame=j, backend=backend)
-        D = derivatives.jdot_from_space(J, T, qd, kind)
+        D = derivatives.jdot_from_space(J, T, qd, how)
         if self.coupling is not None:
             D = D @ self.coupling.astype(D.dtype)
         return D

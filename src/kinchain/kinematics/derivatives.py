@@ -30,6 +30,7 @@ derivatives themselves are vectorised numpy (no compiled kernel of their own).
 from __future__ import annotations
 
 import warnings
+
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError

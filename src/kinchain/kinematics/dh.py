@@ -119,7 +119,7 @@ class DHRobot:
     def fk_all(self, q: Any) -> FloatArray:
         """Poses ``T_s0 T_0i`` of frames {0}, {1}, …, {n} and the tool {b}: (..., n + 2, 4, 4)."""
         if autodiff.is_tensor(q):
-            return autodiff.fk_all_dh(self, q)  # type: ignore[no-any-return]
+            return autodiff.fk_all_dh(self, q)
         return compose_all(self.base, dh_link_transforms(self, q), self.tool)
 
     def to_chain(self) -> Chain:
@@ -162,7 +162,7 @@ def dh_link_transforms(robot: DHRobot, q: Any) -> FloatArray:
     if not isinstance(robot, DHRobot):
         raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
     if autodiff.is_tensor(q):
-        return autodiff.dh_link_transforms(robot, q)  # type: ignore[no-any-return]
+        return autodiff.dh_link_transforms(robot, q)
     q = check_array(q, "q", (robot.dof,))
     prism = np.array([t == "prismatic" for t in robot.joint_types])
     ang = robot.theta + np.where(prism, 0.0, q)
@@ -219,7 +219,7 @@ def fk_dh(robot: DHRobot, q: Any) -> FloatArray:
     if autodiff.is_tensor(q):
         if not isinstance(robot, DHRobot):
             raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
-        return autodiff.fk_dh(robot, q)  # type: ignore[no-any-return]
+        return autodiff.fk_dh(robot, q)
     links = dh_link_transforms(robot, q)  # checks `robot` and `q` first
     return compose(robot.base, links, robot.tool)
 
