@@ -326,13 +326,31 @@ def parameters(chain: Chain, like: Any) -> ChainParameters:
                            conv(chain.coupling_offset))
 
 
+def _cached_parameters(chain: Chain, q: Any, xp: Any) -> ChainParameters:
+    """`parameters(chain, q)`, kept on the chain per torch dtype and device outside of
+    `torch.compile` tracing (a host-to-device copy per call would dominate on a GPU)."""
+    if xp is not _NS.get("torch"):
+        return parameters(chain, q)
+    import torch
+
+    if torch.compiler.is_compiling():
+        return parameters(chain, q)
+    key = f"torch-parameters {q.dtype} {q.device}"
+    P = chain._cache.get(key)
+    if P is None:
+        P = chain._cache[key] = parameters(chain, q)
+    return P
+
+
 def _chain_setup(chain: Chain, q: Any, params: ChainParameters | None) -> tuple[Any, ChainParameters, Any]:
     xp = namespace(q, *(() if params is None else [p for p in params if p is not None]))
     if not is_tensor(q):
         q = _as(xp, np.asarray(q, dtype=np.float64), _ref(*params))  # type: ignore[misc]
     q = _float_q(xp, q, chain.dof)
-    P = parameters(chain, q) if params is None else ChainParameters(*(None if a is None else _as(xp, a, q)
-                                                                        for a in params))
+    if params is None:
+        P = _cached_parameters(chain, q, xp)
+    else:
+        P = ChainParameters(*(None if a is None else _as(xp, a, q) for a in params))
     _check_shape(P.screws, "params.screws", (chain.n_joints, 6))
     _check_shape(P.frame_homes, "params.frame_homes", (len(chain.frame_names), 4, 4))
     if P.coupling is not None:
