@@ -117,7 +117,47 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
     return machine(), rows
 
 
-def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple) -> str:
+def derivative_rows(robots: list[str]) -> list[tuple]:
+    """Hessian and J̇ of the tip (numpy on the compiled space Jacobian) against a pinocchio
+    loop (computeJointKinematicHessians / computeJointJacobiansTimeVariation per configuration),
+    float64; pinocchio's time is per configuration times the batch."""
+    import pinocchio as pin
+
+    out = []
+    for name in robots:
+        chain = kinchain.load(name)
+        model = pin.buildModelFromXML(urdf_text(chain))
+        data = model.createData()
+        fid = model.getFrameId("tool")
+        jid = model.frames[fid].parentJoint
+        rng = np.random.default_rng(1)
+        for B in BATCHES:
+            Q = rng.uniform(-np.pi, np.pi, (B, chain.dof))
+            Qd = rng.normal(size=(B, chain.dof))
+            sub = min(B, 200)
+
+            def pin_h(Q=Q, sub=sub):
+                for q in Q[:sub]:
+                    pin.computeJointKinematicHessians(model, data, q)
+                    pin.getJointKinematicHessian(model, data, jid, pin.WORLD)
+
+            def pin_d(Q=Q, Qd=Qd, sub=sub):
+                for q, v in zip(Q[:sub], Qd[:sub], strict=True):
+                    pin.computeJointJacobiansTimeVariation(model, data, q, v)
+                    pin.getFrameJacobianTimeVariation(model, data, fid, pin.WORLD)
+
+            th = best_time(lambda Q=Q: chain.hessian(Q), lambda: None)
+            tph = best_time(pin_h, lambda: None) * B / sub
+            td = best_time(lambda Q=Q, Qd=Qd: chain.jacobian_dot(Q, Qd), lambda: None)
+            tpd = best_time(pin_d, lambda: None) * B / sub
+            out.append((name, B, th, tph, td, tpd))
+            print(f"{name:6s} {B:>7d} hessian {th:12.1f} µs (pinocchio loop {tph:12.1f})  "
+                  f"jdot {td:12.1f} µs (pinocchio loop {tpd:12.1f})", flush=True)
+    return out
+
+
+def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple,
+             drows: list[tuple] | None = None) -> str:
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     out = ["<!-- bench_autodiff:start -->", "", "## kinchain on torch tensors vs pytorch_kinematics "
            "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
@@ -132,6 +172,13 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
         fl = "" if tf != tf else f"{tf:,.1f}"
         out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x | {fl} |")
     ratios = [r[6] / r[4] for r in rows]
+    if drows:
+        out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; numpy on the compiled space "
+                "Jacobian, no kernel of their own) against a pinocchio loop (per-configuration time "
+                "x batch, measured on up to 200 configurations):", "",
+                "| robot | batch | `hessian` µs | pinocchio Hessian loop µs | `jacobian_dot` µs | "
+                "pinocchio J̇ loop µs |", "|---|---:|---:|---:|---:|---:|"]
+        out += [f"| {n} | {B:,} | {a:,.1f} | {b:,.1f} | {c:,.1f} | {d:,.1f} |" for n, B, a, b, c, d in drows]
     out += ["", f"Smallest ratio {min(ratios):.1f}x, largest {max(ratios):.1f}x. Load average before / after: "
             f"{load[0]:.2f} / {load[1]:.2f} (the machine is shared). Wall time {wall:.0f} s.", "",
             "<!-- bench_autodiff:end -->", ""]
@@ -149,7 +196,8 @@ def main() -> None:
     l0 = os.getloadavg()[0]
     t0 = time.time()
     info, rows = run(args.robots, args.device)
-    text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]))
+    drows = derivative_rows(args.robots) if args.device == "cpu" else None
+    text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
     print(text)
     if args.write:
         path = Path(__file__).parent / "RESULTS.md"

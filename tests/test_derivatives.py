@@ -96,6 +96,19 @@ def test_frame_jacobian_by_name_equals_subchain_and_mimic():
 
 @pytest.mark.parametrize("name", sorted(CHAINS))
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("shape", BATCH_SHAPES)
+def test_compiled_hessian_and_jdot_equal_the_numpy_reference(name, kind, shape):
+    chain = CHAINS[name]
+    q, qd = _q(chain, shape, seed=11), _q(chain, shape, seed=12)
+    for frame in (None, 1, 3):
+        np.testing.assert_allclose(chain.hessian(q, frame, kind=kind),
+                                   chain.hessian(q, frame, kind=kind, backend="numpy"), atol=1e-14, rtol=0)
+        np.testing.assert_allclose(chain.jacobian_dot(q, qd, frame, kind=kind),
+                                   chain.jacobian_dot(q, qd, frame, kind=kind, backend="numpy"), atol=1e-14, rtol=0)
+
+
+@pytest.mark.parametrize("name", sorted(CHAINS))
+@pytest.mark.parametrize("kind", KINDS)
 def test_hessian_and_jdot_against_finite_differences(name, kind):
     chain = CHAINS[name]
     q = _q(chain, (3,), seed=1)
@@ -269,3 +282,20 @@ def test_hessian_and_jdot_against_pinocchio(rel):
         fd = np.stack([(jac(pin.integrate(model, qp, H_FD * e)) - jac(pin.integrate(model, qp, -H_FD * e)))
                        / (2 * H_FD) for e in np.eye(model.nv)], -1)
         np.testing.assert_allclose(Hp, fd, atol=1e-7)
+
+
+def test_float32_and_broadcast_qdot():
+    chain = CHAINS["ur5"]
+    q = _q(chain, (4,)).astype(np.float32)
+    for f in (lambda: chain.hessian(q, kind="world"), lambda: chain.jacobian_dot(q, np.ones(6, np.float32)),
+              lambda: chain.analytic_jacobian(q, "quat"), lambda: chain.jacobian(q, 3, kind="world")):
+        assert f().dtype == np.float32
+    q64 = _q(chain, ())
+    qd = _q(chain, (2, 3), seed=1)
+    D = chain.jacobian_dot(q64, qd)
+    assert D.shape == (2, 3, 6, 6)
+    np.testing.assert_allclose(D[1, 2], chain.jacobian_dot(q64, qd[1, 2]), atol=1e-15)
+    with pytest.raises(kinchain.KinchainError, match="`qdot`"):
+        chain.jacobian_dot(_q(chain, (2,)), _q(chain, (3,)))
+    with pytest.raises(kinchain.KinchainError, match="`qdot` with shape"):
+        chain.jacobian_dot(q64, np.zeros(5))

@@ -404,12 +404,155 @@ static PyObject *py_one(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return out;
 }
 
+/* ------------------------------------------------------------------ Jacobian derivatives */
+/* ad(a) b = [ω_a × ω_b; v_a × ω_b + ω_a × v_b] for 6-vectors [ω; v]. */
+static inline void kc_cross3(const double *a, const double *b, double *o) {
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static inline void kc_ad(const double *a, const double *b, double *o) {
+    double t[3], u[3];
+    kc_cross3(a, b, o);
+    kc_cross3(a + 3, b, t);
+    kc_cross3(a, b + 3, u);
+    o[3] = t[0] + u[0]; o[4] = t[1] + u[1]; o[5] = t[2] + u[2];
+}
+
+/* One configuration. J: 6 x n space Jacobian (row-major), T: 4 x 4 frame pose, qd: n or NULL
+ * (NULL: the Hessian 6 x n x n into out, else J̇ 6 x n), kind 0 space, 1 body, 2 world. C is
+ * scratch for 3 n 6-vectors. Formulas: kinchain/kinematics/derivatives.py. */
+static void kc_jderiv_one(const double *J, const double *T, const double *qd, int kind, Py_ssize_t n,
+                          double *out, double *C) {
+    double *Cw = C + 6 * n, *acc = C + 12 * n;
+    const double p[3] = {T[3], T[7], T[11]};
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double *c = C + 6 * i;
+        for (int a = 0; a < 6; a++) c[a] = J[a * n + i];
+        if (kind == 2) { /* world: v_w = v + ω × p */
+            double t[3];
+            kc_cross3(c, p, t);
+            for (int a = 0; a < 3; a++) { Cw[6 * i + a] = c[a]; Cw[6 * i + 3 + a] = c[3 + a] + t[a]; }
+        } else if (kind == 1) { /* body: [Rᵀ ω; Rᵀ (v + ω × p)] */
+            double t[3], w[3], v[3];
+            kc_cross3(c, p, t);
+            for (int a = 0; a < 3; a++) { w[a] = c[a]; v[a] = c[3 + a] + t[a]; }
+            for (int a = 0; a < 3; a++) {
+                c[a] = T[a] * w[0] + T[4 + a] * w[1] + T[8 + a] * w[2];
+                c[3 + a] = T[a] * v[0] + T[4 + a] * v[1] + T[8 + a] * v[2];
+            }
+        }
+    }
+    double h[6], t[3], u[3];
+    if (!qd) {
+        const Py_ssize_t nn = n * n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            for (Py_ssize_t j = 0; j < n; j++) {
+                int on = kind == 1 ? (i < j) : (j < i);
+                if (on) {
+                    if (kind == 1) kc_ad(C + 6 * i, C + 6 * j, h);
+                    else kc_ad(C + 6 * j, C + 6 * i, h);
+                } else {
+                    for (int a = 0; a < 6; a++) h[a] = 0.0;
+                }
+                if (kind == 2) { /* move to p, plus ω_i × ṗ_j */
+                    kc_cross3(h, p, t);
+                    kc_cross3(Cw + 6 * i, Cw + 6 * j + 3, u);
+                    for (int a = 0; a < 3; a++) h[3 + a] += t[a] + u[a];
+                }
+                for (int a = 0; a < 6; a++) out[a * nn + i * n + j] = h[a];
+            }
+        }
+        return;
+    }
+    double s[6] = {0, 0, 0, 0, 0, 0};
+    if (kind == 1) { /* body: D_i = ad(C_i) Σ_{j>i} C_j q̇_j */
+        for (Py_ssize_t i = n - 1; i >= 0; i--) {
+            kc_ad(C + 6 * i, s, acc + 6 * i);
+            for (int a = 0; a < 6; a++) s[a] += C[6 * i + a] * qd[i];
+        }
+    } else { /* space: D_i = ad(Σ_{j<i} C_j q̇_j) C_i */
+        double pd[3] = {0, 0, 0};
+        if (kind == 2)
+            for (Py_ssize_t i = 0; i < n; i++)
+                for (int a = 0; a < 3; a++) pd[a] += Cw[6 * i + 3 + a] * qd[i];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            kc_ad(s, C + 6 * i, acc + 6 * i);
+            for (int a = 0; a < 6; a++) s[a] += C[6 * i + a] * qd[i];
+            if (kind == 2) {
+                double *d = acc + 6 * i;
+                kc_cross3(d, p, t);
+                kc_cross3(Cw + 6 * i, pd, u);
+                for (int a = 0; a < 3; a++) d[3 + a] += t[a] + u[a];
+            }
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++)
+        for (int a = 0; a < 6; a++) out[a * n + i] = acc[6 * i + a];
+}
+
+/* jderiv(J, T, qd or None, kind, out) -> None: per configuration, J (rows, 6, n), T (rows, 4, 4),
+ * qd (rows, n), out (rows, 6, n, n) (Hessian, qd None) or (rows, 6, n) (J̇); float64,
+ * C-contiguous (checked by the caller, `kinchain.kinematics.derivatives`). */
+static PyObject *py_jderiv(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "jderiv expects 5 arguments");
+        return NULL;
+    }
+    PyArrayObject *arrs[4];
+    PyObject *objs[4] = {args[0], args[1], args[2], args[4]};
+    for (int k = 0; k < 4; k++) {
+        if (k == 2 && objs[k] == Py_None) { arrs[k] = NULL; continue; }
+        if (!PyArray_Check(objs[k]) || PyArray_TYPE((PyArrayObject *)objs[k]) != NPY_DOUBLE ||
+            !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)objs[k]) || !PyArray_ISALIGNED((PyArrayObject *)objs[k])) {
+            PyErr_SetString(PyExc_TypeError, "jderiv: expected C-contiguous float64 arrays");
+            return NULL;
+        }
+        arrs[k] = (PyArrayObject *)objs[k];
+    }
+    int kind = (int)PyLong_AsLong(args[3]);
+    if (PyErr_Occurred()) return NULL;
+    PyArrayObject *Ja = arrs[0];
+    int nd = PyArray_NDIM(Ja);
+    if (nd < 2 || kind < 0 || kind > 2 || !PyArray_ISWRITEABLE(arrs[3])) {
+        PyErr_SetString(PyExc_ValueError, "jderiv: bad arguments");
+        return NULL;
+    }
+    const Py_ssize_t n = PyArray_DIM(Ja, nd - 1);
+    const Py_ssize_t rows = n ? PyArray_SIZE(Ja) / (6 * n) : 0;
+    const int hess = arrs[2] == NULL;
+    const Py_ssize_t per = hess ? 6 * n * n : 6 * n;
+    if (PyArray_DIM(Ja, nd - 2) != 6 || PyArray_SIZE(arrs[1]) != 16 * rows ||
+        (!hess && PyArray_SIZE(arrs[2]) != n * rows) || PyArray_SIZE(arrs[3]) != per * rows) {
+        PyErr_SetString(PyExc_ValueError, "jderiv: sizes do not match");
+        return NULL;
+    }
+    double stackbuf[18 * 64];
+    double *C = stackbuf;
+    if (n > 64) {
+        C = (double *)malloc(sizeof(double) * (size_t)(18 * n));
+        if (!C) return PyErr_NoMemory();
+    }
+    const double *J = (const double *)PyArray_DATA(Ja), *T = (const double *)PyArray_DATA(arrs[1]);
+    const double *qd = hess ? NULL : (const double *)PyArray_DATA(arrs[2]);
+    double *o = (double *)PyArray_DATA(arrs[3]);
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = 0; r < rows; r++)
+        kc_jderiv_one(J + 6 * n * r, T + 16 * r, hess ? NULL : qd + n * r, kind, n, o + per * r, C);
+    Py_END_ALLOW_THREADS
+    if (C != stackbuf) free(C);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"prepare", (PyCFunction)py_prepare, METH_O, "prepare(params) -> chain capsule"},
     {"run", (PyCFunction)(void (*)(void))py_run, METH_FASTCALL,
      "run(chain, mode, frame, q, out, i0, i1) -> -1 or index of a non-finite q entry"},
     {"one", (PyCFunction)(void (*)(void))py_one, METH_FASTCALL,
      "one(chain, mode, frame, q) -> the result for one configuration, or None"},
+    {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
+     "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},
 };
 

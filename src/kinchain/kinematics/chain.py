@@ -453,12 +453,13 @@ class Chain:
     ) -> FloatArray:
         """Kinematic Hessian ``H[..., :, i, j] = ∂J_i/∂q_j`` (..., 6, dof, dof) of the `kind`
         Jacobian of `frame` (as `jacobian`); closed forms in `kinchain.kinematics.derivatives`,
-        vectorised numpy on the compiled space Jacobian.
+        on the compiled space Jacobian, in the compiled kernels (`backend` as in `fk`; 'numpy'
+        for the vectorised numpy reference).
         """
         j, how = self._derivative_args(q, frame, kind, "hessian")
         J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
         T = self.fk(q, frame=j, backend=backend)
-        H = derivatives.hessian_from_space(J, T, how)
+        H = derivatives.hessian_from_space(J, T, how, backend)
         return derivatives.couple_hessian(H, self.coupling)
 
     def jacobian_dot(
@@ -473,13 +474,22 @@ class Chain:
         """Time derivative ``J̇(q, q̇) = Σ_j ∂J/∂q_j q̇_j`` (..., 6, dof) of the `kind` Jacobian
         of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``."""
         j, how = self._derivative_args(q, frame, kind, "jacobian_dot")
-        J, theta = self._space_jacobian_theta(q, backend, self.frame_joints[j])
-        qd = check_array(qdot, "qdot", (self.dof,), dtype=theta.dtype)
+        q = check_array(q, "q", (self.dof,))
+        qd = check_array(qdot, "qdot", (self.dof,), dtype=q.dtype)
+        if q.shape != qd.shape:  # q and q̇ broadcast against each other
+            try:
+                shape = np.broadcast_shapes(q.shape, qd.shape)
+            except ValueError:
+                raise KinchainError(
+                    f"expected `qdot` with a batch shape that broadcasts with q's {q.shape[:-1]}, "
+                    f"got {qd.shape}"
+                ) from None
+            q, qd = np.broadcast_to(q, shape), np.broadcast_to(qd, shape)
+        J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
         if self.coupling is not None:
             qd = qd @ self.coupling.T.astype(qd.dtype)
-        qd = np.broadcast_to(qd, theta.shape)
         T = self.fk(q, frame=j, backend=backend)
-        D = derivatives.jdot_from_space(J, T, qd, how)
+        D = derivatives.jdot_from_space(J, T, qd, how, backend)
         if self.coupling is not None:
             D = D @ self.coupling.astype(D.dtype)
         return D

@@ -23,17 +23,21 @@ the Lie bracket (Haviland & Corke, "Manipulator Differential Kinematics: Part I"
 The time derivative ``J̇ = Σ_j H[..., :, :, j] θ̇_j`` is formed in O(n) from cumulative twists
 (space: ``J̇_i = ad(Σ_{j<i} J_j θ̇_j) J_i``; body: ``J̇_i = ad(J_i) Σ_{j>i} J_j θ̇_j``). With a
 mimic coupling ``θ = A q + b``: ``J_q = J_θ A``, ``H_q = Aᵀ-contracted H_θ``, ``θ̇ = A q̇``.
-Everything here works on the (compiled or numpy) space Jacobian and the frame pose; these
-derivatives themselves are vectorised numpy (no compiled kernel of their own).
+Everything here works on the (compiled or numpy) space Jacobian and the frame pose; the
+Hessian and J̇ algebra runs in the compiled ``_ckernels.jderiv`` loop when it is built (one
+configuration at a time, the formulas above), else in the vectorised numpy code here (the
+reference: ``backend="numpy"``).
 """
 
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.kinematics import _fast
 from kinchain.lie.so3 import SMALL_ANGLE, _hat
 
 __all__ = ["KINDS", "analytic_from_world", "hessian_from_space", "jdot_from_space", "space_to_kind"]
@@ -77,19 +81,44 @@ def space_to_kind(Js: FloatArray, T: FloatArray, kind: str) -> FloatArray:
     return np.concatenate([Rt @ Js[..., :3, :], Rt @ _rows(vw)], axis=-2)
 
 
-def hessian_from_space(Js: FloatArray, T: FloatArray, kind: str) -> FloatArray:
+def _kernel(backend: str | None) -> Any:
+    """The compiled module when `backend` (as in `Chain.fk`) asks for it and it has `jderiv`."""
+    ck = _fast._ck
+    if ck is None or not hasattr(ck, "jderiv") or backend == "numpy" or (backend is None and not _fast.ENABLED):
+        return None
+    return ck
+
+
+def _compiled(ck: Any, Js: FloatArray, T: FloatArray, qd: FloatArray | None, kind: str) -> FloatArray:
+    batch, n = Js.shape[:-2], Js.shape[-1]
+    J64 = np.ascontiguousarray(Js, dtype=np.float64)
+    T64 = np.ascontiguousarray(T if T.shape[:-2] == batch else np.broadcast_to(T, (*batch, 4, 4)), dtype=np.float64)
+    q64 = None
+    if qd is not None:
+        q64 = np.ascontiguousarray(qd if qd.shape[:-1] == batch else np.broadcast_to(qd, (*batch, n)),
+                                   dtype=np.float64)
+    out = np.empty((*batch, 6, n, n) if qd is None else (*batch, 6, n))
+    ck.jderiv(J64, T64, q64, KINDS.index(kind), out)
+    return out.astype(Js.dtype, copy=False)
+
+
+def hessian_from_space(Js: FloatArray, T: FloatArray, kind: str, backend: str | None = "numpy") -> FloatArray:
     """Kinematic Hessian (..., 6, n, n), ``H[..., :, i, j] = ∂J_i/∂θ_j``, of the `kind`
     Jacobian, from the frame's space Jacobian Js (..., 6, n; zero columns past the frame)
-    and its pose T (..., 4, 4)."""
+    and its pose T (..., 4, 4). `backend` other than 'numpy': the compiled loop
+    (``_ckernels.jderiv``, the same formulas per configuration) when built."""
+    ck = _kernel(backend)
+    if ck is not None:
+        return _compiled(ck, Js, T, None, kind)
     n = Js.shape[-1]
     J = Js if kind == "space" else space_to_kind(Js, T, "body" if kind == "body" else "space")
     C = _rows(J)  # (..., n, 6)
     ci = C[..., :, None, :]  # index i
     cj = C[..., None, :, :]  # index j
     if kind == "body":
-        H = _ad_apply(ci, cj) * np.triu(np.ones((n, n)), 1)[..., None]  # i < j
+        H = _ad_apply(ci, cj) * np.triu(np.ones((n, n), dtype=J.dtype), 1)[..., None]  # i < j
     else:
-        H = _ad_apply(cj, ci) * np.tril(np.ones((n, n)), -1)[..., None]  # j < i
+        H = _ad_apply(cj, ci) * np.tril(np.ones((n, n), dtype=J.dtype), -1)[..., None]  # j < i
         if kind == "world":
             p = T[..., None, None, :3, 3]
             Cw = _rows(space_to_kind(Js, T, "world"))
@@ -98,8 +127,14 @@ def hessian_from_space(Js: FloatArray, T: FloatArray, kind: str) -> FloatArray:
     return np.moveaxis(H, -1, -3)
 
 
-def jdot_from_space(Js: FloatArray, T: FloatArray, thetadot: FloatArray, kind: str) -> FloatArray:
-    """``J̇ = Σ_j ∂J/∂θ_j θ̇_j`` (..., 6, n) of the `kind` Jacobian, in O(n) (see module doc)."""
+def jdot_from_space(
+    Js: FloatArray, T: FloatArray, thetadot: FloatArray, kind: str, backend: str | None = "numpy"
+) -> FloatArray:
+    """``J̇ = Σ_j ∂J/∂θ_j θ̇_j`` (..., 6, n) of the `kind` Jacobian, in O(n) (see module doc);
+    `backend` as in `hessian_from_space`."""
+    ck = _kernel(backend)
+    if ck is not None:
+        return _compiled(ck, Js, T, thetadot, kind)
     J = Js if kind == "space" else space_to_kind(Js, T, "body" if kind == "body" else "space")
     C = _rows(J)
     V = C * thetadot[..., :, None]  # J_j θ̇_j
@@ -186,7 +221,7 @@ def analytic_from_world(
         phi = np.where(singular[..., None, None], np.nan, phi)
     else:  # checked by the caller
         raise KinchainError(f"unknown representation {rep!r}")
-    return np.concatenate([phi, v], axis=-2), np.asarray(singular)
+    return np.concatenate([phi, v], axis=-2).astype(Jw.dtype, copy=False), np.asarray(singular)
 
 
 def warn_singular(singular: np.ndarray, rep: str) -> None:
