@@ -190,12 +190,18 @@ def main() -> None:
     ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
     ap.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     ap.add_argument("--write", action="store_true", help="append the tables to bench/RESULTS.md")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="threads for torch's intra-op pool and for kinchain's kernels alike (default 1: "
+                         "on a shared 2-core machine torch's pool spins against other work, 5x slower)")
     args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    os.environ["KINCHAIN_NUM_THREADS"] = str(args.threads)
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise SystemExit("bench_autodiff: --device cuda, but torch sees no CUDA device")
     l0 = os.getloadavg()[0]
     t0 = time.time()
     info, rows = run(args.robots, args.device)
+    info.append(f"threads: torch.set_num_threads({args.threads}), KINCHAIN_NUM_THREADS={args.threads}")
     drows = derivative_rows(args.robots) if args.device == "cpu" else None
     text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
     print(text)

@@ -545,12 +545,66 @@ static PyObject *py_jderiv(PyObject *self, PyObject *const *args, Py_ssize_t nar
     Py_RETURN_NONE;
 }
 
+/* posevjp(J, T, G, out) -> None: the backward of a pose T(q) (rows, 4, 4) for ∂L/∂T = G: with
+ * ∂T/∂θ_i = [J_i] T, ∂L/∂θ_i = J_iᵀ g, g = ([G Tᵀ]_21 - [G Tᵀ]_12, [G Tᵀ]_02 - [G Tᵀ]_20,
+ * [G Tᵀ]_10 - [G Tᵀ]_01, G_03, G_13, G_23) (T's last row is [0 0 0 1]). J (rows, 6, n), out
+ * (rows, n); float64, C-contiguous (checked by the caller, kinchain.kinematics._torch). */
+static PyObject *py_posevjp(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "posevjp expects 4 arguments");
+        return NULL;
+    }
+    for (int k = 0; k < 4; k++) {
+        if (!PyArray_Check(args[k]) || PyArray_TYPE((PyArrayObject *)args[k]) != NPY_DOUBLE ||
+            !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[k]) || !PyArray_ISALIGNED((PyArrayObject *)args[k])) {
+            PyErr_SetString(PyExc_TypeError, "posevjp: expected C-contiguous float64 arrays");
+            return NULL;
+        }
+    }
+    PyArrayObject *Ja = (PyArrayObject *)args[0], *oa = (PyArrayObject *)args[3];
+    int nd = PyArray_NDIM(Ja);
+    if (nd < 2 || PyArray_DIM(Ja, nd - 2) != 6 || !PyArray_ISWRITEABLE(oa)) {
+        PyErr_SetString(PyExc_ValueError, "posevjp: bad arguments");
+        return NULL;
+    }
+    const Py_ssize_t n = PyArray_DIM(Ja, nd - 1);
+    const Py_ssize_t rows = n ? PyArray_SIZE(Ja) / (6 * n) : 0;
+    if (PyArray_SIZE((PyArrayObject *)args[1]) != 16 * rows || PyArray_SIZE((PyArrayObject *)args[2]) != 16 * rows ||
+        PyArray_SIZE(oa) != n * rows) {
+        PyErr_SetString(PyExc_ValueError, "posevjp: sizes do not match");
+        return NULL;
+    }
+    const double *J = (const double *)PyArray_DATA(Ja);
+    const double *T = (const double *)PyArray_DATA((PyArrayObject *)args[1]);
+    const double *G = (const double *)PyArray_DATA((PyArrayObject *)args[2]);
+    double *o = (double *)PyArray_DATA(oa);
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        const double *t = T + 16 * r, *g = G + 16 * r, *j = J + 6 * n * r;
+        double A[3][3];
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                A[a][b] = g[4 * a] * t[4 * b] + g[4 * a + 1] * t[4 * b + 1] + g[4 * a + 2] * t[4 * b + 2] +
+                          g[4 * a + 3] * t[4 * b + 3];
+        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1], g[3], g[7], g[11]};
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double acc = 0.0;
+            for (int a = 0; a < 6; a++) acc += j[a * n + i] * v[a];
+            o[n * r + i] = acc;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"prepare", (PyCFunction)py_prepare, METH_O, "prepare(params) -> chain capsule"},
     {"run", (PyCFunction)(void (*)(void))py_run, METH_FASTCALL,
      "run(chain, mode, frame, q, out, i0, i1) -> -1 or index of a non-finite q entry"},
     {"one", (PyCFunction)(void (*)(void))py_one, METH_FASTCALL,
      "one(chain, mode, frame, q) -> the result for one configuration, or None"},
+    {"posevjp", (PyCFunction)(void (*)(void))py_posevjp, METH_FASTCALL,
+     "posevjp(J, T, G, out) -> None: backward of poses, J_iᵀ g per configuration"},
     {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
      "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},

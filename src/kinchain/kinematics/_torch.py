@@ -38,12 +38,13 @@ def usable(q: Any, backend: str | None) -> bool:
 
 def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
     """The 6-vector g with ``<G, [V] T> = g · V`` for every twist V (see module doc)."""
-    A = G[..., :3, :] @ np.swapaxes(T, -1, -2)  # rows 0-2 of G Tᵀ
+    # rows/columns 0-2 of G Tᵀ, elementwise: numpy's batched matmul of 4x4s is slow
+    A = np.sum(G[..., :3, None, :] * T[..., None, :3, :], axis=-1)
     g = np.empty((*A.shape[:-2], 6), dtype=A.dtype)
     g[..., 0] = A[..., 2, 1] - A[..., 1, 2]
     g[..., 1] = A[..., 0, 2] - A[..., 2, 0]
     g[..., 2] = A[..., 1, 0] - A[..., 0, 1]
-    g[..., 3:] = A[..., :3, 3]
+    g[..., 3:] = G[..., :3, 3]  # (G Tᵀ)_{a3} = G_{a3}: T's last row is [0 0 0 1]
     return g
 
 
@@ -53,13 +54,19 @@ def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray
 
 
 def _pose_vjp(chain: Chain, Js: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int) -> np.ndarray:
-    g = _g6(G, T)
-    if mode == _fast.MODE_FK:
-        gth = np.sum(g[..., :, None] * Js, axis=-2)
+    if mode == _fast.MODE_FK and hasattr(_fast._ck, "posevjp"):
+        out = np.empty(Js.shape[:-2] + Js.shape[-1:])
+        _fast._ck.posevjp(np.ascontiguousarray(Js, dtype=np.float64), np.ascontiguousarray(T, dtype=np.float64),
+                          np.ascontiguousarray(G, dtype=np.float64), out)
+        gth = out.astype(Js.dtype, copy=False)
+    elif mode == _fast.MODE_FK:
+        gth = np.sum(_g6(G, T)[..., :, None] * Js, axis=-2)
     else:
+        g = _g6(G, T)
         n = chain.n_joints
         W = (np.asarray(chain.frame_joints)[:, None] > np.arange(n)[None, :]).astype(Js.dtype)
-        gsum = np.swapaxes(g, -1, -2) @ W  # (..., 6, n): Σ over the frames each joint moves
+        k = W.shape[0]
+        gsum = (np.swapaxes(g, -1, -2).reshape(-1, k) @ W).reshape(*g.shape[:-2], 6, n)  # Σ over frames
         gth = np.sum(Js * gsum, axis=-2)
     if chain.coupling is not None:
         gth = gth @ chain.coupling.astype(gth.dtype)
