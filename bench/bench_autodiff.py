@@ -173,9 +173,9 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
         out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x | {fl} |")
     ratios = [r[6] / r[4] for r in rows]
     if drows:
-        out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; numpy on the compiled space "
-                "Jacobian, no kernel of their own) against a pinocchio loop (per-configuration time "
-                "x batch, measured on up to 200 configurations):", "",
+        out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; the compiled space Jacobian "
+                "and FK, then the compiled `jderiv` loop, from Python) against a pinocchio loop "
+                "(per-configuration time x batch, measured on up to 200 configurations):", "",
                 "| robot | batch | `hessian` µs | pinocchio Hessian loop µs | `jacobian_dot` µs | "
                 "pinocchio J̇ loop µs |", "|---|---:|---:|---:|---:|---:|"]
         out += [f"| {n} | {B:,} | {a:,.1f} | {b:,.1f} | {c:,.1f} | {d:,.1f} |" for n, B, a, b, c, d in drows]

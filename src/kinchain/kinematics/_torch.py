@@ -24,16 +24,19 @@ if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
 
 
+_FLOATS = (torch.float32, torch.float64)
+_compiling = torch.compiler.is_compiling
+_transforms_active = getattr(torch._C._functorch, "are_transforms_active", lambda: False)
+
+
 def usable(q: Any, backend: str | None) -> bool:
-    """Whether `q` goes through the compiled kernels here."""
+    """Whether `q` goes through the compiled kernels here: a float32/float64 strided CPU
+    tensor, eager mode (not traced by `torch.compile`, no `torch.func` transform active)."""
     if backend == "numpy" or _fast._ck is None or (backend is None and not _fast.ENABLED):
         return False
-    if q.device.type != "cpu" or q.dtype not in (torch.float32, torch.float64) or q.layout != torch.strided:
+    if q.dtype not in _FLOATS or q.device.type != "cpu" or q.layout != torch.strided:
         return False
-    if torch.compiler.is_compiling():
-        return False
-    active = getattr(torch._C._functorch, "are_transforms_active", None)
-    return not (active is not None and active())
+    return not (_compiling() or _transforms_active())
 
 
 def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -48,17 +51,30 @@ def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
     return g
 
 
+_HAS_VJP = hasattr(_fast._ck, "posevjp")
+
+
 def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray:
     """The space Jacobian in θ that the backward of `_Pose` contracts (..., 6, n)."""
-    return chain._space_jacobian_theta(q, None, chain.frame_joints[j] if mode == _fast.MODE_FK else None)[0]
+    m = chain.frame_joints[j] if mode == _fast.MODE_FK else None
+    if chain.coupling is None:  # q is θ, already checked by the FK kernel: straight to the kernel
+        J = _fast.kernels(chain).run(_fast.MODE_JS, 0, q)
+        if J is not None:
+            if m is not None and m < chain.n_joints:
+                J[..., m:] = 0.0
+            return J
+    return chain._space_jacobian_theta(q, None, m)[0]
 
 
 def _pose_vjp(chain: Chain, Js: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int) -> np.ndarray:
-    if mode == _fast.MODE_FK and hasattr(_fast._ck, "posevjp"):
+    if mode == _fast.MODE_FK and _HAS_VJP:
         out = np.empty(Js.shape[:-2] + Js.shape[-1:])
-        _fast._ck.posevjp(np.ascontiguousarray(Js, dtype=np.float64), np.ascontiguousarray(T, dtype=np.float64),
-                          np.ascontiguousarray(G, dtype=np.float64), out)
-        gth = out.astype(Js.dtype, copy=False)
+        if Js.dtype == np.float64 and G.dtype == np.float64 and G.flags.c_contiguous:
+            _fast._ck.posevjp(Js, T, G, out)  # the kernels' own fresh outputs: contiguous
+        else:
+            _fast._ck.posevjp(np.ascontiguousarray(Js, dtype=np.float64), np.ascontiguousarray(T, dtype=np.float64),
+                              np.ascontiguousarray(G, dtype=np.float64), out)
+        gth = out if Js.dtype == np.float64 else out.astype(Js.dtype)
     elif mode == _fast.MODE_FK:
         gth = np.sum(_g6(G, T)[..., :, None] * Js, axis=-2)
     else:
@@ -86,7 +102,9 @@ class _Pose(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
         g = _pose_vjp(ctx.chain, ctx.Js, ctx.out, G.detach().numpy(), ctx.mode)
-        return torch.from_numpy(np.ascontiguousarray(g, dtype=ctx.dtype)), None, None, None
+        if g.dtype != ctx.dtype or not g.flags.c_contiguous:
+            g = np.ascontiguousarray(g, dtype=ctx.dtype)
+        return torch.from_numpy(g), None, None, None
 
 
 class _Jac(torch.autograd.Function):
