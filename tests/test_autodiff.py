@@ -103,6 +103,13 @@ def test_torch_pose_gradients_equal_the_analytic_jacobian(name, backend):
         (g,) = torch.autograd.grad(loss, qt)
         ref = np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q, frame), W)
         np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+    # a plain sum: torch hands the backward an expanded (stride-0) gradient; float32 too
+    for dtype, tol in ((torch.float64, 1e-12), (torch.float32, 1e-4)):
+        qt = torch.tensor(q, dtype=dtype, requires_grad=True)
+        (g,) = torch.autograd.grad(chain.fk(qt, backend=backend).sum(), qt)
+        assert g.dtype == dtype
+        ref = np.einsum("...iab->...i", _dT_from_jacobian(chain, q))
+        np.testing.assert_allclose(g.numpy(), ref, atol=tol, rtol=0)
     # fk_all: the sum over the frames
     W = rng.normal(size=(3, 2, len(chain.frame_names), 4, 4))
     qt = torch.tensor(q, requires_grad=True)

@@ -548,16 +548,37 @@ static PyObject *py_jderiv(PyObject *self, PyObject *const *args, Py_ssize_t nar
 /* posevjp(J, T, G, out) -> None: the backward of a pose T(q) (rows, 4, 4) for ∂L/∂T = G: with
  * ∂T/∂θ_i = [J_i] T, ∂L/∂θ_i = J_iᵀ g, g = ([G Tᵀ]_21 - [G Tᵀ]_12, [G Tᵀ]_02 - [G Tᵀ]_20,
  * [G Tᵀ]_10 - [G Tᵀ]_01, G_03, G_13, G_23) (T's last row is [0 0 0 1]). J (rows, 6, n), out
- * (rows, n); float64, C-contiguous (checked by the caller, kinchain.kinematics._torch). */
+ * (rows, n); all float64 or all float32 (accumulated in double), C-contiguous (checked by the
+ * caller, kinchain.kinematics._torch). */
+#define KC_POSEVJP_BODY(TY)                                                                     \
+    for (Py_ssize_t r = 0; r < rows; r++) {                                                     \
+        const TY *t = (const TY *)Tv + 16 * r, *g = (const TY *)Gv + 16 * r,                    \
+                 *j = (const TY *)Jv + 6 * n * r;                                               \
+        double A[3][3];                                                                         \
+        for (int a = 0; a < 3; a++)                                                             \
+            for (int b = 0; b < 3; b++)                                                         \
+                A[a][b] = (double)g[4 * a] * t[4 * b] + (double)g[4 * a + 1] * t[4 * b + 1] +   \
+                          (double)g[4 * a + 2] * t[4 * b + 2] + (double)g[4 * a + 3] * t[4 * b + 3]; \
+        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1],           \
+                             (double)g[3], (double)g[7], (double)g[11]};                        \
+        for (Py_ssize_t i = 0; i < n; i++) {                                                    \
+            double acc = 0.0;                                                                   \
+            for (int a = 0; a < 6; a++) acc += (double)j[a * n + i] * v[a];                     \
+            ((TY *)ov)[n * r + i] = (TY)acc;                                                    \
+        }                                                                                       \
+    }
+
 static PyObject *py_posevjp(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 4) {
         PyErr_SetString(PyExc_TypeError, "posevjp expects 4 arguments");
         return NULL;
     }
+    int type = PyArray_Check(args[0]) ? PyArray_TYPE((PyArrayObject *)args[0]) : -1;
     for (int k = 0; k < 4; k++) {
-        if (!PyArray_Check(args[k]) || PyArray_TYPE((PyArrayObject *)args[k]) != NPY_DOUBLE ||
+        if (!PyArray_Check(args[k]) || PyArray_TYPE((PyArrayObject *)args[k]) != type ||
+            (type != NPY_DOUBLE && type != NPY_FLOAT) ||
             !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[k]) || !PyArray_ISALIGNED((PyArrayObject *)args[k])) {
-            PyErr_SetString(PyExc_TypeError, "posevjp: expected C-contiguous float64 arrays");
+            PyErr_SetString(PyExc_TypeError, "posevjp: expected C-contiguous arrays, all float64 or all float32");
             return NULL;
         }
     }
@@ -574,24 +595,14 @@ static PyObject *py_posevjp(PyObject *self, PyObject *const *args, Py_ssize_t na
         PyErr_SetString(PyExc_ValueError, "posevjp: sizes do not match");
         return NULL;
     }
-    const double *J = (const double *)PyArray_DATA(Ja);
-    const double *T = (const double *)PyArray_DATA((PyArrayObject *)args[1]);
-    const double *G = (const double *)PyArray_DATA((PyArrayObject *)args[2]);
-    double *o = (double *)PyArray_DATA(oa);
+    const void *Jv = PyArray_DATA(Ja), *Tv = PyArray_DATA((PyArrayObject *)args[1]);
+    const void *Gv = PyArray_DATA((PyArrayObject *)args[2]);
+    void *ov = PyArray_DATA(oa);
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = 0; r < rows; r++) {
-        const double *t = T + 16 * r, *g = G + 16 * r, *j = J + 6 * n * r;
-        double A[3][3];
-        for (int a = 0; a < 3; a++)
-            for (int b = 0; b < 3; b++)
-                A[a][b] = g[4 * a] * t[4 * b] + g[4 * a + 1] * t[4 * b + 1] + g[4 * a + 2] * t[4 * b + 2] +
-                          g[4 * a + 3] * t[4 * b + 3];
-        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1], g[3], g[7], g[11]};
-        for (Py_ssize_t i = 0; i < n; i++) {
-            double acc = 0.0;
-            for (int a = 0; a < 6; a++) acc += j[a * n + i] * v[a];
-            o[n * r + i] = acc;
-        }
+    if (type == NPY_DOUBLE) {
+        KC_POSEVJP_BODY(double)
+    } else {
+        KC_POSEVJP_BODY(float)
     }
     Py_END_ALLOW_THREADS
     Py_RETURN_NONE;

@@ -5,7 +5,8 @@ compiled kernels on the tensor's memory (no copy) inside a `torch.autograd.Funct
 backward is the analytic one: for a scalar loss L of poses ``T_f(q)``,
 ``∂T_f/∂θ_i = [J_s,i] T_f`` (i below the frame's joint count), so
 ``∂L/∂θ_i = J_s,iᵀ g_f`` with g_f the 6-vector of ``G_f T_fᵀ`` paired with the twist's hat
-(``G_f = ∂L/∂T_f``); for a loss of a Jacobian, the kinematic Hessian is contracted instead.
+(``G_f = ∂L/∂T_f``), computed per configuration by ``_ckernels.posevjp`` on the Jacobian the
+forward kept; for a loss of a Jacobian, the kinematic Hessian is contracted instead.
 The backward is first order (`once_differentiable`); `torch.compile`, `torch.func`
 transforms, other devices and ``backend="numpy"`` take the array-API path of
 `kinchain.kinematics.autodiff`, which autograd differentiates to any order.
@@ -68,13 +69,10 @@ def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray
 
 def _pose_vjp(chain: Chain, Js: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int) -> np.ndarray:
     if mode == _fast.MODE_FK and _HAS_VJP:
-        out = np.empty(Js.shape[:-2] + Js.shape[-1:])
-        if Js.dtype == np.float64 and G.dtype == np.float64 and G.flags.c_contiguous:
-            _fast._ck.posevjp(Js, T, G, out)  # the kernels' own fresh outputs: contiguous
-        else:
-            _fast._ck.posevjp(np.ascontiguousarray(Js, dtype=np.float64), np.ascontiguousarray(T, dtype=np.float64),
-                              np.ascontiguousarray(G, dtype=np.float64), out)
-        gth = out if Js.dtype == np.float64 else out.astype(Js.dtype)
+        dt = Js.dtype  # float64 or float32 (q's), like T: the kernels' own fresh outputs
+        out = np.empty(Js.shape[:-2] + Js.shape[-1:], dtype=dt)
+        _fast._ck.posevjp(Js, np.ascontiguousarray(T, dtype=dt), np.ascontiguousarray(G, dtype=dt), out)
+        gth = out
     elif mode == _fast.MODE_FK:
         gth = np.sum(_g6(G, T)[..., :, None] * Js, axis=-2)
     else:

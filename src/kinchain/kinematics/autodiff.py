@@ -43,9 +43,11 @@ if TYPE_CHECKING:
 __all__ = [
     "ChainParameters",
     "DHParameters",
+    "dh_link_transforms",
     "dh_parameters",
     "fk",
     "fk_all",
+    "fk_all_dh",
     "fk_body",
     "fk_dh",
     "fk_space",
