@@ -75,33 +75,33 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
                 tol = 1e-4 if dtype == torch.float32 else 1e-5
                 assert np.abs(Tk - Tp).max() < tol, (name, dtype, np.abs(Tk - Tp).max())
 
-                def k_fk(backend=None):
+                def k_fk(backend=None, chain=chain, q=q):
                     with torch.no_grad():
                         chain.fk(q, backend=backend)
 
-                def k_jac(backend=None):
+                def k_jac(backend=None, chain=chain, q=q):
                     with torch.no_grad():
                         chain.jacobian(q, backend=backend)
 
-                def k_bwd(backend=None):
+                def k_bwd(backend=None, chain=chain, q=q, W=W):
                     x = q.detach().requires_grad_(True)
                     (chain.fk(x, backend=backend) * W).sum().backward()
 
-                def p_fk():
+                def p_fk(pkc=pkc, q=q):
                     with torch.no_grad():
                         pkc.forward_kinematics(q).get_matrix()
 
-                def p_jac():
+                def p_jac(pkc=pkc, q=q):
                     with torch.no_grad():
                         pkc.jacobian(q)
 
-                def p_bwd():
+                def p_bwd(pkc=pkc, q=q, W=W):
                     x = q.detach().requires_grad_(True)
                     (pkc.forward_kinematics(x).get_matrix() * W).sum().backward()
 
                 T0 = torch.as_tensor(Tk, dtype=dtype, device=device)
 
-                def floor():  # the loss and its backward alone, on a leaf pose: torch's own share
+                def floor(T0=T0, W=W):  # the loss and its backward alone, on a leaf pose: torch's own share
                     x = T0.detach().requires_grad_(True)
                     (x * W).sum().backward()
 
@@ -136,19 +136,19 @@ def derivative_rows(robots: list[str]) -> list[tuple]:
             Qd = rng.normal(size=(B, chain.dof))
             sub = min(B, 200)
 
-            def pin_h(Q=Q, sub=sub):
+            def pin_h(Q=Q, sub=sub, model=model, data=data, jid=jid):
                 for q in Q[:sub]:
                     pin.computeJointKinematicHessians(model, data, q)
                     pin.getJointKinematicHessian(model, data, jid, pin.WORLD)
 
-            def pin_d(Q=Q, Qd=Qd, sub=sub):
+            def pin_d(Q=Q, Qd=Qd, sub=sub, model=model, data=data, fid=fid):
                 for q, v in zip(Q[:sub], Qd[:sub], strict=True):
                     pin.computeJointJacobiansTimeVariation(model, data, q, v)
                     pin.getFrameJacobianTimeVariation(model, data, fid, pin.WORLD)
 
-            th = best_time(lambda Q=Q: chain.hessian(Q), lambda: None)
+            th = best_time(lambda Q=Q, chain=chain: chain.hessian(Q), lambda: None)
             tph = best_time(pin_h, lambda: None) * B / sub
-            td = best_time(lambda Q=Q, Qd=Qd: chain.jacobian_dot(Q, Qd), lambda: None)
+            td = best_time(lambda Q=Q, Qd=Qd, chain=chain: chain.jacobian_dot(Q, Qd), lambda: None)
             tpd = best_time(pin_d, lambda: None) * B / sub
             out.append((name, B, th, tph, td, tpd))
             print(f"{name:6s} {B:>7d} hessian {th:12.1f} µs (pinocchio loop {tph:12.1f})  "
