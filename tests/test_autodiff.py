@@ -260,9 +260,30 @@ def test_bad_tensor_inputs_are_refused():
         kinchain.fk_space(torch.tensor(np.array(chain.screws)), np.eye(4), jnp.zeros(6))
     with pytest.raises(kinchain.KinchainError, match="`S` with shape"):
         kinchain.fk_space(torch.zeros((6, 5)), np.eye(4), torch.zeros(6))
-    with pytest.raises(kinchain.KinchainError, match="hessian takes numpy"):
-        chain.hessian(torch.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="analytic_jacobian takes numpy"):
+        chain.analytic_jacobian(torch.zeros(6))
+    with pytest.raises(kinchain.KinchainError, match="`qdot` with shape"):
+        chain.jacobian_dot(torch.zeros(6, dtype=torch.float64), torch.zeros(5, dtype=torch.float64))
     with pytest.raises(kinchain.KinchainError, match="`backend`"):
         chain.fk(torch.zeros(6), backend="gpu")
     # integer tensors are joint values like any other
     np.testing.assert_allclose(chain.fk(torch.zeros(6, dtype=torch.int64)).numpy(), chain.fk(np.zeros(6)))
+
+
+@pytest.mark.parametrize("name", sorted(CHAINS))
+def test_tensor_hessian_and_jdot_equal_the_numpy_path(name):
+    chain = CHAINS[name]
+    q, qd = _q(chain, (3, 1), seed=13), _q(chain, (3, 1), seed=14)
+    for kind in KINDS:
+        for frame in (None, 2):
+            H = chain.hessian(q, frame, kind=kind)
+            D = chain.jacobian_dot(q, qd, frame, kind=kind)
+            Ht = chain.hessian(torch.from_numpy(q), frame, kind=kind)
+            Dt = chain.jacobian_dot(torch.from_numpy(q), torch.from_numpy(qd), frame, kind=kind)
+            assert isinstance(Ht, torch.Tensor) and isinstance(Dt, torch.Tensor)
+            np.testing.assert_allclose(Ht.numpy(), H, atol=1e-13)
+            np.testing.assert_allclose(Dt.numpy(), D, atol=1e-13)
+    Hj = jax.jit(lambda x: chain.hessian(x, 2, kind="world"))(jnp.asarray(q))
+    np.testing.assert_allclose(np.asarray(Hj), chain.hessian(q, 2, kind="world"), atol=1e-13)
+    Dj = jax.jit(lambda x, v: chain.jacobian_dot(x, v, kind="body"))(jnp.asarray(q), jnp.asarray(qd))
+    np.testing.assert_allclose(np.asarray(Dj), chain.jacobian_dot(q, qd, kind="body"), atol=1e-13)

@@ -51,9 +51,11 @@ __all__ = [
     "fk_body",
     "fk_dh",
     "fk_space",
+    "hessian",
     "is_tensor",
     "jacobian",
     "jacobian_body",
+    "jacobian_dot",
     "jacobian_space",
     "parameters",
 ]
@@ -432,6 +434,97 @@ def jacobian(
     if P.coupling is not None:
         J = J @ P.coupling
     return J
+
+
+def _ad(xp: Any, a: Any, b: Any) -> Any:
+    """``[ad_a] b = [ω_a × ω_b; v_a × ω_b + ω_a × v_b]`` on (..., 6)."""
+    wa, va, wb, vb = a[..., :3], a[..., 3:], b[..., :3], b[..., 3:]
+    return xp.concat([_cross(xp, wa, wb), _cross(xp, va, wb) + _cross(xp, wa, vb)], axis=-1)
+
+
+def _frame_columns(chain: Chain, q: Any, frame: str | int | None, kind: str,
+                   params: ChainParameters | None) -> tuple[Any, ChainParameters, list[Any], list[Any], Any]:
+    """xp, P, the columns (each (..., 6)) used by the bracket formulas (space columns for
+    'space' and 'world', body columns for 'body'), the world columns, and the frame origin."""
+    from kinchain.kinematics.derivatives import check_kind
+
+    check_kind(kind)
+    j = _frame(chain, frame)
+    xp, P, theta = _chain_setup(chain, q, params)
+    m = chain.frame_joints[j]
+    cols, R, p = _space_columns(xp, P.screws, theta, m)
+    zero = xp.zeros((*theta.shape[:-1], 6), dtype=theta.dtype)
+    cols = cols + [zero] * (chain.n_joints - m)
+    H = P.frame_homes[j]
+    pf = _mv(R, xp.broadcast_to(H[:3, 3], p.shape)) + p
+    Rt = xp.matrix_transpose(R @ H[:3, :3])
+    world = [xp.concat([c[..., :3], c[..., 3:] + _cross(xp, c[..., :3], pf)], axis=-1) for c in cols]
+    if kind == "body":
+        cols = [xp.concat([_mv(Rt, c[..., :3]), _mv(Rt, c[..., 3:])], axis=-1) for c in world]
+    return xp, P, cols, world, pf
+
+
+def hessian(chain: Chain, q: Any, *, frame: str | int | None = None, kind: str = "space",
+            params: ChainParameters | None = None) -> Any:
+    """Kinematic Hessian ``H[..., :, i, j] = ∂J_i/∂q_j`` (..., 6, dof, dof) on tensors, the
+    closed forms of `kinchain.kinematics.derivatives` (as `kinchain.Chain.hessian`)."""
+    xp, P, C, Cw, pf = _frame_columns(chain, q, frame, kind, params)
+    n = len(C)
+    if not n:
+        return xp.zeros((*pf.shape[:-1], 6, 0, 0), dtype=pf.dtype)
+    zero = xp.zeros_like(C[0])
+    rows = []
+    for i in range(n):
+        row = []
+        for j in range(n):
+            if kind == "body":
+                h = _ad(xp, C[i], C[j]) if i < j else zero
+            else:
+                h = _ad(xp, C[j], C[i]) if j < i else zero
+                if kind == "world":
+                    lin = h[..., 3:] + _cross(xp, h[..., :3], pf) + _cross(xp, Cw[i][..., :3], Cw[j][..., 3:])
+                    h = xp.concat([h[..., :3], lin], axis=-1)
+            row.append(h)
+        rows.append(xp.stack(row, axis=-2))
+    Hm = xp.stack(rows, axis=-3)  # (..., n, n, 6)
+    nd = Hm.ndim
+    Hm = xp.permute_dims(Hm, (*range(nd - 3), nd - 1, nd - 3, nd - 2))
+    if P.coupling is not None:
+        Hm = xp.matrix_transpose(P.coupling) @ Hm @ P.coupling
+    return Hm
+
+
+def jacobian_dot(chain: Chain, q: Any, qdot: Any, *, frame: str | int | None = None, kind: str = "space",
+                 params: ChainParameters | None = None) -> Any:
+    """``J̇(q, q̇)`` (..., 6, dof) on tensors (as `kinchain.Chain.jacobian_dot`), in O(n)."""
+    xp, P, C, Cw, pf = _frame_columns(chain, q, frame, kind, params)
+    qd = qdot if is_tensor(qdot) else np.asarray(qdot, dtype=np.float64)
+    qd = _as(xp, qd, pf)
+    qd = _float_q(xp, qd, chain.dof, "qdot")
+    if P.coupling is not None:
+        qd = qd @ xp.matrix_transpose(P.coupling)
+    n = len(C)
+    if not n:
+        return xp.zeros((*pf.shape[:-1], 6, 0), dtype=pf.dtype)
+    acc = xp.zeros_like(C[0] * qd[..., :1])
+    D: list[Any] = [None] * n
+    if kind == "body":
+        for i in range(n - 1, -1, -1):
+            D[i] = _ad(xp, C[i], acc)
+            acc = acc + C[i] * qd[..., i, None]
+    else:
+        pdot = sum(Cw[i][..., 3:] * qd[..., i, None] for i in range(n))
+        for i in range(n):
+            d = _ad(xp, acc, C[i])
+            acc = acc + C[i] * qd[..., i, None]
+            if kind == "world":
+                lin = d[..., 3:] + _cross(xp, d[..., :3], pf) + _cross(xp, Cw[i][..., :3], pdot)
+                d = xp.concat([d[..., :3], lin], axis=-1)
+            D[i] = d
+    out = xp.stack(D, axis=-1)
+    if P.coupling is not None:
+        out = out @ P.coupling
+    return out
 
 
 # ---------------------------------------------------------------------------- DH

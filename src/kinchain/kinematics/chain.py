@@ -454,8 +454,10 @@ class Chain:
         """Kinematic Hessian ``H[..., :, i, j] = ∂J_i/∂q_j`` (..., 6, dof, dof) of the `kind`
         Jacobian of `frame` (as `jacobian`); closed forms in `kinchain.kinematics.derivatives`,
         on the compiled space Jacobian, in the compiled kernels (`backend` as in `fk`; 'numpy'
-        for the vectorised numpy reference).
+        for the vectorised numpy reference). Tensors: `kinchain.kinematics.autodiff.hessian`.
         """
+        if autodiff.is_tensor(q):  # the array-API twin, differentiable
+            return autodiff.hessian(self, q, frame=frame, kind=kind)
         j, how = self._derivative_args(q, frame, kind, "hessian")
         J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
         T = self.fk(q, frame=j, backend=backend)
@@ -472,7 +474,10 @@ class Chain:
         backend: str | None = None,
     ) -> FloatArray:
         """Time derivative ``J̇(q, q̇) = Σ_j ∂J/∂q_j q̇_j`` (..., 6, dof) of the `kind` Jacobian
-        of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``."""
+        of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``.
+        Tensors: `kinchain.kinematics.autodiff.jacobian_dot`."""
+        if autodiff.is_tensor(q, qdot):
+            return autodiff.jacobian_dot(self, q, qdot, frame=frame, kind=kind)
         j, how = self._derivative_args(q, frame, kind, "jacobian_dot")
         q = check_array(q, "q", (self.dof,))
         qd = check_array(qdot, "qdot", (self.dof,), dtype=q.dtype)
