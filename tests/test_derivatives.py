@@ -207,7 +207,11 @@ ROBOTS = example_robots_dir()
 PIN_ARMS = {
     "panda_description/urdf/panda.urdf": ("panda_link0", "panda_link8"),
     "ur_description/urdf/ur5_robot.urdf": ("base_link", "ee_link"),
+    "ur_description/urdf/ur10_robot.urdf": ("base_link", "ee_link"),
     "kinova_description/robots/kinova.urdf": (None, "j2s6s200_end_effector"),
+    "xarm_description/urdf/xarm7.urdf": (None, None),
+    "z1_description/urdf/z1.urdf": (None, None),
+    "talos_data/robots/talos_left_arm.urdf": (None, "gripper_left_fingertip_1_link"),
 }
 
 
@@ -230,7 +234,7 @@ def test_hessian_and_jdot_against_pinocchio(rel):
         model = pin.buildModelFromUrdf(str(path))
     data = model.createData()
     rng = np.random.default_rng(8)
-    root_joint = model.frames[model.getFrameId(chain.frame_names[0])].parentJoint
+    root_joint = model.frames[model.getFrameId(chain.frame_names[0], pin.FrameType.BODY)].parentJoint
     assert root_joint == 0  # the chain starts at pinocchio's world: WORLD is kinchain's space frame
     jm = [model.joints[model.getJointId(n)] for n in chain.joint_names]
     rfs = {"space": pin.WORLD, "body": pin.LOCAL, "world": pin.LOCAL_WORLD_ALIGNED}
@@ -255,7 +259,7 @@ def test_hessian_and_jdot_against_pinocchio(rel):
         pin.updateFramePlacements(model, data)
         for f in range(1, len(chain.frame_names)):
             name = chain.frame_names[f]
-            fid = model.getFrameId(name)
+            fid = model.getFrameId(name, pin.FrameType.BODY)
             for kind, rf in rfs.items():
                 D = pin_order(pin.getFrameJacobianTimeVariation(model, data, fid, rf))
                 np.testing.assert_allclose(chain.jacobian_dot(q, qd, name, kind=kind), D, atol=1e-12)
