@@ -287,3 +287,24 @@ def test_tensor_hessian_and_jdot_equal_the_numpy_path(name):
     np.testing.assert_allclose(np.asarray(Hj), chain.hessian(q, 2, kind="world"), atol=1e-13)
     Dj = jax.jit(lambda x, v: chain.jacobian_dot(x, v, kind="body"))(jnp.asarray(q), jnp.asarray(qd))
     np.testing.assert_allclose(np.asarray(Dj), chain.jacobian_dot(q, qd, kind="body"), atol=1e-13)
+
+
+def test_compiled_route_is_first_order_and_checks_finiteness():
+    chain = CHAINS["ur5"]
+    qt = torch.tensor(_q(chain, (2,)), requires_grad=True)
+    for loss in (lambda T: T.sum(), lambda T: (T * T).sum()):
+        with pytest.raises(kinchain.KinchainError, match="create_graph"):
+            torch.autograd.grad(loss(chain.fk(qt)), qt, create_graph=True)
+        with pytest.raises(kinchain.KinchainError, match="create_graph"):
+            torch.autograd.grad(loss(chain.jacobian(qt)), qt, create_graph=True)
+    # the array-API route differentiates twice: d²/dq² of a pose entry, against the Hessian
+    x = torch.tensor(_q(chain, ()), requires_grad=True)
+    H = torch.autograd.functional.hessian(lambda v: chain.fk(v, backend="numpy")[0, 3], x)
+    q0 = x.detach().numpy()
+    Jw = chain.hessian(q0, kind="world")  # ∂J_i/∂q_j; row 3 is ∂ṗ_x: the Hessian of T[0, 3]
+    ref = Jw[3]
+    np.testing.assert_allclose(H.numpy(), ref, atol=1e-8)
+    bad = torch.zeros(6, dtype=torch.float64)
+    bad[2] = float("nan")
+    with pytest.raises(kinchain.KinchainError, match="finite"):
+        chain.fk(bad)

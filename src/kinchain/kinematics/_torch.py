@@ -7,7 +7,7 @@ backward is the analytic one: for a scalar loss L of poses ``T_f(q)``,
 ``∂L/∂θ_i = J_s,iᵀ g_f`` with g_f the 6-vector of ``G_f T_fᵀ`` paired with the twist's hat
 (``G_f = ∂L/∂T_f``), computed per configuration by ``_ckernels.posevjp`` on the Jacobian the
 forward kept; for a loss of a Jacobian, the kinematic Hessian is contracted instead.
-The backward is first order (`once_differentiable`); `torch.compile`, `torch.func`
+The backward is first order (a ``create_graph=True`` backward raises); `torch.compile`, `torch.func`
 transforms, other devices and ``backend="numpy"`` take the array-API path of
 `kinchain.kinematics.autodiff`, which autograd differentiates to any order.
 """
@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from kinchain._validation import KinchainError
 from kinchain.kinematics import _fast
 
 if TYPE_CHECKING:
@@ -53,6 +54,18 @@ def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 
 _HAS_VJP = hasattr(_fast._ck, "posevjp")
+
+
+def _first_order() -> None:
+    """Refuse ``create_graph=True`` (autograd enables grad mode in a backward only then): the
+    analytic backward is not itself differentiable, and a gradient without a graph would be
+    taken for a constant by a second differentiation."""
+    if torch.is_grad_enabled():
+        raise KinchainError(
+            "second derivatives (create_graph=True) through kinchain's compiled CPU path are not "
+            "available; pass backend='numpy' to fk / fk_all / jacobian for the array-API path, "
+            "which autograd differentiates to any order"
+        )
 
 
 def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray:
@@ -97,8 +110,8 @@ class _Pose(torch.autograd.Function):
         return torch.from_numpy(out)
 
     @staticmethod
-    @torch.autograd.function.once_differentiable
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
+        _first_order()
         g = _pose_vjp(ctx.chain, ctx.Js, ctx.out, G.detach().numpy(), ctx.mode)
         if g.dtype != ctx.dtype or not g.flags.c_contiguous:
             g = np.ascontiguousarray(g, dtype=ctx.dtype)
@@ -114,8 +127,8 @@ class _Jac(torch.autograd.Function):
         return torch.from_numpy(np.ascontiguousarray(out))
 
     @staticmethod
-    @torch.autograd.function.once_differentiable
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
+        _first_order()
         qn, Gn = ctx.qn, G.detach().numpy()
         batch = qn.shape[:-1]
         qf, Gf = qn.reshape(-1, qn.shape[-1]), Gn.reshape(-1, *Gn.shape[-2:])
