@@ -29,7 +29,7 @@ from kinchain._validation import (
     did_you_mean,
     readonly_array,
 )
-from kinchain.kinematics import _fast, poe
+from kinchain.kinematics import _fast, autodiff, derivatives, poe
 from kinchain.kinematics._chunks import over_batch
 from kinchain.lie.se3 import _adjoint_rows, _foot, _inv, _screw_line
 
@@ -330,6 +330,9 @@ class Chain:
         the default set by ``KINCHAIN_BACKEND`` / `kinchain.set_backend`, or 'auto', 'fast',
         'numpy'; see ``docs/speed.md``); they agree with the numpy path to ~1e-15.
 
+        A torch tensor or JAX array q gives a tensor of its kind, dtype and device, in the
+        autodiff graph (see `kinchain.kinematics.autodiff` and ``docs/autodiff.md``).
+
         Examples
         --------
         >>> import kinchain
@@ -344,6 +347,8 @@ class Chain:
         if method not in ("space", "body"):
             raise KinchainError(f"expected `method` to be 'space' or 'body', got {method!r}")
         j = len(self.frame_names) - 1 if frame is None else self.frame_index(frame)
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):  # before any numpy work (compile)
+            return autodiff.chain_call(self, "fk", q, j, "space", backend)
         if method == "space":
             out = _fast.compiled(self, backend, _fast.MODE_FK, j, q)
             if out is not None:
@@ -362,6 +367,8 @@ class Chain:
     def fk_all(self, q: ArrayLike, *, backend: str | None = None) -> FloatArray:
         """Poses of every named frame, shape (..., k, 4, 4), in the order of `frame_names`
         (`backend` as in `fk`)."""
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "fk_all", q, 0, "space", backend)
         out = _fast.compiled(self, backend, _fast.MODE_ALL, 0, q)
         if out is not None:
             return out
@@ -381,26 +388,183 @@ class Chain:
         return out
 
     def jacobian(
-        self, q: Any, frame: Literal["space", "body"] = "space", *, backend: str | None = None
+        self,
+        q: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] | None = None,
+        backend: str | None = None,
     ) -> FloatArray:
-        """Space (``V_s = J_s q̇``) or body (``V_b = J_b q̇``) Jacobian, shape (..., 6, dof).
+        """Jacobian (..., 6, dof) of the end-effector (default) or of a named `frame`.
 
+        `kind` 'space' (default): ``V_s = J_s q̇``, the spatial twist ``[ω_s; v_s]``; 'body':
+        ``V_b = J_b q̇``, the twist in the frame's own axes (pinocchio's LOCAL); 'world':
+        ``[ω_s; ṗ_f]``, world-aligned axes at the frame's origin (pinocchio's
+        LOCAL_WORLD_ALIGNED, RTB's ``jacob0``). Columns of joints after the frame are zero.
         With mimic joints the column of a mimicking joint is added to its reference's column
-        times the multiplier (``J_q = J_θ @ coupling``). `backend` as in `fk`.
+        times the multiplier (``J_q = J_θ @ coupling``). `backend` as in `fk`; tensors as in
+        `fk`. The old spelling ``jacobian(q, "body")`` / ``frame="space"`` (the kind) still
+        works for one release with a `FutureWarning`.
         """
-        if frame not in ("space", "body"):
-            raise KinchainError(f"expected `frame` to be 'space' or 'body', got {frame!r}")
-        J = _fast.compiled(self, backend, _fast.MODE_JS if frame == "space" else _fast.MODE_JB, 0, q)
-        if J is not None:
-            return J
-        theta = self.joint_values(q)
-        if frame == "space":
-            J = over_batch(lambda t: poe.jacobian_space(self.screws, t), theta, self.n_joints)
+        if frame is None and kind is None:
+            j, how = len(self.frame_names) - 1, "space"
         else:
-            J = over_batch(lambda t: poe.jacobian_body(self.body_screws, t), theta, self.n_joints)
+            j, how = self._jacobian_args(frame, kind)
+        if type(q) is not np.ndarray and autodiff.is_tensor(q):
+            return autodiff.chain_call(self, "jacobian", q, j, how, backend)
+        return self._jacobian_np(q, j, how, backend)
+
+    def _jacobian_args(self, frame: str | int | None, kind: str | None) -> tuple[int, str]:
+        if isinstance(frame, str) and frame in ("space", "body") and frame not in self.frame_names:
+            if kind is not None and kind != frame:
+                raise KinchainError(f"expected `kind` only, got frame={frame!r} (the old spelling) and kind={kind!r}")
+            warnings.warn(
+                f"jacobian(q, frame={frame!r}) is deprecated: `frame` names a frame of the chain "
+                f"now; write jacobian(q, kind={frame!r})",
+                FutureWarning,
+                stacklevel=3,
+            )
+            frame, kind = None, frame
+        kind = derivatives.check_kind("space" if kind is None else kind)
+        j = len(self.frame_names) - 1 if frame is None else self.frame_index(frame)
+        return j, kind
+
+    def _jacobian_np(self, q: Any, j: int, kind: str, backend: str | None) -> FloatArray:
+        """`jacobian` of frame index j on numpy-like q (the numpy and compiled paths)."""
+        if j == len(self.frame_names) - 1 and kind != "world":
+            J = _fast.compiled(self, backend, _fast.MODE_JS if kind == "space" else _fast.MODE_JB, 0, q)
+            if J is not None:
+                return J
+            theta = self.joint_values(q)
+            if kind == "space":
+                J = over_batch(lambda t: poe.jacobian_space(self.screws, t), theta, self.n_joints)
+            else:
+                J = over_batch(lambda t: poe.jacobian_body(self.body_screws, t), theta, self.n_joints)
+        else:
+            J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+            if kind != "space":
+                J = derivatives.space_to_kind(J, self.fk(q, frame=j, backend=backend), kind)
         if self.coupling is not None:
             J = J @ self.coupling.astype(J.dtype)
         return J
+
+    def _space_jacobian_theta(
+        self, q: Any, backend: str | None, m: int | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Space Jacobian in the joint values θ (..., 6, n), columns from m on zeroed, and θ."""
+        theta = self.joint_values(q)
+        plain = self
+        if self.coupling is not None:
+            plain = self._cache.get("uncoupled")  # type: ignore[assignment]
+            if plain is None:
+                plain = self._replace(coupling=None, coupling_offset=None)
+                self._cache["uncoupled"] = plain
+        J = _fast.compiled(plain, backend, _fast.MODE_JS, 0, theta)
+        if J is None:
+            J = poe.jacobian_space(self.screws, theta)
+        if m is not None and m < self.n_joints:
+            J[..., m:] = 0.0
+        return J, theta
+
+    def _derivative_args(self, q: Any, frame: str | int | None, kind: str, what: str) -> tuple[int, str]:
+        if autodiff.is_tensor(q):
+            raise KinchainError(
+                f"{what} takes numpy arrays; for tensors differentiate `jacobian` with autodiff "
+                "(torch.func.jacfwd, jax.jacfwd)"
+            )
+        return len(self.frame_names) - 1 if frame is None else self.frame_index(frame), derivatives.check_kind(kind)
+
+    def hessian(
+        self,
+        q: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] = "space",
+        backend: str | None = None,
+    ) -> FloatArray:
+        """Kinematic Hessian ``H[..., :, i, j] = ∂J_i/∂q_j`` (..., 6, dof, dof) of the `kind`
+        Jacobian of `frame` (as `jacobian`); closed forms in `kinchain.kinematics.derivatives`,
+        on the compiled space Jacobian, in the compiled kernels (`backend` as in `fk`; 'numpy'
+        for the vectorised numpy reference). Tensors: `kinchain.kinematics.autodiff.hessian`.
+        """
+        if autodiff.is_tensor(q):  # the array-API twin, differentiable
+            return autodiff.hessian(self, q, frame=frame, kind=kind)
+        j, how = self._derivative_args(q, frame, kind, "hessian")
+        J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+        T = self.fk(q, frame=j, backend=backend)
+        H = derivatives.hessian_from_space(J, T, how, backend)
+        return derivatives.couple_hessian(H, self.coupling)
+
+    def jacobian_dot(
+        self,
+        q: Any,
+        qdot: Any,
+        frame: str | int | None = None,
+        *,
+        kind: Literal["space", "body", "world"] = "space",
+        backend: str | None = None,
+    ) -> FloatArray:
+        """Time derivative ``J̇(q, q̇) = Σ_j ∂J/∂q_j q̇_j`` (..., 6, dof) of the `kind` Jacobian
+        of `frame` (as `jacobian`), so that the frame's acceleration is ``J q̈ + J̇ q̇``.
+        Tensors: `kinchain.kinematics.autodiff.jacobian_dot`."""
+        if autodiff.is_tensor(q, qdot):
+            return autodiff.jacobian_dot(self, q, qdot, frame=frame, kind=kind)
+        j, how = self._derivative_args(q, frame, kind, "jacobian_dot")
+        q = check_array(q, "q", (self.dof,))
+        qd = check_array(qdot, "qdot", (self.dof,), dtype=q.dtype)
+        if q.shape != qd.shape:  # q and q̇ broadcast against each other
+            try:
+                shape = np.broadcast_shapes(q.shape, qd.shape)
+            except ValueError:
+                raise KinchainError(
+                    f"expected `qdot` with a batch shape that broadcasts with q's {q.shape[:-1]}, "
+                    f"got {qd.shape}"
+                ) from None
+            q, qd = np.broadcast_to(q, shape), np.broadcast_to(qd, shape)
+        J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
+        if self.coupling is not None:
+            qd = qd @ self.coupling.T.astype(qd.dtype)
+        T = self.fk(q, frame=j, backend=backend)
+        D = derivatives.jdot_from_space(J, T, qd, how, backend)
+        if self.coupling is not None:
+            D = D @ self.coupling.astype(D.dtype)
+        return D
+
+    def analytic_jacobian(
+        self,
+        q: Any,
+        rep: str = "quat",
+        *,
+        seq: str | None = None,
+        frame: str | int | None = None,
+        return_singular: bool = False,
+        backend: str | None = None,
+    ) -> Any:
+        """Analytic Jacobian ``ẋ = J_a q̇`` (..., k + 3, dof) of the minimum coordinates
+        ``x = [φ; p] = kinchain.coords.coords_from_pose(T_sf(q), rep, seq=seq)``.
+
+        `rep` as in `coords_from_pose`: 'quat' / 'quat_xyzw' (k = 4; no singularity, but the
+        canonical sign w ≥ 0 flips at w = 0), 'euler' (with `seq`) / 'rpy' (k = 3; singular
+        at a gimbal lock, where ``ω = E(φ) φ̇`` has no inverse), 'rotvec' (k = 3; the chart
+        wraps at θ = π). Singular configurations (within 1e-7 rad) have NaN orientation rows
+        (Euler, rpy) and are flagged: ``return_singular=True`` returns ``(J_a, singular)``,
+        otherwise a `kinchain.coords.GimbalLockWarning` is issued.
+        """
+        derivatives.check_rep(rep, seq)
+        j, _ = self._derivative_args(q, frame, "world", "analytic_jacobian")
+        Jw = self._jacobian_np(q, j, "world", backend)
+        T = self.fk(q, frame=j, backend=backend)
+        Ja, singular = derivatives.analytic_from_world(Jw, T, rep, seq)
+        if return_singular:
+            return Ja, singular
+        derivatives.warn_singular(singular, rep)
+        return Ja
+
+    def parameters(self, like: Any) -> autodiff.ChainParameters:
+        """The screws, frame home poses and coupling as tensors of `like`'s library, dtype and
+        device (copies), for `kinchain.kinematics.autodiff.fk` / `fk_all` / `jacobian` with
+        ``params=``: gradients with respect to the geometry (learning, calibration)."""
+        return autodiff.parameters(self, like)
 
     # ---------------------------------------------------------------- base and tool
     def with_base(self, T_s0: ArrayLike) -> Chain:

@@ -1,0 +1,220 @@
+"""kinchain on torch tensors against pytorch_kinematics, side by side in one run.
+
+For each robot, dtype (float32, float64) and batch (1, 1e3, 1e5): FK of the tip, the tip's
+Jacobian, and FK + backward of a loss on the tip pose (``(T * W).sum()``, W fixed), for
+
+- kinchain, default path (CPU tensors through the compiled kernels, analytic backward),
+- kinchain, ``backend="numpy"`` (the pure array-API torch code: what runs on a GPU, under
+  ``torch.compile`` and ``torch.func``),
+- pytorch_kinematics (built from a URDF of the same kinematics, as in bench_fk.py).
+
+Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
+(kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
+between the ``bench_autodiff`` markers (replacing an earlier run's section).
+
+    python bench/bench_autodiff.py [--robots ur5 panda] [--device cpu] [--write]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import torch
+from bench_fk import machine, urdf_text
+
+import kinchain
+
+BATCHES = (1, 1000, 100_000)
+BUDGET_S = 0.4  # per measurement
+
+
+def best_time(f, sync) -> float:
+    f()
+    sync()
+    t0 = time.perf_counter()
+    f()
+    sync()
+    first = time.perf_counter() - t0
+    reps = int(max(3, min(300, BUDGET_S / max(first, 1e-7))))
+    best = first
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        f()
+        sync()
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e6
+
+
+def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
+    import pytorch_kinematics as pk
+
+    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    rows = []
+    for name in robots:
+        chain = kinchain.load(name)
+        text = urdf_text(chain).encode()
+        for dtype in (torch.float32, torch.float64):
+            pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            rng = np.random.default_rng(0)
+            for B in BATCHES:
+                q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (B, chain.dof)), dtype=dtype, device=device)
+                W = torch.as_tensor(rng.normal(size=(B, 4, 4)), dtype=dtype, device=device)
+                # the same poses, or the comparison means nothing
+                with torch.no_grad():
+                    Tk = chain.fk(q).cpu().double().numpy()
+                    Tp = pkc.forward_kinematics(q).get_matrix().cpu().double().numpy()
+                # pytorch_kinematics parses the URDF's constant frames in float32 (~1e-7), then casts
+                tol = 1e-4 if dtype == torch.float32 else 1e-5
+                assert np.abs(Tk - Tp).max() < tol, (name, dtype, np.abs(Tk - Tp).max())
+
+                def k_fk(backend=None, chain=chain, q=q):
+                    with torch.no_grad():
+                        chain.fk(q, backend=backend)
+
+                def k_jac(backend=None, chain=chain, q=q):
+                    with torch.no_grad():
+                        chain.jacobian(q, backend=backend)
+
+                def k_bwd(backend=None, chain=chain, q=q, W=W):
+                    x = q.detach().requires_grad_(True)
+                    (chain.fk(x, backend=backend) * W).sum().backward()
+
+                def p_fk(pkc=pkc, q=q):
+                    with torch.no_grad():
+                        pkc.forward_kinematics(q).get_matrix()
+
+                def p_jac(pkc=pkc, q=q):
+                    with torch.no_grad():
+                        pkc.jacobian(q)
+
+                def p_bwd(pkc=pkc, q=q, W=W):
+                    x = q.detach().requires_grad_(True)
+                    (pkc.forward_kinematics(x).get_matrix() * W).sum().backward()
+
+                T0 = torch.as_tensor(Tk, dtype=dtype, device=device)
+
+                def floor(T0=T0, W=W):  # the loss and its backward alone, on a leaf pose: torch's own share
+                    x = T0.detach().requires_grad_(True)
+                    (x * W).sum().backward()
+
+                for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian", k_jac, p_jac), ("FK+backward", k_bwd, p_bwd)):
+                    tk = best_time(kf, sync)
+                    tx = best_time(lambda kf=kf: kf("numpy"), sync)
+                    tp = best_time(pf, sync)
+                    tf = best_time(floor, sync) if op == "FK+backward" else float("nan")
+                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf))
+                    print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
+                          f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
+                          flush=True)
+    return machine(), rows
+
+
+def derivative_rows(robots: list[str]) -> list[tuple]:
+    """Hessian and J̇ of the tip (numpy on the compiled space Jacobian) against a pinocchio
+    loop (computeJointKinematicHessians / computeJointJacobiansTimeVariation per configuration),
+    float64; pinocchio's time is per configuration times the batch."""
+    import pinocchio as pin
+
+    out = []
+    for name in robots:
+        chain = kinchain.load(name)
+        model = pin.buildModelFromXML(urdf_text(chain))
+        data = model.createData()
+        fid = model.getFrameId("tool")
+        jid = model.frames[fid].parentJoint
+        rng = np.random.default_rng(1)
+        for B in BATCHES:
+            Q = rng.uniform(-np.pi, np.pi, (B, chain.dof))
+            Qd = rng.normal(size=(B, chain.dof))
+            sub = min(B, 200)
+
+            def pin_h(Q=Q, sub=sub, model=model, data=data, jid=jid):
+                for q in Q[:sub]:
+                    pin.computeJointKinematicHessians(model, data, q)
+                    pin.getJointKinematicHessian(model, data, jid, pin.WORLD)
+
+            def pin_d(Q=Q, Qd=Qd, sub=sub, model=model, data=data, fid=fid):
+                for q, v in zip(Q[:sub], Qd[:sub], strict=True):
+                    pin.computeJointJacobiansTimeVariation(model, data, q, v)
+                    pin.getFrameJacobianTimeVariation(model, data, fid, pin.WORLD)
+
+            th = best_time(lambda Q=Q, chain=chain: chain.hessian(Q), lambda: None)
+            tph = best_time(pin_h, lambda: None) * B / sub
+            td = best_time(lambda Q=Q, Qd=Qd, chain=chain: chain.jacobian_dot(Q, Qd), lambda: None)
+            tpd = best_time(pin_d, lambda: None) * B / sub
+            out.append((name, B, th, tph, td, tpd))
+            print(f"{name:6s} {B:>7d} hessian {th:12.1f} µs (pinocchio loop {tph:12.1f})  "
+                  f"jdot {td:12.1f} µs (pinocchio loop {tpd:12.1f})", flush=True)
+    return out
+
+
+def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple,
+             drows: list[tuple] | None = None) -> str:
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    out = ["<!-- bench_autodiff:start -->", "", "## kinchain on torch tensors vs pytorch_kinematics "
+           "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
+    out += [f"- {x}" for x in info]
+    out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
+            "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
+            "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain.", "",
+            "| robot | dtype | batch | operation | kinchain µs | array API µs | pytorch_kinematics µs | ratio "
+            "| torch's loss + backward alone µs |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|"]
+    for name, dt, B, op, tk, tx, tp, tf in rows:
+        fl = "" if tf != tf else f"{tf:,.1f}"
+        out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x | {fl} |")
+    ratios = [r[6] / r[4] for r in rows]
+    if drows:
+        out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; the compiled space Jacobian "
+                "and FK, then the compiled `jderiv` loop, from Python) against a pinocchio loop "
+                "(per-configuration time x batch, measured on up to 200 configurations):", "",
+                "| robot | batch | `hessian` µs | pinocchio Hessian loop µs | `jacobian_dot` µs | "
+                "pinocchio J̇ loop µs |", "|---|---:|---:|---:|---:|---:|"]
+        out += [f"| {n} | {B:,} | {a:,.1f} | {b:,.1f} | {c:,.1f} | {d:,.1f} |" for n, B, a, b, c, d in drows]
+    out += ["", f"Smallest ratio {min(ratios):.1f}x, largest {max(ratios):.1f}x. Load average before / after: "
+            f"{load[0]:.2f} / {load[1]:.2f} (the machine is shared). Wall time {wall:.0f} s.", "",
+            "<!-- bench_autodiff:end -->", ""]
+    return "\n".join(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    ap.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    ap.add_argument("--write", action="store_true", help="append the tables to bench/RESULTS.md")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="threads for torch's intra-op pool and for kinchain's kernels alike (default 1: "
+                         "on a shared 2-core machine torch's pool spins against other work, 5x slower)")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    os.environ["KINCHAIN_NUM_THREADS"] = str(args.threads)
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit("bench_autodiff: --device cuda, but torch sees no CUDA device")
+    l0 = os.getloadavg()[0]
+    t0 = time.time()
+    info, rows = run(args.robots, args.device)
+    info.append(f"threads: torch.set_num_threads({args.threads}), KINCHAIN_NUM_THREADS={args.threads}")
+    drows = derivative_rows(args.robots) if args.device == "cpu" else None
+    text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
+    print(text)
+    if args.write:
+        path = Path(__file__).parent / "RESULTS.md"
+        old = path.read_text()
+        if "<!-- bench_autodiff:start -->" in old:
+            head, rest = old.split("<!-- bench_autodiff:start -->", 1)
+            old = head + rest.split("<!-- bench_autodiff:end -->", 1)[1].lstrip("\n")
+        tmp = path.with_suffix(".md.tmp")
+        tmp.write_text(old.rstrip("\n") + "\n\n" + text)
+        tmp.replace(path)
+
+
+if __name__ == "__main__":
+    main()
