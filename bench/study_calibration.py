@@ -6,7 +6,8 @@ model chosen by cross-validation (``level="auto"``).
     python bench/study_calibration.py [--seeds 4] [--out docs/calibration_study.md]
 
 The truth is the nominal arm perturbed by kinchain.calibration.perturb's defaults (1 mm, 0.5°,
-encoder offsets 0.5°); measurements are full poses with σ = 0.1 mm / 0.1 mrad, and joint 2
+encoder offsets 0.5°); measurements are tool positions (a tracker; ``--full-pose`` for poses)
+with σ = 0.1 mm (0.1 mrad), and joint 2
 carries a backlash of ±0.5 mrad whose sign follows a random approach direction (unmodelled:
 no kinematic parameter can absorb it). The held-out error is the RMS tool-position error
 against the true (backlash-free) model over 500 random configurations.
@@ -31,14 +32,15 @@ from kinchain.calibration.model import as_model
 from kinchain.calibration.simulate import random_configurations, simulate_measurements
 
 SIGMA_POS, SIGMA_ROT, BACKLASH = 1e-4, 1e-4, 5e-4
-SIZES = (10, 20, 40, 80, 200)
+SIZES = (12, 20, 40, 80, 200)
 
 
-def measure(true, q, rng):
+def measure(true, q, rng, full_pose=False):
     """Measurements at encoder values q of the true arm whose joint 2 lags by ±BACKLASH."""
     lag = np.zeros_like(q)
     lag[:, 1] = BACKLASH * rng.choice([-1.0, 1.0], len(q))
-    m = simulate_measurements(true, q + lag, sigma_pos=SIGMA_POS, sigma_rot=SIGMA_ROT, seed=int(rng.integers(1 << 30)))
+    m = simulate_measurements(true, q + lag, sigma_pos=SIGMA_POS, sigma_rot=SIGMA_ROT, seed=int(rng.integers(1 << 30)),
+                              position_only=not full_pose)
     from kinchain.calibration import Measurements
 
     return Measurements(q=q, position=m.position, rotation=m.rotation, sigma_pos=m.sigma_pos, sigma_rot=m.sigma_rot)
@@ -48,7 +50,7 @@ def held_out(true, model, q):
     return float(np.sqrt(np.mean(np.sum((true.fk(q)[:, :3, 3] - model.fk(q)[:, :3, 3]) ** 2, axis=1))))
 
 
-def run(arm, name, seeds, auto):
+def run(arm, name, seeds, auto, full_pose=False):
     nominal = as_model(arm)
     rows = []
     for n in SIZES:
@@ -57,7 +59,7 @@ def run(arm, name, seeds, auto):
             rng = np.random.default_rng(1000 * seed + n)
             true, _ = perturb(nominal, seed=seed)
             q = random_configurations(nominal, n, rng, margin=0.05)
-            meas = measure(true, q, rng)
+            meas = measure(true, q, rng, full_pose)
             qh = random_configurations(nominal, 500, rng, margin=0.05)
             ls = calibrate(nominal, meas, checks=False)
             mp = calibrate(nominal, meas, prior="default", checks=False)
@@ -76,12 +78,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--no-auto", action="store_true")
+    ap.add_argument("--full-pose", action="store_true", help="measure full poses instead of positions")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     t0 = time.time()
     out = ["| arm | poses | least squares [mm] | MAP, default prior [mm] | auto (CV) [mm] |", "|---|---|---|---|---|"]
     for arm, name in ((ur_like(), "6R (UR-like)"), (kinchain.robots.panda(), "7R (Panda)")):
-        for n, e in run(arm, name, args.seeds, not args.no_auto):
+        for n, e in run(arm, name, args.seeds, not args.no_auto, args.full_pose):
             auto = f"{e['auto (CV)']:.3f}" if "auto (CV)" in e else "-"
             out.append(f"| {name} | {n} | {e['least squares']:.3f} | {e['MAP (default prior)']:.3f} | {auto} |")
     text = "\n".join(out) + f"\n\n({args.seeds} seeds per cell, {time.time() - t0:.0f} s)\n"

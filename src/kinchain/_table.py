@@ -20,7 +20,7 @@ import difflib
 import io
 import re
 from collections.abc import Iterator, Sequence
-from typing import TextIO
+from typing import Any, TextIO
 
 from kinchain._validation import KinchainError
 
@@ -29,6 +29,7 @@ __all__ = [
     "TableError",
     "detect_separator",
     "joint_columns",
+    "numbered_lines",
     "open_table",
     "parse_float",
     "split_fields",
@@ -66,29 +67,41 @@ def open_table(path: str) -> TextIO:
         raise TableError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-def table_lines(fh: TextIO, source: str, *, max_line: int = MAX_LINE) -> Iterator[tuple[int, str]]:
-    """``(line number, stripped text)`` of every line that is not blank or a ``#`` comment.
+def numbered_lines(
+    fh: Any, source: str, *, max_line: int = MAX_LINE, decode_prefix: str = "cannot read: "
+) -> Iterator[tuple[int, int, str]]:
+    """``(line number, characters read so far, stripped text)`` of every line that is not blank
+    or a ``#`` comment; `fh` needs ``readline(limit)``.
 
     A line over `max_line` characters, or text that is not UTF-8, raises `TableError` naming the
     line; at most `max_line` characters are read at a time.
     """
     lineno = 0
+    consumed = 0
     while True:
         try:
             raw = fh.readline(max_line + 1)
         except UnicodeDecodeError as exc:
             after = f" after line {lineno}" if lineno else ""
-            raise TableError(f"{source}: cannot read: not UTF-8 text ({exc.reason}){after}") from None
+            raise TableError(f"{source}: {decode_prefix}not UTF-8 text ({exc.reason}){after}") from None
         if not raw:
             return
         lineno += 1
+        consumed += len(raw)
         if len(raw) > max_line and not raw.endswith("\n"):
             raise TableError(
                 f"{source}: line {lineno}: longer than {max_line:,} characters (the limit of a line)"
             )
         s = raw.strip().lstrip("\ufeff")
         if s and not s.startswith("#"):
-            yield lineno, s
+            yield lineno, consumed, s
+
+
+def table_lines(fh: TextIO, source: str, *, max_line: int = MAX_LINE) -> Iterator[tuple[int, str]]:
+    """``(line number, stripped text)`` of every line that is not blank or a ``#`` comment
+    (see `numbered_lines`)."""
+    for lineno, _, s in numbered_lines(fh, source, max_line=max_line):
+        yield lineno, s
 
 
 def detect_separator(header: str) -> str | None:

@@ -245,3 +245,31 @@ def test_python_reader_takes_the_same_mapping(urdf):
     with open(TRAIN) as fh:
         first = next(csv.DictReader(fh))
     assert m.position[0, 0] == float(first["x2"]) and m.q[0, 0] == float(first["torso_lift_joint"])
+
+
+def test_the_prior_helps_with_few_poses_and_costs_nothing_with_many():
+    """bench/study_calibration.py in small: the Panda, tool positions with noise and an
+    unmodelled backlash on joint 2, MAP (default prior) against least squares."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    from study_calibration import held_out, measure
+
+    import kinchain.robots
+    from kinchain.calibration import calibrate, perturb
+    from kinchain.calibration.model import as_model
+    from kinchain.calibration.simulate import random_configurations
+
+    nominal = as_model(kinchain.robots.panda())
+    for n, bound in ((12, 0.9), (80, 1.01)):
+        ls_err, map_err = [], []
+        for seed in range(2):
+            rng = np.random.default_rng(1000 * seed + n)
+            true, _ = perturb(nominal, seed=seed)
+            q = random_configurations(nominal, n, rng, margin=0.05)
+            meas = measure(true, q, rng)
+            qh = random_configurations(nominal, 300, rng, margin=0.05)
+            ls_err.append(held_out(true, calibrate(nominal, meas, checks=False).model, qh))
+            map_err.append(held_out(true, calibrate(nominal, meas, prior="default", checks=False).model, qh))
+        # few poses: at least 10 % better; many: no worse than 1 %
+        assert np.mean(map_err) < bound * np.mean(ls_err), (n, map_err, ls_err)

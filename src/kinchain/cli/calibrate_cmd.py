@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import math
 import sys
 from dataclasses import replace
@@ -20,6 +19,7 @@ from kinchain.cli._common import (
     add_robot_argument,
     check_description_output,
     check_outputs,
+    dumps_json,
     load_robot_model,
     positive_float,
     split_names,
@@ -310,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
         plot_report(res, fit, args.plot, holdout, sigma=(sp, sr))
         text += f"figure written to {args.plot}\n"
     if args.json:
-        payload = json.dumps(
+        payload = dumps_json(
             report_dict(
                 res,
                 source=args.measurements,
@@ -395,7 +395,7 @@ def _run_observations(args: argparse.Namespace, nominal: Any, obs: Any) -> int:
             "identifiability": res.identifiability.to_dict(), "parameters": res.parameters,
             "extras": res.extras, "errors": res.errors, "sigma_hat": res.sigma_hat,
         }
-        write_output(args.json, json.dumps(_clean(payload), indent=2) + "\n")
+        write_output(args.json, dumps_json(_clean(payload), "the report", indent=2) + "\n")
     if args.report:
         write_output(args.report, text)
     elif args.json != "-":

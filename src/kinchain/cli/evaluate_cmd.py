@@ -4,11 +4,10 @@ fitted on (per-row errors, RMS / mean / max / 95th percentile, per-axis RMS)."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
-from kinchain.cli._common import add_robot_argument, check_outputs, load_robot_model, write_output
+from kinchain.cli._common import add_robot_argument, check_outputs, dumps_json, load_robot_model, write_output
 from kinchain.cli._measure import add_measurement_options, read_measurement_file
 
 
@@ -62,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         _plot(ev, args.plot)
         text += f"figure written to {args.plot}\n"
     if args.json:
-        payload = json.dumps(_clean(ev.to_dict()), indent=2, allow_nan=False)
+        payload = dumps_json(_clean(ev.to_dict()), "the scores", indent=2)
         if not write_output(args.json, payload + "\n"):
             return 0
     sys.stdout.write(text)

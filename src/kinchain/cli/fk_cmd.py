@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import os
 import re
@@ -26,12 +25,13 @@ from typing import IO, Any, TextIO
 import numpy as np
 
 from kinchain._atomic import atomic_output
-from kinchain._table import MAX_LINE, detect_separator, joint_columns, open_table, parse_float, split_fields
+from kinchain._table import detect_separator, joint_columns, numbered_lines, open_table, parse_float, split_fields
 from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import LENGTH_UNITS
 from kinchain.cli._common import (
     add_robot_argument,
     check_outputs,
+    dumps_json,
     load_robot,
     load_robot_model,
     parse_q,
@@ -140,7 +140,7 @@ def _single(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
         print(f"kinchain: warning: gimbal lock in Euler {args.euler}: the first and third angles "
               "are not unique (third set to 0)", file=sys.stderr)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(dumps_json(result, "the pose", indent=2))
         return 0
     print(_text(result, chain, args.degrees))
     return 0
@@ -225,27 +225,6 @@ class Prepended:
         return self.head.pop(0) if self.head else self.fh.readline(limit)
 
 
-def _lines(fh: Any, path: str) -> Iterator[tuple[int, int, str]]:
-    """``(line number, characters read so far, stripped text)`` of every data line."""
-    consumed = 0
-    lineno = 0
-    while True:
-        try:
-            raw = fh.readline(MAX_LINE + 1)
-        except UnicodeDecodeError as exc:
-            after = f" after line {lineno}" if lineno else ""
-            raise KinchainError(f"{path}: not UTF-8 text ({exc.reason}){after}") from None
-        if not raw:
-            return
-        lineno += 1
-        consumed += len(raw)
-        if len(raw) > MAX_LINE and not raw.endswith("\n"):
-            raise KinchainError(f"{path}: line {lineno}: longer than {MAX_LINE:,} characters (the limit of a line)")
-        s = raw.strip().lstrip("\ufeff")
-        if s and not s.startswith("#"):
-            yield lineno, consumed, s
-
-
 def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]]:
     """Yield (characters read so far, q array (rows, dof)) chunks; bad rows raise with their line."""
     n = chain.dof
@@ -253,7 +232,7 @@ def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]
     ncol = n
     sep: str | None = None
     first = True
-    lines = _lines(fh, path)
+    lines = numbered_lines(fh, path, decode_prefix="")
     while True:
         numbered = []
         consumed = 0
