@@ -25,10 +25,9 @@ from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.identifiability import (
     DEFAULT_RANK_TOL,
     Identifiability,
-    _explain,
+    analyse_columns,
     observability_indices,
     resolve_fixed,
-    select_columns,
 )
 from kinchain.calibration.model import KinematicModel, as_model
 from kinchain.calibration.observations import Observations
@@ -407,24 +406,9 @@ def calibrate_observations(
 def _identify(
     A: FloatArray, names: list[str], held: set[str], user_fixed: list[str], rank_tol: float, n_rows: int, model: Any
 ) -> tuple[Identifiability, list[int], FloatArray]:
-    scale = np.linalg.norm(A, axis=0)
-    tiny = scale < 1e-12 * max(float(scale.max()), 1e-300)
-    As = A / np.where(tiny, 1.0, scale)
-    As[:, tiny] = 0.0
-    cand = [j for j, nm in enumerate(names) if nm not in held and not tiny[j]]
+    """`kinchain.calibration.identifiability.analyse_columns` of the stacked matrix."""
     free_all = [j for j, nm in enumerate(names) if nm not in held]
-    s_all = np.linalg.svd(As[:, free_all], compute_uv=False) if free_all else np.zeros(0)
-    rank = int(np.sum(s_all > rank_tol * (s_all[0] if s_all.size else 1.0)))
-    kept_local, _ = select_columns(As[:, cand], rank_tol)
-    kept = sorted(cand[k] for k in kept_local)
-    dropped = [j for j in free_all if j not in kept]
-    coefs = np.linalg.lstsq(As[:, kept], As[:, dropped], rcond=None)[0] if dropped and kept else None
-    unident = {
-        names[j]: _explain(As, scale, j, kept, names, bool(tiny[j]), None if coefs is None else coefs[:, k])
-        for k, j in enumerate(dropped)
-    }
-    s_id = np.linalg.svd(As[:, kept], compute_uv=False) if kept else np.zeros(0)
-    cond = float(s_id[0] / s_id[-1]) if s_id.size and s_id[-1] > 0 else float("inf")
+    kept, unident, s_all, s_id, rank, cond, scale, notes = analyse_columns(A, names, free_all, rank_tol)
     ident = Identifiability(
         names=names,
         fixed_by_user=list(user_fixed),
@@ -436,13 +420,14 @@ def _identify(
         rank=rank,
         condition_number=cond,
         indices=observability_indices(s_id, n_rows),
-        scale=np.where(tiny, 1.0, scale),
+        scale=scale,
         hayati_rows=model.hayati_rows,
         n_poses=n_rows,
         r=3,
         rank_tol=rank_tol,
+        warnings=notes,
     )
-    return ident, kept, np.where(tiny, 1.0, scale)
+    return ident, kept, scale
 
 
 def _lm(

@@ -252,14 +252,7 @@ def identifiability(
                 f"the translation along them is an earlier row's d or the base"
             )
     A, _ = weighted_matrix(model, q, r, sp, sr)
-    scale = np.linalg.norm(A, axis=0)
     free = [j for j, nm in enumerate(names) if nm not in fixed_names and nm not in by_model]
-    tiny = scale < 1e-12 * max(float(scale.max()), 1e-300)
-    As = A / np.where(tiny, 1.0, scale)
-    As[:, tiny] = 0.0
-    Af = As[:, free]
-    s_all = np.linalg.svd(Af, compute_uv=False) if Af.size else np.zeros(0)
-    rank = int(np.sum(s_all > rank_tol * (s_all[0] if s_all.size else 1.0)))
     warnings: list[str] = []
     # Joints that never move in these poses: their rows go last in the priority order, so that
     # their own parameters (the encoder offset among them) are the ones reported unidentifiable.
@@ -270,33 +263,8 @@ def identifiability(
             f"its axis cannot be located and its offset not calibrated from these poses"
         )
     late = {j for j, nm in enumerate(names) if _row_of(nm) in {i + 1 for i in frozen}}
-    cand = [j for j in free if not tiny[j] and j not in late] + [
-        j for j in free if not tiny[j] and j in late
-    ]
-    kept_local, _ = select_columns(As[:, cand], rank_tol)
-    kept = sorted(cand[k] for k in kept_local)
-    if len(kept) != rank:
-        # Borderline columns: fall back to QR with column pivoting on the free columns.
-        from scipy.linalg import qr
-
-        _, _r, piv = qr(Af, mode="economic", pivoting=True)
-        kept = sorted(free[k] for k in piv[:rank])
-        warnings.append(
-            f"greedy selection found {len(kept_local)} columns, SVD rank {rank}; used pivoted QR"
-        )
-    dropped = [j for j in free if j not in kept]
-    coefs = (
-        np.linalg.lstsq(As[:, kept], As[:, dropped], rcond=None)[0] if dropped and kept else None
-    )
-    unident = {
-        names[j]: _explain(
-            As, scale, j, kept, names, bool(tiny[j]), None if coefs is None else coefs[:, k]
-        )
-        for k, j in enumerate(dropped)
-    }
-    Ak = As[:, kept]
-    s_id = np.linalg.svd(Ak, compute_uv=False) if Ak.size else np.zeros(0)
-    cond = float(s_id[0] / s_id[-1]) if s_id.size and s_id[-1] > 0 else float("inf")
+    kept, unident, s_all, s_id, rank, cond, scale, notes = analyse_columns(A, names, free, rank_tol, late)
+    warnings += notes
     if cond > 1e4:
         warnings.append(
             f"condition number {cond:.3g}: some kept parameters are weakly identifiable "
@@ -318,13 +286,55 @@ def identifiability(
         rank=rank,
         condition_number=cond,
         indices=observability_indices(s_id, l),
-        scale=np.where(tiny, 1.0, scale),
+        scale=scale,
         hayati_rows=model.hayati_rows,
         n_poses=l,
         r=r,
         rank_tol=rank_tol,
         warnings=warnings,
     )
+
+
+def analyse_columns(
+    A: FloatArray, names: list[str], free: list[int], rank_tol: float, late: set[int] | None = None
+) -> tuple[list[int], dict[str, str], FloatArray, FloatArray, int, float, FloatArray, list[str]]:
+    """The identifiability analysis of a stacked, weighted matrix A (rows, N) over its columns
+    `free` (indices into `names`): unit-norm column scaling, the SVD rank, the greedy choice in
+    priority order (the columns in `late` last; pivoted QR where it disagrees with the rank) and
+    an explanation of every dropped column.
+
+    Returns kept indices, {dropped name: why}, singular values of the free and of the kept
+    columns, rank, condition number, the column norms (1 where a column is zero) and notes.
+    """
+    late = late or set()
+    scale = np.linalg.norm(A, axis=0)
+    tiny = scale < 1e-12 * max(float(scale.max()) if scale.size else 0.0, 1e-300)
+    As = A / np.where(tiny, 1.0, scale)
+    As[:, tiny] = 0.0
+    Af = As[:, free]
+    s_all = np.linalg.svd(Af, compute_uv=False) if Af.size else np.zeros(0)
+    rank = int(np.sum(s_all > rank_tol * (s_all[0] if s_all.size else 1.0)))
+    notes: list[str] = []
+    cand = [j for j in free if not tiny[j] and j not in late] + [j for j in free if not tiny[j] and j in late]
+    kept_local, _ = select_columns(As[:, cand], rank_tol)
+    kept = sorted(cand[k] for k in kept_local)
+    if len(kept) != rank:
+        # Borderline columns: fall back to QR with column pivoting on the free columns.
+        from scipy.linalg import qr
+
+        _, _r, piv = qr(Af, mode="economic", pivoting=True)
+        kept = sorted(free[k] for k in piv[:rank])
+        notes.append(f"greedy selection found {len(kept_local)} columns, SVD rank {rank}; used pivoted QR")
+    dropped = [j for j in free if j not in kept]
+    coefs = np.linalg.lstsq(As[:, kept], As[:, dropped], rcond=None)[0] if dropped and kept else None
+    unident = {
+        names[j]: _explain(As, scale, j, kept, names, bool(tiny[j]), None if coefs is None else coefs[:, k])
+        for k, j in enumerate(dropped)
+    }
+    Ak = As[:, kept]
+    s_id = np.linalg.svd(Ak, compute_uv=False) if Ak.size else np.zeros(0)
+    cond = float(s_id[0] / s_id[-1]) if s_id.size and s_id[-1] > 0 else float("inf")
+    return kept, unident, s_all, s_id, rank, cond, np.where(tiny, 1.0, scale), notes
 
 
 def _row_of(name: str) -> int | None:
