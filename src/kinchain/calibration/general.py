@@ -434,6 +434,8 @@ def _lm(
     state: _State, obs: Observations, names: list[str], N: int, held: set[str], user_fixed: list[str],
     rank_tol: float, max_iter: int, xtol: float, ftol: float,
 ) -> tuple[_State, Identifiability, list[int], FloatArray | None, bool, str, int]:
+    from kinchain.calibration.solver import damped_steps
+
     e, A, w, _ = observation_matrix(state, obs)
     ident, free, scale = _identify(A * w[:, None], names, held, user_fixed, rank_tol, obs.n_rows, state.model)
     D = scale[free]
@@ -445,14 +447,11 @@ def _lm(
         it += 1
         J = (A * w[:, None])[:, free] / D
         b = e * w
-        U_, s_, Vt_ = np.linalg.svd(J, full_matrices=False)
-        Utb = U_.T @ b
-        cut = s_ > s_[0] * 1e-12 if s_.size else s_ > 0
+        damped = damped_steps(J, b)
         accepted = False
         step = 0.0
         while True:
-            filt = np.where(cut, s_ / np.where(cut, s_ * s_ + lam, 1.0), 0.0)
-            delta = Vt_.T @ (filt * Utb)
+            delta = damped(lam)
             step = float(np.linalg.norm(delta))
             full = np.zeros(len(names))
             full[free] = delta / D

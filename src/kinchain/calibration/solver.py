@@ -256,6 +256,20 @@ class CalibrationResult:
         }
 
 
+def damped_steps(J: FloatArray, b: FloatArray) -> Callable[[float], FloatArray]:
+    """The Levenberg-Marquardt step ``δ(λ) = argmin ‖J δ − b‖² + λ‖δ‖²`` for any damping λ
+    from one SVD: ``δ = V diag(s / (s² + λ)) Uᵀ b`` (λ = 0: the pseudo-inverse, Gauss-Newton),
+    singular values below 1e-12 s₁ cut, so each damping trial is a cheap filter."""
+    U_, s_, Vt_ = np.linalg.svd(J, full_matrices=False)
+    Utb = U_.T @ b
+    cut = s_ > s_[0] * 1e-12 if s_.size else s_ > 0
+
+    def step(lam: float) -> FloatArray:
+        return Vt_.T @ (np.where(cut, s_ / np.where(cut, s_ * s_ + lam, 1.0), 0.0) * Utb)
+
+    return step
+
+
 def _loss_weights(loss: str, u: FloatArray, c: float) -> FloatArray:
     if loss == "linear":
         return np.ones_like(u)
@@ -389,14 +403,9 @@ def _solve(
                 b = np.concatenate([b, -prior_residual(model, free)])
             accepted = False
             step = 0.0
-            # One SVD per iteration; every damping trial is then a cheap filter of it:
-            # δ = V diag(s / (s² + λ)) Uᵀ b  (λ = 0: the pseudo-inverse, Gauss-Newton).
-            U_, s_, Vt_ = np.linalg.svd(J, full_matrices=False)
-            Utb = U_.T @ b
-            s_cut = s_ > s_[0] * 1e-12 if s_.size else s_ > 0
+            damped = damped_steps(J, b)
             while True:
-                filt = np.where(s_cut, s_ / np.where(s_cut, s_ * s_ + lam, 1.0), 0.0)
-                delta = Vt_.T @ (filt * Utb)
+                delta = damped(lam)
                 step = float(np.linalg.norm(delta))
                 full = np.zeros(N)
                 full[free] = delta / D
