@@ -273,3 +273,22 @@ def test_the_prior_helps_with_few_poses_and_costs_nothing_with_many():
             map_err.append(held_out(true, calibrate(nominal, meas, prior="default", checks=False).model, qh))
         # few poses: at least 10 % better; many: no worse than 1 %
         assert np.mean(map_err) < bound * np.mean(ls_err), (n, map_err, ls_err)
+
+
+def test_evaluate_shows_the_predicted_error_beside_the_measured(cli, capsys, tmp_path, urdf):
+    model, report = tmp_path / "cal.toml", tmp_path / "cal.json"
+    code, _, err = run(cli, ["calibrate", urdf, "--tip", "wrist_ft_tool_link", TRAIN, "--columns", COLS, "--prior",
+                             "1.414", "--holdout", "0", "--sigma-pos", "1e-3", "-q", "-o", model, "--json", report],
+                       capsys)
+    assert code == 0, err
+    code, out, err = run(cli, ["evaluate", model, VALID, "--columns", COLS, "--covariance", report, "--json", "-"],
+                         capsys)
+    assert code == 0, err
+    ev = json.loads(out)
+    assert ev["position"]["rms"] * 1e3 == pytest.approx(3.240, abs=0.01)
+    # the model's own predicted error is well below the measured one: the rest is what geometry
+    # does not explain (backlash, see the data's README)
+    assert 0.3e-3 < ev["predicted_position_rms"] < ev["position"]["rms"]
+    assert all("predicted_position_rms" in row for row in ev["rows"])
+    code, _, err = run(cli, ["evaluate", model, VALID, "--columns", COLS, "--covariance", VALID], capsys)
+    assert code == 2 and "not a `kinchain calibrate --json` report" in err

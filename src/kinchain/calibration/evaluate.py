@@ -145,7 +145,9 @@ class Evaluation:
         return "\n".join(L) + "\n"
 
 
-def evaluate(model: Any, meas: Measurements, *, register: str | None = None) -> Evaluation:
+def evaluate(
+    model: Any, meas: Measurements, *, register: str | None = None, covariance: Any = None
+) -> Evaluation:
     """Score `model` on `meas`: per-row errors and their statistics.
 
     Parameters
@@ -155,6 +157,9 @@ def evaluate(model: Any, meas: Measurements, *, register: str | None = None) -> 
     meas : Measurements
     register : {None, "base", "base+tool"}
         Estimate the measurement frame (and the tool) on `meas` before scoring.
+    covariance : (names, matrix, r), optional
+        The estimated parameters and their covariance (``kinchain calibrate --json``'s
+        ``covariance``) for the predicted error of a model given as a file.
     """
     from kinchain.calibration.solver import CalibrationResult
 
@@ -181,10 +186,14 @@ def evaluate(model: Any, meas: Measurements, *, register: str | None = None) -> 
         er = pose_error(meas.poses, meas.position, T, 6)[:, :3]
         rot = _stats(np.linalg.norm(er, axis=1))
     pred = None
-    if result is not None and register is None:
-        from kinchain.calibration.prediction import predicted_error
+    if register is None and (result is not None or covariance is not None):
+        from kinchain.calibration.prediction import predicted_error, predicted_from_covariance
 
-        pred = predicted_error(result, meas.q)
+        if result is not None:
+            pred = predicted_error(result, meas.q)
+        else:
+            est, cov, r = covariance
+            pred = predicted_from_covariance(km, list(est), cov, meas.q, int(r))[0]
     return Evaluation(
         position_error=dp,
         rotation_error=er,

@@ -16,21 +16,31 @@ import numpy as np
 from kinchain._validation import FloatArray, KinchainError, check_array
 from kinchain.calibration.regressor import calibration_matrix
 
-__all__ = ["predicted_error", "predicted_error_components", "predicted_summary"]
+__all__ = ["predicted_error", "predicted_error_components", "predicted_from_covariance", "predicted_summary"]
 
 
 def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatArray | None]:
     """Predicted position RMS (m) and rotation RMS (rad, None for position data) per
     configuration; q is (..., n)."""
-    model = result.model
+    est = [p["name"] for p in result.parameters if p["status"] == "estimated"]
+    return predicted_from_covariance(result.model, est, result.covariance, q, result.identifiability.r)
+
+
+def predicted_from_covariance(
+    model: Any, est: list[str], cov: Any, q: Any, r: int = 6
+) -> tuple[FloatArray, FloatArray | None]:
+    """`predicted_error_components` from a model, the names of the estimated parameters and
+    their covariance (e.g. read back from ``kinchain calibrate --json``)."""
     q = check_array(q, "q", (model.dof,))
     shape = q.shape[:-1]
     qf = q.reshape(-1, model.dof)
-    cov = result.covariance
     names = model.param_names()
-    est = [p["name"] for p in result.parameters if p["status"] == "estimated"]
+    cov = None if cov is None else np.asarray(cov, dtype=float)
     if cov is None or cov.shape != (len(est), len(est)):
         raise KinchainError("this result has no covariance of its estimate")
+    missing = [n for n in est if n not in names]
+    if missing:
+        raise KinchainError(f"the covariance's parameters {missing[:5]} are not parameters of {model.name!r}")
     idx = [names.index(n) for n in est]
     if not np.all(np.isfinite(cov)):
         nan = np.full(shape, np.nan)
@@ -40,7 +50,7 @@ def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatAr
     C = np.einsum("lip,pq,ljq->lij", P, cov, P)
     pos = np.sqrt(np.clip(np.trace(C[:, 3:, 3:], axis1=1, axis2=2), 0, None)).reshape(shape)
     rot = None
-    if result.identifiability.r == 6:
+    if r == 6:
         rot = np.sqrt(np.clip(np.trace(C[:, :3, :3], axis1=1, axis2=2), 0, None)).reshape(shape)
     return pos, rot
 

@@ -205,6 +205,14 @@ class CalibrationResult:
             "selection": self.selection,
             "prior": self.prior,
             "predicted_model_error": self.predicted,
+            "covariance": None
+            if self.covariance is None
+            else {
+                "parameters": [p["name"] for p in self.parameters if p["status"] == "estimated"],
+                "components_per_pose": self.identifiability.r,
+                "matrix": self.covariance.tolist(),
+                "units": "m and rad (squared)",
+            },
             "cross_validation": None if self.cross_validation is None else self.cross_validation.to_dict(),
             "registration": None
             if self.registration is None

@@ -4,6 +4,7 @@ fitted on (per-row errors, RMS / mean / max / 95th percentile, per-axis RMS)."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from typing import Any
 
@@ -30,6 +31,11 @@ def register(sub: Any) -> None:
         help="estimate the measurement frame on these rows first (closed form); 'base+tool' also the "
         "tool point (for a nominal model or another marker)",
     )
+    p.add_argument(
+        "--covariance",
+        metavar="REPORT_JSON",
+        help="the `kinchain calibrate --json` report of MODEL: shows the error its covariance predicts",
+    )
     p.add_argument("--rows", action="store_true", help="print the error of every row")
     p.add_argument("--json", metavar="PATH", help="write the scores and per-row errors as JSON ('-': stdout)")
     p.add_argument("--plot", metavar="PNG", help="draw the per-row errors (needs matplotlib)")
@@ -38,17 +44,17 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kinchain.calibration.evaluate import evaluate
-    from kinchain.calibration.model import as_model
     from kinchain.calibration.report import _clean
 
-    check_outputs({"--json": args.json, "--plot": args.plot}, [args.robot, args.measurements])
+    check_outputs({"--json": args.json, "--plot": args.plot}, [args.robot, args.measurements, args.covariance])
     if args.plot:
         from kinchain.plot.style import check_output_path
 
         check_output_path(args.plot)
-    model = as_model(load_robot_model(args))
+    model = _model(args)
     meas = read_measurement_file(args, args.measurements, model)
-    ev = evaluate(model, meas, register=args.register)
+    cov = _covariance(args.covariance) if args.covariance else None
+    ev = evaluate(model, meas, register=args.register, covariance=cov)
     text = ev.summary()
     if meas.unused_columns:
         text += f"  columns not used: {', '.join(meas.unused_columns)}\n"
@@ -66,6 +72,43 @@ def run(args: argparse.Namespace) -> int:
             return 0
     sys.stdout.write(text)
     return 0
+
+
+def _model(args: argparse.Namespace) -> Any:
+    """MODEL as a calibration model; a calibrated DH description (with its beta column) as the
+    table itself, so that its parameters are those the calibration estimated."""
+    from kinchain.calibration.model import as_model
+    from kinchain.loader import DESCRIPTION_SUFFIXES
+
+    if str(args.robot).lower().endswith(DESCRIPTION_SUFFIXES) and args.base is None and args.tip is None:
+        from kinchain.description import DescriptionError, load_description
+
+        try:
+            return load_description(args.robot, as_model=True)
+        except DescriptionError as exc:
+            if "kind" not in str(exc):  # a PoE description: through its DH derivation below
+                raise
+    return as_model(load_robot_model(args))
+
+
+def _covariance(path: str) -> tuple[list[str], Any, int]:
+    """(estimated parameter names, covariance, components per pose) from a calibrate report."""
+    import numpy as np
+
+    from kinchain._validation import KinchainError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read(64 << 20)
+        data = json.loads(text)
+        cov = data["covariance"]
+        names, matrix, r = list(cov["parameters"]), cov["matrix"], int(cov["components_per_pose"])
+        arr = np.array([[np.nan if v is None else float(v) for v in row] for row in matrix])
+    except FileNotFoundError:
+        raise KinchainError(f"{path}: no such file") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise KinchainError(f"{path}: not a `kinchain calibrate --json` report with a covariance ({exc})") from None
+    return names, arr, r
 
 
 def _plot(ev: Any, path: str) -> None:
