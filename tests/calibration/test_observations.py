@@ -330,3 +330,41 @@ def test_planning_chooses_better_observations_than_random():
         o_rand, n_rand = o1(Observations(**parts))
         assert n_plan >= n_rand and o_plan > o_rand
     assert _initial_state  # the planner uses the same start as the solver
+
+
+def test_prior_and_auto_on_marker_rows():
+    from kinchain.calibration.general import select_observations
+
+    nominal, true = truth()
+    obs = simulate_observations(true, points=25, markers=MARKERS, sigma=1e-4, seed=11)
+    res = calibrate_observations(nominal, obs, prior="default")
+    assert res.converged
+    sel = select_observations(nominal, obs, k=3, repeats=1,
+                              candidates=[{"level": "offsets"}, {"level": "full"}, {"level": "full", "prior": 1.0}])
+    assert [row["label"] for row in sel.table] == ["offsets", "full", "full, prior x1"]
+    assert sel.choice["level"] == "full"  # noise-free enough: the offsets alone cannot fit the truth
+    with pytest.raises(Exception, match="marker rows only"):
+        select_observations(nominal, kinds_obs(true, "distances"))
+
+
+def test_four_real_markers_with_the_prior(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from kc_helpers import example_robots_dir
+    from kinchain.cli import main
+
+    data = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+    robots = example_robots_dir()
+    if robots is None or not data.exists():
+        pytest.skip("real data or example-robot-data missing")
+    model = tmp_path / "four.toml"
+    code = main([str(a) for a in ["calibrate", robots / "tiago_description/robots/tiago.urdf", "--tip",
+                                  "wrist_ft_tool_link", data / "training_2021-11-30.csv", "--level", "full", "--prior",
+                                  "1", "--sigma-pos", "1e-3", "-q", "-o", model]])
+    assert code == 0, capsys.readouterr().err
+    capsys.readouterr()
+    main([str(a) for a in ["evaluate", model, data / "validation_2021-11-26.csv", "--columns", "x=x1,y=y1,z=z1",
+                           "--json", "-"]])
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["position"]["rms"] * 1e3 == pytest.approx(3.062, abs=0.01)

@@ -33,7 +33,13 @@ from kinchain.calibration.model import KinematicModel, as_model
 from kinchain.calibration.observations import Observations
 from kinchain.calibration.regressor import _columns
 
-__all__ = ["GeneralResult", "calibrate_observations", "observation_matrix", "plan_observations"]
+__all__ = [
+    "GeneralResult",
+    "calibrate_observations",
+    "observation_matrix",
+    "plan_observations",
+    "select_observations",
+]
 
 
 def tool_points(model: KinematicModel, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -299,6 +305,7 @@ def calibrate_observations(
     level: str = "full",
     register: bool = True,
     fixed: Any = None,
+    prior: Any = None,
     max_iter: int = 100,
     rank_tol: float = DEFAULT_RANK_TOL,
     xtol: float = 1e-12,
@@ -308,7 +315,8 @@ def calibrate_observations(
 
     Stages as in `kinchain.calibration.calibrate`: registration (from marker 1 when there are
     point rows, in closed form), then base, tool and the extras, then the encoder offsets,
-    then every identifiable parameter, up to `level`.
+    then every identifiable parameter, up to `level`. `prior` as in `calibrate` (a MAP
+    estimate of the joint parameters; the observations' own parameters take none).
     """
     from kinchain.calibration.solver import LEVELS, level_fixed
 
@@ -324,6 +332,12 @@ def calibrate_observations(
     names = nominal.param_names() + extra_names(obs)
     N = len(nominal.param_names())
     user_fixed = resolve_fixed(names, fixed)
+    psig = None
+    if prior is not None:
+        from kinchain.calibration.priors import prior_sigmas
+
+        psig = prior_sigmas(nominal, prior)
+    center = nominal.param_vector()
     state, reg = _initial_state(nominal, obs, register)
     e0, _, _w0, kinds = observation_matrix(state, obs)
     before = _rms_by_kind(e0, kinds)
@@ -339,8 +353,9 @@ def calibrate_observations(
     free: list[int] = []
     for stage in LEVELS[: LEVELS.index(level) + 1]:
         held = set(user_fixed) | set(level_fixed(nominal, stage)) | set(held_model)
+        stage_prior = psig if stage != "registration" else None
         state, ident, free, cov, converged, reason, its = _lm(
-            state, obs, names, N, held, user_fixed, rank_tol, max_iter, xtol, ftol
+            state, obs, names, N, held, user_fixed, rank_tol, max_iter, xtol, ftol, stage_prior, center
         )
         it_total += its
         # Identifiability at the solution: constraints such as fixed points and distances hide
@@ -353,7 +368,7 @@ def calibrate_observations(
             if len(kept) < len(free):
                 state, ident, free, cov, converged, reason, its = _lm(
                     state, obs, names, N, held | (set(names[j] for j in free) - set(names[j] for j in kept)),
-                    user_fixed, rank_tol, max_iter, xtol, ftol,
+                    user_fixed, rank_tol, max_iter, xtol, ftol, stage_prior, center,
                 )
                 ident = again if len(ident.identifiable) >= len(again.identifiable) else ident
                 it_total += its
@@ -433,20 +448,39 @@ def _identify(
 def _lm(
     state: _State, obs: Observations, names: list[str], N: int, held: set[str], user_fixed: list[str],
     rank_tol: float, max_iter: int, xtol: float, ftol: float,
+    psig: FloatArray | None = None, center: FloatArray | None = None,
 ) -> tuple[_State, Identifiability, list[int], FloatArray | None, bool, str, int]:
+    """LM on the observations; `psig` (N,) the prior's standard deviation of each model
+    parameter about `center` (inf: none; see `kinchain.calibration.priors`)."""
     from kinchain.calibration.solver import damped_steps
 
     e, A, w, _ = observation_matrix(state, obs)
     ident, free, scale = _identify(A * w[:, None], names, held, user_fixed, rank_tol, obs.n_rows, state.model)
     D = scale[free]
-    cost = 0.5 * float(np.sum((e * w) ** 2))
+    fm = [k for k, j in enumerate(free) if j < N and psig is not None and np.isfinite(psig[j])]
+
+    def prior_res(st: _State) -> FloatArray:
+        if not fm:
+            return np.zeros(0)
+        assert psig is not None and center is not None
+        cols = [free[k] for k in fm]
+        return (st.model.param_vector()[cols] - center[cols]) / psig[cols]
+
+    def total(e_: FloatArray, w_: FloatArray, st: _State) -> float:
+        return 0.5 * float(np.sum((e_ * w_) ** 2)) + 0.5 * float(np.sum(prior_res(st) ** 2))
+
+    Jp = np.zeros((len(fm), len(free)))
+    for r_, k in enumerate(fm):
+        assert psig is not None
+        Jp[r_, k] = 1.0 / (psig[free[k]] * D[k])
+    cost = total(e, w, state)
     lam = 1e-3
     converged, reason = False, f"maximum number of iterations ({max_iter}) reached"
     it = 0
     while it < max_iter:
         it += 1
-        J = (A * w[:, None])[:, free] / D
-        b = e * w
+        J = np.concatenate([(A * w[:, None])[:, free] / D, Jp])
+        b = np.concatenate([e * w, -prior_res(state)])
         damped = damped_steps(J, b)
         accepted = False
         step = 0.0
@@ -457,7 +491,7 @@ def _lm(
             full[free] = delta / D
             trial = _updated(state, full, obs)
             e_t, A_t, w_t, _ = observation_matrix(trial, obs)
-            cost_t = 0.5 * float(np.sum((e_t * w_t) ** 2))
+            cost_t = total(e_t, w_t, trial)
             if cost_t <= cost or step < xtol:
                 accepted = True
                 break
@@ -476,7 +510,7 @@ def _lm(
         if old - cost <= ftol * max(old, 1e-300):
             converged, reason = True, f"relative cost decrease below {ftol:g}"
             break
-    J = (A * w[:, None])[:, free] / D
+    J = np.concatenate([(A * w[:, None])[:, free] / D, Jp])
     try:
         cov = np.linalg.inv(J.T @ J) / np.outer(D, D)
     except np.linalg.LinAlgError:
@@ -569,3 +603,62 @@ def plan_observations(robot: Any, candidates: Observations, k: int, *, register:
         if sel:
             parts[kind] = _subset(candidates, kind, sel)
     return Observations(**parts, source=f"{candidates.source} (planned: {k} of {len(units)})")
+
+
+def _marker_errors(res: GeneralResult, rows: Any) -> FloatArray:
+    """Squared errors (m²) of every seen marker of `rows` (PointRows) under a fitted result."""
+    T = res.model.fk(rows.q)
+    out = []
+    for kk in range(rows.k):
+        seen = rows.seen[:, kk]
+        u = np.zeros(3) if kk == 0 else np.asarray(res.extras[f"marker{kk + 1}"])
+        p = T[seen, :3, :3] @ u + T[seen, :3, 3]
+        out.append(np.sum((rows.points[seen, kk] - p) ** 2, axis=1))
+    return np.concatenate(out)
+
+
+def select_observations(
+    robot: Any,
+    obs: Observations,
+    *,
+    candidates: Any = None,
+    k: int = 10,
+    seed: int = 0,
+    repeats: int = 3,
+    progress: Any = None,
+    **options: Any,
+) -> Any:
+    """``level="auto"`` for marker rows: k-fold cross-validation (over the rows, `repeats`
+    fold assignments) of the candidates of `kinchain.calibration.selection.DEFAULT_CANDIDATES`
+    without the significance selection, scored on the held-out rows' markers; returns a
+    `kinchain.calibration.selection.Selection` whose choice goes to `calibrate_observations`."""
+    from kinchain.calibration.selection import DEFAULT_CANDIDATES, Selection, _folds, _label
+
+    if obs.points is None or obs.kinds != ["points"]:
+        raise KinchainError(
+            "--level auto with several markers needs marker rows only; with distances, planes or fixed "
+            "points choose --level registration, offsets or full (and --prior)"
+        )
+    nominal = as_model(robot)
+    pr = obs.points
+    n = len(pr.q)
+    k = min(int(k), n)
+    if k < 3:
+        raise KinchainError(f"{obs.source}: model choice by cross-validation needs at least 3 rows")
+    cands = [dict(c) for c in (candidates or DEFAULT_CANDIDATES) if "select" not in c]
+    folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
+    table: list[dict[str, Any]] = []
+    for c in cands:
+        sq: list[FloatArray] = []
+        for idx in folds:
+            keep = np.setdiff1d(np.arange(n), idx)
+            part = Observations(points=_subset(obs, "points", keep), source=obs.source)
+            res = calibrate_observations(nominal, part, level=c["level"], prior=c.get("prior"), **options)
+            sq.append(_marker_errors(res, _subset(obs, "points", idx)))
+        rms = float(np.sqrt(np.mean(np.concatenate(sq))))
+        table.append({**c, "label": _label(c), "cv_pos_rms": rms, "cv_rot_rms": None})
+        if progress is not None:
+            progress(table[-1])
+    best = min(table, key=lambda row: row["cv_pos_rms"])
+    choice = {key: best[key] for key in ("level", "prior") if best.get(key) is not None}
+    return Selection(table=table, choice=choice, k=k, repeats=int(repeats))

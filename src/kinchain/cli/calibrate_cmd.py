@@ -369,16 +369,26 @@ def _run_observations(args: argparse.Namespace, nominal: Any, obs: Any) -> int:
     from kinchain.calibration.report import _clean
     from kinchain.description import description_format, dumps_description
 
+    fixed = split_names(args.fix)
+    choice: dict[str, Any] = {"level": args.level, "prior": parse_prior(args.prior)}
+    cv_text = ""
     if args.level == "auto":
-        raise KinchainError(
-            "--level auto is for one measured point or frame per row; with several markers, distances, "
-            "planes or fixed points choose --level registration, offsets or full"
-        )
-    res = calibrate_observations(nominal, obs, level=args.level, fixed=split_names(args.fix), max_iter=args.max_iter)
+        from kinchain.calibration.general import select_observations
+
+        def cv_progress(row: dict[str, Any]) -> None:
+            if not args.quiet:
+                print(f"kinchain: cross-validated {row['label']}: marker RMS {row['cv_pos_rms'] * 1e3:.4f} mm",
+                      file=sys.stderr)
+
+        sel = select_observations(nominal, obs, progress=cv_progress, fixed=fixed, max_iter=args.max_iter)
+        choice = {"level": "full", "prior": None, **sel.choice}
+        cv_text = sel.summary()
+    res = calibrate_observations(nominal, obs, fixed=fixed, max_iter=args.max_iter, **choice)
     text = (
         f"kinchain calibration of {nominal.name!r} from {args.measurements}: "
         f"{', '.join(obs.kinds)} ({obs.n_rows} rows, {obs.n_equations} equations)\n"
         "(no held-out split for these observation types: score the model with `kinchain evaluate`)\n"
+        + cv_text
         + res.summary()
     )
     for kind, v in res.errors.items():
