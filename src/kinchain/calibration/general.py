@@ -632,7 +632,7 @@ def select_observations(
     fold assignments) of the candidates of `kinchain.calibration.selection.DEFAULT_CANDIDATES`
     without the significance selection, scored on the held-out rows' markers; returns a
     `kinchain.calibration.selection.Selection` whose choice goes to `calibrate_observations`."""
-    from kinchain.calibration.selection import DEFAULT_CANDIDATES, Selection, _folds, _label
+    from kinchain.calibration.selection import DEFAULT_CANDIDATES, _folds, choose
 
     if obs.points is None or obs.kinds != ["points"]:
         raise KinchainError(
@@ -647,18 +647,13 @@ def select_observations(
         raise KinchainError(f"{obs.source}: model choice by cross-validation needs at least 3 rows")
     cands = [dict(c) for c in (candidates or DEFAULT_CANDIDATES) if "select" not in c]
     folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
-    table: list[dict[str, Any]] = []
-    for c in cands:
+    def score(c: dict[str, Any]) -> tuple[float, None]:
         sq: list[FloatArray] = []
         for idx in folds:
             keep = np.setdiff1d(np.arange(n), idx)
             part = Observations(points=_subset(obs, "points", keep), source=obs.source)
             res = calibrate_observations(nominal, part, level=c["level"], prior=c.get("prior"), **options)
             sq.append(_marker_errors(res, _subset(obs, "points", idx)))
-        rms = float(np.sqrt(np.mean(np.concatenate(sq))))
-        table.append({**c, "label": _label(c), "cv_pos_rms": rms, "cv_rot_rms": None})
-        if progress is not None:
-            progress(table[-1])
-    best = min(table, key=lambda row: row["cv_pos_rms"])
-    choice = {key: best[key] for key in ("level", "prior") if best.get(key) is not None}
-    return Selection(table=table, choice=choice, k=k, repeats=int(repeats))
+        return float(np.sqrt(np.mean(np.concatenate(sq)))), None
+
+    return choose(cands, score, k=k, repeats=int(repeats), source=obs.source, progress=progress)

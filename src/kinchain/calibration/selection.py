@@ -175,7 +175,6 @@ def select_model(
     k = min(int(k), meas.n_poses)
     if k < 3:
         raise KinchainError(f"{meas.source}: model choice by cross-validation needs at least 3 poses")
-    table: list[dict[str, Any]] = []
     notes: list[str] = []
     # A prior's strength is relative to the stated measurement noise (the MAP cost is
     # Σ(e/σ)² + Σ(δ/σ_prior)²): where none is stated, use the noise the data show at the offsets
@@ -190,10 +189,33 @@ def select_model(
                 for key, v in noise.items()
             )
         )
+    sel = choose(
+        candidates,
+        lambda c: cross_validate(nominal, meas, k=k, seed=seed, repeats=repeats, **options, **c),
+        k=k, repeats=int(repeats), source=meas.source, progress=progress, notes=notes,
+    )
+    sel.choice.update(noise)  # the final fit uses the same noise as the candidates
+    return sel
+
+
+def choose(
+    candidates: Any,
+    score: Any,
+    *,
+    k: int,
+    repeats: int,
+    source: str,
+    progress: Any = None,
+    notes: list[str] | None = None,
+) -> Selection:
+    """The `Selection` of the candidate with the lowest `score(candidate)` (its cross-validated
+    ``(position RMS, rotation RMS or None)``); a candidate whose score fails is noted and out."""
+    notes = [] if notes is None else notes
+    table: list[dict[str, Any]] = []
     for cand in candidates:
         c = {"level": "full", **dict(cand)}
         try:
-            pos, rot = cross_validate(nominal, meas, k=k, seed=seed, repeats=repeats, **options, **c)
+            pos, rot = score(c)
         except KinchainError as exc:
             pos, rot = float("inf"), None
             notes.append(f"{_label(c)}: {exc}")
@@ -202,8 +224,7 @@ def select_model(
             progress(table[-1])
     best = min(table, key=lambda row: row["cv_pos_rms"])
     if not np.isfinite(best["cv_pos_rms"]):
-        raise KinchainError(f"{meas.source}: no candidate model could be cross-validated: {'; '.join(notes)}")
+        raise KinchainError(f"{source}: no candidate model could be cross-validated: {'; '.join(notes)}")
     choice = {key: best[key] for key in ("level", "prior", "select") if best.get(key) is not None}
     choice.setdefault("level", "full")
-    choice.update(noise)  # the final fit uses the same noise as the candidates
-    return Selection(table=table, choice=choice, k=k, repeats=int(repeats), notes=notes)
+    return Selection(table=table, choice=choice, k=k, repeats=repeats, notes=notes)
