@@ -183,3 +183,18 @@ def example_robots_dir() -> Path | None:
         return None
     d = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
     return d if d.is_dir() else None
+
+
+def tiago_data_dir() -> Path:
+    """The real TIAGo motion-capture sessions, ``../shared/data/tiago-mocap`` beside the
+    project root (laid there for developers and CI)."""
+    return Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tiago-mocap"
+
+
+def run_cli(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
+    """``kinchain ARGV`` in-process: (exit status, stdout, stderr)."""
+    from kinchain.cli import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err

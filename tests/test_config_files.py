@@ -10,15 +10,11 @@ import numpy as np
 import pytest
 
 import kinchain
-from kinchain.cli import main
+from kc_helpers import run_cli as run
 
 Q = np.array([[0.1, 0.2, 0.3], [-0.4, 0.5, 1.0], [0.0, 0.0, 0.0]])
 
 
-def run(capsys, *argv) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def poses(text: str) -> np.ndarray:

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import kinchain
-import kinchain.cli as cli
 from kc_helpers import example_robots_dir
+from kc_helpers import run_cli as run
 from kinchain.description import DescriptionError, dumps_description, loads_description, read_units
 from kinchain.kinematics.analysis import classify
 from kinchain.kinematics.derive import derive_dh
@@ -40,18 +40,6 @@ XARM6 = ("armer_xarm", "data", "xacro", "robots", "xarm6", "xarm6.xacro")
 AL5D = ("xacro", "lynxmotion_al5d_description", "urdf", "al5d_robot.urdf")
 
 
-@pytest.fixture(autouse=True)
-def _only_existing_commands(monkeypatch):
-    import importlib.util
-
-    mods = tuple(m for m in cli.COMMAND_MODULES if importlib.util.find_spec(f"kinchain.cli.{m}"))
-    monkeypatch.setattr(cli, "COMMAND_MODULES", mods)
-
-
-def run(capsys, *argv):
-    rc = cli.main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 # ------------------------------------------------------------------------------ item 2: units

@@ -198,13 +198,12 @@ def test_what_each_type_identifies():
 
 def test_four_markers_beat_marker_one_on_the_real_data():
     import csv
-    from pathlib import Path
 
     import kinchain
-    from kc_helpers import example_robots_dir
+    from kc_helpers import example_robots_dir, tiago_data_dir
     from kinchain.calibration import Measurements, calibrate, evaluate
 
-    data = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+    data = tiago_data_dir()
     robots = example_robots_dir()
     if robots is None or not data.exists():
         pytest.skip("real data or example-robot-data missing")
@@ -279,12 +278,11 @@ def test_mixed_file_through_the_command_line(tmp_path, capsys):
 
 def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
     import json
-    from pathlib import Path
 
-    from kc_helpers import example_robots_dir
+    from kc_helpers import example_robots_dir, tiago_data_dir
     from kinchain.cli import main
 
-    data = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+    data = tiago_data_dir()
     robots = example_robots_dir()
     if robots is None or not data.exists():
         pytest.skip("real data or example-robot-data missing")
@@ -349,12 +347,11 @@ def test_prior_and_auto_on_marker_rows():
 
 def test_four_real_markers_with_the_prior(tmp_path, capsys):
     import json
-    from pathlib import Path
 
-    from kc_helpers import example_robots_dir
+    from kc_helpers import example_robots_dir, tiago_data_dir
     from kinchain.cli import main
 
-    data = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+    data = tiago_data_dir()
     robots = example_robots_dir()
     if robots is None or not data.exists():
         pytest.skip("real data or example-robot-data missing")

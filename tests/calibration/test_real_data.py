@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from kc_helpers import example_robots_dir
+from kc_helpers import example_robots_dir, tiago_data_dir
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tiago-mocap"
+DATA = tiago_data_dir()
 TRAIN = DATA / "training_2021-11-30.csv"
 VALID = DATA / "validation_2021-11-26.csv"
 ROBOTS = example_robots_dir()

@@ -3,7 +3,6 @@ and calibrate take the file and --base/--tip (bodies or sites) as they take a UR
 
 from __future__ import annotations
 
-import importlib.util
 import socket
 import urllib.request
 import warnings
@@ -13,23 +12,13 @@ import numpy as np
 import pytest
 
 import kinchain
-from kinchain import cli
+from kc_helpers import run_cli as run
 
 from .oracle import compare
 
 ARM = Path(__file__).parent / "data" / "arm6.xml"
 
 
-@pytest.fixture(autouse=True)
-def _available_commands(monkeypatch):
-    mods = tuple(m for m in cli.COMMAND_MODULES if importlib.util.find_spec(f"kinchain.cli.{m}"))
-    monkeypatch.setattr(cli, "COMMAND_MODULES", mods)
-
-
-def run(capsys, *argv):
-    rc = cli.main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def test_the_test_arm_matches_mujoco():
