@@ -308,3 +308,121 @@ def test_compiled_route_is_first_order_and_checks_finiteness():
     bad[2] = float("nan")
     with pytest.raises(kinchain.KinchainError, match="finite"):
         chain.fk(bad)
+
+
+# ---------------------------------------------------------------- the compiled torch routes
+# Few configurations with a gradient take one compiled pass (`_torch._PoseOne`: poses and a
+# private record, contracted by the backward); many take the vectorised FK and Jacobian calls
+# (`_torch._Pose`). Both must give the analytic gradient, in every shape and memory layout.
+_ROUTES = {"one pass": 10**9, "vectorised": 0}
+
+
+@pytest.mark.parametrize("route", sorted(_ROUTES))
+@pytest.mark.parametrize("shape", BATCH_SHAPES)
+@pytest.mark.parametrize("name", sorted(CHAINS))
+def test_both_compiled_routes_give_the_analytic_gradient(name, shape, route, monkeypatch):
+    from kinchain.kinematics import _torch
+
+    monkeypatch.setattr(_torch, "_ONE_ROWS", _ROUTES[route])
+    chain = CHAINS[name]
+    chain._cache.pop("torch", None)  # the row limit is cached per chain
+    try:
+        q = _q(chain, shape, seed=21)
+        W = np.random.default_rng(22).normal(size=(*shape, 4, 4))
+        for frame in (None, 2, 0):
+            ref = np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q, frame), W)
+            for dtype, tol in ((torch.float64, 1e-12), (torch.float32, 1e-4)):
+                qt = torch.tensor(q, dtype=dtype, requires_grad=True)
+                T = chain.fk(qt, frame=frame)
+                assert T.dtype == dtype and T.shape == (*shape, 4, 4)
+                np.testing.assert_allclose(T.detach().double().numpy(), chain.fk(q, frame=frame),
+                                           atol=1e-13 if dtype == torch.float64 else 2e-6)
+                (g,) = torch.autograd.grad((T * torch.from_numpy(W).to(dtype)).sum(), qt)
+                assert g.dtype == dtype and g.shape == qt.shape
+                np.testing.assert_allclose(g.double().numpy(), ref, atol=tol, rtol=0,
+                                           err_msg=f"{frame} {dtype}")
+    finally:
+        chain._cache.pop("torch", None)
+
+
+def test_one_pass_route_serves_small_batches_and_the_vectorised_one_large():
+    from kinchain.kinematics import _torch
+
+    chain = CHAINS["ur5"]
+    small = torch.zeros((3, 6), dtype=torch.float64, requires_grad=True)
+    large = torch.zeros((_torch._ONE_ROWS + 1, 6), dtype=torch.float64, requires_grad=True)
+    assert type(chain.fk(small).grad_fn).__name__ == "_PoseOneBackward"
+    assert type(chain.fk(large).grad_fn).__name__ == "_PoseBackward"
+    # no gradient wanted: no graph at all
+    assert chain.fk(small.detach()).grad_fn is None
+
+
+@pytest.mark.parametrize("rows", [2, 300])  # the one-pass and the vectorised route
+def test_compiled_routes_take_any_memory_layout(rows):
+    chain = CHAINS["mimic"]
+    q = _q(chain, (rows,), seed=23)
+    W = np.random.default_rng(24).normal(size=(rows, 4, 4))
+    ref = np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q), W)
+    Wt = torch.from_numpy(W)
+    # a transposed (non-contiguous) q, through a differentiable view
+    base = torch.tensor(q.T.copy(), requires_grad=True)
+    (g,) = torch.autograd.grad((chain.fk(base.T) * Wt).sum(), base)
+    np.testing.assert_allclose(g.numpy().T, ref, atol=1e-12, rtol=0)
+    # a q whose memory is not aligned for float64 (torch.frombuffer at an odd byte offset)
+    buf = bytearray(1 + q.nbytes)
+    buf[1:] = q.tobytes()
+    qt = torch.frombuffer(buf, dtype=torch.float64, offset=1).view(rows, chain.dof).requires_grad_(True)
+    assert qt.data_ptr() % 8 != 0
+    (g,) = torch.autograd.grad((chain.fk(qt) * Wt).sum(), qt)
+    np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+    # a lazily negated q (torch's negative bit): the values, not the memory, count
+    x = torch.tensor(-q, requires_grad=True)
+    neg = torch._neg_view(x)
+    assert neg.is_neg()
+    T = chain.fk(neg)
+    np.testing.assert_allclose(T.detach().numpy(), chain.fk(q), atol=1e-13)
+    (g,) = torch.autograd.grad((T * Wt).sum(), x)
+    np.testing.assert_allclose(g.numpy(), -ref, atol=1e-12, rtol=0)
+    # gradients that arrive non-contiguous (a transposed upstream) or lazily negated
+    qt = torch.tensor(q, requires_grad=True)
+    (g,) = torch.autograd.grad((chain.fk(qt).transpose(-1, -2) * Wt.transpose(-1, -2)).sum(), qt)
+    np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+    (g,) = torch.autograd.grad(chain.fk(qt), qt, grad_outputs=torch._neg_view(-Wt))
+    np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("rows", [2, 300])
+def test_changing_the_pose_in_place_does_not_corrupt_the_gradient(rows):
+    """The backward needs the poses: the one-pass route keeps a private copy (the gradient
+    stays right), the vectorised one saves the output, so torch refuses a changed one."""
+    chain = CHAINS["ur5"]
+    q = _q(chain, (rows,), seed=25)
+    W = torch.from_numpy(np.random.default_rng(26).normal(size=(rows, 4, 4)))
+    qt = torch.tensor(q, requires_grad=True)
+    T = chain.fk(qt)
+    T.mul_(2.0)
+    loss = (T * W).sum()
+    if rows <= 128:
+        (g,) = torch.autograd.grad(loss, qt)
+        ref = 2 * np.einsum("...iab,...ab->...i", _dT_from_jacobian(chain, q), W.numpy())
+        np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
+    else:
+        with pytest.raises(RuntimeError, match="inplace"):
+            torch.autograd.grad(loss, qt)
+
+
+def test_one_pass_route_refuses_non_finite_q_and_second_derivatives():
+    chain = CHAINS["ur5"]
+    bad = torch.zeros((2, 6), dtype=torch.float32)
+    bad[1, 4] = float("inf")
+    with pytest.raises(kinchain.KinchainError, match=r"finite, got inf at index \(1, 4\)"):
+        chain.fk(bad.requires_grad_(True))
+    qt = torch.zeros(6, dtype=torch.float64, requires_grad=True)
+    with pytest.raises(kinchain.KinchainError, match="create_graph"):
+        torch.autograd.grad((chain.fk(qt) ** 2).sum(), qt, create_graph=True)
+    # an empty batch: empty poses and an empty gradient
+    e = torch.zeros((0, 6), dtype=torch.float64, requires_grad=True)
+    T = chain.fk(e)
+    assert T.shape == (0, 4, 4)
+    (g,) = torch.autograd.grad(T.sum(), e)
+    assert g.shape == (0, 6)

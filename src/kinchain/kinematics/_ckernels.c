@@ -1064,6 +1064,166 @@ static PyObject *py_posevjp(PyObject *self, PyObject *const *args, Py_ssize_t na
     Py_RETURN_NONE;
 }
 
+/* ------------------------------------------------------------------ pose with its backward */
+/* The latency path of torch's FK + backward (kinchain/kinematics/_torch.py): the tensors'
+ * memory comes as data_ptr() integers, with the shape and dtype, from a caller that has
+ * checked them (C-contiguous, float64 or float32, on the CPU, alive during the call):
+ * a torch tensor has no buffer protocol, and `Tensor.numpy()` costs more than this whole pass.
+ * Large batches take `run` (vectorised, threaded) instead. */
+
+/* Element e of a float32 (f32) or float64 array at v, as a double; memcpy: v need not be
+ * aligned (a tensor from `torch.frombuffer` may not be). */
+static inline double kc_load(const void *v, Py_ssize_t e, int f32) {
+    if (f32) {
+        float x;
+        memcpy(&x, (const char *)v + 4 * e, 4);
+        return (double)x;
+    }
+    double x;
+    memcpy(&x, (const char *)v + 8 * e, 8);
+    return x;
+}
+
+static int kc_batch_shape(PyObject *shape, Py_ssize_t last, npy_intp *dims, int *nd, Py_ssize_t *rows) {
+    if (!PyTuple_Check(shape) || PyTuple_GET_SIZE(shape) < 1 || PyTuple_GET_SIZE(shape) > 30) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad: bad shape");
+        return -1;
+    }
+    *nd = (int)PyTuple_GET_SIZE(shape);
+    *rows = 1;
+    for (int a = 0; a < *nd; a++) {
+        const Py_ssize_t d = PyLong_AsSsize_t(PyTuple_GET_ITEM(shape, a));
+        if (d < 0) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "fkgrad: bad shape");
+            return -1;
+        }
+        dims[a] = (npy_intp)d;
+        if (a < *nd - 1) *rows *= d;
+    }
+    if (dims[*nd - 1] != last) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad: shape does not match the chain");
+        return -1;
+    }
+    return 0;
+}
+
+/* fkgrad(cap, frame, q_ptr, shape, f32) -> (T, S), or the flat index (an int) of the first
+ * non-finite entry of q (..., dof) = `shape`: poses T (..., 4, 4) of frame f as an ndarray of
+ * q's dtype, and the private float64 record S (rows, 9 + 6 dof) that `fkgrad_vjp` contracts:
+ * per configuration R_sf (row-major) and the world-aligned Jacobian J = [ω_i; ∂p/∂q_i]
+ * (6 x dof, row-major) of kc_fk_jac, in one pass. */
+static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "fkgrad expects 5 arguments");
+        return NULL;
+    }
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[0], CAPSULE_NAME);
+    if (!c) return NULL;
+    const Py_ssize_t f = PyLong_AsSsize_t(args[1]);
+    const void *qv = PyLong_AsVoidPtr(args[2]);
+    const int f32 = PyObject_IsTrue(args[4]);
+    if (PyErr_Occurred() || f32 < 0) return NULL;
+    if (f < 0 || f >= c->k || c->dof < 1 || c->dof > IK_MAX || c->n > IK_MAX) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad: bad frame or chain");
+        return NULL;
+    }
+    const Py_ssize_t dof = c->dof;
+    npy_intp dims[32];
+    int nd;
+    Py_ssize_t rows;
+    if (kc_batch_shape(args[3], dof, dims, &nd, &rows) < 0) return NULL;
+    if (rows > 0 && !qv) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad: null data");
+        return NULL;
+    }
+    for (Py_ssize_t e = 0; e < rows * dof; e++) { /* refuse non-finite q before any output */
+        const double v = kc_load(qv, e, f32);
+        if (!((v - v) == 0.0)) return PyLong_FromSsize_t(e);
+    }
+    dims[nd - 1] = 4;
+    dims[nd] = 4;
+    npy_intp sdims[2] = {(npy_intp)rows, (npy_intp)(9 + 6 * dof)};
+    PyObject *T = PyArray_SimpleNew(nd + 1, dims, f32 ? NPY_FLOAT : NPY_DOUBLE);
+    if (!T) return NULL;
+    PyObject *S = PyArray_SimpleNew(2, sdims, NPY_DOUBLE);
+    if (!S) {
+        Py_DECREF(T);
+        return NULL;
+    }
+    char *tv = (char *)PyArray_DATA((PyArrayObject *)T);
+    double *sv = (double *)PyArray_DATA((PyArrayObject *)S);
+    double qbuf[IK_MAX];
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        for (Py_ssize_t j = 0; j < dof; j++) qbuf[j] = kc_load(qv, r * dof + j, f32);
+        double *s = sv + r * (9 + 6 * dof), p[3];
+        kc_fk_jac(c, f, qbuf, s, p, s + 9);
+        const double t[16] = {s[0], s[1], s[2], p[0], s[3], s[4], s[5], p[1],
+                              s[6], s[7], s[8], p[2], 0.0,  0.0,  0.0,  1.0};
+        if (f32) {
+            for (int a = 0; a < 16; a++) ((float *)tv)[16 * r + a] = (float)t[a];
+        } else {
+            memcpy((double *)tv + 16 * r, t, sizeof t);
+        }
+    }
+    PyObject *res = PyTuple_Pack(2, T, S);
+    Py_DECREF(T);
+    Py_DECREF(S);
+    return res;
+}
+
+/* fkgrad_vjp(S, g_ptr, f32, shape) -> ∂L/∂q as an ndarray of `shape` (q's, (..., dof)) and
+ * G's dtype, for ∂L/∂T = G (rows x 4 x 4 at g_ptr) and the record S of `fkgrad`. With
+ * Ṙ = [ω_i] R and ṗ = ∂p/∂q_i: ∂L/∂q_i = J_iᵀ g, g = (A_21 - A_12, A_02 - A_20, A_10 - A_01,
+ * G_03, G_13, G_23), A = G_R Rᵀ (G_R: the rotation block of G); accumulated in double. */
+static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 4 || !PyArray_Check(args[0])) {
+        PyErr_SetString(PyExc_TypeError, "fkgrad_vjp expects (S, g_ptr, f32, shape)");
+        return NULL;
+    }
+    PyArrayObject *Sa = (PyArrayObject *)args[0];
+    const void *gv = PyLong_AsVoidPtr(args[1]);
+    const int f32 = PyObject_IsTrue(args[2]);
+    if (PyErr_Occurred() || f32 < 0) return NULL;
+    if (PyArray_TYPE(Sa) != NPY_DOUBLE || PyArray_NDIM(Sa) != 2 || !PyArray_IS_C_CONTIGUOUS(Sa)) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: bad record");
+        return NULL;
+    }
+    const Py_ssize_t rows = PyArray_DIM(Sa, 0), width = PyArray_DIM(Sa, 1), dof = (width - 9) / 6;
+    npy_intp dims[32];
+    int nd;
+    Py_ssize_t qrows;
+    if (dof < 1 || width != 9 + 6 * dof || (rows > 0 && !gv)) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: bad record or data");
+        return NULL;
+    }
+    if (kc_batch_shape(args[3], dof, dims, &nd, &qrows) < 0) return NULL;
+    if (qrows != rows) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: shape does not match the record");
+        return NULL;
+    }
+    PyObject *out = PyArray_SimpleNew(nd, dims, f32 ? NPY_FLOAT : NPY_DOUBLE);
+    if (!out) return NULL;
+    const double *sv = (const double *)PyArray_DATA(Sa);
+    char *ov = (char *)PyArray_DATA((PyArrayObject *)out);
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        double g[16];
+        for (int a = 0; a < 16; a++) g[a] = kc_load(gv, 16 * r + a, f32);
+        const double *R = sv + r * width, *J = R + 9;
+        double A[3][3];
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                A[a][b] = g[4 * a] * R[3 * b] + g[4 * a + 1] * R[3 * b + 1] + g[4 * a + 2] * R[3 * b + 2];
+        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1], g[3], g[7], g[11]};
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            double acc = 0.0;
+            for (int a = 0; a < 6; a++) acc += J[a * dof + j] * v[a];
+            if (f32) ((float *)ov)[dof * r + j] = (float)acc;
+            else ((double *)ov)[dof * r + j] = acc;
+        }
+    }
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"prepare", (PyCFunction)py_prepare, METH_O, "prepare(params) -> chain capsule"},
     {"run", (PyCFunction)(void (*)(void))py_run, METH_FASTCALL,
@@ -1078,6 +1238,11 @@ static PyMethodDef methods[] = {
      "i0, i1) -> None (null-space phase of the inverse kinematics per row; q updated in place)"},
     {"posevjp", (PyCFunction)(void (*)(void))py_posevjp, METH_FASTCALL,
      "posevjp(J, T, G, out) -> None: backward of poses, J_iᵀ g per configuration"},
+    {"fkgrad", (PyCFunction)(void (*)(void))py_fkgrad, METH_FASTCALL,
+     "fkgrad(chain, frame, q_ptr, shape, f32) -> (T, S) or the flat index of a non-finite q entry: "
+     "poses and the record of their backward"},
+    {"fkgrad_vjp", (PyCFunction)(void (*)(void))py_fkgrad_vjp, METH_FASTCALL,
+     "fkgrad_vjp(S, g_ptr, f32, shape) -> dL/dq of q's shape: the backward of fkgrad's poses for dL/dT = G"},
     {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
      "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},

@@ -270,7 +270,8 @@ class Kernels:
             q = q.astype(np.float64)
         if q.ndim == 0 or q.shape[-1] != self.dof or self.dof == 0:
             return None
-        q = np.ascontiguousarray(q)
+        if not (q.flags.c_contiguous and q.flags.aligned):
+            q = np.require(q, requirements=["C", "A"])  # e.g. a tensor's unaligned memory
         batch = q.shape[:-1]
         if mode == MODE_FK:
             tail: tuple[int, ...] = (4, 4)

@@ -26,19 +26,8 @@ if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
 
 
-_FLOATS = (torch.float32, torch.float64)
 _compiling = torch.compiler.is_compiling
 _transforms_active = getattr(torch._C._functorch, "are_transforms_active", lambda: False)
-
-
-def usable(q: Any, backend: str | None) -> bool:
-    """Whether `q` goes through the compiled kernels here: a float32/float64 strided CPU
-    tensor, eager mode (not traced by `torch.compile`, no `torch.func` transform active)."""
-    if backend == "numpy" or _fast._ck is None or (backend is None and not _fast.ENABLED):
-        return False
-    if q.dtype not in _FLOATS or q.device.type != "cpu" or q.layout != torch.strided:
-        return False
-    return not (_compiling() or _transforms_active())
 
 
 def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -53,7 +42,16 @@ def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
     return g
 
 
-_HAS_VJP = hasattr(_fast._ck, "posevjp")
+_ck: Any = _fast._ck
+_HAS_VJP = hasattr(_ck, "posevjp")
+_HAS_FKGRAD = hasattr(_ck, "fkgrad")
+_ONE_ROWS = 128  # up to ~here one scalar pass (fkgrad) beats the vectorised FK and Jacobian calls
+
+
+def _numpy(G: torch.Tensor) -> np.ndarray:
+    """The values of the incoming gradient G as an array on its memory where it can be."""
+    G = G.detach()
+    return (G.resolve_neg() if G.is_neg() else G).numpy()
 
 
 def _first_order() -> None:
@@ -105,17 +103,98 @@ class _Pose(torch.autograd.Function):
     def forward(ctx: Any, q: torch.Tensor, chain: Chain, mode: int, j: int) -> torch.Tensor:
         qn = q.detach().numpy()
         out = _fast.kernels(chain).run(mode, j, qn)
-        ctx.chain, ctx.mode, ctx.out, ctx.dtype = chain, mode, out, qn.dtype
+        ctx.chain, ctx.mode, ctx.dtype = chain, mode, qn.dtype
         ctx.Js = _pose_jacobian(chain, qn, mode, j)  # one more kernel call, ~the cost of the FK
-        return torch.from_numpy(out)
+        T = torch.from_numpy(out)
+        ctx.save_for_backward(T)  # the backward needs T: an in-place change of it must raise
+        return T
 
     @staticmethod
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
         _first_order()
-        g = _pose_vjp(ctx.chain, ctx.Js, ctx.out, G.detach().numpy(), ctx.mode)
+        (T,) = ctx.saved_tensors
+        g = _pose_vjp(ctx.chain, ctx.Js, T.numpy(), _numpy(G), ctx.mode)
         if g.dtype != ctx.dtype or not g.flags.c_contiguous:
             g = np.ascontiguousarray(g, dtype=ctx.dtype)
         return torch.from_numpy(g), None, None, None
+
+
+class _PoseOne(torch.autograd.Function):
+    """`_Pose` for FK of a few configurations (the latency case): one pass of the compiled
+    ``fkgrad`` gives the poses and a private record (R and the world-aligned Jacobian of each
+    configuration) that the backward, ``fkgrad_vjp``, contracts: two kernel calls in all, on
+    the tensors' memory (``data_ptr``; `forward` gets q contiguous, float64/float32, CPU)."""
+
+    @staticmethod
+    def forward(ctx: Any, q: torch.Tensor, cap: Any, j: int) -> torch.Tensor:
+        f32 = q.dtype is torch.float32
+        res = _ck.fkgrad(cap, j, q.data_ptr(), q.shape, f32)
+        if type(res) is int:
+            qn = q.detach().numpy()
+            idx = tuple(int(i) for i in np.unravel_index(res, qn.shape))
+            raise KinchainError(f"expected `q` to be finite, got {qn[idx]} at index {idx}")
+        ctx.S, ctx.f32, ctx.shape = res[1], f32, q.shape
+        return torch.from_numpy(res[0])
+
+    @staticmethod
+    def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
+        if torch.is_grad_enabled():
+            _first_order()
+        if not (G.dtype is (torch.float32 if ctx.f32 else torch.float64) and G.is_contiguous()
+                and G.is_cpu and G.layout is _STRIDED and not G.is_neg()):
+            G = G.detach().resolve_neg().to(device="cpu", dtype=torch.float32 if ctx.f32 else torch.float64)
+            G = G.to_dense().contiguous() if G.layout is not _STRIDED else G.contiguous()
+        out = _ck.fkgrad_vjp(ctx.S, G.data_ptr(), ctx.f32, ctx.shape)  # G alive across the call
+        return torch.from_numpy(out), None, None
+
+
+# the C-level apply: `Function.apply` adds only what `call` has already settled here (no
+# torch.func transform active, no setup_context); a wrapper left by a finished transform
+# goes the public way, which unwraps it
+_apply_one = torch._C._FunctionBase.__dict__["apply"].__get__(None, _PoseOne)
+_is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda t: False)
+_STRIDED = torch.strided
+_F64, _F32 = torch.float64, torch.float32
+
+
+def _setup(chain: Chain) -> tuple[Any, int, int]:
+    """(kernels, dof, the most elements of q that `_PoseOne` takes) of `chain`, cached on it."""
+    kern = _fast.kernels(chain)
+    one = _ONE_ROWS * kern.dof if _HAS_FKGRAD and kern.n <= 64 and kern.dof <= 64 else 0
+    chain._cache["torch"] = info = (kern, kern.dof, one)
+    return info
+
+
+def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str | None) -> Any:
+    """`Chain.fk` ("fk", frame index j), `fk_all` or `jacobian` of the torch tensor q through
+    the compiled kernels, or None where the array-API path serves it: q not a float32/float64
+    strided CPU tensor, `backend` 'numpy', the kernels not built or disabled, or not eager
+    mode (traced by `torch.compile`, a `torch.func` transform active). The latency of one
+    configuration (FK + backward ~ torch's own cost of the loss) is the point of its shape."""
+    dt = q.dtype
+    if (dt is not _F64 and dt is not _F32) or not q.is_cpu or q.layout is not _STRIDED:
+        return None
+    if backend == "numpy" or (backend is None and not _fast.ENABLED) or _ck is None:
+        return None
+    if _compiling() or _transforms_active():
+        return None
+    kern, dof, one = chain._cache.get("torch") or _setup(chain)
+    shape = q.shape
+    if not shape or shape[-1] != dof:
+        raise KinchainError(f"expected `q` with shape (..., {dof}), got {tuple(shape)}")
+    if q.is_neg():  # torch's lazy negation: the memory holds -q
+        q = q.resolve_neg()  # differentiable, like the copy below
+    if q.requires_grad and torch.is_grad_enabled():
+        if op == "fk" and q.numel() <= one:
+            if not q.is_contiguous():
+                q = q.contiguous()
+            return _PoseOne.apply(q, kern.cap, j) if _is_wrapped(q) else _apply_one(q, kern.cap, j)
+        if op == "jacobian":
+            return _Jac.apply(q, chain, j, kind)
+        return _Pose.apply(q, chain, _fast.MODE_FK if op == "fk" else _fast.MODE_ALL, j)
+    if op == "jacobian":
+        return torch.from_numpy(np.ascontiguousarray(chain._jacobian_np(q.detach().numpy(), j, kind, None)))
+    return torch.from_numpy(kern.run(_fast.MODE_FK if op == "fk" else _fast.MODE_ALL, j, q.detach().numpy()))
 
 
 class _Jac(torch.autograd.Function):
@@ -129,7 +208,7 @@ class _Jac(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
         _first_order()
-        qn, Gn = ctx.qn, G.detach().numpy()
+        qn, Gn = ctx.qn, _numpy(G)
         batch = qn.shape[:-1]
         qf, Gf = qn.reshape(-1, qn.shape[-1]), Gn.reshape(-1, *Gn.shape[-2:])
         out = np.empty_like(qf)
@@ -138,17 +217,3 @@ class _Jac(torch.autograd.Function):
             H = ctx.chain.hessian(qf[lo:lo + step], frame=ctx.j, kind=ctx.kind)
             out[lo:lo + step] = np.einsum("...ai,...aij->...j", Gf[lo:lo + step], H)
         return torch.from_numpy(out.reshape(*batch, -1)), None, None, None
-
-
-def pose(chain: Chain, q: torch.Tensor, mode: int, j: int) -> torch.Tensor:
-    """`Chain.fk` (mode FK, frame j) or `fk_all` (mode ALL) of a CPU tensor."""
-    if q.requires_grad and torch.is_grad_enabled():
-        return _Pose.apply(q, chain, mode, j)
-    return torch.from_numpy(_fast.kernels(chain).run(mode, j, q.detach().numpy()))
-
-
-def jacobian(chain: Chain, q: torch.Tensor, j: int, kind: str) -> torch.Tensor:
-    """`Chain.jacobian` of a CPU tensor."""
-    if q.requires_grad and torch.is_grad_enabled():
-        return _Jac.apply(q, chain, j, kind)
-    return torch.from_numpy(np.ascontiguousarray(chain._jacobian_np(q.detach().numpy(), j, kind, None)))

@@ -604,23 +604,23 @@ def chain_call(chain: Chain, op: str, q: Any, j: int, kind: str, backend: str | 
     """`Chain.fk` ("fk", frame index j), `fk_all` or `jacobian` (frame j, `kind`) of a tensor:
     CPU float torch tensors in eager mode through the compiled kernels (`_torch`), everything
     else through the array-API code above."""
-    _fast.check_backend(backend)
+    if backend is not None:
+        _fast.check_backend(backend)
     if type(q).__module__.startswith("torch"):
         _torch: Any = _NS.get("_torch")
         if _torch is None:
             from kinchain.kinematics import _torch as _torch_module
 
             _torch = _NS["_torch"] = _torch_module
-        if _torch.usable(q, backend):  # a float CPU tensor: the compiled kernels
-            if q.ndim < 1 or q.shape[-1] != chain.dof:
-                raise KinchainError(f"expected `q` with shape (..., {chain.dof}), got {tuple(q.shape)}")
-            if op == "jacobian":
-                return _torch.jacobian(chain, q, j, kind)
-            return _torch.pose(chain, q, _fast.MODE_FK if op == "fk" else _fast.MODE_ALL, j)
+        out = _torch.call(chain, op, q, j, kind, backend)  # a float CPU tensor: the compiled kernels
+        if out is not None:
+            return out
     xp = namespace(q)
     q = _float_q(xp, q, chain.dof)
-    if type(q).__module__.startswith("torch") and _NS["_torch"].usable(q, backend):  # an integer q, now float
-        return chain_call(chain, op, q, j, kind, backend)
+    if type(q).__module__.startswith("torch"):  # an integer q, now float
+        out = _NS["_torch"].call(chain, op, q, j, kind, backend)
+        if out is not None:
+            return out
     if op == "fk":
         return fk(chain, q, frame=j)
     if op == "fk_all":
