@@ -426,3 +426,13 @@ def test_one_pass_route_refuses_non_finite_q_and_second_derivatives():
     assert T.shape == (0, 4, 4)
     (g,) = torch.autograd.grad(T.sum(), e)
     assert g.shape == (0, 6)
+
+
+def test_a_chain_without_joints_on_tensors():
+    chain = kinchain.Chain.from_poe(np.zeros((0, 6)), se3.exp([0.1, 0.2, 0.3, 1.0, 2.0, 3.0]))
+    for dtype in (torch.float64, torch.float32):
+        q = torch.zeros((3, 0), dtype=dtype, requires_grad=True)
+        T = chain.fk(q)
+        assert T.shape == (3, 4, 4) and T.dtype == dtype
+        np.testing.assert_allclose(T.detach().double().numpy()[1], chain.home, atol=1e-6)
+        assert chain.jacobian(q).shape == (3, 6, 0)

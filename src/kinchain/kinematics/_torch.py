@@ -5,8 +5,19 @@ compiled kernels on the tensor's memory (no copy) inside a `torch.autograd.Funct
 backward is the analytic one: for a scalar loss L of poses ``T_f(q)``,
 ``∂T_f/∂θ_i = [J_s,i] T_f`` (i below the frame's joint count), so
 ``∂L/∂θ_i = J_s,iᵀ g_f`` with g_f the 6-vector of ``G_f T_fᵀ`` paired with the twist's hat
-(``G_f = ∂L/∂T_f``), computed per configuration by ``_ckernels.posevjp`` on the Jacobian the
-forward kept; for a loss of a Jacobian, the kinematic Hessian is contracted instead.
+(``G_f = ∂L/∂T_f``); for a loss of a Jacobian, the kinematic Hessian is contracted instead.
+
+Two routes for the FK of one frame with a gradient:
+
+- up to `_ONE_ROWS` configurations (`_PoseOne`, the latency case): one scalar pass of
+  ``_ckernels.fkgrad`` gives the poses and a private record (R and the world-aligned Jacobian
+  ``[ω_i; ∂p/∂q_i]`` of each configuration, for which ``Ṙ = [ω_i] R``); the backward,
+  ``fkgrad_vjp``, contracts it. Two kernel calls in all, reading the tensors through
+  ``data_ptr``: at batch 1 the whole cost is then torch's own (the loss, the engine, the
+  `autograd.Function` dispatch) plus ~5 µs;
+- more (`_Pose`): the vectorised, threaded FK and space-Jacobian kernels, and
+  ``_ckernels.posevjp`` in the backward.
+
 The backward is first order (a ``create_graph=True`` backward raises); `torch.compile`, `torch.func`
 transforms, other devices and ``backend="numpy"`` take the array-API path of
 `kinchain.kinematics.autodiff`, which autograd differentiates to any order.
@@ -158,10 +169,15 @@ _F64, _F32 = torch.float64, torch.float32
 
 
 def _setup(chain: Chain) -> tuple[Any, int, int]:
-    """(kernels, dof, the most elements of q that `_PoseOne` takes) of `chain`, cached on it."""
+    """(kernels, dof, a bound on the elements of q that `_PoseOne` takes: q.numel() < it) of
+    `chain`, cached on it; (None, 0, 0) for a chain without joints (the array-API path)."""
     kern = _fast.kernels(chain)
-    one = _ONE_ROWS * kern.dof if _HAS_FKGRAD and kern.n <= 64 and kern.dof <= 64 else 0
-    chain._cache["torch"] = info = (kern, kern.dof, one)
+    if kern.dof == 0:
+        info: tuple[Any, int, int] = (None, 0, 0)
+    else:
+        one = _ONE_ROWS * kern.dof + 1 if _HAS_FKGRAD and kern.n <= 64 and kern.dof <= 64 else 0
+        info = (kern, kern.dof, one)
+    chain._cache["torch"] = info
     return info
 
 
@@ -179,13 +195,15 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
     if _compiling() or _transforms_active():
         return None
     kern, dof, one = chain._cache.get("torch") or _setup(chain)
+    if kern is None:
+        return None
     shape = q.shape
     if not shape or shape[-1] != dof:
         raise KinchainError(f"expected `q` with shape (..., {dof}), got {tuple(shape)}")
     if q.is_neg():  # torch's lazy negation: the memory holds -q
         q = q.resolve_neg()  # differentiable, like the copy below
     if q.requires_grad and torch.is_grad_enabled():
-        if op == "fk" and q.numel() <= one:
+        if op == "fk" and q.numel() < one:
             if not q.is_contiguous():
                 q = q.contiguous()
             return _PoseOne.apply(q, kern.cap, j) if _is_wrapped(q) else _apply_one(q, kern.cap, j)
