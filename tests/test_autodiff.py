@@ -436,3 +436,15 @@ def test_a_chain_without_joints_on_tensors():
         assert T.shape == (3, 4, 4) and T.dtype == dtype
         np.testing.assert_allclose(T.detach().double().numpy()[1], chain.home, atol=1e-6)
         assert chain.jacobian(q).shape == (3, 6, 0)
+
+
+@pytest.mark.parametrize("rows", [2, 200])  # the one-pass and the vectorised route
+def test_compiled_routes_pass_torch_gradcheck_and_reuse_their_graph(rows):
+    chain = CHAINS["mixed"]
+    qt = torch.tensor(_q(chain, (rows,), seed=27), requires_grad=True)
+    assert torch.autograd.gradcheck(lambda x: chain.fk(x), (qt,), eps=1e-6, atol=1e-7)
+    assert torch.autograd.gradcheck(lambda x: chain.fk(x, frame=2), (qt,), eps=1e-6, atol=1e-7)
+    T = chain.fk(qt)
+    (g1,) = torch.autograd.grad(T.sum(), qt, retain_graph=True)
+    (g2,) = torch.autograd.grad(T.sum(), qt)
+    assert torch.equal(g1, g2)
