@@ -107,11 +107,15 @@ static void kc_pick(void) {
 #endif
 }
 
-/* One configuration, scalar code in registers (the latency path of `fk1`). */
-static void kc_fk_one(const chain_t *c, const double *q, double *out) {
-    const Py_ssize_t n = c->n, dof = c->dof;
-    double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, p[3] = {0, 0, 0};
-    for (Py_ssize_t i = 0; i < n; i++) {
+/* One configuration, scalar code in registers: (R, p) (R row-major) of
+ * X_1 Z_1(θ_1) ... X_m Z_m(θ_m), the first m joints from the base; with z and o (3 m each),
+ * also the world axis z_i and origin o_i of each of those joints (for the Jacobian). */
+static inline void kc_walk(const chain_t *c, Py_ssize_t m, const double *q, double *R, double *p,
+                           double *z, double *o) {
+    const Py_ssize_t dof = c->dof;
+    for (int a = 0; a < 9; a++) R[a] = (a % 4 == 0) ? 1.0 : 0.0;
+    p[0] = p[1] = p[2] = 0.0;
+    for (Py_ssize_t i = 0; i < m; i++) {
         double th;
         if (c->coupled) {
             th = c->off[i];
@@ -136,6 +140,10 @@ static void kc_fk_one(const chain_t *c, const double *q, double *out) {
         }
         const double tz = c->tr[i] * th;
         for (int a = 0; a < 3; a++) {
+            if (z) {
+                z[3 * i + a] = r[3 * a + 2];
+                o[3 * i + a] = t[a];
+            }
             p[a] = t[a] + tz * r[3 * a + 2];
             R[3 * a + 2] = r[3 * a + 2];
         }
@@ -154,15 +162,36 @@ static void kc_fk_one(const chain_t *c, const double *q, double *out) {
             }
         }
     }
-    const double *d = c->D + 12 * (c->k - 1);
+}
+
+/* (Rout, pout) = (R, p) composed with the constant offset d (R row-major, then p) of a frame. */
+static inline void kc_offset(const double *R, const double *p, const double *d, double *Rout, double *pout) {
     for (int a = 0; a < 3; a++) {
         const double b0 = R[3 * a], b1 = R[3 * a + 1], b2 = R[3 * a + 2];
-        out[4 * a] = b0 * d[0] + b1 * d[3] + b2 * d[6];
-        out[4 * a + 1] = b0 * d[1] + b1 * d[4] + b2 * d[7];
-        out[4 * a + 2] = b0 * d[2] + b1 * d[5] + b2 * d[8];
-        out[4 * a + 3] = b0 * d[9] + b1 * d[10] + b2 * d[11] + p[a];
+        Rout[3 * a] = b0 * d[0] + b1 * d[3] + b2 * d[6];
+        Rout[3 * a + 1] = b0 * d[1] + b1 * d[4] + b2 * d[7];
+        Rout[3 * a + 2] = b0 * d[2] + b1 * d[5] + b2 * d[8];
+        pout[a] = b0 * d[9] + b1 * d[10] + b2 * d[11] + p[a];
+    }
+}
+
+/* The 4 x 4 row-major homogeneous matrix of (R, p). */
+static inline void kc_pack(const double *R, const double *p, double *out) {
+    for (int a = 0; a < 3; a++) {
+        out[4 * a] = R[3 * a];
+        out[4 * a + 1] = R[3 * a + 1];
+        out[4 * a + 2] = R[3 * a + 2];
+        out[4 * a + 3] = p[a];
     }
     out[12] = 0.0; out[13] = 0.0; out[14] = 0.0; out[15] = 1.0;
+}
+
+/* The tip pose of one configuration (the latency path of `fk1`). */
+static void kc_fk_one(const chain_t *c, const double *q, double *out) {
+    double R[9], p[3], Rf[9], pf[3];
+    kc_walk(c, c->n, q, R, p, NULL, NULL);
+    kc_offset(R, p, c->D + 12 * (c->k - 1), Rf, pf);
+    kc_pack(Rf, pf, out);
 }
 
 /* ------------------------------------------------------------------ Python glue */
@@ -281,55 +310,9 @@ static void rel_buf(kc_buf *b) {
 static void kc_fk_jac(const chain_t *c, Py_ssize_t f, const double *q, double *Rout, double *pout,
                       double *J) {
     const Py_ssize_t n = c->n, dof = c->dof, m = c->fm[f];
-    double z[3 * IK_MAX], o[3 * IK_MAX];
-    double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, p[3] = {0, 0, 0};
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double t0;
-        if (c->coupled) {
-            t0 = c->off[i];
-            for (Py_ssize_t kk = 0; kk < dof; kk++) t0 += c->A[i * dof + kk] * q[kk];
-        } else {
-            t0 = q[i];
-        }
-        const double *x = c->X + 12 * i;
-        double r[9], t[3];
-        for (int a = 0; a < 3; a++) {
-            const double b0 = R[3 * a], b1 = R[3 * a + 1], b2 = R[3 * a + 2];
-            r[3 * a] = b0 * x[0] + b1 * x[3] + b2 * x[6];
-            r[3 * a + 1] = b0 * x[1] + b1 * x[4] + b2 * x[7];
-            r[3 * a + 2] = b0 * x[2] + b1 * x[5] + b2 * x[8];
-            t[a] = b0 * x[9] + b1 * x[10] + b2 * x[11] + p[a];
-        }
-        const double tz = c->tr[i] * t0;
-        for (int a = 0; a < 3; a++) {
-            z[3 * i + a] = r[3 * a + 2];
-            o[3 * i + a] = t[a];
-            p[a] = t[a] + tz * r[3 * a + 2];
-            R[3 * a + 2] = r[3 * a + 2];
-        }
-        if (c->rot[i] != 0.0) {
-            double sv, cv;
-            kc_sincos_base(&t0, &sv, &cv, 1);
-            for (int a = 0; a < 3; a++) {
-                const double u = r[3 * a], w = r[3 * a + 1];
-                R[3 * a] = cv * u + sv * w;
-                R[3 * a + 1] = cv * w - sv * u;
-            }
-        } else {
-            for (int a = 0; a < 3; a++) {
-                R[3 * a] = r[3 * a];
-                R[3 * a + 1] = r[3 * a + 1];
-            }
-        }
-    }
-    const double *d = c->D + 12 * f;
-    for (int a = 0; a < 3; a++) {
-        const double b0 = R[3 * a], b1 = R[3 * a + 1], b2 = R[3 * a + 2];
-        Rout[3 * a] = b0 * d[0] + b1 * d[3] + b2 * d[6];
-        Rout[3 * a + 1] = b0 * d[1] + b1 * d[4] + b2 * d[7];
-        Rout[3 * a + 2] = b0 * d[2] + b1 * d[5] + b2 * d[8];
-        pout[a] = b0 * d[9] + b1 * d[10] + b2 * d[11] + p[a];
-    }
+    double z[3 * IK_MAX], o[3 * IK_MAX], R[9], p[3];
+    kc_walk(c, m, q, R, p, z, o);
+    kc_offset(R, p, c->D + 12 * f, Rout, pout);
     if (!J) return;
     double Jt[6 * IK_MAX]; /* per joint: ω (3), v (3) */
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -1157,8 +1140,8 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
         for (Py_ssize_t j = 0; j < dof; j++) qbuf[j] = kc_load(qv, r * dof + j, f32);
         double *s = sv + r * (9 + 6 * dof), p[3];
         kc_fk_jac(c, f, qbuf, s, p, s + 9);
-        const double t[16] = {s[0], s[1], s[2], p[0], s[3], s[4], s[5], p[1],
-                              s[6], s[7], s[8], p[2], 0.0,  0.0,  0.0,  1.0};
+        double t[16];
+        kc_pack(s, p, t);
         if (f32) {
             for (int a = 0; a < 16; a++) ((float *)tv)[16 * r + a] = (float)t[a];
         } else {
