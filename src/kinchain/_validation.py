@@ -134,11 +134,14 @@ def check_array(
     if not ok:
         raise KinchainError(f"expected `{name}` with shape {_shape_text(tail, batch)}, got {arr.shape}")
     if finite and arr.size and not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise KinchainError(
-            f"expected `{name}` to be finite, got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
-        )
+        raise not_finite(name, arr, tuple(np.argwhere(~np.isfinite(arr))[0]))
     return arr
+
+
+def not_finite(name: str, arr: np.ndarray, index: int | tuple[int, ...]) -> KinchainError:
+    """The error for the non-finite entry of `arr` at `index` (a tuple, or a flat index)."""
+    idx = tuple(int(i) for i in (np.unravel_index(index, arr.shape) if isinstance(index, int) else index))
+    return KinchainError(f"expected `{name}` to be finite, got {arr[idx]} at index {idx}")
 
 
 def _at(batch_index: tuple[int, ...]) -> str:

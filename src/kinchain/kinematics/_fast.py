@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinchain._validation import FloatArray, KinchainError
+from kinchain._validation import FloatArray, KinchainError, not_finite
 from kinchain.lie.se3 import _inv, _screw_line, cross3
 
 if TYPE_CHECKING:
@@ -284,6 +284,5 @@ class Kernels:
         if rows:
             bad = _dispatch(self.cap, mode, frame, q.reshape(-1), out.reshape(-1), rows)
             if bad >= 0:
-                idx = tuple(int(i) for i in np.unravel_index(bad, q.shape))
-                raise KinchainError(f"expected `q` to be finite, got {q[idx]} at index {idx}")
+                raise not_finite("q", q, bad)
         return out

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from kinchain._validation import KinchainError
+from kinchain._validation import KinchainError, not_finite
 from kinchain.kinematics import _fast
 
 if TYPE_CHECKING:
@@ -138,24 +138,20 @@ class _PoseOne(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, q: torch.Tensor, cap: Any, j: int) -> torch.Tensor:
-        f32 = q.dtype is torch.float32
-        res = _ck.fkgrad(cap, j, q.data_ptr(), q.shape, f32)
+        res = _ck.fkgrad(cap, j, q.data_ptr(), q.shape, q.dtype is _F32)
         if type(res) is int:
-            qn = q.detach().numpy()
-            idx = tuple(int(i) for i in np.unravel_index(res, qn.shape))
-            raise KinchainError(f"expected `q` to be finite, got {qn[idx]} at index {idx}")
-        ctx.S, ctx.f32, ctx.shape = res[1], f32, q.shape
+            raise not_finite("q", q.detach().numpy(), res)
+        ctx.S, ctx.dtype, ctx.shape = res[1], q.dtype, q.shape
         return torch.from_numpy(res[0])
 
     @staticmethod
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
-        if torch.is_grad_enabled():
-            _first_order()
-        if not (G.dtype is (torch.float32 if ctx.f32 else torch.float64) and G.is_contiguous()
-                and G.is_cpu and G.layout is _STRIDED and not G.is_neg()):
-            G = G.detach().resolve_neg().to(device="cpu", dtype=torch.float32 if ctx.f32 else torch.float64)
+        _first_order()
+        if not (G.dtype is ctx.dtype and G.is_contiguous() and G.is_cpu and G.layout is _STRIDED
+                and not G.is_neg()):
+            G = G.detach().resolve_neg().to(device="cpu", dtype=ctx.dtype)
             G = G.to_dense().contiguous() if G.layout is not _STRIDED else G.contiguous()
-        out = _ck.fkgrad_vjp(ctx.S, G.data_ptr(), ctx.f32, ctx.shape)  # G alive across the call
+        out = _ck.fkgrad_vjp(ctx.S, G.data_ptr(), ctx.dtype is _F32, ctx.shape)  # G alive across the call
         return torch.from_numpy(out), None, None
 
 
