@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -452,7 +453,7 @@ def _lm(
 ) -> tuple[_State, Identifiability, list[int], FloatArray | None, bool, str, int]:
     """LM on the observations; `psig` (N,) the prior's standard deviation of each model
     parameter about `center` (inf: none; see `kinchain.calibration.priors`)."""
-    from kinchain.calibration.solver import damped_steps
+    from kinchain.calibration.solver import damped_steps, damping_search
 
     e, A, w, _ = observation_matrix(state, obs)
     ident, free, scale = _identify(A * w[:, None], names, held, user_fixed, rank_tol, obs.n_rows, state.model)
@@ -469,6 +470,12 @@ def _lm(
     def total(e_: FloatArray, w_: FloatArray, st: _State) -> float:
         return 0.5 * float(np.sum((e_ * w_) ** 2)) + 0.5 * float(np.sum(prior_res(st) ** 2))
 
+    def trial_cost(st: _State, full: FloatArray) -> tuple[float, Any]:
+        """The cost of st updated by the step `full`, and (state, e, A, w) there."""
+        trial = _updated(st, full, obs)
+        e_t, A_t, w_t, _ = observation_matrix(trial, obs)
+        return total(e_t, w_t, trial), (trial, e_t, A_t, w_t)
+
     Jp = np.zeros((len(fm), len(free)))
     for r_, k in enumerate(fm):
         assert psig is not None
@@ -481,23 +488,9 @@ def _lm(
         it += 1
         J = np.concatenate([(A * w[:, None])[:, free] / D, Jp])
         b = np.concatenate([e * w, -prior_res(state)])
-        damped = damped_steps(J, b)
-        accepted = False
-        step = 0.0
-        while True:
-            delta = damped(lam)
-            step = float(np.linalg.norm(delta))
-            full = np.zeros(len(names))
-            full[free] = delta / D
-            trial = _updated(state, full, obs)
-            e_t, A_t, w_t, _ = observation_matrix(trial, obs)
-            cost_t = total(e_t, w_t, trial)
-            if cost_t <= cost or step < xtol:
-                accepted = True
-                break
-            lam = max(lam, 1e-6) * 10.0
-            if lam > 1e10:
-                break
+        accepted, step, lam, cost_t, (trial, e_t, A_t, w_t) = damping_search(
+            damped_steps(J, b), lam, free, D, len(names), partial(trial_cost, state), cost, xtol
+        )
         if not accepted:
             converged, reason = True, "no step reduces the cost further; at a minimum"
             break

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -278,6 +279,37 @@ def damped_steps(J: FloatArray, b: FloatArray) -> Callable[[float], FloatArray]:
     return step
 
 
+def damping_search(
+    damped: Callable[[float], FloatArray],
+    lam: float,
+    free: Any,
+    D: FloatArray,
+    n: int,
+    evaluate: Callable[[FloatArray], tuple[float, Any]],
+    cost: float,
+    xtol: float,
+    always: bool = False,
+) -> tuple[bool, float, float, float, Any]:
+    """One Levenberg-Marquardt iteration's search over the damping: from λ = `lam`, try the
+    step δ(λ) of `damped` (scaled back by `D` into the `n` parameters at `free`), and raise
+    λ tenfold (from at least 1e-6) until `evaluate(step)` -> (cost, payload) is no worse than
+    `cost`, the step is below `xtol`, or `always` (Gauss-Newton takes the first step).
+
+    Returns (accepted, |δ|, λ, the trial's cost, its payload); not accepted once λ passes 1e10.
+    """
+    while True:
+        delta = damped(lam)
+        step = float(np.linalg.norm(delta))
+        full = np.zeros(n)
+        full[free] = delta / D
+        cost_t, payload = evaluate(full)
+        if always or cost_t <= cost or step < xtol:
+            return True, step, lam, cost_t, payload
+        lam = max(lam, 1e-6) * 10.0
+        if lam > 1e10:
+            return False, step, lam, cost_t, payload
+
+
 def _loss_weights(loss: str, u: FloatArray, c: float) -> FloatArray:
     if loss == "linear":
         return np.ones_like(u)
@@ -382,6 +414,13 @@ def _solve(
     def prior_cost(m: KinematicModel) -> float:
         return 0.5 * float(np.sum(prior_residual(m, free) ** 2)) if prior is not None else 0.0
 
+    def trial_cost(m: KinematicModel, w: FloatArray, full: FloatArray) -> tuple[float, Any]:
+        """The cost of m updated by the step `full` under the weights w, and (model, e, e W)."""
+        trial = m.updated(full)
+        e_t, _ = residual(trial)
+        ew_t = e_t * W
+        return 0.5 * float(np.sum(w * np.sum(ew_t * ew_t, axis=1))) + prior_cost(trial), (trial, e_t, ew_t)
+
     model = nominal
     e, _ = residual(model)
     ew = e * W
@@ -409,24 +448,10 @@ def _solve(
                 sig = psig[free]
                 J = np.concatenate([J, np.diag(np.where(np.isfinite(sig), 1.0 / (sig * D), 0.0))])
                 b = np.concatenate([b, -prior_residual(model, free)])
-            accepted = False
-            step = 0.0
-            damped = damped_steps(J, b)
-            while True:
-                delta = damped(lam)
-                step = float(np.linalg.norm(delta))
-                full = np.zeros(N)
-                full[free] = delta / D
-                trial = model.updated(full)
-                e_t, _ = residual(trial)
-                ew_t = e_t * W
-                cost_t = 0.5 * float(np.sum(w * np.sum(ew_t * ew_t, axis=1))) + prior_cost(trial)
-                if method == "gn" or cost_t <= cost or step < xtol:
-                    accepted = True
-                    break
-                lam = max(lam, 1e-6) * 10.0
-                if lam > 1e10:
-                    break
+            accepted, step, lam, cost_t, (trial, e_t, ew_t) = damping_search(
+                damped_steps(J, b), lam, free, D, N, partial(trial_cost, model, w), cost, xtol,
+                always=method == "gn",
+            )
             if not accepted:
                 history.append(IterationRecord(it, cost, *rms(e), step, lam, False))
                 if callback:
