@@ -208,6 +208,37 @@ def _report(what: str, n: int, failed: int, dt: float) -> None:
               "(success 0 in the output; their q is the best found)", file=sys.stderr)
 
 
+
+def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: int, what: str,
+                  chunks: Any, solve: Any) -> int:
+    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values)``) through
+    ``solve(values) -> (rows, success)`` to --out under `header`, with progress on a terminal
+    and the summary line; the input is closed, the output written whole or not at all."""
+    fh = _open_input(path)
+    progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
+    counts = [0, 0]
+    t0 = time.perf_counter()
+
+    def produce(out_fh: TextIO) -> int:
+        for _, vals in chunks(fh):
+            data, success = solve(vals)
+            out_fh.write(_format(data, dof))
+            counts[0] += vals.shape[0]
+            counts[1] += int((~success).sum())
+            progress.update(counts[0], None)
+        if counts[0] == 0:
+            raise KinchainError(f"{path}: no rows found")
+        return counts[0]
+
+    try:
+        _write_stream(args.out, header, produce)
+    finally:
+        progress.close()
+        if fh is not sys.stdin:
+            fh.close()
+    _report(what, counts[0], counts[1], time.perf_counter() - t0)
+    return 0
+
 # ------------------------------------------------------------------------------ ik
 def run_ik(args: argparse.Namespace) -> int:
     opts = _check_solver(args)
@@ -260,29 +291,13 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
 
 def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> int:
     path = args.poses_file
-    fh = _open_input(path)
-    progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
-    counts = [0, 0]
-    t0 = time.perf_counter()
 
-    def produce(out_fh: TextIO) -> int:
-        for _, vals in _pose_chunks(fh, path):
-            res = chain.ik(_targets(vals, path), **opts)
-            out_fh.write(_format(_rows(res), chain.dof))
-            counts[0] += vals.shape[0]
-            counts[1] += int((~res.success).sum())
-            progress.update(counts[0], None)
-        return counts[0]
+    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = chain.ik(_targets(vals, path), **opts)
+        return _rows(res), res.success
 
     header = [*chain.coordinate_names, "success", "position_error", "rotation_error"]
-    try:
-        _write_stream(args.out, header, produce)
-    finally:
-        progress.close()
-        if fh is not sys.stdin:
-            fh.close()
-    _report("targets", counts[0], counts[1], time.perf_counter() - t0)
-    return 0
+    return _solve_stream(args, path, header, chain.dof, "targets", lambda fh: _pose_chunks(fh, path), solve)
 
 
 # ------------------------------------------------------------------------------ compensate
@@ -301,44 +316,28 @@ def run_compensate(args: argparse.Namespace) -> int:
             f"{args.nominal}: has {nom.dof} joint coordinates, {args.calibrated} has {cal.dof}"
         )
     path = args.commands
-    fh = _open_input(path)
-    progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
-    counts = [0, 0]
-    t0 = time.perf_counter()
 
-    def produce(out_fh: TextIO) -> int:
-        chunks = _pose_chunks(fh, path) if args.poses else _chunks(fh, path, cal)
-        for _, vals in chunks:
-            if args.poses:
-                res = compensate(cal, targets=_targets(vals, path), **opts)
-                data = _rows(res)
-            else:
-                if args.degrees:
-                    vals = to_radians(vals, cal)
-                res = compensate(cal, nom, vals, **opts)
-                # the largest joint change: a jump to another IK branch stands out
-                data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
+    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if args.poses:
+            res = compensate(cal, targets=_targets(vals, path), **opts)
+            data = _rows(res)
+        else:
             if args.degrees:
-                data[:, : cal.dof] = np.where(revolute_mask(cal), np.rad2deg(data[:, : cal.dof]), data[:, : cal.dof])
-            out_fh.write(_format(data, cal.dof))
-            counts[0] += vals.shape[0]
-            counts[1] += int((~res.success).sum())
-            progress.update(counts[0], None)
-        if counts[0] == 0:
-            raise KinchainError(f"{path}: no rows found")
-        return counts[0]
+                vals = to_radians(vals, cal)
+            res = compensate(cal, nom, vals, **opts)
+            # the largest joint change: a jump to another IK branch stands out
+            data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
+        if args.degrees:
+            data[:, : cal.dof] = np.where(revolute_mask(cal), np.rad2deg(data[:, : cal.dof]), data[:, : cal.dof])
+        return data, res.success
+
+    def chunks(fh: TextIO) -> Any:
+        return _pose_chunks(fh, path) if args.poses else _chunks(fh, path, cal)
 
     header = [*cal.coordinate_names, "success", "position_error", "rotation_error"]
     if not args.poses:
         header.append("max_correction")
-    try:
-        _write_stream(args.out, header, produce)
-    finally:
-        progress.close()
-        if fh is not sys.stdin:
-            fh.close()
-    _report("commands" if not args.poses else "targets", counts[0], counts[1], time.perf_counter() - t0)
-    return 0
+    return _solve_stream(args, path, header, cal.dof, "commands" if not args.poses else "targets", chunks, solve)
 
 
 __all__ = ["CHUNK_ROWS", "register"]
