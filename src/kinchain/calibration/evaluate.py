@@ -17,7 +17,7 @@ import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.measurements import Measurements
-from kinchain.calibration.model import KinematicModel, as_model
+from kinchain.calibration.model import KinematicModel, as_model, check_joint_count
 from kinchain.calibration.regressor import pose_error
 
 __all__ = ["REGISTER_CHOICES", "Evaluation", "evaluate"]
@@ -169,10 +169,7 @@ def evaluate(
         raise KinchainError(f"expected `meas` to be Measurements, got {type(meas).__name__}")
     if register not in REGISTER_CHOICES:
         raise KinchainError(f"expected `register` to be None, 'base' or 'base+tool', got {register!r}")
-    if meas.q.shape[1] != km.dof:
-        raise KinchainError(
-            f"{meas.source}: {meas.q.shape[1]} joint values per row, but {km.name!r} has {km.dof} joints"
-        )
+    check_joint_count(meas.source, meas.q.shape[1], km)
     notes: list[str] = []
     if register is not None:
         from kinchain.calibration.registration import register as reg_frames

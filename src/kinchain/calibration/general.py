@@ -30,7 +30,7 @@ from kinchain.calibration.identifiability import (
     observability_indices,
     resolve_fixed,
 )
-from kinchain.calibration.model import KinematicModel, as_model
+from kinchain.calibration.model import KinematicModel, as_model, check_joint_count
 from kinchain.calibration.observations import Observations
 from kinchain.calibration.regressor import _columns
 
@@ -326,10 +326,7 @@ def calibrate_observations(
     if level not in LEVELS:
         raise KinchainError(f"expected `level` to be one of {', '.join(LEVELS)}, got {level!r}")
     nominal = as_model(robot)
-    if obs.dof != nominal.dof:
-        raise KinchainError(
-            f"{obs.source}: {obs.dof} joint values per row, but {nominal.name!r} has {nominal.dof} joints"
-        )
+    check_joint_count(obs.source, obs.dof, nominal)
     names = nominal.param_names() + extra_names(obs)
     N = len(nominal.param_names())
     user_fixed = resolve_fixed(names, fixed)

@@ -344,6 +344,13 @@ class KinematicModel:
         return self.to_dhrobot() if self.is_plain_dh else self.to_chain()
 
 
+def check_joint_count(source: str, n: int, model: KinematicModel) -> None:
+    """Refuse rows of `n` joint values (from `source`, a file or a table's name) for `model`
+    when it has another number of joints."""
+    if n != model.dof:
+        raise KinchainError(f"{source}: {n} joint values per row, but {model.name!r} has {model.dof} joints")
+
+
 def as_model(
     robot: Any,
     *,

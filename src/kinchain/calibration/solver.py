@@ -36,7 +36,13 @@ from kinchain.calibration.identifiability import (
     whitening,
 )
 from kinchain.calibration.measurements import Measurements
-from kinchain.calibration.model import DEFAULT_HAYATI_THRESHOLD, FRAME_PARAMS, KinematicModel, as_model
+from kinchain.calibration.model import (
+    DEFAULT_HAYATI_THRESHOLD,
+    FRAME_PARAMS,
+    KinematicModel,
+    as_model,
+    check_joint_count,
+)
 from kinchain.calibration.regressor import pose_error
 from kinchain.lie.se3 import _inv, _log
 
@@ -356,11 +362,7 @@ def _solve(
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
     if loss not in LOSSES:
         raise KinchainError(f"expected `loss` to be one of {LOSSES}, got {loss!r}")
-    if meas.q.shape[1] != nominal.dof:
-        raise KinchainError(
-            f"{meas.source}: {meas.q.shape[1]} joint values per row, but {nominal.name!r} "
-            f"has {nominal.dof} joints"
-        )
+    check_joint_count(meas.source, meas.q.shape[1], nominal)
     r = meas.r
     l = meas.n_poses
     if l < 1:
@@ -751,16 +753,9 @@ def calibrate(
             raise KinchainError(f"expected `{nm}` > 0, got {v}")
     nominal = as_model(robot, hayati=hayati, threshold=hayati_threshold)
     meas = measurements.position_only() if position_only else measurements
-    if meas.q.shape[1] != nominal.dof:
-        raise KinchainError(
-            f"{meas.source}: {meas.q.shape[1]} joint values per row, but {nominal.name!r} "
-            f"has {nominal.dof} joints"
-        )
-    if holdout is not None and holdout.q.shape[1] != nominal.dof:
-        raise KinchainError(
-            f"{holdout.source}: {holdout.q.shape[1]} joint values per row, but {nominal.name!r} "
-            f"has {nominal.dof} joints"
-        )
+    check_joint_count(meas.source, meas.q.shape[1], nominal)
+    if holdout is not None:
+        check_joint_count(holdout.source, holdout.q.shape[1], nominal)
     names = nominal.param_names()
     user_fixed = resolve_fixed(names, fixed)
     psig = None if prior is None else prior_sigmas(nominal, prior)
