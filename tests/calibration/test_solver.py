@@ -157,6 +157,23 @@ def test_bad_arguments():
         calibrate(generic_6r(), sim.measurements, loss="l2")
     with pytest.raises(KinchainError, match="joint"):
         calibrate(panda_tool(), sim.measurements)
+    # the same one-line message wherever rows and model disagree: fit, held-out rows, evaluate,
+    # observation rows
+    from kinchain.calibration import evaluate
+    from kinchain.calibration.general import calibrate_observations
+    from kinchain.calibration.observations import Observations, PointRows
+
+    msg = r"6 joint values per row, but '\w+' has 7 joints"
+    with pytest.raises(KinchainError, match=msg):
+        calibrate(panda_tool(), sim.measurements)
+    other = simulate(panda_tool(), 10, seed=2).measurements
+    with pytest.raises(KinchainError, match=msg):
+        calibrate(panda_tool(), other, holdout=sim.measurements)
+    with pytest.raises(KinchainError, match=msg):
+        evaluate(panda_tool(), sim.measurements)
+    m = sim.measurements
+    with pytest.raises(KinchainError, match=msg):
+        calibrate_observations(panda_tool(), Observations(points=PointRows(q=m.q, points=m.position[:, None])))
 
 
 def test_special_nominal_geometry_gets_a_second_pass():
