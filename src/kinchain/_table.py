@@ -32,6 +32,7 @@ __all__ = [
     "numbered_lines",
     "open_table",
     "parse_float",
+    "read_header",
     "split_fields",
     "table_lines",
 ]
@@ -110,6 +111,21 @@ def detect_separator(header: str) -> str | None:
     counts = {sep: header.count(sep) for sep in ("\t", ";", ",")}
     sep = max(counts, key=lambda k: counts[k])
     return sep if counts[sep] else None
+
+
+def read_header(lines: Iterator[tuple[int, str]], source: str, empty: str) -> tuple[int, str | None, list[str]]:
+    """The header of a table from its `lines` (of `table_lines`): (line number, separator,
+    fields). A table without lines raises ``"{source}: {empty}"``; unreadable fields raise
+    naming the line."""
+    first = next(lines, None)
+    if first is None:
+        raise TableError(f"{source}: {empty}")
+    lineno, text = first
+    sep = detect_separator(text)
+    try:
+        return lineno, sep, split_fields(text, sep)
+    except KinchainError as exc:
+        raise TableError(f"{source}: line {lineno} (header): {exc}") from None
 
 
 def split_fields(line: str, sep: str | None) -> list[str]:

@@ -34,10 +34,10 @@ import numpy as np
 from kinchain._table import (
     SEPARATOR_NAMES,
     TableError,
-    detect_separator,
     joint_columns,
     open_table,
     parse_float,
+    read_header,
     split_fields,
     table_lines,
 )
@@ -371,15 +371,7 @@ def _parse(
     if angle_unit not in ANGLE_UNITS:
         raise KinchainError(f"expected `angle_unit` in {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     mapping = parse_column_map(columns)
-    first = next(lines, None)
-    if first is None:
-        raise MeasurementError(f"{source}: no header line (expected columns q1..qn, x, y, z, ...)")
-    header_line, htext = first
-    sep = detect_separator(htext)
-    try:
-        header = split_fields(htext, sep)
-    except KinchainError as exc:
-        raise MeasurementError(f"{source}: line {header_line} (header): {exc}") from None
+    header_line, sep, header = read_header(lines, source, "no header line (expected columns q1..qn, x, y, z, ...)")
     where = f"{source}: line {header_line} (header)"
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
@@ -614,12 +606,7 @@ def read_configurations(
 def _configuration_rows(
     lines: Iterator[tuple[int, str]], p: str, robot: Any, n_joints: int | None
 ) -> tuple[FloatArray, list[str]]:
-    first = next(lines, None)
-    if first is None:
-        raise MeasurementError(f"{p}: no configurations")
-    hl, htext = first
-    sep = detect_separator(htext)
-    header = split_fields(htext, sep)
+    hl, sep, header = read_header(lines, p, "no configurations")
     jnames, jtypes = _joint_info(robot, n_joints, header, f"{p}: line {hl} (header)")
     idx = joint_columns(header, jnames, f"{p}: line {hl} (header)")
     out: list[list[float]] = []

@@ -281,7 +281,7 @@ def read_observations(
     rows. `planes` gives known planes ``id -> (n, c)`` (``nᵀ p = c`` in the measurement frame,
     file units); the others are estimated. Units and the column map as `read_measurements`.
     """
-    from kinchain._table import detect_separator, open_table, parse_float, split_fields, table_lines
+    from kinchain._table import open_table, parse_float, read_header, split_fields, table_lines
     from kinchain.calibration.measurements import (
         ANGLE_UNITS,
         LENGTH_UNITS,
@@ -298,12 +298,7 @@ def read_observations(
         fh = open_table(path)
         try:
             lines = table_lines(fh, path)
-            first = next(lines, None)
-            if first is None:
-                raise MeasurementError(f"{path}: no header line")
-            hl, htext = first
-            sep = detect_separator(htext)
-            header = split_fields(htext, sep)
+            hl, sep, header = read_header(lines, path, "no header line")
             where = f"{path}: line {hl} (header)"
             col: dict[str, int] = {}
             for role, (c, _u) in mapping.items():
