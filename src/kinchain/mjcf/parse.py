@@ -45,8 +45,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.lie.se3 import from_rp
 from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
+
+_I3, _O3 = np.eye(3), np.zeros(3)  # rotation / translation of a pure translation / rotation
+_I3.flags.writeable = _O3.flags.writeable = False
 
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
@@ -274,15 +278,6 @@ def _quat_matrix(q: FloatArray) -> FloatArray:
     )
 
 
-def _homog(R: FloatArray | None = None, p: Any = None) -> FloatArray:
-    T = np.eye(4)
-    if R is not None:
-        T[:3, :3] = R
-    if p is not None:
-        T[:3, 3] = p
-    return T
-
-
 @dataclass(frozen=True)
 class _MatrixOrigin(Origin):
     """An `Origin` that keeps its exact rotation matrix (MJCF quaternions are not rpy
@@ -293,7 +288,7 @@ class _MatrixOrigin(Origin):
 
     @property
     def matrix(self) -> FloatArray:
-        return _homog(np.array(self.rot).reshape(3, 3), self.xyz)
+        return from_rp(np.array(self.rot).reshape(3, 3), self.xyz)
 
     @property
     def is_identity(self) -> bool:
@@ -566,9 +561,9 @@ class _Reader:
             d = v[:3] - v[3:]  # MuJoCo's frame for fromto has z from `to` towards `from`
             if float(np.linalg.norm(d)) < 1e-14:
                 raise _fail(el, what, "fromto: the two points coincide")
-            return _homog(_z2rot(d / np.linalg.norm(d)), (v[:3] + v[3:]) / 2)
+            return from_rp(_z2rot(d / np.linalg.norm(d)), (v[:3] + v[3:]) / 2)
         p = _floats(el, "pos", a["pos"], 3, what) if "pos" in a else (0.0, 0.0, 0.0)
-        return _homog(self.orientation(el, a, what, el.attrib), p)
+        return from_rp(self.orientation(el, a, what, el.attrib), p)
 
     # ---- names
     def _link_name(self, name: str) -> str:
@@ -737,13 +732,13 @@ class _Reader:
             after: FloatArray | None
             if jtype == "slide":
                 # MuJoCo: xpos += axis (qpos - qpos0); the joint's pos moves nothing
-                origin = residual @ _homog(p=-axis * ref)
+                origin = residual @ from_rp(_I3, -axis * ref)
                 after = None
                 utype = "prismatic"
             else:
                 # MuJoCo: turn by qpos - qpos0 about axis through pos (in the current frame)
-                origin = residual @ _homog(p=p) @ (np.eye(4) if jtype == "ball" else _homog(_rot(axis, -ref)))
-                after = None if not p.any() else _homog(p=-p)
+                origin = residual @ from_rp(_I3, p) @ (np.eye(4) if jtype == "ball" else from_rp(_rot(axis, -ref), _O3))
+                after = None if not p.any() else from_rp(_I3, -p)
                 utype = "floating" if jtype == "ball" else ("revolute" if limit is not None else "continuous")
             child = body if (last and after is None) else self._link_name(f"{body}:{name}")
             if child != body:
@@ -851,7 +846,7 @@ class _Reader:
         """Make joint `i` a fixed joint at the value (qpos) `v`."""
         j = self.joints[i]
         axis = np.array(j.axis)
-        M = _homog(p=axis * v) if j.type == "prismatic" else _homog(_rot(axis, v))
+        M = from_rp(_I3, axis * v) if j.type == "prismatic" else from_rp(_rot(axis, v), _O3)
         self.locked[j.name] = v
         self.joints[i] = Joint(j.name, "fixed", j.parent, j.child, _origin(j.origin.matrix @ M),
                                j.axis, j.axis_raw, None, None, None, j.line)
