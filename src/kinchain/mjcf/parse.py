@@ -566,20 +566,23 @@ class _Reader:
         return from_rp(self.orientation(el, a, what, el.attrib), p)
 
     # ---- names
-    def _link_name(self, name: str) -> str:
-        """`name`, or `name~2`, `name~3`, ... if taken by a link or a body named in the file."""
+    @staticmethod
+    def _free_name(name: str, taken: set[str], named: set[str]) -> str:
+        """`name`, or `name~2`, `name~3`, ... if in `taken` or `named` (the file's own names);
+        the result is added to `taken`."""
         out, k = name, 2
-        while out in self.link_names or out in self._real_bodies:
+        while out in taken or out in named:
             out, k = f"{name}~{k}", k + 1
-        self.link_names.add(out)
+        taken.add(out)
         return out
 
+    def _link_name(self, name: str) -> str:
+        """A free link name (see `_free_name`) beside the links and the bodies named in the file."""
+        return self._free_name(name, self.link_names, self._real_bodies)
+
     def _joint_name_free(self, name: str) -> str:
-        out, k = name, 2
-        while out in self.joint_names or out in self._real_joints:
-            out, k = f"{name}~{k}", k + 1
-        self.joint_names.add(out)
-        return out
+        """A free joint name (see `_free_name`) beside the joints and those named in the file."""
+        return self._free_name(name, self.joint_names, self._real_joints)
 
     def add_link(self, name: str, el: _El | None) -> None:
         self.links.append(Link(name, line=None if el is None else el.line))
