@@ -109,6 +109,14 @@ def observation_matrix(state: _State, obs: Observations) -> tuple[FloatArray, Fl
     A_rows: list[FloatArray] = []
     W_rows: list[FloatArray] = []
     kinds: list[str] = []
+
+    def add(e: FloatArray, A: FloatArray, w: FloatArray, kind: str) -> None:
+        """Rows of one observation type: residuals, their −∂e/∂ζ rows and weights."""
+        E_rows.append(e.reshape(-1))
+        A_rows.append(A.reshape(-1, N + len(ex)))
+        W_rows.append(w)
+        kinds.extend([kind] * e.size)
+
     if obs.points is not None:
         pr = obs.points
         for k in range(pr.k):
@@ -123,10 +131,7 @@ def observation_matrix(state: _State, obs: Observations) -> tuple[FloatArray, Fl
             if k > 0:
                 j = col[f"marker{k + 1}.x"]
                 A[:, :, j : j + 3] = R
-            E_rows.append(e.reshape(-1))
-            A_rows.append(A.reshape(-1, N + len(ex)))
-            W_rows.append(np.repeat(1.0 / pr.sigma[rows, k], 3))
-            kinds += ["point"] * (3 * rows.size)
+            add(e, A, np.repeat(1.0 / pr.sigma[rows, k], 3), "point")
     if obs.distances is not None:
         dr = obs.distances
         pa, Pa, _ = tool_points(model, dr.q_a, np.zeros(3))
@@ -139,10 +144,7 @@ def observation_matrix(state: _State, obs: Observations) -> tuple[FloatArray, Fl
         A[:, :N] = np.einsum("mi,min->mn", n, Pa - Pb)
         if dr.unknown_scale:
             A[:, col["distance.scale"]] = -dr.distance
-        E_rows.append(e)
-        A_rows.append(A)
-        W_rows.append(1.0 / dr.sigma)
-        kinds += ["distance"] * len(L)
+        add(e, A, 1.0 / dr.sigma, "distance")
     if obs.planes is not None:
         pl = obs.planes
         p, Phi, _ = tool_points(model, pl.q, np.zeros(3))
@@ -156,10 +158,7 @@ def observation_matrix(state: _State, obs: Observations) -> tuple[FloatArray, Fl
                 t1, t2 = _tangent(nrm)
                 j = col[f"plane{pid}.a"]
                 A[i, j : j + 3] = [t1 @ p[i], t2 @ p[i], -1.0]
-        E_rows.append(e)
-        A_rows.append(A)
-        W_rows.append(1.0 / pl.sigma)
-        kinds += ["plane"] * len(p)
+        add(e, A, 1.0 / pl.sigma, "plane")
     if obs.fixed is not None:
         fx = obs.fixed
         p, Phi, _ = tool_points(model, fx.q, np.zeros(3))
@@ -169,10 +168,7 @@ def observation_matrix(state: _State, obs: Observations) -> tuple[FloatArray, Fl
         for i, g in enumerate(fx.group):
             j = col[f"point{g}.x"]
             A[i, :, j : j + 3] = -np.eye(3)
-        E_rows.append(e.reshape(-1))
-        A_rows.append(A.reshape(-1, N + len(ex)))
-        W_rows.append(np.repeat(1.0 / fx.sigma, 3))
-        kinds += ["fixed"] * (3 * len(p))
+        add(e, A, np.repeat(1.0 / fx.sigma, 3), "fixed")
     return np.concatenate(E_rows), np.concatenate(A_rows), np.concatenate(W_rows), kinds
 
 
