@@ -34,6 +34,19 @@ def _load(path, base, tip):
         return kinchain.load(path, base=base, tip=tip)
 
 
+def _pin_model(pin, path, text, name):
+    """pinocchio's model of the URDF `text`, written for the moment as `name` beside `path`
+    (meshes are looked up next to the file)."""
+    out = path.parent / name
+    try:
+        out.write_text(text)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return pin.buildModelFromUrdf(str(out))
+    finally:
+        out.unlink(missing_ok=True)
+
+
 def _changed_lines(a: str, b: str) -> list[tuple[int, str]]:
     sm = difflib.SequenceMatcher(None, a.splitlines(), b.splitlines(), autojunk=False)
     out = []
@@ -77,14 +90,7 @@ def test_patched_file_matches_the_calibrated_model(rel):
     for i, line in changed:
         assert owner.get(i) in chain_joints and re.match(r"\s*<(origin|axis)\b", line), line
     # pinocchio on the patched file: FK of the tip equals the calibrated model
-    out = path.parent / "_kinchain_patch_test.urdf"  # meshes are looked up next to the file
-    try:
-        out.write_text(text)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = pin.buildModelFromUrdf(str(out))
-    finally:
-        out.unlink(missing_ok=True)
+    model = _pin_model(pin, path, text, "_kinchain_patch_test.urdf")
     data = model.createData()
     patched = _load_text(text, base, tip)
     assert model.nq == nominal.dof + (model.nq - nominal.dof)  # fingers stay as they were
@@ -236,14 +242,7 @@ def test_python_api_calibrate_then_patch():
     sim = simulate(nominal, 80, seed=5)
     res = calibrate(nominal, sim.measurements)
     text = ku.patch_urdf(path, res, base=base, tip=tip)
-    out = path.parent / "_kinchain_patch_api_test.urdf"
-    try:
-        out.write_text(text)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = pin.buildModelFromUrdf(str(out))
-    finally:
-        out.unlink(missing_ok=True)
+    model = _pin_model(pin, path, text, "_kinchain_patch_api_test.urdf")
     data = model.createData()
     patched = _load_text(text, base, tip)
     q = np.random.default_rng(4).uniform(-1, 1, (10, 7))
