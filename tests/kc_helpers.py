@@ -191,6 +191,15 @@ def tiago_data_dir() -> Path:
     return Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tiago-mocap"
 
 
+def tiago_files() -> tuple[Path, Path]:
+    """(TIAGo's URDF, the folder of its real sessions); the test is skipped where either the
+    data or example-robot-data (test extra) is missing."""
+    data, robots = tiago_data_dir(), example_robots_dir()
+    if robots is None or not data.exists():
+        pytest.skip("real data or example-robot-data missing")
+    return robots / "tiago_description/robots/tiago.urdf", data
+
+
 def run_cli(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
     """``kinchain ARGV`` in-process: (exit status, stdout, stderr)."""
     from kinchain.cli import main

@@ -200,14 +200,11 @@ def test_four_markers_beat_marker_one_on_the_real_data():
     import csv
 
     import kinchain
-    from kc_helpers import example_robots_dir, tiago_data_dir
+    from kc_helpers import tiago_files
     from kinchain.calibration import Measurements, calibrate, evaluate
 
-    data = tiago_data_dir()
-    robots = example_robots_dir()
-    if robots is None or not data.exists():
-        pytest.skip("real data or example-robot-data missing")
-    chain = kinchain.load(robots / "tiago_description/robots/tiago.urdf", tip="wrist_ft_tool_link")
+    urdf, data = tiago_files()
+    chain = kinchain.load(urdf, tip="wrist_ft_tool_link")
 
     def load(name):
         rows = list(csv.DictReader((data / name).open()))
@@ -279,14 +276,10 @@ def test_mixed_file_through_the_command_line(tmp_path, capsys):
 def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
     import json
 
-    from kc_helpers import example_robots_dir, tiago_data_dir
+    from kc_helpers import tiago_files
     from kinchain.cli import main
 
-    data = tiago_data_dir()
-    robots = example_robots_dir()
-    if robots is None or not data.exists():
-        pytest.skip("real data or example-robot-data missing")
-    urdf = robots / "tiago_description/robots/tiago.urdf"
+    urdf, data = tiago_files()
     model = tmp_path / "four.toml"
     code = main([str(a) for a in ["calibrate", urdf, "--tip", "wrist_ft_tool_link", data / "training_2021-11-30.csv",
                                   "--level", "offsets", "--sigma-pos", "1e-3", "-q", "-o", model]])
@@ -348,15 +341,12 @@ def test_prior_and_auto_on_marker_rows():
 def test_four_real_markers_with_the_prior(tmp_path, capsys):
     import json
 
-    from kc_helpers import example_robots_dir, tiago_data_dir
+    from kc_helpers import tiago_files
     from kinchain.cli import main
 
-    data = tiago_data_dir()
-    robots = example_robots_dir()
-    if robots is None or not data.exists():
-        pytest.skip("real data or example-robot-data missing")
+    urdf, data = tiago_files()
     model = tmp_path / "four.toml"
-    code = main([str(a) for a in ["calibrate", robots / "tiago_description/robots/tiago.urdf", "--tip",
+    code = main([str(a) for a in ["calibrate", urdf, "--tip",
                                   "wrist_ft_tool_link", data / "training_2021-11-30.csv", "--level", "full", "--prior",
                                   "1", "--sigma-pos", "1e-3", "-q", "-o", model]])
     assert code == 0, capsys.readouterr().err
