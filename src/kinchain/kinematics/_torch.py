@@ -54,8 +54,6 @@ def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 
 _ck: Any = _fast._ck
-_HAS_VJP = hasattr(_ck, "posevjp")
-_HAS_FKGRAD = hasattr(_ck, "fkgrad")
 _ONE_ROWS = 128  # up to ~here one scalar pass (fkgrad) beats the vectorised FK and Jacobian calls
 
 
@@ -90,13 +88,10 @@ def _pose_jacobian(chain: Chain, q: np.ndarray, mode: int, j: int) -> np.ndarray
 
 
 def _pose_vjp(chain: Chain, Js: np.ndarray, T: np.ndarray, G: np.ndarray, mode: int) -> np.ndarray:
-    if mode == _fast.MODE_FK and _HAS_VJP:
+    if mode == _fast.MODE_FK:
         dt = Js.dtype  # float64 or float32 (q's), like T: the kernels' own fresh outputs
-        out = np.empty(Js.shape[:-2] + Js.shape[-1:], dtype=dt)
-        _fast._ck.posevjp(Js, np.ascontiguousarray(T, dtype=dt), np.ascontiguousarray(G, dtype=dt), out)
-        gth = out
-    elif mode == _fast.MODE_FK:
-        gth = np.sum(_g6(G, T)[..., :, None] * Js, axis=-2)
+        gth = np.empty(Js.shape[:-2] + Js.shape[-1:], dtype=dt)
+        _ck.posevjp(Js, np.ascontiguousarray(T, dtype=dt), np.ascontiguousarray(G, dtype=dt), gth)
     else:
         g = _g6(G, T)
         n = chain.n_joints
@@ -171,7 +166,7 @@ def _setup(chain: Chain) -> tuple[Any, int, int]:
     if kern.dof == 0:
         info: tuple[Any, int, int] = (None, 0, 0)
     else:
-        one = _ONE_ROWS * kern.dof + 1 if _HAS_FKGRAD and kern.n <= 64 and kern.dof <= 64 else 0
+        one = _ONE_ROWS * kern.dof + 1 if kern.n <= 64 and kern.dof <= 64 else 0
         info = (kern, kern.dof, one)
     chain._cache["torch"] = info
     return info
