@@ -9,13 +9,10 @@ import pytest
 from calib_robots import generic_6r
 
 from kinchain.calibration import simulate
-from kinchain.calibration.general import (
-    _initial_state,
-    _updated,
-    calibrate_observations,
-    extra_names,
-    observation_matrix,
-)
+from kinchain.calibration.blocks import blocks_of
+from kinchain.calibration.general import calibrate_observations
+from kinchain.calibration.problem import Problem
+from kinchain.calibration.solver import _registration
 from kinchain.calibration.observations import Observations, PlaneRows, PointRows
 from kinchain.calibration.simulate import random_configurations, simulate_observations
 
@@ -57,6 +54,20 @@ def kinds_obs(true, kind):
                         fixed=parts[3].fixed)
 
 
+def start(nominal, obs):
+    """The one pipeline's problem, its registered start model and the blocks' first unknowns."""
+    blocks = blocks_of(obs)
+    pr = Problem(nominal, blocks)
+    reg = _registration(nominal, blocks, [])
+    m = nominal if reg is None else reg.model
+    return pr, m, pr.initial_states(m)
+
+
+def stacked(pr, m, st):
+    s = pr.evaluate(m, st)
+    return s.e, s.A, s.w
+
+
 KINDS = ["points", "distances", "distances, unknown scale", "planes", "fixed", "mixed"]
 
 
@@ -72,19 +83,19 @@ def with_known_planes(obs, planes=PLANES):
 def test_analytic_rows_match_finite_differences(kind):
     nominal, true = truth()
     obs = kinds_obs(true, kind)
-    state, _ = _initial_state(nominal, obs, register=True)
+    pr, m, st = start(nominal, obs)
     # move away from the start so that no column is degenerate by symmetry
     rng = np.random.default_rng(0)
-    names = nominal.param_names() + extra_names(obs)
-    state = _updated(state, rng.normal(0, 1e-3, len(names)), obs)
-    _e, A, _, _ = observation_matrix(state, obs)
+    names = pr.names
+    m, st = pr.updated(m, st, rng.normal(0, 1e-3, len(names)))
+    _e, A, _ = stacked(pr, m, st)
     h = 1e-7
     fd = np.empty_like(A)
     for j in range(len(names)):
         d = np.zeros(len(names))
         d[j] = h
-        ep, _, _, _ = observation_matrix(_updated(state, d, obs), obs)
-        em, _, _, _ = observation_matrix(_updated(state, -d, obs), obs)
+        ep = stacked(pr, *pr.updated(m, st, d))[0]
+        em = stacked(pr, *pr.updated(m, st, -d))[0]
         fd[:, j] = -(ep - em) / (2 * h)
     np.testing.assert_allclose(A, fd, atol=1e-6)
 
@@ -140,17 +151,17 @@ def test_exact_recovery_from_noise_free_data(kind):
 
 def fd_rank(nominal, obs, held) -> int:
     """Numerical rank of the finite-difference Jacobian over the parameters not held."""
-    state, _ = _initial_state(nominal, obs, register=True)
-    names = nominal.param_names() + extra_names(obs)
-    _, _, w, _ = observation_matrix(state, obs)
+    pr, m, st = start(nominal, obs)
+    names = pr.names
+    _, _, w = stacked(pr, m, st)
     cols = []
     for j, nm in enumerate(names):
         if nm in held:
             continue
         d = np.zeros(len(names))
         d[j] = 1e-6
-        ep, _, _, _ = observation_matrix(_updated(state, d, obs), obs)
-        em, _, _, _ = observation_matrix(_updated(state, -d, obs), obs)
+        ep = stacked(pr, *pr.updated(m, st, d))[0]
+        em = stacked(pr, *pr.updated(m, st, -d))[0]
         cols.append((ep - em) * w / 2e-6)
     C = np.array(cols).T
     norms = np.linalg.norm(C, axis=0)
@@ -282,10 +293,10 @@ def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
     urdf, data = tiago_files()
     model = tmp_path / "four.toml"
     code = main([str(a) for a in ["calibrate", urdf, "--tip", "wrist_ft_tool_link", data / "training_2021-11-30.csv",
-                                  "--level", "offsets", "--sigma-pos", "1e-3", "-q", "-o", model]])
+                                  "--level", "offsets", "--sigma-pos", "1e-3", "--holdout", "0", "-q", "-o", model]])
     out, err = capsys.readouterr()
     assert code == 0, err
-    assert "points (37 rows, 444 equations)" in out
+    assert "37 rows fitted, 0 held out; points" in out
     code = main([str(a) for a in ["evaluate", model, data / "validation_2021-11-26.csv", "--columns", "x=x1,y=y1,z=z1",
                                   "--json", "-"]])
     ev = json.loads(capsys.readouterr().out)
@@ -293,7 +304,8 @@ def test_real_four_marker_file_read_unchanged(tmp_path, capsys):
 
 
 def test_planning_chooses_better_observations_than_random():
-    from kinchain.calibration.general import _initial_state, plan_observations
+    from kinchain.calibration.blocks import data_subset
+    from kinchain.calibration.general import plan_observations
 
     nominal, true = truth()
     cand = with_known_planes(kinds_obs(true, "mixed"))
@@ -305,8 +317,6 @@ def test_planning_chooses_better_observations_than_random():
         return res.identifiability.indices["O1"], res.identifiability.n_identifiable
 
     rng = np.random.default_rng(0)
-    from kinchain.calibration.general import _subset
-
     o_plan, n_plan = o1(plan)
     for _ in range(3):
         # a random choice of 25 units over the same types
@@ -317,10 +327,10 @@ def test_planning_chooses_better_observations_than_random():
             n = len(part.distance) if kind == "distances" else len(part.q)
             take = min(n, left if kind == "fixed" else 6)
             left -= take
-            parts[kind] = _subset(cand, kind, np.sort(rng.choice(n, take, replace=False)))
+            sub = data_subset(Observations(**{kind: part}), np.sort(rng.choice(n, take, replace=False)))
+            parts[kind] = getattr(sub, kind)
         o_rand, n_rand = o1(Observations(**parts))
         assert n_plan >= n_rand and o_plan > o_rand
-    assert _initial_state  # the planner uses the same start as the solver
 
 
 def test_prior_and_auto_on_marker_rows():
@@ -334,8 +344,10 @@ def test_prior_and_auto_on_marker_rows():
                               candidates=[{"level": "offsets"}, {"level": "full"}, {"level": "full", "prior": 1.0}])
     assert [row["label"] for row in sel.table] == ["offsets", "full", "full, prior x1"]
     assert sel.choice["level"] == "full"  # noise-free enough: the offsets alone cannot fit the truth
-    with pytest.raises(Exception, match="marker rows only"):
-        select_observations(nominal, kinds_obs(true, "distances"))
+    # the same model choice serves every type (here distances: offsets or full by cross-validation)
+    sel = select_observations(nominal, kinds_obs(true, "distances"), k=3, repeats=1,
+                              candidates=[{"level": "offsets"}, {"level": "full"}])
+    assert sel.choice["level"] == "full" and all(np.isfinite(r["cv_pos_rms"]) for r in sel.table)
 
 
 def test_four_real_markers_with_the_prior(tmp_path, capsys):
@@ -348,7 +360,7 @@ def test_four_real_markers_with_the_prior(tmp_path, capsys):
     model = tmp_path / "four.toml"
     code = main([str(a) for a in ["calibrate", urdf, "--tip",
                                   "wrist_ft_tool_link", data / "training_2021-11-30.csv", "--level", "full", "--prior",
-                                  "1", "--sigma-pos", "1e-3", "-q", "-o", model]])
+                                  "1", "--sigma-pos", "1e-3", "--holdout", "0", "-q", "-o", model]])
     assert code == 0, capsys.readouterr().err
     capsys.readouterr()
     main([str(a) for a in ["evaluate", model, data / "validation_2021-11-26.csv", "--columns", "x=x1,y=y1,z=z1",

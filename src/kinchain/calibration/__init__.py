@@ -5,6 +5,15 @@ style accuracy/repeatability. See ``docs/calibration.md``.
 """
 
 from kinchain.calibration.accuracy import AccuracyReport, accuracy_repeatability
+from kinchain.calibration.blocks import (
+    Block,
+    DistanceBlock,
+    FixedBlock,
+    PlaneBlock,
+    PointBlock,
+    PoseBlock,
+    blocks_of,
+)
 from kinchain.calibration.evaluate import Evaluation, evaluate
 from kinchain.calibration.identifiability import (
     Identifiability,
@@ -18,53 +27,74 @@ from kinchain.calibration.measurements import (
     write_measurements,
 )
 from kinchain.calibration.model import KinematicModel, as_model
-from kinchain.calibration.planning import PosePlan, plan_poses
+from kinchain.calibration.observations import (
+    DistanceRows,
+    FixedPointRows,
+    Observations,
+    PlaneRows,
+    PointRows,
+    frames_from_points,
+    read_observations,
+)
+from kinchain.calibration.planning import PosePlan, plan_observations, plan_poses
 from kinchain.calibration.prediction import predicted_error
 from kinchain.calibration.priors import DEFAULT_PRIOR
+from kinchain.calibration.problem import Problem
 from kinchain.calibration.registration import Registration, register
 from kinchain.calibration.regressor import calibration_matrix, pose_error
+from kinchain.calibration.result import CalibrationResult, ErrorStats, GeneralResult, error_stats, pose_errors
 from kinchain.calibration.selection import Selection, cross_validate, select_model
 from kinchain.calibration.simulate import Simulation, perturb, random_configurations, simulate
-from kinchain.calibration.solver import (
-    LEVELS,
-    CalibrationResult,
-    ErrorStats,
-    calibrate,
-    error_stats,
-    pose_errors,
-)
+from kinchain.calibration.solver import LEVELS, calibrate
 
 __all__ = [
     "DEFAULT_PRIOR",
     "LEVELS",
     "AccuracyReport",
+    "Block",
     "CalibrationResult",
+    "DistanceBlock",
+    "DistanceRows",
     "ErrorStats",
     "Evaluation",
+    "FixedBlock",
+    "FixedPointRows",
+    "GeneralResult",
     "Identifiability",
     "KinematicModel",
     "MeasurementError",
     "Measurements",
+    "Observations",
+    "PlaneBlock",
+    "PlaneRows",
+    "PointBlock",
+    "PointRows",
+    "PoseBlock",
     "PosePlan",
+    "Problem",
     "Registration",
     "Selection",
     "Simulation",
     "accuracy_repeatability",
     "as_model",
+    "blocks_of",
     "calibrate",
     "calibration_matrix",
     "cross_validate",
     "error_stats",
     "evaluate",
+    "frames_from_points",
     "identifiability",
     "observability_indices",
     "perturb",
+    "plan_observations",
     "plan_poses",
     "pose_error",
     "pose_errors",
     "predicted_error",
     "random_configurations",
     "read_measurements",
+    "read_observations",
     "register",
     "select_model",
     "simulate",

@@ -243,19 +243,47 @@ def identifiability(
     sr = np.broadcast_to(np.asarray(sigma_rot, dtype=float), (l,))
     names = model.param_names()
     fixed_names = resolve_fixed(names, fixed)
-    by_model = {}
-    for i in model.hayati_d_rows:
-        nm = f"d{i}"
-        if nm not in fixed_names:
-            by_model[nm] = (
-                f"held (Hayati): axes {i - 1} and {i} are nearly parallel, beta{i} replaces d{i}; "
-                f"the translation along them is an earlier row's d or the base"
-            )
+    by_model = hayati_held(model, fixed_names)
     A, _ = weighted_matrix(model, q, r, sp, sr)
-    free = [j for j, nm in enumerate(names) if nm not in fixed_names and nm not in by_model]
+    return analyse(
+        A, names, model, q, fixed_by_user=fixed_names, fixed_by_model=by_model, n_units=l, r=r, rank_tol=rank_tol
+    )
+
+
+def hayati_held(model: KinematicModel, fixed: Sequence[str] = ()) -> dict[str, str]:
+    """The d parameters that Hayati's β replaces, with the reason (held at nominal)."""
+    return {
+        f"d{i}": (
+            f"held (Hayati): axes {i - 1} and {i} are nearly parallel, beta{i} replaces d{i}; "
+            f"the translation along them is an earlier row's d or the base"
+        )
+        for i in model.hayati_d_rows
+        if f"d{i}" not in fixed
+    }
+
+
+def analyse(
+    A: FloatArray,
+    names: list[str],
+    model: KinematicModel,
+    q: FloatArray,
+    *,
+    fixed_by_user: list[str],
+    fixed_by_model: dict[str, str],
+    n_units: int,
+    r: int,
+    rank_tol: float = DEFAULT_RANK_TOL,
+) -> Identifiability:
+    """The identifiability analysis of a stacked, weighted calibration matrix A (rows, len(names))
+    of any measurement types (the model's parameters first, then the types' own unknowns).
+
+    `q` (m, n) are every configuration the rows use: joints that never move there go last in
+    the priority order, so that their own parameters (the encoder offset among them) are the
+    ones reported unidentifiable. `n_units` poses (or rows) of `r` components each.
+    """
+    l = q.shape[0]
+    free = [j for j, nm in enumerate(names) if nm not in fixed_by_user and nm not in fixed_by_model]
     warnings: list[str] = []
-    # Joints that never move in these poses: their rows go last in the priority order, so that
-    # their own parameters (the encoder offset among them) are the ones reported unidentifiable.
     frozen = [i for i in range(model.dof) if l > 1 and np.ptp(q[:, i]) < 1e-9]
     for i in frozen:
         warnings.append(
@@ -270,25 +298,25 @@ def identifiability(
             f"condition number {cond:.3g}: some kept parameters are weakly identifiable "
             "from these poses (more varied poses help; see plan-poses)"
         )
-    if l * r <= len(kept):
+    if A.shape[0] <= len(kept):
         warnings.append(
-            f"{l} poses give {l * r} equations for {len(kept)} parameters: the rank is limited by "
+            f"{n_units} poses give {A.shape[0]} equations for {len(kept)} parameters: the rank is limited by "
             "the data and the fit will be exact; measure many more poses than parameters"
         )
     return Identifiability(
         names=names,
-        fixed_by_user=fixed_names,
-        fixed_by_model=by_model,
+        fixed_by_user=list(fixed_by_user),
+        fixed_by_model=dict(fixed_by_model),
         identifiable=[names[j] for j in kept],
         unidentifiable=unident,
         singular_values=s_all,
         singular_values_identifiable=s_id,
         rank=rank,
         condition_number=cond,
-        indices=observability_indices(s_id, l),
+        indices=observability_indices(s_id, n_units),
         scale=scale,
         hayati_rows=model.hayati_rows,
-        n_poses=l,
+        n_poses=n_units,
         r=r,
         rank_tol=rank_tol,
         warnings=warnings,

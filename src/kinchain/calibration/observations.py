@@ -314,7 +314,32 @@ def read_observations(
             if jn is None:
                 raise MeasurementError(f"{where}: no joint columns; expected q1..q{len(names)} or {', '.join(names)}")
             jcols = [col[n] for n in jn]
-            jscale = np.array([lf if t == "prismatic" else af for t in robot.joint_types])
+            # A column's own unit (`columns` ROLE=COLUMN:UNIT) wins over the file's units, as in
+            # `read_measurements`.
+            unit_of: dict[str, float] = {}
+            for role, (_c, u) in mapping.items():
+                if u is None:
+                    continue
+                length_role = role in jn and robot.joint_types[jn.index(role)] == "prismatic"
+                length_role = length_role or bool(_MARKER.match(role) or _MARKER_SIGMA.match(role)) or role in (
+                    "x", "y", "z", "sigma_pos", "distance",
+                )
+                table = LENGTH_UNITS if length_role else ANGLE_UNITS if role in jn else None
+                if table is None:
+                    raise MeasurementError(f"{where}: {role} has no unit (got :{u})")
+                if u not in table:
+                    kind = "length" if table is LENGTH_UNITS else "angle"
+                    raise MeasurementError(f"{where}: {role} is a {kind}; {u!r} is not a {kind} unit")
+                unit_of[role] = table[u]
+                if role in ("x", "y", "z", "sigma_pos"):
+                    unit_of[role + "1"] = table[u]  # a single marker is read as marker 1
+
+            def lf_(role: str) -> float:
+                return unit_of.get(role, lf)
+
+            jscale = np.array(
+                [unit_of.get(n, lf if t == "prismatic" else af) for n, t in zip(jn, robot.joint_types, strict=True)]
+            )
             if "x" in col and "x1" not in col:
                 for c in "xyz":
                     col[f"{c}1"] = col[c]
@@ -362,9 +387,12 @@ def read_observations(
                         if all(v == "" for v in vals):
                             pts.append([math.nan] * 3)
                         else:
-                            pts.append([num(f, col[f"{c}{k}"], lineno, f"marker {k}") * lf for c in "xyz"])
+                            pts.append(
+                                [num(f, col[f"{c}{k}"], lineno, f"marker {k}") * lf_(f"{c}{k}") for c in "xyz"]
+                            )
                         sk = col.get(f"sigma_pos{k}")
-                        sg.append(num(f, sk, lineno, "sigma") * lf if sk is not None and f[sk] != "" else sigma)
+                        given = sk is not None and f[sk] != ""
+                        sg.append(num(f, sk, lineno, "sigma") * lf_(f"sigma_pos{k}") if given else sigma)
                     P.append(pts)
                     S.append(sg)
                     ln.append(lineno)
@@ -386,7 +414,7 @@ def read_observations(
                     (la, fa), (lb, fb) = members
                     qa.append(joints(fa, la))
                     qb.append(joints(fb, lb))
-                    d.append(num(fa if fa[col["distance"]] else fb, col["distance"], la, "distance") * lf)
+                    d.append(num(fa if fa[col["distance"]] else fb, col["distance"], la, "distance") * lf_("distance"))
                     ln.append(la)
                 if not errors:
                     parts["distances"] = DistanceRows(q_a=np.array(qa) * jscale, q_b=np.array(qb) * jscale,

@@ -26,7 +26,7 @@ from kinchain.calibration.identifiability import (
 from kinchain.calibration.model import as_model
 from kinchain.calibration.simulate import random_configurations
 
-__all__ = ["INDICES", "PosePlan", "plan_poses"]
+__all__ = ["INDICES", "PosePlan", "choose_units", "plan_observations", "plan_poses"]
 
 INDICES = ("O1", "O2", "O3", "O4", "O5")
 
@@ -95,7 +95,32 @@ def plan_poses(
     A, _ = weighted_matrix(model, Q, r, np.full(K, sigma_pos), np.full(K, sigma_rot))
     B = (A[:, free] / ident.scale[free]).reshape(K, r, len(free)) * np.sqrt(K)
     G = np.swapaxes(B, 1, 2) @ B  # (K, p, p) per-candidate information
+    chosen = choose_units(G, k, index, r, exchange_passes)
     p = len(free)
+
+    def indices_of(rows: Any) -> dict[str, float]:
+        Bs = B[np.asarray(rows)].reshape(-1, p) / np.sqrt(K)
+        return observability_indices(np.linalg.svd(Bs, compute_uv=False), len(rows))
+
+    rand = rng.choice(K, size=k, replace=False)
+    return PosePlan(
+        q=Q[chosen],
+        chosen=np.array(chosen),
+        index=index,
+        indices=indices_of(chosen),
+        random_indices=indices_of(rand),
+        identifiability=ident,
+    )
+
+
+def choose_units(
+    G: FloatArray, k: int, index: str = "O1", rows_per_unit: int = 1, exchange_passes: int = 2
+) -> list[int]:
+    """The greedy + exchange choice of `k` of the K units whose information matrices
+    ``G_u = B_uᵀ B_u`` (K, p, p) are given (B_u: the unit's rows of the scaled calibration
+    matrix): D-optimal (O1) until the selection has full rank, then `index`. One planner for
+    poses (`plan_poses`) and every observation type (`plan_observations`)."""
+    K, p = G.shape[0], G.shape[1]
     eps = 1e-9 * float(np.trace(G.sum(axis=0))) / max(p, 1)
 
     def best(M: FloatArray, avail: FloatArray, full_rank: bool) -> tuple[int, float]:
@@ -108,7 +133,7 @@ def plan_poses(
     M = eps * np.eye(p)
     for _ in range(k):
         avail = np.setdiff1d(np.arange(K), chosen)
-        full = len(chosen) * r >= p and np.linalg.matrix_rank(M - eps * np.eye(p)) == p
+        full = len(chosen) * rows_per_unit >= p and np.linalg.matrix_rank(M - eps * np.eye(p)) == p
         j, _ = best(M, avail, full)
         chosen.append(j)
         M = M + G[j]
@@ -126,17 +151,52 @@ def plan_poses(
                 chosen[pos], M, cur, improved = j, Mi + G[j], sc, True
         if not improved:
             break
+    return chosen
 
-    def indices_of(rows: Any) -> dict[str, float]:
-        Bs = B[np.asarray(rows)].reshape(-1, p) / np.sqrt(K)
-        return observability_indices(np.linalg.svd(Bs, compute_uv=False), len(rows))
 
-    rand = rng.choice(K, size=k, replace=False)
-    return PosePlan(
-        q=Q[chosen],
-        chosen=np.array(chosen),
-        index=index,
-        indices=indices_of(chosen),
-        random_indices=indices_of(rand),
-        identifiability=ident,
+def plan_observations(robot: Any, candidates: Any, k: int, *, register: bool = False, exchange_passes: int = 0) -> Any:
+    """Choose `k` of the candidate observations (rows; pairs for distances) that make the
+    parameters best identifiable: the planner of `plan_poses` (`choose_units`, D-optimal) on
+    the scaled calibration matrix of every type (`kinchain.calibration.blocks`), at the
+    nominal model.
+
+    The candidates are observations that can be made (configurations that reach the plane or
+    the socket, pairs within the ballbar's reach); their measured values are not used, only
+    where the rows are. Returns the chosen subset, of the same types.
+    """
+    from kinchain.calibration.blocks import blocks_of, data_rows, data_subset
+    from kinchain.calibration.identifiability import analyse
+    from kinchain.calibration.observations import Observations
+    from kinchain.calibration.problem import Problem
+    from kinchain.calibration.solver import _registration, held_by_types
+
+    nominal = as_model(robot)
+    blocks = blocks_of(candidates)
+    problem = Problem(nominal, blocks)
+    start = nominal
+    if register:
+        reg = _registration(nominal, blocks, [])
+        start = nominal if reg is None else reg.model
+    stack = problem.evaluate(start, problem.initial_states(start))
+    assert stack.A is not None
+    Aw = stack.A * stack.w[:, None]
+    ident = analyse(
+        Aw, problem.names, start, problem.configurations(), fixed_by_user=[],
+        fixed_by_model=held_by_types(nominal, blocks, []), n_units=problem.n_units, r=problem.r,
     )
+    free = np.flatnonzero(ident.mask())
+    Bs = Aw[:, free] / ident.scale[free]
+    G = np.zeros((problem.n_units, len(free), len(free)))
+    np.add.at(G, stack.group, np.einsum("mi,mj->mij", Bs, Bs))
+    k = int(k)
+    n = data_rows(candidates)
+    if not 1 <= k <= n:
+        raise KinchainError(f"expected 1 <= k <= {n} (the candidates), got {k}")
+    chosen = sorted(choose_units(G, k, "O1", 1, exchange_passes))
+    out = data_subset(candidates, chosen)
+    if isinstance(out, Observations):
+        return Observations(
+            points=out.points, distances=out.distances, planes=out.planes, fixed=out.fixed,
+            source=f"{candidates.source} (planned: {k} of {n})",
+        )
+    return out

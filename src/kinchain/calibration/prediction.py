@@ -23,7 +23,12 @@ def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatAr
     """Predicted position RMS (m) and rotation RMS (rad, None for position data) per
     configuration; q is (..., n)."""
     est = [p["name"] for p in result.parameters if p["status"] == "estimated"]
-    return predicted_from_covariance(result.model, est, result.covariance, q, result.identifiability.r)
+    # The model's own parameters: the marginal covariance of the estimate is the sub-block (the
+    # measurement types' unknowns, such as marker offsets, do not move the robot).
+    names = set(result.model.param_names())
+    keep = [k for k, n in enumerate(est) if n in names]
+    cov = None if result.covariance is None else np.asarray(result.covariance)[np.ix_(keep, keep)]
+    return predicted_from_covariance(result.model, [est[k] for k in keep], cov, q, result.identifiability.r)
 
 
 def predicted_from_covariance(

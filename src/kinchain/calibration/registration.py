@@ -40,7 +40,7 @@ from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel
 from kinchain.lie.so3 import normalize
 
-__all__ = ["Registration", "register"]
+__all__ = ["Registration", "register", "register_planes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -233,3 +233,39 @@ def register(
         e = pose_error(meas.poses, meas.position, T, 6)
         rot_rms = float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1))))
     return Registration(model=reg, base=X, tool=Y, pos_rms=pos_rms, rot_rms=rot_rms, method=how)
+
+
+def register_planes(model: KinematicModel, q: FloatArray, normals: FloatArray, offsets: FloatArray) -> Registration:
+    """The measurement frame ``T_m0`` from tool points on known planes, in closed form.
+
+    Each contact i on the plane ``nᵢᵀ p = cᵢ`` (measurement frame) gives one equation
+    ``nᵢᵀ (R_X p₀ᵢ + t_X) = cᵢ`` with ``p₀ᵢ`` the model's tool point in {0}: linear in the 12
+    numbers of ``(R_X, t_X)`` when R_X is treated as a general matrix (``nᵢᵀ R p = (p ⊗ n)ᵀ
+    vec R``). One least-squares solve, the nearest rotation (SVD), then t_X again by least
+    squares with R_X fixed. Needs the normals to span 3-D and 12 independent contacts; the tool
+    point is the model's (the iterative fit refines it).
+    """
+    q = np.asarray(q, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    c = np.asarray(offsets, dtype=float)
+    if len(q) < 12 or np.linalg.matrix_rank(n, tol=1e-6) < 3:
+        raise KinchainError(
+            "registration from planes needs at least 12 contacts on 3 planes whose normals span 3-D"
+        )
+    p0 = (_chain_poses(model, q) @ model.tool)[:, :3, 3]
+    # Row i: [vec(n pᵀ) (9, row-major R), n (3)] · [vec R; t] = c
+    M = np.concatenate([np.einsum("mi,mj->mij", n, p0).reshape(-1, 9), n], axis=1)
+    sol, _, rank, _ = np.linalg.lstsq(M, c, rcond=None)
+    if rank < 12:
+        raise KinchainError("the plane contacts do not determine the measurement frame (rank < 12)")
+    R = normalize(sol[:9].reshape(3, 3))
+    t = np.linalg.lstsq(n, c - np.einsum("mi,ij,mj->m", n, R, p0), rcond=None)[0]
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R, t
+    reg = model.replace(base=X)
+    p = reg.fk(q)[:, :3, 3]
+    res = c - np.einsum("mi,mi->m", n, p)
+    return Registration(
+        model=reg, base=X, tool=np.array(model.tool, copy=True), pos_rms=float(np.sqrt(np.mean(res**2))),
+        rot_rms=None, method="linear least squares on the plane equations, nearest rotation",
+    )

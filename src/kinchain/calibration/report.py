@@ -4,15 +4,15 @@ and an optional figure (matplotlib, the ``plot`` extra)."""
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinchain.calibration.measurements import Measurements
-from kinchain.calibration.solver import CalibrationResult, ErrorStats, pose_errors
+if TYPE_CHECKING:
+    from kinchain.calibration.result import CalibrationResult, ErrorStats
 from kinchain.lie.so3 import _log as _log3
 
-__all__ = ["plot_report", "report_dict", "text_report"]
+__all__ = ["report_dict", "text_report"]
 
 _DEG = 180.0 / math.pi
 
@@ -51,10 +51,16 @@ def text_report(
         else "no Hayati rows"
     )
     L.append(f"kinchain calibration of {m.name!r}: {m.dof} joints, modified DH ({hay})")
-    kind = "full pose (r = 6)" if idf.r == 6 else "position only (r = 3)"
+    kinds = list(getattr(res, "kinds", ["pose"]))
+    if kinds in (["pose"], ["position"]):
+        kind = "full pose (r = 6)" if idf.r == 6 else "position only (r = 3)"
+        what = "poses"
+    else:
+        kind = ", ".join(kinds)
+        what = "rows"
     L.append(
         f"measurements: {source or '-'}: "
-        f"{n_fit if n_fit is not None else idf.n_poses} poses fitted, "
+        f"{n_fit if n_fit is not None else idf.n_poses} {what} fitted, "
         f"{n_holdout} held out; {kind}"
     )
     if sigma is not None:
@@ -151,12 +157,24 @@ def text_report(
     for p in res.parameters:
         if p["status"] != "estimated":
             continue
-        nom, unit = _display(p["nominal"], p["unit"])
-        est, _ = _display(p["estimate"], p["unit"])
-        ch, _ = _display(p["change"], p["unit"])
+        nan = float("nan")
+        nom, unit = _display(nan if p["nominal"] is None else p["nominal"], p["unit"])
+        est, _ = _display(nan if p["estimate"] is None else p["estimate"], p["unit"])
+        ch, _ = _display(nan if p["change"] is None else p["change"], p["unit"])
         se, _ = _display(p["stderr"] if p["stderr"] is not None else float("nan"), p["unit"])
         L.append(f"  {p['name']:<10} {nom:14.6f} {est:14.6f} {ch:+12.6f} {se:11.3g}  {unit}")
     L.append("  (base.* and tool.* are corrections T ← T exp([ξ]) in the frame itself)")
+    extras = getattr(res, "extras", {})
+    if extras:
+        L.append("")
+        L.append("Estimated by the measurement types (m; markers in the tool frame, planes and points in the "
+                 "measurement frame)")
+        for key, v in extras.items():
+            if isinstance(v, dict):
+                txt = ", ".join(f"{k2} {_num_list(x)}" for k2, x in v.items())
+            else:
+                txt = _num_list(v)
+            L.append(f"  {key:<16} {txt}")
     if res.selection:
         L.append("")
         L.append("Held by parameter selection (not resolved by these poses):")
@@ -210,6 +228,15 @@ def text_report(
     L.append(_fmt_stats("fit, after", res.fit_after))
     if res.fit_after_inliers is not None:
         L.append(_fmt_stats("  w/o outliers", res.fit_after_inliers))
+    errors = getattr(res, "errors", {})
+    if len(errors) > 1 or (errors and kinds not in (["pose"], ["position"])):
+        for kd, v in errors.items():
+            ho = (
+                f"; held out {v['holdout_before'] * 1e3:.4f} -> {v['holdout_after'] * 1e3:.4f} mm"
+                if "holdout_after" in v
+                else ""
+            )
+            L.append(f"  {kd}: RMS {v['before'] * 1e3:.4f} -> {v['after'] * 1e3:.4f} mm{ho}")
     if res.holdout_before is not None:
         L.append(_fmt_stats("held out, before", res.holdout_before))
         L.append(_fmt_stats("held out, after", res.holdout_after))
@@ -245,6 +272,13 @@ def text_report(
             f"({len(res.holdout_outliers)}), at lines: {shown}"
         )
     return "\n".join(L) + "\n"
+
+
+def _num_list(v: Any) -> str:
+    """A value or a list of values, 6 significant digits."""
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+    return f"{float(v):.6g}"
 
 
 def _prior_groups(res: CalibrationResult) -> dict[str, float]:
@@ -284,76 +318,3 @@ def _clean(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return _clean(x.tolist())
     return x
-
-
-def plot_report(
-    res: CalibrationResult,
-    fit: Measurements,
-    path: str,
-    holdout: Measurements | None = None,
-    sigma: tuple[float, float | None] | None = None,
-) -> None:
-    """The calibration figure, to a .png/.svg/.pdf file (house style of `kinchain.plot.style`,
-    written atomically).
-
-    Panels: the position (and rotation) error per pose before (nominal, registered: open
-    circles) and after (filled), the fitting poses on the left and the held-out poses on the
-    right of a gap, each set in its own colour, with the stated measurement noise (the RMS a
-    perfect model would show, √3 σ) as a dashed line; and the singular values of the scaled
-    calibration matrix of the estimated parameters at the calibrated model.
-    """
-    from kinchain.calibration.identifiability import weighted_matrix
-    from kinchain.plot import style
-
-    target = style.check_output_path(path)
-    rows = 3 if fit.r == 6 else 2
-    fig, _ = style.new_figure("2d", size=(8.5, 3.2 * rows), dpi=110.0)
-    fig.clear()
-    axes = [style.apply(fig.add_subplot(rows, 1, k + 1)) for k in range(rows)]
-    sets = [("fitting poses", fit)] + ([("held-out poses", holdout)] if holdout is not None else [])
-    x0 = 0
-    ticks = []
-    for (label, ms), color in zip(sets, style.SERIES_COLORS, strict=False):
-        pb, rb = pose_errors(res.registered or res.nominal, ms)
-        pa, ra = pose_errors(res.model, ms)
-        x = x0 + np.arange(ms.n_poses)
-        ticks.append((x0 + (ms.n_poses - 1) / 2, f"{label} ({ms.n_poses})"))
-        panels = [(axes[0], pb * 1e3, pa * 1e3)]
-        if rows == 3 and rb is not None and ra is not None:
-            panels.append((axes[1], rb * _DEG, ra * _DEG))
-        for ax, before, after in panels:
-            ax.semilogy(x, before, "o", ms=4, mfc="none", mec=color, mew=0.8, label=f"{label}, before")
-            ax.semilogy(x, after, "o", ms=3.5, color=color, label=f"{label}, after")
-        x0 += ms.n_poses + max(3, ms.n_poses // 10)  # a gap between the sets
-    if sigma is not None:
-        sp, sr = sigma
-        axes[0].axhline(math.sqrt(3) * sp * 1e3, color="grey", ls="--", lw=0.9, label="stated noise (√3 σ)")
-        if rows == 3 and sr is not None:
-            axes[1].axhline(math.sqrt(3) * sr * _DEG, color="grey", ls="--", lw=0.9, label="stated noise (√3 σ)")
-    for k, ax in enumerate(axes[:-1]):
-        ax.set_ylabel("position error [mm]" if k == 0 else "rotation error [deg]")
-        ax.set_xticks([t for t, _ in ticks], [lab for _, lab in ticks])
-        ax.legend(fontsize=style.FONT_SIZE - 3, ncol=2)
-    # Singular values of the estimated subset, at the calibrated model (what the fit used).
-    est = [p["name"] for p in res.parameters if p["status"] == "estimated"]
-    names = res.model.param_names()
-    cols = [names.index(n) for n in est if n in names]
-    ax = axes[-1]
-    if cols:
-        l = fit.n_poses
-        sp_ = fit.sigma_pos if fit.sigma_pos is not None else np.full(l, sigma[0] if sigma else 1e-4)
-        sr_ = fit.sigma_rot if fit.sigma_rot is not None else np.full(l, (sigma[1] or 1e-4) if sigma else 1e-4)
-        A, _ = weighted_matrix(res.model, fit.q, fit.r, sp_, sr_)
-        A = A[:, cols]
-        A = A / np.where(np.linalg.norm(A, axis=0) > 0, np.linalg.norm(A, axis=0), 1.0)
-        s = np.linalg.svd(A, compute_uv=False)
-        ax.semilogy(np.arange(1, len(s) + 1), np.maximum(s, 1e-17), "o-", ms=3, color=style.LINK_COLOR)
-        ax.set_title(
-            f"{len(cols)} estimated parameters at the calibrated model: condition number {s[0] / s[-1]:.3g}",
-            fontsize=style.FONT_SIZE,
-        )
-    ax.set_xlabel("index")
-    ax.set_ylabel("singular value (scaled Φ̄)")
-    fig.suptitle(f"kinchain calibration of {res.nominal.name} (level {res.level})", fontsize=style.TITLE_SIZE)
-    fig.tight_layout()
-    style.save_figure(fig, target)

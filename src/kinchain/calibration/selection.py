@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from kinchain._validation import KinchainError
+from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel, as_model
 
@@ -92,7 +92,7 @@ def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
 
 def cross_validate(
     robot: Any,
-    meas: Measurements,
+    meas: Any,
     *,
     k: int = 10,
     seed: int = 0,
@@ -101,40 +101,56 @@ def cross_validate(
 ) -> tuple[float, float | None]:
     """k-fold cross-validated RMS position (m) and rotation (rad) error of one candidate
     (`options`: `calibrate` keywords such as level, prior, select), over `repeats` random
-    fold assignments (seeds ``seed, seed + 1, …``)."""
+    fold assignments (seeds ``seed, seed + 1, …``).
+
+    `meas` is `Measurements` or `Observations`; folds take rows (units: poses, marker rows,
+    pairs, contacts). The score is over what the held-out rows measure: the tool positions
+    (and orientations) of poses, every seen marker of marker rows, the distance, plane and
+    fixed-point residuals of the others, with the fit's own unknowns (marker offsets, planes,
+    points) as the fit estimated them.
+    """
+    from kinchain.calibration.blocks import PointBlock, blocks_of, data_rows, data_subset
+    from kinchain.calibration.problem import Problem, states_for
     from kinchain.calibration.solver import calibrate
 
     nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
-    n = meas.n_poses
+    n = data_rows(meas)
     k = int(k)
     if not 2 <= k <= n:
         raise KinchainError(f"expected 2 <= k <= {n} (the number of poses), got {k}")
     options = {**options, "checks": False, "callback": None}
-    sq_p: list[float] = []
-    sq_r: list[float] = []
+    sq_p: list[FloatArray] = []
+    sq_r: list[FloatArray] = []
     folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
     for idx in folds:
-        keep = np.ones(n, dtype=bool)
-        keep[idx] = False
-        res = calibrate(nominal, meas.subset(keep), **options)
-        left = meas.subset(idx)
-        T = res.model.fk(left.q)
-        sq_p += list(np.sum((left.position - T[:, :3, 3]) ** 2, axis=1))
-        if left.rotation is not None and not options.get("position_only"):
-            from kinchain.calibration.regressor import pose_error
-
-            e = pose_error(left.poses, left.position, T, 6)
-            sq_r += list(np.sum(e[:, :3] ** 2, axis=1))
-    pos = float(np.sqrt(np.mean(sq_p)))
-    rot = float(np.sqrt(np.mean(sq_r))) if sq_r else None
+        keep = np.setdiff1d(np.arange(n), idx)
+        res = calibrate(nominal, data_subset(meas, keep), **options)
+        left = data_subset(meas, idx)
+        if options.get("position_only") and isinstance(left, Measurements):
+            left = left.position_only()
+        blocks = blocks_of(left, options.get("sigma_pos"), options.get("sigma_rot"))
+        states = states_for(res, blocks)
+        for b, st in zip(blocks, states, strict=True):
+            if isinstance(b, PointBlock):
+                sq_p.append(b.marker_errors(res.model, st) ** 2)
+                continue
+            ev = Problem(nominal, [b]).evaluate(res.model, [st], jacobian=False).evals[0]
+            sq_p.append(ev.pos**2)
+            if ev.rot is not None:
+                sq_r.append(ev.rot**2)
+    pos = float(np.sqrt(np.mean(np.concatenate(sq_p))))
+    rot = float(np.sqrt(np.mean(np.concatenate(sq_r)))) if sq_r else None
     return pos, rot
 
 
-def estimated_noise(nominal: KinematicModel, meas: Measurements, options: dict[str, Any]) -> dict[str, float]:
+def estimated_noise(nominal: KinematicModel, meas: Any, options: dict[str, Any]) -> dict[str, float]:
     """``{"sigma_pos": …, "sigma_rot": …}`` from the residual of an offsets-level fit, for the
-    components whose noise neither the file (sigma columns) nor `options` states; {} if stated."""
+    components whose noise neither the file (sigma columns) nor `options` states; {} if stated
+    (observation rows always carry their σ)."""
     from kinchain.calibration.solver import calibrate
 
+    if not isinstance(meas, Measurements):
+        return {}
     want_pos = meas.sigma_pos is None and options.get("sigma_pos") is None
     want_rot = meas.rotation is not None and meas.sigma_rot is None and options.get("sigma_rot") is None
     if not (want_pos or want_rot):
@@ -154,7 +170,7 @@ def estimated_noise(nominal: KinematicModel, meas: Measurements, options: dict[s
 
 def select_model(
     robot: Any,
-    meas: Measurements,
+    meas: Any,
     *,
     candidates: Any = DEFAULT_CANDIDATES,
     k: int = 10,
@@ -163,16 +179,19 @@ def select_model(
     progress: Any = None,
     **options: Any,
 ) -> Selection:
-    """Cross-validate each candidate (`calibrate` keywords) on `meas` and choose the lowest error.
+    """Cross-validate each candidate (`calibrate` keywords) on `meas` (`Measurements` or
+    `Observations`) and choose the lowest error.
 
-    `options` go to `calibrate` (fixed, loss, sigma_pos, …). With fewer than 2k poses the
-    folds are leave-one-out-like (k = number of poses, at least 3 needed).
+    `options` go to `calibrate` (fixed, loss, sigma_pos, …). With fewer than 2k rows the
+    folds are leave-one-out-like (k = number of rows, at least 3 needed).
     """
+    from kinchain.calibration.blocks import data_rows
+
     nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
     options = {
         key: v for key, v in options.items() if key not in ("level", "prior", "select", "holdout", "callback")
     }
-    k = min(int(k), meas.n_poses)
+    k = min(int(k), data_rows(meas))
     if k < 3:
         raise KinchainError(f"{meas.source}: model choice by cross-validation needs at least 3 poses")
     notes: list[str] = []

@@ -177,7 +177,7 @@ def reach_points(
     """Joint values near `q0` (m, n) whose tool point reaches `target`: (m, 3) points, or with
     `select` (m, 3) unit normals the planes ``selectᵀ p = target`` (target (m,)). Damped least
     squares on the joints; returns q and the remaining error (m)."""
-    from kinchain.calibration.general import tool_points
+    from kinchain.calibration.blocks import tool_points
 
     cols = _joint_columns(model)
     q = np.array(q0, dtype=float, copy=True)

@@ -19,21 +19,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
 import numpy as np
-from scipy.stats import chi2
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.calibration.blocks import (
+    DEFAULT_SIGMA_POS,
+    DEFAULT_SIGMA_ROT,
+    Block,
+    PlaneBlock,
+    PointBlock,
+    PoseBlock,
+    blocks_of,
+)
 from kinchain.calibration.identifiability import (
     DEFAULT_RANK_TOL,
     Identifiability,
+    analyse,
+    hayati_held,
     identifiability,
     resolve_fixed,
-    weighted_matrix,
-    whitening,
 )
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import (
@@ -43,232 +51,33 @@ from kinchain.calibration.model import (
     as_model,
     check_joint_count,
 )
-from kinchain.calibration.regressor import pose_error
+from kinchain.calibration.observations import Observations
+from kinchain.calibration.problem import Problem, _Stack
+from kinchain.calibration.result import (
+    CalibrationResult,
+    ErrorStats,
+    GeneralResult,
+    IterationRecord,
+    error_stats,
+    pose_errors,
+)
 from kinchain.lie.se3 import _inv, _log
 
-__all__ = ["LOSSES", "CalibrationResult", "ErrorStats", "calibrate", "error_stats", "pose_errors"]
+__all__ = [
+    "DEFAULT_SIGMA_POS",
+    "DEFAULT_SIGMA_ROT",
+    "LEVELS",
+    "LOSSES",
+    "CalibrationResult",
+    "ErrorStats",
+    "GeneralResult",
+    "Problem",
+    "calibrate",
+    "error_stats",
+    "pose_errors",
+]
 
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
-DEFAULT_SIGMA_POS = 1e-4
-DEFAULT_SIGMA_ROT = 1e-4
-
-
-@dataclass(frozen=True)
-class ErrorStats:
-    """Mean, RMS and max of the position (m) and orientation (rad) errors over a set of poses."""
-
-    n: int
-    pos_mean: float
-    pos_rms: float
-    pos_max: float
-    rot_mean: float | None = None
-    rot_rms: float | None = None
-    rot_max: float | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
-
-def pose_errors(model: KinematicModel, meas: Measurements) -> tuple[FloatArray, FloatArray | None]:
-    """Per-pose position error norms (m) and rotation error angles (rad, None for r = 3)."""
-    T = model.fk(meas.q)
-    dp = np.linalg.norm(meas.position - T[:, :3, 3], axis=1)
-    if meas.rotation is None:
-        return dp, None
-    e = pose_error(meas.poses, meas.position, T, 6)
-    return dp, np.linalg.norm(e[:, :3], axis=1)
-
-
-def error_stats(model: KinematicModel, meas: Measurements) -> ErrorStats:
-    """`ErrorStats` of `model` against `meas`."""
-    dp, dr = pose_errors(model, meas)
-
-    def s(x: FloatArray) -> tuple[float, float, float]:
-        return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
-
-    if dr is None:
-        return ErrorStats(len(dp), *s(dp))
-    return ErrorStats(len(dp), *s(dp), *s(dr))
-
-
-@dataclass(frozen=True)
-class IterationRecord:
-    """One iteration: cost ½ Σ ρ, RMS errors, step size, damping, whether the step was taken."""
-
-    iteration: int
-    cost: float
-    pos_rms: float
-    rot_rms: float | None
-    step: float
-    damping: float
-    accepted: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
-
-@dataclass(frozen=True, eq=False)
-class CalibrationResult:
-    """The outcome of `calibrate`.
-
-    Attributes
-    ----------
-    model : KinematicModel
-        The calibrated model (``model.to_robot()`` gives a DHRobot or, with Hayati β, a Chain).
-    nominal : KinematicModel
-    identifiability : Identifiability
-        At the nominal model and the fitting poses.
-    identifiability_refined : Identifiability or None
-        At the calibrated model, when it found more identifiable parameters than the nominal
-        one (a nominal with special geometry); those were then estimated in a second pass.
-    converged : bool
-    reason : str
-    iterations : int
-    history : list of IterationRecord
-        Iteration 0 is the nominal model.
-    parameters : list of dict
-        name, nominal, estimate, change, stderr (None where not estimated), status
-        ("estimated", "fixed by user", "held (Hayati)", "not identifiable").
-    encoder_offsets : dict
-        joint name -> the change of its offset (rad for θ of a revolute joint, m for d of a
-        prismatic one); 0 where the offset was not identifiable (see `identifiability`).
-    sigma_hat : float or None
-        √(reduced χ²): about 1 when the given standard deviations match the residuals; None
-        when there are no more equations than parameters (it is then undefined).
-    outliers : list of int
-        Source lines (rows) of poses whose residual is far beyond the rest.
-    fit_before, fit_after : ErrorStats
-    holdout_before, holdout_after : ErrorStats or None
-    fit_after_inliers, holdout_after_inliers : ErrorStats or None
-        The errors after calibration without the suspected outliers (None when there are none).
-    holdout_outliers : list of int
-        Source lines of held-out poses that the calibrated model misses by as much.
-    loss : str
-    """
-
-    model: KinematicModel
-    nominal: KinematicModel
-    identifiability: Identifiability
-    converged: bool
-    reason: str
-    iterations: int
-    history: list[IterationRecord]
-    parameters: list[dict[str, Any]]
-    encoder_offsets: dict[str, float]
-    sigma_hat: float | None
-    outliers: list[int]
-    fit_before: ErrorStats
-    fit_after: ErrorStats
-    holdout_before: ErrorStats | None = None
-    holdout_after: ErrorStats | None = None
-    identifiability_refined: Identifiability | None = None
-    fit_after_inliers: ErrorStats | None = None
-    holdout_outliers: list[int] = field(default_factory=list)
-    holdout_after_inliers: ErrorStats | None = None
-    loss: str = "linear"
-    method: str = "lm"
-    covariance: FloatArray | None = field(default=None, repr=False)
-    level: str = "full"
-    registration: Any = None
-    registered: KinematicModel | None = None
-    stages: list[dict[str, Any]] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)
-    selection: dict[str, str] = field(default_factory=dict)
-    prior: dict[str, float] | None = None
-    cross_validation: Any = None
-    predicted: dict[str, float | None] | None = None
-
-    def __repr__(self) -> str:
-        ho = (
-            f", held-out pos RMS {self.holdout_after.pos_rms * 1e3:.4g} mm"
-            if self.holdout_after is not None
-            else ""
-        )
-        n_est = sum(1 for p in self.parameters if p["status"] == "estimated")
-        return (
-            f"<CalibrationResult of {self.nominal.name!r}: level {self.level}, "
-            f"{'converged' if self.converged else 'NOT converged'} in {self.iterations} iterations, "
-            f"{n_est} parameters estimated, fit pos RMS {self.fit_before.pos_rms * 1e3:.4g} → "
-            f"{self.fit_after.pos_rms * 1e3:.4g} mm{ho}>"
-        )
-
-    def summary(self, **kwargs: Any) -> str:
-        """The text report that ``kinchain calibrate`` prints (see `report.text_report`)."""
-        from kinchain.calibration.report import text_report
-
-        return text_report(self, **kwargs)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "converged": self.converged,
-            "reason": self.reason,
-            "iterations": self.iterations,
-            "method": self.method,
-            "loss": self.loss,
-            "sigma_hat": self.sigma_hat,
-            "level": self.level,
-            "stages": self.stages,
-            "warnings": self.warnings,
-            "selection": self.selection,
-            "prior": self.prior,
-            "predicted_model_error": self.predicted,
-            "covariance": None
-            if self.covariance is None
-            else {
-                "parameters": [p["name"] for p in self.parameters if p["status"] == "estimated"],
-                "components_per_pose": self.identifiability.r,
-                "matrix": self.covariance.tolist(),
-                "units": "m and rad (squared)",
-            },
-            "cross_validation": None if self.cross_validation is None else self.cross_validation.to_dict(),
-            "registration": None
-            if self.registration is None
-            else {
-                "T_m0": self.registration.base.tolist(),
-                "tool": self.registration.tool.tolist(),
-                "pos_rms": self.registration.pos_rms,
-                "rot_rms": self.registration.rot_rms,
-                "method": self.registration.method,
-            },
-            "measurement_frame": {"T_m0": self.model.base.tolist()},
-            "hayati_rows": self.model.hayati_rows,
-            "identifiability": self.identifiability.to_dict(),
-            "identifiability_at_calibrated_model": None
-            if self.identifiability_refined is None
-            else self.identifiability_refined.to_dict(),
-            "history": [h.to_dict() for h in self.history],
-            "parameters": self.parameters,
-            "calibrated_model": {
-                "convention": "modified DH with Hayati beta (a, alpha, beta, d, theta per row)",
-                **{
-                    k: getattr(self.model, k).tolist() for k in ("a", "alpha", "beta", "d", "theta")
-                },
-                "joint_types": list(self.model.joint_types),
-                "base": self.model.base.tolist(),
-                "tool": self.model.tool.tolist(),
-            },
-            "encoder_offsets": self.encoder_offsets,
-            "outlier_lines": self.outliers,
-            "holdout_outlier_lines": self.holdout_outliers,
-            "errors": {
-                "fit": {
-                    "before": self.fit_before.to_dict(),
-                    "after": self.fit_after.to_dict(),
-                    "after_without_outliers": None
-                    if self.fit_after_inliers is None
-                    else self.fit_after_inliers.to_dict(),
-                },
-                "holdout": None
-                if self.holdout_before is None or self.holdout_after is None
-                else {
-                    "before": self.holdout_before.to_dict(),
-                    "after": self.holdout_after.to_dict(),
-                    "after_without_outliers": None
-                    if self.holdout_after_inliers is None
-                    else self.holdout_after_inliers.to_dict(),
-                },
-            },
-        }
 
 
 def damped_steps(J: FloatArray, b: FloatArray) -> Callable[[float], FloatArray]:
@@ -316,7 +125,14 @@ def damping_search(
             return False, step, lam, cost_t, payload
 
 
-def _loss_weights(loss: str, u: FloatArray, c: float) -> FloatArray:
+def _chi2_ppf(p: float, k: Any) -> Any:
+    """Quantile of χ²_k: ``2 P⁻¹(k/2, p)`` with the regularised incomplete gamma (no scipy.stats)."""
+    from scipy.special import gammaincinv
+
+    return 2.0 * gammaincinv(np.asarray(k, dtype=float) / 2.0, p)
+
+
+def _loss_weights(loss: str, u: FloatArray, c: Any) -> FloatArray:
     if loss == "linear":
         return np.ones_like(u)
     z = u / c
@@ -327,16 +143,42 @@ def _loss_weights(loss: str, u: FloatArray, c: float) -> FloatArray:
     return 1.0 / (1.0 + z * z)  # cauchy
 
 
-def _robust_scale(d: FloatArray, r: int) -> float:
-    """Scale s with ‖e_i‖/s ~ χ_r for Gaussian inliers: median(‖e_i‖)/√(χ²_r median)."""
-    return float(np.median(d) / np.sqrt(chi2.ppf(0.5, r)))
+@dataclass
+class _Solution:
+    model: KinematicModel
+    states: list[Any]
+    ident: Identifiability
+    refined: Identifiability | None
+    converged: bool
+    reason: str
+    iterations: int
+    history: list[IterationRecord]
+    free: FloatArray
+    cov: FloatArray
+    stderr: FloatArray
+    sigma_hat: float | None
+    unit_weights: FloatArray
+    threshold: float
+    outlier_mask: FloatArray
+
+
+def _analyse(
+    problem: Problem, model: KinematicModel, stack: _Stack, fixed: list[str], by_model: dict[str, str], rank_tol: float
+) -> Identifiability:
+    assert stack.A is not None
+    return analyse(
+        stack.A * stack.w[:, None], problem.names, model, problem.configurations(), fixed_by_user=fixed,
+        fixed_by_model=by_model, n_units=problem.n_units, r=problem.r, rank_tol=rank_tol,
+    )
 
 
 def _solve(
-    nominal: KinematicModel,
-    meas: Measurements,
+    problem: Problem,
+    model: KinematicModel,
+    states: list[Any],
     *,
     fixed: list[str],
+    by_model: dict[str, str],
     method: str,
     loss: str,
     f_scale: float | None,
@@ -344,161 +186,157 @@ def _solve(
     tol: float,
     xtol: float,
     ftol: float,
-    sigma_pos: float | None,
-    sigma_rot: float | None,
+    gtol: float,
     rank_tol: float,
-    holdout: Measurements | None,
     callback: Callable[[IterationRecord], None] | None,
     prior: FloatArray | None = None,
     prior_center: FloatArray | None = None,
-) -> CalibrationResult:
-    """One Levenberg-Marquardt / Gauss-Newton solve from `nominal` (see `calibrate`).
+) -> _Solution:
+    """One Levenberg-Marquardt / Gauss-Newton solve of `problem` from `model` and `states`.
 
-    `prior` (N,) holds the standard deviation of a Gaussian prior on each parameter centred
-    on `prior_center` (the values of `param_vector`; inf: none); it adds the rows
-    ``(ζ_j − ζ0_j) / σ_j`` to the residual (a MAP estimate). Base and tool take no prior.
+    `prior` (len(names),) holds the standard deviation of a Gaussian prior on each parameter
+    centred on `prior_center` (the model's ``param_vector`` values; inf: none); it adds the rows
+    ``(ζ_j − ζ0_j) / σ_j`` to the residual (a MAP estimate). Base, tool and the blocks'
+    own unknowns take no prior.
+
+    Converged means a stationary point: the residual below `tol`, the scaled step below
+    `xtol`, the relative cost decrease below `ftol`, or the gradient's largest cosine with a
+    column, ``max_j |J_jᵀ b| / (‖J_j‖ ‖b‖)``, below `gtol` (MINPACK's gtol test); or no
+    damping makes a step that lowers the cost. `max_iter` is a safety net.
     """
-    if method not in ("lm", "gn"):
-        raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
-    if loss not in LOSSES:
-        raise KinchainError(f"expected `loss` to be one of {LOSSES}, got {loss!r}")
-    check_joint_count(meas.source, meas.q.shape[1], nominal)
-    r = meas.r
-    l = meas.n_poses
-    if l < 1:
-        raise KinchainError(f"{meas.source}: no poses to calibrate from")
-    sp = (
-        meas.sigma_pos if meas.sigma_pos is not None else np.full(l, sigma_pos or DEFAULT_SIGMA_POS)
-    )
-    sr = (
-        meas.sigma_rot if meas.sigma_rot is not None else np.full(l, sigma_rot or DEFAULT_SIGMA_ROT)
-    )
-    for nm, v in (("sigma_pos", sigma_pos), ("sigma_rot", sigma_rot)):
-        if v is not None and not v > 0:
-            raise KinchainError(f"expected `{nm}` > 0, got {v}")
-    ident = identifiability(
-        nominal, meas.q, r=r, fixed=fixed, sigma_pos=sp, sigma_rot=sr, rank_tol=rank_tol
-    )
-    mask = ident.mask()
-    free = np.flatnonzero(mask)
+    N = problem.N
+    n_all = len(problem.names)
+    stack = problem.evaluate(model, states)
+    ident = _analyse(problem, model, stack, fixed, by_model, rank_tol)
+    free = np.flatnonzero(ident.mask())
     D = ident.scale[free]
-    W = whitening(r, sp, sr)  # (l, r)
-    T_meas = meas.poses
-    c = float(f_scale) if f_scale is not None else float(np.sqrt(chi2.ppf(0.99, r)))
-    if not c > 0:
+    dims = stack.dims
+    c = np.full(len(dims), float(f_scale)) if f_scale is not None else np.sqrt(_chi2_ppf(0.99, np.maximum(dims, 1)))
+    if not np.all(c > 0):
         raise KinchainError(f"expected `f_scale` > 0, got {f_scale}")
-    N = len(ident.names)
+    chi_med = np.sqrt(_chi2_ppf(0.5, np.maximum(dims, 1)))
 
-    def residual(m: KinematicModel) -> tuple[FloatArray, FloatArray]:
-        T = m.fk(meas.q)
-        return pose_error(T_meas, meas.position, T, r), T
+    def robust_scale(d: FloatArray) -> float:
+        """s with ‖e_g‖/s ~ χ_dims for Gaussian inliers: the median of ‖e_g‖/√(χ²_dims median)."""
+        return float(np.median(d / chi_med))
 
-    def rms(e: FloatArray) -> tuple[float, float | None]:
-        pos = float(np.sqrt(np.mean(np.sum(e[:, -3:] ** 2, axis=1))))
-        rot = float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))) if r == 6 else None
-        return pos, rot
-
-    def weights(ew: FloatArray) -> FloatArray:
-        d = np.linalg.norm(ew, axis=1)
-        s = max(_robust_scale(d, r), 1e-300)
+    def weights(st: _Stack) -> FloatArray:
+        d = st.unit_norms()
+        s = max(robust_scale(d), 1e-300)
         return _loss_weights(loss, d / s, c)
 
-    center = nominal.param_vector() if prior_center is None else np.asarray(prior_center, dtype=float)
-    psig = np.full(N, np.inf) if prior is None else np.asarray(prior, dtype=float)
+    center = model.param_vector() if prior_center is None else np.asarray(prior_center, dtype=float)
+    psig = np.full(n_all, np.inf)
+    if prior is not None:
+        psig[:N] = np.asarray(prior, dtype=float)[:N]
     psig[:12] = np.inf  # base and tool: no prior (the measurement frame may be anywhere)
+    has_prior = prior is not None
 
     def prior_residual(m: KinematicModel, cols: Any) -> FloatArray:
-        """``(ζ_j − ζ0_j) / σ_j`` of the parameters `cols` (0 where no prior)."""
-        sig = psig[cols]
-        has = np.isfinite(sig)
-        return np.where(has, (m.param_vector()[cols] - center[cols]) / np.where(has, sig, 1.0), 0.0)
+        """``(ζ_j − ζ0_j) / σ_j`` of the model parameters `cols` (0 where no prior)."""
+        cols = np.asarray(cols, dtype=int)
+        mine = cols < N
+        out = np.zeros(len(cols))
+        if mine.any():
+            sig = psig[cols[mine]]
+            has = np.isfinite(sig)
+            v = m.param_vector()[cols[mine]] - center[cols[mine]]
+            out[mine] = np.where(has, v / np.where(has, sig, 1.0), 0.0)
+        return out
 
     def prior_cost(m: KinematicModel) -> float:
-        return 0.5 * float(np.sum(prior_residual(m, free) ** 2)) if prior is not None else 0.0
+        return 0.5 * float(np.sum(prior_residual(m, free) ** 2)) if has_prior else 0.0
 
-    def trial_cost(m: KinematicModel, w: FloatArray, full: FloatArray) -> tuple[float, Any]:
-        """The cost of m updated by the step `full` under the weights w, and (model, e, e W)."""
-        trial = m.updated(full)
-        e_t, _ = residual(trial)
-        ew_t = e_t * W
-        return 0.5 * float(np.sum(w * np.sum(ew_t * ew_t, axis=1))) + prior_cost(trial), (trial, e_t, ew_t)
+    def data_cost(st: _Stack, w: FloatArray) -> float:
+        return 0.5 * float(np.sum(w * st.unit_norms() ** 2))
 
-    model = nominal
-    e, _ = residual(model)
-    ew = e * W
-    w = weights(ew)
-    cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1))) + prior_cost(model)
+    def trial_cost(m: KinematicModel, sts: list[Any], w: FloatArray, full: FloatArray) -> tuple[float, Any]:
+        """The cost after the step `full` under the unit weights w, and (model, states, stack)."""
+        m_t, s_t = problem.updated(m, sts, full)
+        st_t = problem.evaluate(m_t, s_t)
+        return data_cost(st_t, w) + prior_cost(m_t), (m_t, s_t, st_t)
+
+    def pos_rot(st: _Stack) -> tuple[float, float | None]:
+        s = problem.stats(st)
+        return s.pos_rms, s.rot_rms
+
+    def system(m: KinematicModel, st: _Stack, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        assert st.A is not None
+        sw = np.sqrt(w[st.group]) * st.w
+        J = st.A[:, free] / D * sw[:, None]
+        b = st.e * sw
+        if has_prior:
+            # Prior rows: minimise ‖r_p + Δζ/σ‖² with Δζ = δ/D (see the docstring).
+            sig = psig[free]
+            J = np.concatenate([J, np.diag(np.where(np.isfinite(sig), 1.0 / (sig * D), 0.0))])
+            b = np.concatenate([b, -prior_residual(m, free)])
+        return J, b
+
+    def stationary(J: FloatArray, b: FloatArray) -> bool:
+        nb = float(np.linalg.norm(b))
+        if nb == 0.0 or J.shape[1] == 0:
+            return True
+        nj = np.linalg.norm(J, axis=0)
+        cos = np.abs(J.T @ b) / np.where(nj > 0, nj * nb, 1.0)
+        return bool(np.max(cos) <= gtol)
+
+    w = weights(stack)
+    cost = data_cost(stack, w) + prior_cost(model)
     lam = 1e-3 if method == "lm" else 0.0
-    history = [IterationRecord(0, cost, *rms(e), 0.0, lam, True)]
+    history = [IterationRecord(0, cost, *pos_rot(stack), 0.0, lam, True)]
     if callback:
         callback(history[0])
     converged, reason = False, f"maximum number of iterations ({max_iter}) reached"
     it = 0
-    if np.max(np.abs(e)) < tol:
-        converged, reason = True, "residual below tolerance at the nominal model"
+    if np.max(np.abs(stack.e)) < tol:
+        converged, reason = True, "residual below tolerance at the start"
     refined: Identifiability | None = None
     final_ident = ident
     while True:
         while not converged and it < max_iter:
+            J, b = system(model, stack, w)
+            if stationary(J, b):
+                converged, reason = True, f"gradient below tolerance {gtol:g} (a stationary point)"
+                break
             it += 1
-            A, _ = weighted_matrix(model, meas.q, r, sp, sr, rot_err=e[:, :3] if r == 6 else None)
-            sw = np.sqrt(np.repeat(w, r))
-            J = A[:, free] / D * sw[:, None]
-            b = ew.reshape(-1) * sw
-            if prior is not None:
-                # Prior rows: minimise ‖r_p + Δζ/σ‖² with Δζ = δ/D (see the docstring).
-                sig = psig[free]
-                J = np.concatenate([J, np.diag(np.where(np.isfinite(sig), 1.0 / (sig * D), 0.0))])
-                b = np.concatenate([b, -prior_residual(model, free)])
-            accepted, step, lam, cost_t, (trial, e_t, ew_t) = damping_search(
-                damped_steps(J, b), lam, free, D, N, partial(trial_cost, model, w), cost, xtol,
+            accepted, step, lam, cost_t, (trial, s_t, st_t) = damping_search(
+                damped_steps(J, b), lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
                 always=method == "gn",
             )
             if not accepted:
-                history.append(IterationRecord(it, cost, *rms(e), step, lam, False))
+                history.append(IterationRecord(it, cost, *pos_rot(stack), step, lam, False))
                 if callback:
                     callback(history[-1])
-                converged, reason = (
-                    True,
-                    "no step reduces the cost further (damping above 1e10); at a minimum",
-                )
+                converged, reason = True, "no step reduces the cost further (damping above 1e10); at a minimum"
                 break
             old_cost = cost
-            model, e, ew = trial, e_t, ew_t
-            w_new = weights(ew)
+            model, states, stack = trial, s_t, st_t
             cost_same_w = cost_t
-            w = w_new
-            cost = 0.5 * float(np.sum(w * np.sum(ew * ew, axis=1))) + prior_cost(model)
+            w = weights(stack)
+            cost = data_cost(stack, w) + prior_cost(model)
             if method == "lm":
                 lam = max(lam / 10.0, 1e-12)
-            history.append(IterationRecord(it, cost, *rms(e), step, lam, True))
+            history.append(IterationRecord(it, cost, *pos_rot(stack), step, lam, True))
             if callback:
                 callback(history[-1])
-            if np.max(np.abs(e)) < tol:
+            if np.max(np.abs(stack.e)) < tol:
                 converged, reason = True, f"residual below tolerance {tol:g}"
             elif step < xtol:
                 converged, reason = True, f"step below tolerance {xtol:g}"
             elif loss == "linear" and old_cost - cost_same_w <= ftol * old_cost:
                 converged, reason = True, f"relative cost decrease below {ftol:g}"
-            elif (
-                loss != "linear" and abs(old_cost - cost_same_w) <= ftol * old_cost and step < 1e-6
-            ):
+            elif loss != "linear" and abs(old_cost - cost_same_w) <= ftol * old_cost and step < 1e-6:
                 converged, reason = True, f"relative cost decrease below {ftol:g}"
-        if refined is not None or not converged or it >= max_iter:
+        if refined is not None or not converged or it == 0 or it >= max_iter:
             break
-        # A second look at the calibrated model: a nominal with special geometry (e.g. the
-        # measured point exactly on the last joint axis) hides parameters that the real robot
-        # shows; if more are identifiable here, estimate them too.
-        again = identifiability(
-            model,
-            meas.q,
-            r=r,
-            fixed=ident.fixed_by_user,  # resolved once: `fixed` may be a spent iterator
-            sigma_pos=sp,
-            sigma_rot=sr,
-            rank_tol=rank_tol,
-        )
-        if not set(again.identifiable) > set(ident.identifiable):
+        # A second look at the solution. A nominal with special geometry (the measured point
+        # exactly on the last joint axis) hides parameters that the real robot shows; and
+        # constraints such as fixed points and distances hide redundancies (a rigid motion of
+        # the base with the sockets, a ballbar's scale against the arm's size) that exist
+        # exactly only where they are met. Where the analysis here differs, solve again with
+        # the parameters it keeps.
+        again = _analyse(problem, model, stack, ident.fixed_by_user, by_model, rank_tol)
+        if set(again.identifiable) == set(final_ident.identifiable):
             break
         refined = final_ident = again
         free = np.flatnonzero(again.mask())
@@ -506,102 +344,33 @@ def _solve(
         converged = False
         reason = f"maximum number of iterations ({max_iter}) reached"
         lam = 1e-3 if method == "lm" else 0.0
-
     # Covariance and standard errors at the solution.
-    A, _ = weighted_matrix(model, meas.q, r, sp, sr, rot_err=e[:, :3] if r == 6 else None)
-    sw = np.sqrt(np.repeat(w, r))
-    J = A[:, free] / D * sw[:, None]
-    Jp = (
-        np.diag(np.where(np.isfinite(psig[free]), 1.0 / (psig[free] * D), 0.0))
-        if prior is not None
-        else np.zeros((0, len(free)))
-    )
-    ssr = float(np.sum(w * np.sum(ew * ew, axis=1)))
+    J, _ = system(model, stack, w)
+    M = len(stack.e)
+    Jd, Jp = J[:M], J[M:]
+    ssr = float(np.sum(w * stack.unit_norms() ** 2))
     try:
-        H_inv = np.linalg.inv(J.T @ J + Jp.T @ Jp)
-        # Effective number of parameters (the trace of the hat matrix; len(free) without a
-        # prior): the residual degrees of freedom that σ̂ divides by.
-        p_eff = float(np.trace(J @ H_inv @ J.T)) if len(free) else 0.0
+        H_inv = np.linalg.inv(Jd.T @ Jd + Jp.T @ Jp)
+        # The effective number of parameters (the trace of the hat matrix; len(free) without a
+        # prior) is what the residual's degrees of freedom lose.
+        p_eff = float(np.trace(Jd @ H_inv @ Jd.T)) if len(free) else 0.0
     except np.linalg.LinAlgError:
         H_inv, p_eff = None, float(len(free))
-    dof_res = l * r - p_eff
+    dof_res = M - p_eff
     s2 = ssr / dof_res if dof_res > 0.5 else None
     if H_inv is not None and s2 is not None:
         # Data rows scaled by 1/σ̂ (the noise the residuals show), prior rows as stated.
-        cov = np.linalg.inv(J.T @ J / s2 + Jp.T @ Jp) / np.outer(D, D)
+        cov = np.linalg.inv(Jd.T @ Jd / s2 + Jp.T @ Jp) / np.outer(D, D)
     else:
         cov = np.full((len(free), len(free)), np.nan)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    # Outliers: poses far beyond the robust scale (and beyond the stated σ).
-    d = np.linalg.norm(ew, axis=1)
-    s = _robust_scale(d, r)
-    thr = float(np.sqrt(chi2.ppf(1.0 - 1e-5, r))) * max(s, 1.0)
-    out_mask = d > thr
-    outliers = [int(x) for x in meas.lines[out_mask]]
-    fit_inl = (
-        error_stats(model, meas.subset(~out_mask)) if out_mask.any() and (~out_mask).any() else None
-    )
-    names_all = final_ident.names
-    se_by: dict[str, float | None] = {names_all[j]: float(stderr[k]) for k, j in enumerate(free)}
-    status_by = {
-        nm: "fixed by user"
-        if nm in final_ident.fixed_by_user
-        else "held (Hayati)"
-        if nm in final_ident.fixed_by_model
-        else "estimated"
-        if nm in se_by
-        else "not identifiable"
-        for nm in names_all
-    }
-    params = _parameter_table(nominal, model, names_all, se_by, status_by)
-    offsets = {}
-    for i, jn in enumerate(nominal.joint_names):
-        key = "theta" if nominal.joint_types[i] == "revolute" else "d"
-        offsets[jn] = float(getattr(model, key)[i] - getattr(nominal, key)[i])
-    ho_b = ho_a = ho_inl = None
-    ho_outliers: list[int] = []
-    if holdout is not None:
-        ho = holdout.position_only() if meas.rotation is None else holdout
-        ho_b, ho_a = error_stats(nominal, ho), error_stats(model, ho)
-        lh = ho.n_poses
-        sph = (
-            ho.sigma_pos
-            if ho.sigma_pos is not None
-            else np.full(lh, sigma_pos or DEFAULT_SIGMA_POS)
-        )
-        srh = (
-            ho.sigma_rot
-            if ho.sigma_rot is not None
-            else np.full(lh, sigma_rot or DEFAULT_SIGMA_ROT)
-        )
-        eh = pose_error(ho.poses, ho.position, model.fk(ho.q), r) * whitening(r, sph, srh)
-        ho_mask = np.linalg.norm(eh, axis=1) > thr
-        ho_outliers = [int(x) for x in ho.lines[ho_mask]]
-        if ho_mask.any() and (~ho_mask).any():
-            ho_inl = error_stats(model, ho.subset(~ho_mask))
-    return CalibrationResult(
-        model=model,
-        nominal=nominal,
-        identifiability=ident,
-        identifiability_refined=refined,
-        converged=converged,
-        reason=reason,
-        iterations=it,
-        history=history,
-        parameters=params,
-        encoder_offsets=offsets,
-        sigma_hat=None if s2 is None else float(np.sqrt(s2)),
-        outliers=outliers,
-        fit_before=error_stats(nominal, meas),
-        fit_after=error_stats(model, meas),
-        holdout_before=ho_b,
-        holdout_after=ho_a,
-        fit_after_inliers=fit_inl,
-        holdout_outliers=ho_outliers,
-        holdout_after_inliers=ho_inl,
-        loss=loss,
-        method=method,
-        covariance=cov,
+    # Outliers: units far beyond the robust scale (and beyond the stated σ).
+    d = stack.unit_norms()
+    thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * max(robust_scale(d), 1.0)
+    return _Solution(
+        model=model, states=states, ident=ident, refined=refined, converged=converged, reason=reason, iterations=it,
+        history=history, free=free, cov=cov, stderr=stderr, sigma_hat=None if s2 is None else float(np.sqrt(s2)),
+        unit_weights=w, threshold=max(robust_scale(d), 1.0), outlier_mask=d > thr_units,
     )
 
 
@@ -640,9 +409,61 @@ def generic_count(model: KinematicModel, r: int, fixed: list[str]) -> int:
     return identifiability(generic, q, r=r, fixed=sorted(set(fixed))).n_identifiable
 
 
+def held_by_types(model: KinematicModel, blocks: list[Block], fixed: list[str]) -> dict[str, str]:
+    """Parameters that the measurement types cannot see, with the reason: the d that Hayati's
+    β replaces; the tool orientation with several markers (their offsets absorb it); the base
+    when only distances are measured."""
+    held = hayati_held(model, fixed)
+    kinds = {b.kind for b in blocks}
+    if any(isinstance(b, PointBlock) and b.rows.k > 1 for b in blocks):
+        for c in ("rx", "ry", "rz"):
+            held.setdefault(
+                f"tool.{c}", "held (markers): the marker offsets in the tool frame absorb the tool orientation"
+            )
+    if kinds == {"distances"}:
+        for c in FRAME_PARAMS:
+            held.setdefault(f"base.{c}", "held (distances): distances between tool points do not see the base")
+    return {k: v for k, v in held.items() if k not in fixed}
+
+
+def _registration(nominal: KinematicModel, blocks: list[Block], user_fixed: list[str]) -> Any:
+    """The closed-form start (`kinchain.calibration.registration`) from the first type that
+    gives one: poses or points (marker 1), else known planes; None when no type needs one
+    (distances and fixed points do not see the measurement frame)."""
+    from kinchain.calibration.registration import register as register_frames
+    from kinchain.calibration.registration import register_planes
+
+    for b in blocks:
+        meas = None
+        if isinstance(b, PoseBlock):
+            meas = b.meas
+        elif isinstance(b, PointBlock):
+            rows = np.flatnonzero(b.rows.seen[:, 0])
+            if rows.size >= 3:
+                meas = Measurements(q=b.rows.q[rows], position=b.rows.points[rows, 0], source=b.source)
+        if meas is not None:
+            # A frame the user holds (any of its components) keeps its nominal value.
+            tool_comps = ("tool.x", "tool.y", "tool.z") if meas.r == 3 else tuple(f"tool.{c}" for c in FRAME_PARAMS)
+            return register_frames(
+                nominal,
+                meas,
+                base=not any(n.startswith("base.") for n in user_fixed),
+                tool=not any(n in tool_comps for n in user_fixed),
+            )
+    for b in blocks:
+        if isinstance(b, PlaneBlock) and not any(n.startswith("base.") for n in user_fixed):
+            on = [i for i, pid in enumerate(b.rows.plane) if pid in b.rows.known]
+            if len(on) >= 12:
+                nc = [b.rows.known[b.rows.plane[i]] for i in on]
+                n = np.array([x for x, _ in nc])
+                if np.linalg.matrix_rank(n, tol=1e-6) == 3:
+                    return register_planes(nominal, b.rows.q[on], n, np.array([c for _, c in nc]))
+    return None
+
+
 def calibrate(
     robot: Any,
-    measurements: Measurements,
+    measurements: Any,
     *,
     level: str = "full",
     register: bool = True,
@@ -651,36 +472,41 @@ def calibrate(
     method: str = "lm",
     loss: str = "linear",
     f_scale: float | None = None,
-    max_iter: int = 50,
+    max_iter: int = 100,
     tol: float = 1e-12,
     xtol: float = 1e-10,
     ftol: float = 1e-12,
+    gtol: float = 1e-8,
     sigma_pos: float | None = None,
     sigma_rot: float | None = None,
     hayati: Any = "auto",
     hayati_threshold: float = DEFAULT_HAYATI_THRESHOLD,
     rank_tol: float = DEFAULT_RANK_TOL,
     position_only: bool = False,
-    holdout: Measurements | None = None,
+    holdout: Any = None,
     checks: bool = True,
     select: float | None = None,
     callback: Callable[[IterationRecord], None] | None = None,
 ) -> CalibrationResult:
-    """Calibrate the kinematic parameters of `robot` from measured poses.
+    """Calibrate the kinematic parameters of `robot` from measurements of any type.
 
-    The fit runs in stages so that its result never depends on where the measurement frame
-    is: a closed-form registration (`kinchain.calibration.registration`: the measurement
-    frame ``T_m0`` and the tool point or frame), then Levenberg-Marquardt on base and tool,
-    then on base, tool and the encoder offsets, then on every identifiable parameter, each
-    stage starting where the previous one ended and stopping at `level`.
+    One pipeline for every measurement type: each type is a residual block
+    (`kinchain.calibration.blocks`: full poses, positions, several marker points per pose,
+    distances, points on planes, fixed points, in any mix), stacked into one problem. The fit
+    runs in stages so that its result never depends on where the measurement frame is: a
+    closed-form registration (`kinchain.calibration.registration`: the measurement frame
+    ``T_m0`` and the tool point or frame, from poses, marker 1 or known planes), then
+    Levenberg-Marquardt on base, tool and the types' own unknowns, then on those and the
+    encoder offsets, then on every identifiable parameter, each stage starting where the
+    previous one ended and stopping at `level`.
 
     Parameters
     ----------
     robot : KinematicModel, DHRobot, Chain, built-in name or description file
         The nominal model (modified DH; Hayati's β added on nearly parallel axes, see
         `kinchain.calibration.KinematicModel`).
-    measurements : Measurements
-        Joint values and measured tool poses (see `read_measurements`).
+    measurements : Measurements, Observations or list of blocks
+        Joint values and what was measured (see `read_measurements`, `read_observations`).
     level : {"registration", "offsets", "full"}
         What to estimate: base and tool only; plus the encoder offsets (θ of revolute, d of
         prismatic joints); or every identifiable parameter. (``"auto"`` is
@@ -699,22 +525,26 @@ def calibrate(
         Levenberg-Marquardt (default: damped, monotone, more reliable far from the solution)
         or plain Gauss-Newton (``Δζ = Φ̄⁺ Δx̄``, every step taken).
     loss : {"linear", "huber", "soft_l1", "cauchy"}
-        Robust loss on each pose's weighted residual norm (IRLS); "cauchy" resists gross outliers.
+        Robust loss on each unit's weighted residual norm (IRLS; a unit is a pose, a marker
+        row, a distance pair, a contact); "cauchy" resists gross outliers.
     f_scale : float, optional
-        Loss threshold in units of the robust residual scale; default ``√χ²_r(0.99)``.
-    max_iter, tol, xtol, ftol
-        Iteration limit (per stage); residual (m/rad), scaled-step and relative-cost tolerances.
+        Loss threshold in units of the robust residual scale; default ``√χ²_r(0.99)`` with r
+        the unit's number of residuals.
+    max_iter, tol, xtol, ftol, gtol
+        Iteration limit per stage (a safety net: convergence is judged on the stationary
+        point, see `_solve`); residual (m/rad), scaled-step, relative-cost and gradient
+        tolerances.
     sigma_pos, sigma_rot : float, optional
-        Standard deviations (m, rad) where the file has no ``sigma_pos``/``sigma_rot``
-        columns; default 1e-4 each.
+        Standard deviations (m, rad) of poses where the file has no ``sigma_pos``/``sigma_rot``
+        columns; default 1e-4 each. (Observation rows carry their own σ.)
     hayati, hayati_threshold
         Which rows get Hayati's β (see `KinematicModel.from_dh`).
     rank_tol : float
         Rank tolerance of the identifiability step.
     position_only : bool
         Use only the positions of full-pose data.
-    holdout : Measurements, optional
-        Held-out poses (in the same measurement frame) for the before/after validation errors.
+    holdout : same type as `measurements`, optional
+        Held-out rows (in the same measurement frame) for the before/after validation errors.
     select : float, optional
         Parameter selection for prediction: joint parameters whose estimate is below `select`
         standard errors from nominal are held at nominal (backward elimination, the rest
@@ -733,16 +563,15 @@ def calibrate(
         registration (of the nominal as given with ``register=False``).
     """
     from kinchain.calibration.priors import prior_sigmas
-    from kinchain.calibration.registration import register as register_frames
     from kinchain.calibration.sanity import check_measurements
 
     if method not in ("lm", "gn"):
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
     if loss not in LOSSES:
         raise KinchainError(f"expected `loss` to be one of {LOSSES}, got {loss!r}")
-    if not isinstance(measurements, Measurements):
+    if not isinstance(measurements, (Measurements, Observations, list, tuple)):
         raise KinchainError(
-            f"expected `measurements` to be Measurements, got {type(measurements).__name__}"
+            f"expected `measurements` to be Measurements or Observations, got {type(measurements).__name__}"
         )
     if isinstance(max_iter, bool) or int(max_iter) < 0:
         raise KinchainError(f"expected `max_iter` >= 0, got {max_iter}")
@@ -751,105 +580,134 @@ def calibrate(
     for nm, v in (("sigma_pos", sigma_pos), ("sigma_rot", sigma_rot)):
         if v is not None and not v > 0:
             raise KinchainError(f"expected `{nm}` > 0, got {v}")
+    for nm, v in (("tol", tol), ("xtol", xtol), ("ftol", ftol), ("gtol", gtol)):
+        if not (isinstance(v, (int, float)) and v >= 0):
+            raise KinchainError(f"expected `{nm}` >= 0, got {v!r}")
+    if holdout is not None and type(holdout) is not type(measurements):
+        raise KinchainError(
+            f"expected `holdout` of the same type as the measurements ({type(measurements).__name__}), "
+            f"got {type(holdout).__name__}"
+        )
     nominal = as_model(robot, hayati=hayati, threshold=hayati_threshold)
-    meas = measurements.position_only() if position_only else measurements
-    check_joint_count(meas.source, meas.q.shape[1], nominal)
-    if holdout is not None:
-        check_joint_count(holdout.source, holdout.q.shape[1], nominal)
-    names = nominal.param_names()
+    if position_only:
+        if not isinstance(measurements, Measurements):
+            raise KinchainError("`position_only` applies to pose tables; observation rows are points already")
+        measurements = measurements.position_only()
+        holdout = None if holdout is None else holdout.position_only()
+    blocks = blocks_of(measurements, sigma_pos, sigma_rot)
+    for b in blocks:
+        q = b.configurations()
+        check_joint_count(b.source, q.shape[1], nominal)
+    ho_blocks = None if holdout is None else blocks_of(holdout, sigma_pos, sigma_rot)
+    for b in ho_blocks or []:
+        check_joint_count(b.source, b.configurations().shape[1], nominal)
+    if ho_blocks is not None and [b.kind for b in ho_blocks] != [b.kind for b in blocks]:
+        raise KinchainError("expected `holdout` with the same measurement types as the fitting data")
+    problem = Problem(nominal, blocks)
+    names = problem.names
+    N = problem.N
     user_fixed = resolve_fixed(names, fixed)
     psig = None if prior is None else prior_sigmas(nominal, prior)
+    by_model = held_by_types(nominal, blocks, user_fixed)
     if checks:
-        check_measurements(
-            nominal, meas, n_params=generic_count(nominal, meas.r, user_fixed + level_fixed(nominal, level)),
-            level=level,
-        )
-    reg = None
-    start = nominal
-    if register:
-        # A frame the user holds (any of its components) keeps its nominal value.
-        tool_comps = ("tool.x", "tool.y", "tool.z") if meas.r == 3 else tuple(f"tool.{c}" for c in FRAME_PARAMS)
-        reg = register_frames(
-            nominal,
-            meas,
-            base=not any(n.startswith("base.") for n in user_fixed),
-            tool=not any(n in tool_comps for n in user_fixed),
-        )
-        start = reg.model
-    ho = None if holdout is None else holdout.position_only() if position_only else holdout
+        # The unit and data checks on what measures the tool's position: the poses, or
+        # marker 1 (a file in millimetres must not "converge" at kilometres).
+        for b in blocks:
+            meas = None
+            if isinstance(b, PoseBlock):
+                meas = b.meas
+            elif isinstance(b, PointBlock):
+                rows = np.flatnonzero(b.rows.seen[:, 0])
+                if rows.size >= 2:
+                    meas = Measurements(q=b.rows.q[rows], position=b.rows.points[rows, 0], source=b.source)
+            if meas is not None:
+                n_gen = generic_count(nominal, meas.r, user_fixed + level_fixed(nominal, level))
+                # the equation count of a pose table here, of observations over all their types
+                check_measurements(nominal, meas, n_params=n_gen if isinstance(b, PoseBlock) else 0, level=level)
+                break
+        if isinstance(measurements, Observations):
+            n_par = generic_count(nominal, 3, user_fixed + level_fixed(nominal, level)) + len(names) - N
+            eq = measurements.n_equations
+            if eq <= n_par:
+                raise KinchainError(
+                    f"{measurements.source}: {measurements.n_rows} rows give {eq} equations for about {n_par} "
+                    f"parameters of the {level} level (the model's and the measurement types' own): measure more "
+                    "rows, or choose a lower --level"
+                )
+    reg = _registration(nominal, blocks, user_fixed) if register else None
+    start = nominal if reg is None else reg.model
+    states = problem.initial_states(start)
+    states0 = states
+    nom_vec = nominal.param_vector()
     common: dict[str, Any] = dict(
         method=method, loss=loss, f_scale=f_scale, max_iter=max_iter, tol=tol, xtol=xtol,
-        ftol=ftol, sigma_pos=sigma_pos, sigma_rot=sigma_rot, rank_tol=rank_tol,
-        holdout=ho, callback=callback,
+        ftol=ftol, gtol=gtol, rank_tol=rank_tol, callback=callback, by_model=by_model,
     )
     stages: list[dict[str, Any]] = []
     history: list[IterationRecord] = []
-    res: CalibrationResult | None = None
+
+    def record(sol: _Solution, new_stage: str | None) -> None:
+        offset = history[-1].iteration if history else 0
+        history.extend(
+            IterationRecord(h.iteration + offset, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping, h.accepted)
+            for h in (sol.history if not history else sol.history[1:])
+        )
+        stack = problem.evaluate(sol.model, sol.states, jacobian=False)
+        st = problem.stats(stack)
+        row = {
+            "iterations": sol.iterations, "converged": sol.converged, "reason": sol.reason,
+            "n_estimated": len(sol.free), "fit_pos_rms": st.pos_rms, "fit_rot_rms": st.rot_rms,
+        }
+        if new_stage is not None:
+            stages.append({"level": new_stage, **row})
+        else:
+            stages[-1].update(row, iterations=stages[-1]["iterations"] + sol.iterations)
+
+    sol: _Solution | None = None
+    held: list[str] = []
+    m_cur = start
     for stage in LEVELS[: LEVELS.index(level) + 1]:
         held = sorted(set(user_fixed) | set(level_fixed(nominal, stage)), key=names.index)
-        res = _solve(
-            start,
-            meas,
-            fixed=held,
-            prior=psig if stage != "registration" else None,
-            prior_center=nominal.param_vector(),
-            **common,
+        sol = _solve(
+            problem, m_cur, states, fixed=held, prior=psig if stage != "registration" else None,
+            prior_center=nom_vec, **common,
         )
-        offset = history[-1].iteration if history else 0
-        history += [
-            IterationRecord(h.iteration + offset, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping, h.accepted)
-            for h in (res.history if not history else res.history[1:])
-        ]
-        stages.append(
-            {
-                "level": stage,
-                "iterations": res.iterations,
-                "converged": res.converged,
-                "reason": res.reason,
-                "n_estimated": sum(1 for p in res.parameters if p["status"] == "estimated"),
-                "fit_pos_rms": res.fit_after.pos_rms,
-                "fit_rot_rms": res.fit_after.rot_rms,
-            }
-        )
-        start = res.model
-    assert res is not None
-    nom_vec = nominal.param_vector()
+        record(sol, stage)
+        m_cur, states = sol.model, sol.states
+    assert sol is not None
 
-    def again(res: CalibrationResult, reset: list[str], held: list[str]) -> CalibrationResult:
+    def again(sol: _Solution, reset: list[str], held: list[str]) -> _Solution:
         """Reset `reset` to nominal and solve the last stage again from there, holding `held`."""
-        vec = res.model.param_vector()
-        delta = np.zeros(len(names))
+        vec = sol.model.param_vector()
+        delta = np.zeros(N)
         for nm in reset:
             j = names.index(nm)
             delta[j] = nom_vec[j] - vec[j]
         out = _solve(
-            res.model.updated(delta), meas, fixed=held, prior=psig, prior_center=nom_vec, **common
+            problem, sol.model.updated(delta), sol.states, fixed=held, prior=psig, prior_center=nom_vec, **common
         )
-        stages[-1].update(
-            iterations=stages[-1]["iterations"] + out.iterations,
-            converged=out.converged,
-            reason=out.reason,
-            n_estimated=sum(1 for p in out.parameters if p["status"] == "estimated"),
-            fit_pos_rms=out.fit_after.pos_rms,
-            fit_rot_rms=out.fit_after.rot_rms,
-        )
-        history.extend(
-            IterationRecord(h.iteration + history[-1].iteration, h.cost, h.pos_rms, h.rot_rms, h.step,
-                            h.damping, h.accepted)
-            for h in out.history[1:]
-        )
+        record(out, None)
         return out
+
+    def status_of(s: _Solution) -> dict[str, str]:
+        idf = s.refined or s.ident
+        est = {names[j] for j in s.free}
+        return {
+            nm: "fixed by user" if nm in idf.fixed_by_user else
+            by_model[nm].split(":")[0] if nm in by_model and nm not in est else
+            "estimated" if nm in est else "not identifiable"
+            for nm in names
+        }
 
     # A parameter the last stage cannot identify stays at its nominal value, as the report says,
     # although an earlier, smaller stage may have moved it: reset those and solve the stage again.
-    vec = res.model.param_vector()
+    vec = sol.model.param_vector()
+    st_now = status_of(sol)
     moved = [
-        p["name"]
-        for j, p in enumerate(res.parameters)
-        if p["status"] == "not identifiable" and j >= 12 and vec[j] != nom_vec[j]
+        nm for j, nm in enumerate(names[:N]) if j >= 12 and st_now[nm] == "not identifiable" and vec[j] != nom_vec[j]
     ]
     if moved and len(stages) > 1:
-        res = again(res, moved, held)
+        sol = again(sol, moved, held)
     # Parameter selection for prediction: backward elimination of the joint parameters whose
     # estimate the data do not resolve (|change| / standard error below `select`), a few at a
     # time, each round re-estimating the rest.
@@ -857,21 +715,24 @@ def calibrate(
     if select is not None and level != "registration":
         if not (isinstance(select, (int, float)) and select > 0):
             raise KinchainError(f"expected `select` (a t threshold) > 0, got {select}")
-        for _ in range(len(names)):
-            vec = res.model.param_vector()
+        for _ in range(N):
+            vec = sol.model.param_vector()
+            se_of = {names[j]: float(sol.stderr[k]) for k, j in enumerate(sol.free)}
             weak: list[tuple[float, str, float, float]] = []
-            for j, p in enumerate(res.parameters):
-                if j < 12 or p["status"] != "estimated":
+            for j in sol.free:
+                if j < 12 or j >= N:
                     continue
-                change, se_j = vec[j] - nom_vec[j], p["stderr"]
-                t = abs(change) / se_j if se_j else math.inf
+                nm = names[j]
+                change, se_j = vec[j] - nom_vec[j], se_of[nm]
+                t = abs(change) / se_j if se_j and np.isfinite(se_j) else math.inf
                 if t < select:
-                    weak.append((t, p["name"], change, se_j or 0.0))
+                    weak.append((t, nm, change, se_j or 0.0))
             if not weak:
                 break
             weak.sort()
             drop = weak[: max(1, len(weak) // 3)]
-            eff = _effects(res.model, meas, [nm for _, nm, _, _ in drop], {nm: ch for _, nm, ch, _ in drop})
+            eff = _effects(sol.model, problem.configurations(), [nm for _, nm, _, _ in drop],
+                           {nm: ch for _, nm, ch, _ in drop})
             for t, nm, ch, se_j in drop:
                 unit, f = ("mrad", 1e3) if _is_angle(nm) else ("mm", 1e3)
                 selection[nm] = (
@@ -879,72 +740,149 @@ def calibrate(
                     f"these poses is {eff[nm] * 1e3:.3g} mm RMS, below what the data resolve; held at nominal"
                 )
             held = sorted(set(held) | {nm for _, nm, _, _ in drop}, key=names.index)
-            res = again(res, [nm for _, nm, _, _ in drop], held)
-    model = res.model
+            sol = again(sol, [nm for _, nm, _, _ in drop], held)
+    model = sol.model
     # The parameter table against the nominal as given (the stages each start elsewhere).
-    se = {p["name"]: p["stderr"] for p in res.parameters}
-    status = {p["name"]: p["status"] for p in res.parameters}
-    for nm in user_fixed:
-        status[nm] = "fixed by user"
+    status = status_of(sol)
     lvl_held = set(level_fixed(nominal, level)) - set(user_fixed)
     for nm in lvl_held:
         status[nm] = f"held ({level} level)"
     for nm in selection:
         status[nm] = "held (selection)"
-    params = _parameter_table(nominal, model, names, se, status)
+    se = {names[j]: float(sol.stderr[k]) for k, j in enumerate(sol.free)}
+    extra0 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, states0, strict=True)] or [np.zeros(0)])
+    extra1 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, sol.states, strict=True)] or [np.zeros(0)])
+    params = _parameter_table(nominal, model, names, se, status, extra0, extra1)
     offsets = {}
     for i, jn in enumerate(nominal.joint_names):
         key = "theta" if nominal.joint_types[i] == "revolute" else "d"
         offsets[jn] = float(getattr(model, key)[i] - getattr(nominal, key)[i])
     before = reg.model if reg is not None else nominal
-    warnings = list(res.identifiability.warnings)
-    sp_stated = (
-        float(np.median(meas.sigma_pos)) if meas.sigma_pos is not None else (sigma_pos or DEFAULT_SIGMA_POS)
-    )
-    if res.sigma_hat is not None and res.sigma_hat > 3.0:
+    stack_before = problem.evaluate(before, states0, jacobian=False)
+    stack_after = problem.evaluate(model, sol.states, jacobian=False)
+    errs_b, errs_a = problem.errors_by_kind(stack_before), problem.errors_by_kind(stack_after)
+    errors: dict[str, dict[str, float]] = {k: {"before": errs_b[k], "after": errs_a[k]} for k in errs_a}
+    lines = problem.lines()
+    out_mask = sol.outlier_mask
+    fit_inl = None
+    if out_mask.any() and (~out_mask).any():
+        keep_units = np.flatnonzero(~out_mask)
+        fit_inl = problem.stats(_unit_subset(problem, keep_units, model, sol.states))
+    ho_b = ho_a = ho_inl = None
+    ho_outliers: list[int] = []
+    if ho_blocks is not None:
+        hp = Problem(nominal, ho_blocks)
+        sb = hp.evaluate(before, states0, jacobian=False)
+        sa = hp.evaluate(model, sol.states, jacobian=False)
+        ho_b, ho_a = hp.stats(sb), hp.stats(sa)
+        for k, v in hp.errors_by_kind(sa).items():
+            errors[k].update(holdout_before=hp.errors_by_kind(sb)[k], holdout_after=v)
+        dims = np.maximum(sa.dims, 1)
+        ho_mask = sa.unit_norms() > np.sqrt(_chi2_ppf(1.0 - 1e-5, dims)) * sol.threshold
+        ho_outliers = [int(x) for x in hp.lines()[ho_mask]]
+        if ho_mask.any() and (~ho_mask).any():
+            ho_inl = hp.stats(_unit_subset(hp, np.flatnonzero(~ho_mask), model, sol.states))
+    idf = sol.ident
+    warnings = list((sol.refined or idf).warnings)
+    fit_after = problem.stats(stack_after)
+    if sol.sigma_hat is not None and sol.sigma_hat > 3.0:
+        warnings.append(_sigma_warning(problem, stack_after, fit_after, sol.sigma_hat))
+    if sol.sigma_hat is None:
         warnings.append(
-            f"the residual (position RMS {res.fit_after.pos_rms * 1e3:.4g} mm) is "
-            f"{res.sigma_hat:.3g} times the stated measurement noise (σ_pos = {sp_stated * 1e3:.4g} mm): "
-            "wrong units or frame, outliers, unmodelled effects, or a noise level stated too low?"
-        )
-    if res.sigma_hat is None:
-        warnings.append(
-            f"{meas.n_poses} poses give no more equations than parameters: σ̂ and standard errors "
+            f"{problem.n_units} poses give no more equations than parameters: σ̂ and standard errors "
             "are unavailable; measure more poses"
         )
-    out = replace(
-        res,
+    result = CalibrationResult(
+        model=model,
         nominal=nominal,
-        registered=before,
+        identifiability=idf,
+        identifiability_refined=sol.refined,
+        converged=all(st["converged"] for st in stages),
+        reason=sol.reason if sol.converged else f"{stages[-1]['level']} stage: {sol.reason}",
         iterations=sum(st["iterations"] for st in stages),
         history=history,
-        converged=all(st["converged"] for st in stages),
-        reason=res.reason if res.converged else f"{stages[-1]['level']} stage: {res.reason}",
         parameters=params,
         encoder_offsets=offsets,
-        fit_before=error_stats(before, meas),
-        holdout_before=None if ho is None else error_stats(before, ho),
+        sigma_hat=sol.sigma_hat,
+        outliers=[int(x) for x in lines[out_mask]],
+        fit_before=problem.stats(stack_before),
+        fit_after=fit_after,
+        holdout_before=ho_b,
+        holdout_after=ho_a,
+        fit_after_inliers=fit_inl,
+        holdout_outliers=ho_outliers,
+        holdout_after_inliers=ho_inl,
+        loss=loss,
+        method=method,
+        covariance=sol.cov,
         level=level,
         registration=reg,
+        registered=before,
         stages=stages,
         warnings=warnings,
         selection=selection,
-        prior=None if psig is None else {n: float(v) for n, v in zip(names, psig, strict=True) if np.isfinite(v)},
+        prior=None if psig is None else {n: float(v) for n, v in zip(names, psig, strict=False) if np.isfinite(v)},
+        kinds=problem.kinds,
+        extras={k: v for b, s in zip(blocks, sol.states, strict=True) for k, v in b.describe(s).items()},
+        errors=errors,
+        states=sol.states,
+        n_units=problem.n_units,
     )
     from kinchain.calibration.prediction import predicted_summary
 
-    return replace(out, predicted=predicted_summary(out, meas.q))
+    return replace(result, predicted=predicted_summary(result, problem.configurations()))
+
+
+def _sigma_warning(problem: Problem, stack: _Stack, stats: ErrorStats, sigma_hat: float) -> str:
+    """The σ̂ warning, naming the component whose residual is out of line with its stated σ."""
+    ev_pose = [(b, ev) for b, ev in zip(problem.blocks, stack.evals, strict=True) if isinstance(b, PoseBlock)]
+    parts = []
+    for b, ev in ev_pose:
+        e = ev.e.reshape(-1, b.r)
+        if b.r == 6:
+            ratio_r = float(np.sqrt(np.mean((e[:, :3] / b.sr[:, None]) ** 2)))
+            ratio_p = float(np.sqrt(np.mean((e[:, 3:] / b.sp[:, None]) ** 2)))
+            if ratio_r > ratio_p:
+                return (
+                    f"the rotation residual (RMS {stats.rot_rms or 0.0:.3g} rad) is {ratio_r:.3g} times the "
+                    f"stated rotation noise (σ_rot = {float(np.median(b.sr)):.3g} rad; position: {ratio_p:.3g} "
+                    "times σ_pos): is σ_rot stated too low (--sigma-rot), or the orientations in another "
+                    "convention or frame?"
+                )
+            parts.append(f"σ_pos = {float(np.median(b.sp)) * 1e3:.4g} mm")
+        else:
+            parts.append(f"σ_pos = {float(np.median(b.sp)) * 1e3:.4g} mm")
+    stated = f" ({', '.join(parts)})" if parts else ""
+    return (
+        f"the residual (position RMS {stats.pos_rms * 1e3:.4g} mm) is {sigma_hat:.3g} times the stated "
+        f"measurement noise{stated}: wrong units or frame, outliers, unmodelled effects, or a noise level "
+        "stated too low?"
+    )
+
+
+def _unit_subset(problem: Problem, units: FloatArray, model: KinematicModel, states: list[Any]) -> _Stack:
+    """The stack of the units `units` (global unit indices) only, for statistics."""
+    subs, sub_states = [], []
+    start = 0
+    for b, st in zip(problem.blocks, states, strict=True):
+        mine = units[(units >= start) & (units < start + b.n_units)] - start
+        if mine.size:
+            subs.append(b.subset(mine))
+            sub_states.append(st)
+        start += b.n_units
+    return Problem(model, subs).evaluate(model, sub_states, jacobian=False)
 
 
 def _is_angle(name: str) -> bool:
     return name.split(".")[-1] in ("rx", "ry", "rz") or name.startswith(("alpha", "beta", "theta"))
 
 
-def _effects(model: KinematicModel, meas: Measurements, names: list[str], change: dict[str, float]) -> dict[str, float]:
-    """RMS over the poses of the tool-point displacement (m) that each parameter's change makes."""
+def _effects(model: KinematicModel, q: FloatArray, names: list[str], change: dict[str, float]) -> dict[str, float]:
+    """RMS over the configurations q of the tool-point displacement (m) that each parameter's
+    change makes."""
     from kinchain.calibration.regressor import calibration_matrix
 
-    Phi, _ = calibration_matrix(model, meas.q, r=3)
+    Phi, _ = calibration_matrix(model, q, r=3)
     allnames = model.param_names()
     return {
         nm: float(np.sqrt(np.mean(np.sum((Phi[:, :, allnames.index(nm)] * change[nm]) ** 2, axis=1))))
@@ -958,8 +896,14 @@ def _parameter_table(
     names: list[str],
     stderr: dict[str, float | None],
     status: dict[str, str],
+    extra_start: FloatArray | None = None,
+    extra_end: FloatArray | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per parameter: nominal, estimate, change (against `nominal`), stderr, status."""
+    """One row per parameter: nominal, estimate, change (against `nominal`), stderr, status.
+
+    The measurement types' own unknowns (after the model's) take their closed-form start as
+    "nominal" (`extra_start`, `extra_end`: their values; NaN for a tangent-plane step)."""
+    N = len(nominal.param_names())
     xi = {
         "base": _log(_inv(nominal.base) @ model.base),
         "tool": _log(_inv(nominal.tool) @ model.tool),
@@ -968,7 +912,11 @@ def _parameter_table(
     vals_new = model.param_vector()
     rows = []
     for j, nm in enumerate(names):
-        if nm.startswith(("base.", "tool.")):
+        if j >= N:
+            assert extra_start is not None and extra_end is not None
+            a, b = float(extra_start[j - N]), float(extra_end[j - N])
+            nomv, change = (a, b - a) if np.isfinite(a) and np.isfinite(b) else (math.nan, math.nan)
+        elif nm.startswith(("base.", "tool.")):
             frame, comp = nm.split(".")
             k = ("rx", "ry", "rz", "x", "y", "z").index(comp)
             nomv, change = 0.0, float(xi[frame][k])
@@ -978,15 +926,12 @@ def _parameter_table(
         rows.append(
             {
                 "name": nm,
-                "nominal": nomv,
-                "estimate": nomv + change,
-                "change": change,
+                "nominal": None if math.isnan(nomv) else nomv,
+                "estimate": None if math.isnan(nomv) else nomv + change,
+                "change": None if math.isnan(change) else change,
                 "stderr": None if se is None or not np.isfinite(se) else float(se),
                 "status": status.get(nm, "not identifiable"),
-                "unit": "rad"
-                if nm.split(".")[-1] in ("rx", "ry", "rz")
-                or nm.startswith(("alpha", "beta", "theta"))
-                else "m",
+                "unit": "rad" if _is_angle(nm) else "1" if nm == "distance.scale" else "m",
             }
         )
     return rows

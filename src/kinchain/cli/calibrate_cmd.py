@@ -133,7 +133,10 @@ def register(sub: Any) -> None:
         default="lm",
         help="Levenberg-Marquardt (default) or plain Gauss-Newton",
     )
-    p.add_argument("--max-iter", type=int, default=50, help="iteration limit (default 50)")
+    p.add_argument(
+        "--max-iter", type=int, default=100,
+        help="iteration limit per stage, a safety net (default 100; convergence is judged on the stationary point)",
+    )
     p.add_argument(
         "--sigma-pos", type=positive_float, help="position σ in m where the file has no sigma_pos (1e-4)"
     )
@@ -169,8 +172,15 @@ def split_holdout(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.nd
 
 def run(args: argparse.Namespace) -> int:
     from kinchain.calibration import calibrate
+    from kinchain.calibration.blocks import data_rows, data_subset
     from kinchain.calibration.model import as_model
-    from kinchain.calibration.report import plot_report, report_dict, text_report
+    from kinchain.calibration.observations import (
+        Observations,
+        frames_from_points,
+        is_observation_table,
+        read_observations,
+    )
+    from kinchain.calibration.report import report_dict, text_report
     from kinchain.calibration.solver import DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
 
@@ -203,36 +213,55 @@ def run(args: argparse.Namespace) -> int:
     nominal = as_model(
         load_robot_model(args), hayati=hayati, threshold=math.radians(args.hayati_threshold)
     )
-    from kinchain.calibration.observations import frames_from_points, is_observation_table, read_observations
-
+    # One reader per table layout, then one pipeline: every option below applies to every
+    # measurement type, or is refused here with the reason.
+    data: Any
     if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
-        obs = read_observations(
+        data = read_observations(
             args.measurements, nominal, columns=args.columns, length_unit=args.length_unit,
             angle_unit=args.angle_unit, planes=_planes(args.plane), sigma=args.sigma_pos or DEFAULT_SIGMA_POS,
             unknown_scale=args.unknown_scale,
         )
-        if not args.frame_from_points:
-            return _run_observations(args, nominal, obs)
-        if obs.points is None:
-            raise KinchainError("--frame-from-points needs marker rows (x1, y1, z1, ...)")
-        meas = frames_from_points(obs.points)
-    elif args.frame_from_points:
-        raise KinchainError("--frame-from-points needs several markers per row (x1, y1, z1, x2, ...)")
+        if args.frame_from_points:
+            if data.points is None or data.kinds != ["points"]:
+                raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
+            data = frames_from_points(data.points)
     else:
-        meas = read_measurement_file(args, args.measurements, nominal)
-    if not args.no_checks:
+        for flag, given in (("--frame-from-points", args.frame_from_points), ("--plane", bool(args.plane)),
+                            ("--unknown-scale", args.unknown_scale)):
+            if given:
+                why = {
+                    "--frame-from-points": "several markers per row (x1, y1, z1, x2, ...)",
+                    "--plane": "plane rows (a `type` column with `plane` rows)",
+                    "--unknown-scale": "distance rows (a `type` column with `distance` rows)",
+                }[flag]
+                raise KinchainError(f"{flag} needs {why}; {args.measurements} has one tool pose or point per row")
+        data = read_measurement_file(args, args.measurements, nominal)
+    is_obs = isinstance(data, Observations)
+    if is_obs:
+        if args.position_only:
+            raise KinchainError(
+                "--position-only applies to tables of full poses; marker, distance, plane and fixed-point rows "
+                "measure positions already"
+            )
+        if args.sigma_rot is not None:
+            raise KinchainError(
+                "--sigma-rot applies to tables of full poses; these rows measure no orientation "
+                "(use --frame-from-points to fit frames to the markers)"
+            )
+    elif not args.no_checks:
         from kinchain.calibration.sanity import check_duplicates
 
-        check_duplicates(meas)  # on the whole file, before the held-out split
+        check_duplicates(data)  # on the whole file, before the held-out split
     if args.position_only:
-        meas = meas.position_only()
-    fit_idx, ho_idx = split_holdout(meas.n_poses, args.holdout, args.seed)
+        data = data.position_only()
+    fit_idx, ho_idx = split_holdout(data_rows(data), args.holdout, args.seed)
     if len(fit_idx) == 0:
         raise KinchainError(
-            f"--holdout {args.holdout} leaves none of the {meas.n_poses} poses to fit"
+            f"--holdout {args.holdout} leaves none of the {data_rows(data)} rows to fit"
         )
-    fit = meas.subset(fit_idx)
-    holdout = meas.subset(ho_idx) if len(ho_idx) else None
+    fit = data_subset(data, fit_idx)
+    holdout = data_subset(data, ho_idx) if len(ho_idx) else None
     fixed = split_names(args.fix)
 
     def progress(rec: Any) -> None:
@@ -274,24 +303,19 @@ def run(args: argparse.Namespace) -> int:
             nominal, fit, level=args.level, prior=parse_prior(args.prior), holdout=holdout,
             callback=progress, **common,
         )
-    sp = (
-        float(np.median(fit.sigma_pos))
-        if fit.sigma_pos is not None
-        else (args.sigma_pos or DEFAULT_SIGMA_POS)
-    )
-    sr = (
-        float(np.median(fit.sigma_rot))
-        if fit.sigma_rot is not None
-        else (args.sigma_rot or DEFAULT_SIGMA_ROT)
-    )
+    if is_obs:
+        sp, sr = float(np.median(_obs_sigma(fit))), None
+    else:
+        sp = float(np.median(fit.sigma_pos)) if fit.sigma_pos is not None else (args.sigma_pos or DEFAULT_SIGMA_POS)
+        sr = float(np.median(fit.sigma_rot)) if fit.sigma_rot is not None else (args.sigma_rot or DEFAULT_SIGMA_ROT)
     text = text_report(
         res,
         source=args.measurements,
-        n_fit=fit.n_poses,
-        n_holdout=0 if holdout is None else holdout.n_poses,
+        n_fit=data_rows(fit),
+        n_holdout=0 if holdout is None else data_rows(holdout),
         sigma=(sp, sr),
-        unused=meas.unused_columns,
-        units=meas.units,
+        unused=getattr(data, "unused_columns", ()),
+        units=getattr(data, "units", None),
     )
     if args.output and args.patch_urdf:
         text += _deploy.write_patched(args, res)
@@ -303,10 +327,15 @@ def run(args: argparse.Namespace) -> int:
             f"# calibrated by `kinchain calibrate` from {args.measurements}: {kind}",
             f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
+        header += [
+            f"# {key} (tool frame, m): {value}" for key, value in res.extras.items() if key.startswith("marker")
+        ]
         text_out = dumps_description(res.model, description_format(args.output))
         write_output(args.output, "\n".join(header) + "\n" + text_out)
         text += f"\ncalibrated model written to {args.output} ({kind})\n"
     if args.plot:
+        from kinchain.calibration.figure import plot_report
+
         plot_report(res, fit, args.plot, holdout, sigma=(sp, sr))
         text += f"figure written to {args.plot}\n"
     if args.json:
@@ -315,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
                 res,
                 source=args.measurements,
                 output=args.output,
-                n_holdout=0 if holdout is None else holdout.n_poses,
+                n_holdout=0 if holdout is None else data_rows(holdout),
             ),
             indent=2,
         )
@@ -330,6 +359,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"kinchain: the fit did NOT converge ({res.reason}); exit status {NOT_CONVERGED}", file=sys.stderr)
         return NOT_CONVERGED
     return 0
+
+
+def _obs_sigma(obs: Any) -> np.ndarray:
+    """Every σ of an `Observations` (m)."""
+    parts = [p.sigma.reshape(-1) for p in (obs.points, obs.distances, obs.planes, obs.fixed) if p is not None]
+    return np.concatenate(parts)
 
 
 #: Exit status of a calibration that did not converge (2 is bad input).
@@ -361,59 +396,6 @@ def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
             raise KinchainError(f"--plane expects ID=nx,ny,nz,c, got {spec!r}")
         out[pid.strip()] = (v[:3], v[3])
     return out
-
-
-def _run_observations(args: argparse.Namespace, nominal: Any, obs: Any) -> int:
-    """Calibration from several markers, distances, planes or fixed points (one residual)."""
-    from kinchain.calibration.general import calibrate_observations
-    from kinchain.calibration.report import _clean
-    from kinchain.description import description_format, dumps_description
-
-    fixed = split_names(args.fix)
-    choice: dict[str, Any] = {"level": args.level, "prior": parse_prior(args.prior)}
-    cv_text = ""
-    if args.level == "auto":
-        from kinchain.calibration.general import select_observations
-
-        def cv_progress(row: dict[str, Any]) -> None:
-            if not args.quiet:
-                print(f"kinchain: cross-validated {row['label']}: marker RMS {row['cv_pos_rms'] * 1e3:.4f} mm",
-                      file=sys.stderr)
-
-        sel = select_observations(nominal, obs, progress=cv_progress, fixed=fixed, max_iter=args.max_iter)
-        choice = {"level": "full", "prior": None, **sel.choice}
-        cv_text = sel.summary()
-    res = calibrate_observations(nominal, obs, fixed=fixed, max_iter=args.max_iter, **choice)
-    text = (
-        f"kinchain calibration of {nominal.name!r} from {args.measurements}: "
-        f"{', '.join(obs.kinds)} ({obs.n_rows} rows, {obs.n_equations} equations)\n"
-        "(no held-out split for these observation types: score the model with `kinchain evaluate`)\n"
-        + cv_text
-        + res.summary()
-    )
-    for kind, v in res.errors.items():
-        text += (
-            f"  {kind}: residual RMS {v['before'] * 1e3:.4f} mm (nominal, registered) -> "
-            f"{v['after'] * 1e3:.4f} mm\n"
-        )
-    if args.output:
-        write_output(args.output, dumps_description(res.model.to_robot(), description_format(args.output)))
-        text += f"calibrated model written to {args.output}\n"
-    if args.json:
-        payload = {
-            "converged": res.converged, "reason": res.reason, "level": res.level, "kinds": obs.kinds,
-            "identifiability": res.identifiability.to_dict(), "parameters": res.parameters,
-            "extras": res.extras, "errors": res.errors, "sigma_hat": res.sigma_hat,
-        }
-        write_output(args.json, dumps_json(_clean(payload), "the report", indent=2) + "\n")
-    if args.report:
-        write_output(args.report, text)
-    elif args.json != "-":
-        sys.stdout.write(text)
-    if not res.converged:
-        print(f"kinchain: the fit did NOT converge ({res.reason}); exit status {NOT_CONVERGED}", file=sys.stderr)
-        return NOT_CONVERGED
-    return 0
 
 
 def parse_prior(spec: str | None) -> Any:

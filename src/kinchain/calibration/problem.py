@@ -1,0 +1,129 @@
+"""One calibration problem: the model's parameters and the residual blocks of every
+measurement type (`kinchain.calibration.blocks`), stacked as the solver sees them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError
+from kinchain.calibration.blocks import Block, BlockEval
+from kinchain.calibration.model import KinematicModel
+from kinchain.calibration.result import ErrorStats
+
+__all__ = ["Problem", "states_for"]
+
+
+class Problem:
+    """The model's parameters and the residual blocks of every measurement type: the stacked
+    residual, weights, calibration matrix and units that the one solver sees.
+
+    Columns: ``model.param_names()`` (N) followed by each block's extra unknowns.
+    """
+
+    def __init__(self, model: KinematicModel, blocks: list[Block]):
+        self.blocks = blocks
+        self.model_names = model.param_names()
+        self.N = len(self.model_names)
+        extra: list[str] = []
+        self.cols: list[FloatArray] = []
+        for b in blocks:
+            ex = b.extra_names()
+            clash = sorted(set(ex) & set(extra))
+            if clash:
+                raise KinchainError(f"two measurement blocks bring the same unknowns {clash[:3]}")
+            self.cols.append(np.arange(self.N + len(extra), self.N + len(extra) + len(ex)))
+            extra += ex
+        self.names = self.model_names + extra
+        self.kinds = [b.kind for b in blocks]
+
+    @property
+    def n_units(self) -> int:
+        return sum(b.n_units for b in self.blocks)
+
+    @property
+    def r(self) -> int:
+        """Components per unit: 6 or 3 for one pose block, 3 otherwise (for reports)."""
+        return self.blocks[0].r if len(self.blocks) == 1 and self.blocks[0].r in (3, 6) else 3
+
+    def configurations(self) -> FloatArray:
+        return np.concatenate([b.configurations() for b in self.blocks])
+
+    def lines(self) -> FloatArray:
+        return np.concatenate([b.lines for b in self.blocks])
+
+    def initial_states(self, model: KinematicModel) -> list[Any]:
+        return [b.initial_state(model) for b in self.blocks]
+
+    def updated(self, model: KinematicModel, states: list[Any], delta: FloatArray) -> tuple[KinematicModel, list[Any]]:
+        new = model.updated(delta[: self.N])
+        return new, [
+            b.updated(st, delta[c]) if len(c) else st for b, st, c in zip(self.blocks, states, self.cols, strict=True)
+        ]
+
+    def evaluate(self, model: KinematicModel, states: list[Any], jacobian: bool = True) -> _Stack:
+        es, ws, As, gs, evs = [], [], [], [], []
+        g0 = 0
+        n_all = len(self.names)
+        for b, st, c in zip(self.blocks, states, self.cols, strict=True):
+            ev = b.evaluate(model, st, jacobian)
+            es.append(ev.e)
+            ws.append(ev.w)
+            gs.append(ev.group + g0)
+            g0 += b.n_units
+            evs.append(ev)
+            if jacobian:
+                assert ev.A is not None
+                if len(self.blocks) == 1 and n_all == ev.A.shape[1]:
+                    As.append(ev.A)
+                else:
+                    A = np.zeros((ev.A.shape[0], n_all))
+                    A[:, : self.N] = ev.A[:, : self.N]
+                    A[:, c] = ev.A[:, self.N :]
+                    As.append(A)
+        group = np.concatenate(gs)
+        return _Stack(
+            e=np.concatenate(es), w=np.concatenate(ws), A=np.concatenate(As) if jacobian else None, group=group,
+            dims=np.bincount(group, minlength=g0), evals=evs,
+        )
+
+    def stats(self, stack: _Stack) -> ErrorStats:
+        """`ErrorStats` over every unit (position error norms; rotations where all are poses)."""
+        pos = np.concatenate([ev.pos for ev in stack.evals])
+        rots = [ev.rot for ev in stack.evals]
+        return error_stats_of(pos, None if any(r is None for r in rots) else np.concatenate(rots))  # type: ignore[arg-type]
+
+    def errors_by_kind(self, stack: _Stack) -> dict[str, float]:
+        return {b.kind: float(np.sqrt(np.mean(ev.pos**2))) for b, ev in zip(self.blocks, stack.evals, strict=True)}
+
+
+@dataclass(frozen=True, eq=False)
+class _Stack:
+    e: FloatArray
+    w: FloatArray
+    A: FloatArray | None
+    group: FloatArray
+    dims: FloatArray
+    evals: list[BlockEval]
+
+    def unit_norms(self) -> FloatArray:
+        """‖whitened residual‖ of each unit."""
+        ew = self.e * self.w
+        return np.sqrt(np.bincount(self.group, weights=ew * ew, minlength=len(self.dims)))
+
+
+def error_stats_of(dp: FloatArray, dr: FloatArray | None) -> ErrorStats:
+    def s(x: FloatArray) -> tuple[float, float, float]:
+        return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
+
+    if dr is None:
+        return ErrorStats(len(dp), *s(dp))
+    return ErrorStats(len(dp), *s(dp), *s(dr))
+
+
+def states_for(res: Any, blocks: list[Block]) -> list[Any]:
+    """The fitted unknowns of the result `res` for `blocks` of the same types (held-out rows)."""
+    by_kind = dict(zip(res.kinds, res.states, strict=False))
+    return [by_kind.get(b.kind) for b in blocks]
