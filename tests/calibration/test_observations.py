@@ -11,10 +11,10 @@ from calib_robots import generic_6r
 from kinchain.calibration import simulate
 from kinchain.calibration.blocks import blocks_of
 from kinchain.calibration.general import calibrate_observations
-from kinchain.calibration.problem import Problem
-from kinchain.calibration.solver import _registration
 from kinchain.calibration.observations import Observations, PlaneRows, PointRows
+from kinchain.calibration.problem import Problem
 from kinchain.calibration.simulate import random_configurations, simulate_observations
+from kinchain.calibration.solver import _registration
 
 MARKERS = np.array([[0, 0, 0], [0.08, 0.0, 0.02], [0.0, 0.07, 0.01], [-0.05, -0.04, 0.03]])
 # Six datum faces of different normals (three leave a family of exact solutions on this arm);

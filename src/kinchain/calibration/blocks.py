@@ -85,7 +85,7 @@ class BlockEval:
     e: FloatArray
     w: FloatArray
     A: FloatArray | None
-    group: FloatArray
+    group: Any
     pos: FloatArray
     rot: FloatArray | None = None
 

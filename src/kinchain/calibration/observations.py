@@ -391,8 +391,10 @@ def read_observations(
                                 [num(f, col[f"{c}{k}"], lineno, f"marker {k}") * lf_(f"{c}{k}") for c in "xyz"]
                             )
                         sk = col.get(f"sigma_pos{k}")
-                        given = sk is not None and f[sk] != ""
-                        sg.append(num(f, sk, lineno, "sigma") * lf_(f"sigma_pos{k}") if given else sigma)
+                        if sk is not None and f[sk] != "":
+                            sg.append(num(f, sk, lineno, "sigma") * lf_(f"sigma_pos{k}"))
+                        else:
+                            sg.append(sigma)
                     P.append(pts)
                     S.append(sg)
                     ln.append(lineno)

@@ -114,7 +114,7 @@ def plan_poses(
 
 
 def choose_units(
-    G: FloatArray, k: int, index: str = "O1", rows_per_unit: int = 1, exchange_passes: int = 2
+    G: Any, k: int, index: str = "O1", rows_per_unit: int = 1, exchange_passes: int = 2
 ) -> list[int]:
     """The greedy + exchange choice of `k` of the K units whose information matrices
     ``G_u = B_uᵀ B_u`` (K, p, p) are given (B_u: the unit's rows of the scaled calibration
@@ -186,7 +186,7 @@ def plan_observations(robot: Any, candidates: Any, k: int, *, register: bool = F
     )
     free = np.flatnonzero(ident.mask())
     Bs = Aw[:, free] / ident.scale[free]
-    G = np.zeros((problem.n_units, len(free), len(free)))
+    G: Any = np.zeros((problem.n_units, len(free), len(free)))
     np.add.at(G, stack.group, np.einsum("mi,mj->mij", Bs, Bs))
     k = int(k)
     n = data_rows(candidates)

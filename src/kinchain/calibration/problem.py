@@ -28,7 +28,7 @@ class Problem:
         self.model_names = model.param_names()
         self.N = len(self.model_names)
         extra: list[str] = []
-        self.cols: list[FloatArray] = []
+        self.cols: list[Any] = []
         for b in blocks:
             ex = b.extra_names()
             clash = sorted(set(ex) & set(extra))
@@ -104,8 +104,8 @@ class _Stack:
     e: FloatArray
     w: FloatArray
     A: FloatArray | None
-    group: FloatArray
-    dims: FloatArray
+    group: Any
+    dims: Any
     evals: list[BlockEval]
 
     def unit_norms(self) -> FloatArray:

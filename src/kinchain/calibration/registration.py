@@ -38,6 +38,7 @@ import numpy as np
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel
+from kinchain.lie.so3 import _exp as _so3_exp
 from kinchain.lie.so3 import normalize
 
 __all__ = ["Registration", "register", "register_planes"]
@@ -242,8 +243,8 @@ def register_planes(model: KinematicModel, q: FloatArray, normals: FloatArray, o
     ``nᵢᵀ (R_X p₀ᵢ + t_X) = cᵢ`` with ``p₀ᵢ`` the model's tool point in {0}: linear in the 12
     numbers of ``(R_X, t_X)`` when R_X is treated as a general matrix (``nᵢᵀ R p = (p ⊗ n)ᵀ
     vec R``). One least-squares solve, the nearest rotation (SVD), then t_X again by least
-    squares with R_X fixed. Needs the normals to span 3-D and 12 independent contacts; the tool
-    point is the model's (the iterative fit refines it).
+    squares with R_X fixed, then Gauss-Newton steps on the rigid motion. Needs the normals to
+    span 3-D and 12 independent contacts; the tool point is the model's (the fit refines it).
     """
     q = np.asarray(q, dtype=float)
     n = np.asarray(normals, dtype=float)
@@ -260,6 +261,17 @@ def register_planes(model: KinematicModel, q: FloatArray, normals: FloatArray, o
         raise KinchainError("the plane contacts do not determine the measurement frame (rank < 12)")
     R = normalize(sol[:9].reshape(3, 3))
     t = np.linalg.lstsq(n, c - np.einsum("mi,ij,mj->m", n, R, p0), rcond=None)[0]
+    # The lifted solve ignores that R is a rotation; a few Gauss-Newton steps on the rigid
+    # motion itself (R ← exp([ω]) R, t ← t + δt; ∂(nᵀ R p)/∂ω = ((R p) × n)ᵀ) polish it.
+    for _ in range(20):
+        Rp = p0 @ R.T
+        r = c - np.einsum("mi,mi->m", n, Rp + t)
+        J = np.concatenate([np.cross(Rp, n), n], axis=1)
+        d = np.linalg.lstsq(J, r, rcond=None)[0]
+        R = _so3_exp(d[:3]) @ R
+        t = t + d[3:]
+        if np.linalg.norm(d) < 1e-14:
+            break
     X = np.eye(4)
     X[:3, :3], X[:3, 3] = R, t
     reg = model.replace(base=X)

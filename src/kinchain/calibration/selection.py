@@ -118,7 +118,7 @@ def cross_validate(
     k = int(k)
     if not 2 <= k <= n:
         raise KinchainError(f"expected 2 <= k <= {n} (the number of poses), got {k}")
-    options = {**options, "checks": False, "callback": None}
+    options = {**options, "checks": False, "callback": None}  # (any calibrate keywords)
     sq_p: list[FloatArray] = []
     sq_r: list[FloatArray] = []
     folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
@@ -155,7 +155,8 @@ def estimated_noise(nominal: KinematicModel, meas: Any, options: dict[str, Any])
     want_rot = meas.rotation is not None and meas.sigma_rot is None and options.get("sigma_rot") is None
     if not (want_pos or want_rot):
         return {}
-    res = calibrate(nominal, meas, **{**options, "level": "offsets", "checks": False, "callback": None})
+    opts: dict[str, Any] = {**options, "level": "offsets", "checks": False, "callback": None}
+    res = calibrate(nominal, meas, **opts)
     n_est = sum(1 for p in res.parameters if p["status"] == "estimated")
     r = 3 if meas.rotation is None or options.get("position_only") else 6
     dof = max(meas.n_poses * r - n_est, 1)

@@ -153,13 +153,13 @@ class _Solution:
     reason: str
     iterations: int
     history: list[IterationRecord]
-    free: FloatArray
+    free: Any
     cov: FloatArray
     stderr: FloatArray
     sigma_hat: float | None
     unit_weights: FloatArray
     threshold: float
-    outlier_mask: FloatArray
+    outlier_mask: Any
 
 
 def _analyse(
@@ -593,7 +593,7 @@ def calibrate(
         if not isinstance(measurements, Measurements):
             raise KinchainError("`position_only` applies to pose tables; observation rows are points already")
         measurements = measurements.position_only()
-        holdout = None if holdout is None else holdout.position_only()
+        holdout = None if holdout is None else holdout.position_only()  # type: ignore[union-attr]
     blocks = blocks_of(measurements, sigma_pos, sigma_rot)
     for b in blocks:
         q = b.configurations()
@@ -749,7 +749,7 @@ def calibrate(
         status[nm] = f"held ({level} level)"
     for nm in selection:
         status[nm] = "held (selection)"
-    se = {names[j]: float(sol.stderr[k]) for k, j in enumerate(sol.free)}
+    se: dict[str, float | None] = {names[j]: float(sol.stderr[k]) for k, j in enumerate(sol.free)}
     extra0 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, states0, strict=True)] or [np.zeros(0)])
     extra1 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, sol.states, strict=True)] or [np.zeros(0)])
     params = _parameter_table(nominal, model, names, se, status, extra0, extra1)
@@ -860,7 +860,7 @@ def _sigma_warning(problem: Problem, stack: _Stack, stats: ErrorStats, sigma_hat
     )
 
 
-def _unit_subset(problem: Problem, units: FloatArray, model: KinematicModel, states: list[Any]) -> _Stack:
+def _unit_subset(problem: Problem, units: Any, model: KinematicModel, states: list[Any]) -> _Stack:
     """The stack of the units `units` (global unit indices) only, for statistics."""
     subs, sub_states = [], []
     start = 0

@@ -258,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
     fit_idx, ho_idx = split_holdout(data_rows(data), args.holdout, args.seed)
     if len(fit_idx) == 0:
         raise KinchainError(
-            f"--holdout {args.holdout} leaves none of the {data_rows(data)} rows to fit"
+            f"--holdout {args.holdout} leaves none of the {data_rows(data)} {'rows' if is_obs else 'poses'} to fit"
         )
     fit = data_subset(data, fit_idx)
     holdout = data_subset(data, ho_idx) if len(ho_idx) else None

@@ -217,8 +217,8 @@ def analytic_from_world(
         ang, singular = coords.euler_from_matrix(R, s, return_gimbal_lock=True)
         E = euler_rate_matrix(ang, s)
         E = np.where(singular[..., None, None], np.eye(3), E)
-        phi = np.linalg.solve(E, w)
-        phi = np.where(singular[..., None, None], np.nan, phi)
+        phi = np.asarray(np.linalg.solve(E, w), dtype=float)
+        phi = np.asarray(np.where(singular[..., None, None], np.nan, phi), dtype=float)
     else:  # checked by the caller
         raise KinchainError(f"unknown representation {rep!r}")
     return np.concatenate([phi, v], axis=-2).astype(Jw.dtype, copy=False), np.asarray(singular)

@@ -258,7 +258,7 @@ def vertical_section(
         lo, hi = frame.q1_range
         parts_s, parts_h, parts_v = [], [], []
         for sign, target in ((1.0, azimuth), (-1.0, azimuth + np.pi)):
-            ok = _turnable(Q[:, 0], _wrap(target - phi), lo, hi)
+            ok = np.asarray(_turnable(Q[:, 0], _wrap(target - phi), lo, hi), dtype=bool)
             parts_s.append(sign * r[ok])
             parts_h.append(h[ok])
             if v is not None:
