@@ -95,10 +95,22 @@ class IKResult:
         return float(np.mean(self.success)) if self.success.size else 1.0
 
 
+#: What the solver reads of a `Chain`. `Chain.ik` calls `solve_ik`, so this module sits below
+#: kinchain.kinematics.chain and checks a chain by its interface instead of importing the class.
+_CHAIN_INTERFACE = ("screws", "frame_homes", "frame_index", "fk", "jacobian", "subchain", "dof",
+                    "coordinate_limits", "_cache")
+
+
+def _check_chain(chain: Any) -> None:
+    if isinstance(chain, type) or not all(hasattr(chain, a) for a in _CHAIN_INTERFACE):
+        raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
+
+
 def seed_range(chain: Chain) -> tuple[FloatArray, FloatArray]:
     """Lower and upper bounds (dof,) from which random seeds are drawn: the coordinate limits
     where finite; ±π rad (revolute) or ±0.5 m (prismatic) where unbounded; a range of 2π rad
     or 1 m next to a single finite limit."""
+    _check_chain(chain)
     rev = _revolute(chain)
     width = np.where(rev, 2 * math.pi, 1.0)
     l0, l1 = _bounds(chain)
@@ -540,10 +552,7 @@ def solve_ik(
     >>> bool(r.success), bool(np.allclose(ur5.fk(r.q), T, atol=1e-9))
     (True, True)
     """
-    from kinchain.kinematics.chain import Chain
-
-    if not isinstance(chain, Chain):
-        raise KinchainError(f"expected `chain` to be a Chain, got {type(chain).__name__}")
+    _check_chain(chain)
     for nm, v in (("tol_position", tol_position), ("tol_rotation", tol_rotation)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise KinchainError(f"expected `{nm}` to be a positive number, got {v!r}")
