@@ -60,3 +60,46 @@ def test_kinchain_dh_prints_the_beta_table(tmp_path, capsys):
     assert out.read_text() == path.read_text()
     assert main(["dh", str(path), "--convention", "standard"]) == 2
     assert "standard convention cannot hold" in capsys.readouterr().err
+
+
+def test_a_beta_table_names_its_frames_as_every_dh_table():
+    """One frame naming for DH-like tables (issue 21 item 4): frame0 at T_s0, frame1..frame<n>,
+    tool, whether the table has a β column or not, with fk_all equal to the table's own."""
+    true, _ = perturb("ur5", seed=3)
+    assert not np.array_equal(true.base, np.eye(4))  # so that frame0 ≠ {s} is tested
+    beta_chain = loads_description(dumps_description(true))
+    plain = true.replace(beta=np.zeros(6), hayati=(False,) * 6)
+    plain_chain = loads_description(dumps_description(plain)).to_chain()
+    assert beta_chain.frame_names == plain_chain.frame_names == (
+        "frame0", "frame1", "frame2", "frame3", "frame4", "frame5", "frame6", "tool")
+    q = np.random.default_rng(4).uniform(-3, 3, (20, 6))
+    np.testing.assert_allclose(beta_chain.fk_all(q), true.fk_all(q), atol=1e-13)
+    np.testing.assert_allclose(plain_chain.fk_all(q), plain.fk_all(q), atol=1e-13)
+    np.testing.assert_allclose(beta_chain.fk(q, frame="frame0"), np.broadcast_to(true.base, (20, 4, 4)), atol=1e-15)
+
+
+def test_the_table_as_data_is_kinematics_and_becomes_the_calibration_model():
+    """`as_model=True` gives the table (kinchain.kinematics.HayatiRobot, description needs no
+    calibration import); `kinchain.calibration.as_model` makes it the model, β rows kept."""
+    from kinchain.calibration import KinematicModel, as_model
+    from kinchain.kinematics import HayatiRobot
+
+    true, _ = perturb("ur5", seed=3)
+    table = loads_description(dumps_description(true), as_model=True)
+    assert type(table) is HayatiRobot and isinstance(true, HayatiRobot)
+    model = as_model(table)
+    assert type(model) is KinematicModel and model.param_names() == true.param_names()
+    np.testing.assert_array_equal(model.param_vector(), true.param_vector())
+    plain = loads_description(dumps_description(true.replace(beta=np.zeros(6))).replace("beta", "# b"),
+                              as_model=True)
+    assert plain.hayati == (False,) * 6 and as_model(plain).hayati_rows == []
+
+
+def test_simulate_writes_the_true_table_with_its_beta(tmp_path):
+    meas, true_path = tmp_path / "m.csv", tmp_path / "true.toml"
+    assert main(["simulate", "ur5", "-o", str(meas), "-n", "5", "--seed", "3", "--true-model", str(true_path)]) == 0
+    true = loads_description(true_path.read_text(), as_model=True)
+    assert true.hayati_rows == [3, 4] and not np.array_equal(true.base, np.eye(4))
+    chain = kinchain.load(true_path)
+    q = np.random.default_rng(2).uniform(-3, 3, (10, 6))
+    np.testing.assert_allclose(chain.fk(q), true.fk(q), atol=1e-13)

@@ -64,6 +64,7 @@ from kinchain._optional import require
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
 from kinchain.kinematics.dh import CONVENTIONS, DHRobot
+from kinchain.kinematics.hayati import HayatiRobot
 from kinchain.lie.se3 import screw_axis
 
 if sys.version_info >= (3, 11):
@@ -282,7 +283,9 @@ def _scale_translation(T: np.ndarray, factor: float) -> np.ndarray:
 def load_description(path: str | os.PathLike[str], *, as_model: bool = False) -> Any:
     """Read a description file (TOML, or YAML for ``.yaml``/``.yml``); return a `DHRobot`
     (kind "dh"; the exact `Chain` for a table with a non-zero ``beta``), or a `Chain` (kind
-    "poe"); with `as_model`, a DH file as a `kinchain.calibration.KinematicModel`. Files over
+    "poe"); with `as_model`, a DH file as the table itself, a
+    `kinchain.kinematics.hayati.HayatiRobot` (which `kinchain.calibration.as_model` turns into
+    the calibration's `KinematicModel`, β rows kept). Files over
     `MAX_DESCRIPTION_BYTES` are refused."""
     p = str(path)
     return loads_description(_read_text(p), p, fmt=description_format(p), as_model=as_model)
@@ -309,7 +312,7 @@ def loads_description(text: str, path: str = "<string>", *, fmt: str = "toml", a
     """Parse description text (see `load_description`); `path` is used in messages, `fmt` is
     ``"toml"`` or ``"yaml"``. A DH table may carry Hayati's ``beta`` per joint (modified
     convention): it then loads as the exact `Chain` (a `DHRobot` when every β is 0), or with
-    `as_model` as the `kinchain.calibration.KinematicModel` (the table as data)."""
+    `as_model` as the `kinchain.kinematics.hayati.HayatiRobot` (the table as data)."""
     if len(text) > MAX_DESCRIPTION_BYTES:
         raise DescriptionError(f"{path}: larger than the limit of {MAX_DESCRIPTION_BYTES} bytes")
     if fmt == "toml":
@@ -412,22 +415,18 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
         # Hayati's β (a calibrated table): T = Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ)
         if conv != "modified":
             raise DescriptionError(f"{_where(path, field='convention')}: a 'beta' column needs \"modified\"")
-        from kinchain.calibration.model import KinematicModel
-
-        model = KinematicModel(a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), beta=beta,
-                               d=np.array(cols["d"]), theta=np.array(cols["theta"]),
-                               hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
-                               joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name)
+        table = HayatiRobot(a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), beta=beta,
+                            d=np.array(cols["d"]), theta=np.array(cols["theta"]),
+                            hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
+                            joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name)
         if as_model:
-            return model
-        return model.to_robot()  # a DHRobot when every β is 0, else the exact Chain
+            return table
+        return table.to_robot()  # a DHRobot when every β is 0, else the exact Chain
     if as_model:
-        from kinchain.calibration.model import KinematicModel
-
-        return KinematicModel.from_dh(DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]),
-                                              d=np.array(cols["d"]), theta=np.array(cols["theta"]),
-                                              joint_types=tuple(types), joint_names=tuple(names), limits=lim,
-                                              base=base, tool=tool, name=name), hayati=False)
+        return HayatiRobot.from_dh(DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]),
+                                           d=np.array(cols["d"]), theta=np.array(cols["theta"]),
+                                           joint_types=tuple(types), joint_names=tuple(names), limits=lim,
+                                           base=base, tool=tool, name=name), hayati=False)
     return DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), d=np.array(cols["d"]),
                    theta=np.array(cols["theta"]),
                    joint_types=tuple(types), joint_names=tuple(names), limits=lim,
@@ -603,7 +602,7 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
     """The fields of a description (top level, then one list per joint), in writing order."""
     top: list[tuple[str, Value]] = []
     joints: list[list[tuple[str, Value]]] = []
-    if hasattr(robot, "beta") and hasattr(robot, "hayati"):  # a calibration KinematicModel
+    if isinstance(robot, HayatiRobot):  # a table with β (a calibration KinematicModel too)
         top += [("kind", "dh"), ("name", robot.name), ("convention", "modified")]
         for key in ("base", "tool"):
             if not np.array_equal(getattr(robot, key), np.eye(4)):
@@ -654,7 +653,9 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
                 j.append(("limits", robot.limits[i].tolist()))
             joints.append(j)
     else:
-        raise KinchainError(f"expected a Chain or DHRobot (or a KinematicModel), got {type(robot).__name__}")
+        raise KinchainError(
+            f"expected a Chain or DHRobot (or a HayatiRobot, e.g. a KinematicModel), got {type(robot).__name__}"
+        )
     return top, joints
 
 

@@ -25,16 +25,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from kinchain._validation import FloatArray, KinchainError, check_array, check_transform, readonly_array
-from kinchain.kinematics.chain import JOINT_TYPES, Chain
+from kinchain._validation import FloatArray, KinchainError
+from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.derive import derive_dh, standard_to_modified
-from kinchain.kinematics.dh import DHRobot, compose, compose_all
-from kinchain.lie.se3 import _adjoint, _exp
+from kinchain.kinematics.dh import DHRobot
+from kinchain.kinematics.hayati import HayatiRobot
+from kinchain.lie.se3 import _exp
 
 __all__ = [
     "DEFAULT_HAYATI_THRESHOLD",
@@ -49,12 +50,18 @@ DEFAULT_HAYATI_THRESHOLD = math.radians(10.0)
 #: Components of a base or tool correction, in the order of ``ξ = [ω; v]``.
 FRAME_PARAMS = ("rx", "ry", "rz", "x", "y", "z")
 _JOINT_PARAMS = ("a", "alpha", "beta", "d", "theta")
+#: The fields of the table (`HayatiRobot`'s), in order.
+_GEOMETRY = tuple(f.name for f in fields(HayatiRobot))
 
 
 
 @dataclass(frozen=True, eq=False)
-class KinematicModel:
-    """A serial arm in modified DH with optional Hayati β per row, plus base and tool.
+class KinematicModel(HayatiRobot):
+    """A serial arm in modified DH with optional Hayati β per row, plus base and tool, as the
+    calibration parameterises it.
+
+    The geometry (the table, `fk`, `fk_all`, `link_transforms`, `to_chain`, `to_dhrobot`,
+    `to_robot`) is `kinchain.kinematics.hayati.HayatiRobot`'s; this adds the parameters.
 
     Attributes
     ----------
@@ -66,54 +73,11 @@ class KinematicModel:
         Rows whose β is a parameter (β of the other rows stays 0).
     joint_types, joint_names, limits, base (T_s0), tool (T_nb), name
         As in `kinchain.DHRobot`.
+    parallel_threshold : float
+        Hayati rows with ``|sin α_{i-1}| < sin(parallel_threshold)`` hold their ``d``.
     """
 
-    a: FloatArray
-    alpha: FloatArray
-    beta: FloatArray
-    d: FloatArray
-    theta: FloatArray
-    hayati: tuple[bool, ...]
-    joint_types: tuple[str, ...]
-    joint_names: tuple[str, ...]
-    limits: FloatArray | None = None
-    base: FloatArray = field(default_factory=lambda: np.eye(4))
-    tool: FloatArray = field(default_factory=lambda: np.eye(4))
-    name: str = "arm"
     parallel_threshold: float = DEFAULT_HAYATI_THRESHOLD
-
-    def __post_init__(self) -> None:
-        n = None
-        for key in ("a", "alpha", "beta", "d", "theta"):
-            v = check_array(getattr(self, key), key, (None,))
-            if v.ndim != 1 or (n is not None and v.shape[0] != n):
-                raise KinchainError(
-                    f"expected `{key}` with shape ({n if n is not None else 'n'},), got {v.shape}"
-                )
-            n = v.shape[0]
-            object.__setattr__(self, key, readonly_array(v))
-        assert n is not None
-        if len(self.hayati) != n:
-            raise KinchainError(f"expected {n} entries in `hayati`, got {len(self.hayati)}")
-        object.__setattr__(self, "hayati", tuple(bool(h) for h in self.hayati))
-        bad = [i + 1 for i in range(n) if not self.hayati[i] and self.beta[i] != 0.0]
-        if bad:
-            raise KinchainError(f"rows {bad} have a non-zero beta but are not Hayati rows")
-        if len(self.joint_types) != n or any(t not in JOINT_TYPES for t in self.joint_types):
-            raise KinchainError(
-                f"expected `joint_types` to be {n} of {JOINT_TYPES}, got {list(self.joint_types)}"
-            )
-        if len(self.joint_names) != n:
-            raise KinchainError(f"expected {n} `joint_names`, got {list(self.joint_names)}")
-        if self.limits is not None:
-            object.__setattr__(
-                self, "limits", readonly_array(check_array(self.limits, "limits", (2,), finite=False))
-            )
-        for key in ("base", "tool"):
-            T = check_transform(getattr(self, key), key)
-            if T.shape != (4, 4):
-                raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
-            object.__setattr__(self, key, readonly_array(T))
 
     def __repr__(self) -> str:
         kinds = "".join("R" if t == "revolute" else "P" for t in self.joint_types)
@@ -148,37 +112,14 @@ class KinematicModel:
                 raise KinchainError(
                     f"expected `hayati` to be 'auto', a bool or {n} bools, got {hayati!r}"
                 )
-            flags = tuple(
+            hayati = tuple(
                 i > 0 and abs(math.sin(float(robot.alpha[i]))) < math.sin(threshold)
                 for i in range(n)
             )
-        elif isinstance(hayati, (bool, np.bool_)):
-            flags = (bool(hayati),) * n
-        else:
-            flags = tuple(bool(h) for h in hayati)
-            if len(flags) != n:
-                raise KinchainError(f"expected {n} entries in `hayati`, got {len(flags)}")
-        return cls(
-            a=robot.a,
-            alpha=robot.alpha,
-            beta=np.zeros(n),
-            d=robot.d,
-            theta=robot.theta,
-            hayati=flags,
-            joint_types=robot.joint_types,
-            joint_names=robot.joint_names,
-            limits=robot.limits,
-            base=robot.base,
-            tool=robot.tool,
-            name=robot.name,
-            parallel_threshold=threshold,
-        )
+        table = HayatiRobot.from_dh(robot, hayati=hayati)
+        return cls(**{f: getattr(table, f) for f in _GEOMETRY}, parallel_threshold=threshold)
 
     # ------------------------------------------------------------------ properties
-    @property
-    def dof(self) -> int:
-        return int(self.a.shape[0])
-
     @property
     def hayati_d_rows(self) -> list[int]:
         """1-based Hayati rows whose axes are nearly parallel (``|sin α_{i-1}| < sin(threshold)``):
@@ -189,11 +130,6 @@ class KinematicModel:
             for i in range(self.dof)
             if self.hayati[i] and abs(math.sin(float(self.alpha[i]))) < lim
         ]
-
-    @property
-    def hayati_rows(self) -> list[int]:
-        """1-based rows that carry Hayati's β."""
-        return [i + 1 for i, h in enumerate(self.hayati) if h]
 
     def param_names(self) -> list[str]:
         """Names of every parameter, in the order of `param_vector` (base, tool, rows)."""
@@ -235,113 +171,9 @@ class KinematicModel:
         return self.replace(base=base, tool=tool, **cols)
 
     def replace(self, **changes: Any) -> KinematicModel:
-        fields = {
-            f: getattr(self, f)
-            for f in (
-                "a",
-                "alpha",
-                "beta",
-                "d",
-                "theta",
-                "hayati",
-                "joint_types",
-                "joint_names",
-                "limits",
-                "base",
-                "tool",
-                "name",
-                "parallel_threshold",
-            )
-        }
+        fields = {f: getattr(self, f) for f in (*_GEOMETRY, "parallel_threshold")}
         fields.update(changes)
         return KinematicModel(**fields)
-
-    # ------------------------------------------------------------------ kinematics
-    def link_transforms(self, q: Any) -> FloatArray:
-        """``T_{i-1,i}(q_i)`` of every row, shape (..., n, 4, 4)."""
-        q = check_array(q, "q", (self.dof,))
-        prism = np.array([t == "prismatic" for t in self.joint_types])
-        phi = self.theta + np.where(prism, 0.0, q)
-        d = self.d + np.where(prism, q, 0.0)
-        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
-        cb, sb = np.cos(self.beta), np.sin(self.beta)
-        c, s = np.cos(phi), np.sin(phi)
-        shape = phi.shape
-        ca, sa, cb, sb = (np.broadcast_to(x, shape) for x in (ca, sa, cb, sb))
-        a = np.broadcast_to(self.a, shape)
-        # Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ), multiplied out.
-        T = np.zeros((*shape, 4, 4))
-        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = cb * c, -cb * s, sb, a + sb * d
-        T[..., 1, 0] = sa * sb * c + ca * s
-        T[..., 1, 1] = -sa * sb * s + ca * c
-        T[..., 1, 2] = -sa * cb
-        T[..., 1, 3] = -sa * cb * d
-        T[..., 2, 0] = -ca * sb * c + sa * s
-        T[..., 2, 1] = ca * sb * s + sa * c
-        T[..., 2, 2] = ca * cb
-        T[..., 2, 3] = ca * cb * d
-        T[..., 3, 3] = 1.0
-        return T
-
-    def fk(self, q: Any) -> FloatArray:
-        """``T_sb(q)``, shape (..., 4, 4)."""
-        return compose(self.base, self.link_transforms(q), self.tool)
-
-    def fk_all(self, q: Any) -> FloatArray:
-        """Poses of frames {0}, {1}, …, {n} and the tool {b}: (..., n + 2, 4, 4)."""
-        return compose_all(self.base, self.link_transforms(q), self.tool)
-
-    # ------------------------------------------------------------------ export
-    @property
-    def is_plain_dh(self) -> bool:
-        """True when every β is exactly 0 (the model is a modified DH table)."""
-        return bool(np.all(self.beta == 0.0))
-
-    def to_dhrobot(self) -> DHRobot:
-        """The modified-DH `DHRobot` (only when every β is 0)."""
-        if not self.is_plain_dh:
-            raise KinchainError(
-                f"rows {[i + 1 for i in range(self.dof) if self.beta[i] != 0]} have a Hayati beta; "
-                "a DH table cannot hold it (use to_chain())"
-            )
-        return DHRobot(
-            "modified",
-            a=self.a,
-            alpha=self.alpha,
-            d=self.d,
-            theta=self.theta,
-            joint_types=self.joint_types,
-            joint_names=self.joint_names,
-            limits=self.limits,
-            base=self.base,
-            tool=self.tool,
-            name=self.name,
-        )
-
-    def to_chain(self) -> Chain:
-        """The exact PoE `Chain`: joint i moves about/along ẑ of frame {i}."""
-        homes = self.fk_all(np.zeros(self.dof))
-        S = np.empty((self.dof, 6))
-        for i, t in enumerate(self.joint_types):
-            unit = (
-                np.array([0, 0, 1.0, 0, 0, 0])
-                if t == "revolute"
-                else np.array([0, 0, 0, 0, 0, 1.0])
-            )
-            S[i] = _adjoint(homes[i + 1]) @ unit
-        return Chain.from_poe(
-            S,
-            homes[-1],
-            joint_types=self.joint_types,
-            joint_names=self.joint_names,
-            limits=self.limits,
-            link_homes=homes[1:-1],
-            name=self.name,
-        )
-
-    def to_robot(self) -> DHRobot | Chain:
-        """A `DHRobot` when every β is 0, otherwise the exact PoE `Chain`."""
-        return self.to_dhrobot() if self.is_plain_dh else self.to_chain()
 
 
 def check_joint_count(source: str, n: int, model: KinematicModel) -> None:
@@ -357,12 +189,16 @@ def as_model(
     hayati: bool | Sequence[bool] | str = "auto",
     threshold: float = DEFAULT_HAYATI_THRESHOLD,
 ) -> KinematicModel:
-    """A `KinematicModel` from a `KinematicModel`, `DHRobot`, `Chain`, built-in name or file.
+    """A `KinematicModel` from a `KinematicModel`, `HayatiRobot` (a table with β, as a calibrated
+    description loads with ``as_model=True``), `DHRobot`, `Chain`, built-in name or file.
 
-    A `Chain` (PoE, URDF) is turned into modified DH by ``kinchain.kinematics.derive``.
+    A `Chain` (PoE, URDF) is turned into modified DH by ``kinchain.kinematics.derive``; a
+    `HayatiRobot` keeps its table and its β rows.
     """
     if isinstance(robot, KinematicModel):
         return robot
+    if isinstance(robot, HayatiRobot):
+        return KinematicModel(**{f: getattr(robot, f) for f in _GEOMETRY})
     if isinstance(robot, (str,)) or hasattr(robot, "__fspath__"):
         from kinchain.loader import load_model
 

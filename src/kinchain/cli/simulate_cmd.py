@@ -146,9 +146,10 @@ def run(args: argparse.Namespace) -> int:
         f"{args.angle_dev} deg, offsets {args.offset_dev} deg; noise sigma_pos {args.sigma_pos} m, "
         f"sigma_rot {args.sigma_rot} rad; {args.outliers} outlier rows"
     )
-    # rendered before anything is written (a YAML file needs PyYAML)
+    # rendered before anything is written (a YAML file needs PyYAML); the table itself (modified
+    # DH, a beta column on the Hayati rows), exact, whatever its base
     true_text = (
-        dumps_description(true.to_robot(), description_format(args.true_model))
+        dumps_description(true, description_format(args.true_model))
         if args.true_model
         else None
     )

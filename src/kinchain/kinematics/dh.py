@@ -124,28 +124,10 @@ class DHRobot:
         return compose_all(self.base, dh_link_transforms(self, q), self.tool)
 
     def to_chain(self) -> Chain:
-        """The exact PoE `Chain` of this table (screws, home poses of frames {0}..{n}, tool).
-
-        Modified DH: joint i moves about/along ``ẑ_i`` of frame {i}, so
-        ``S_i = [Ad_{T_s0 T_0i(0)}] ẑ``; standard DH: about/along ``ẑ_{i-1}``, so
-        ``S_i = [Ad_{T_s0 T_0,i-1(0)}] ẑ`` (ẑ the unit rotation or translation screw).
-        """
-        homes = self.fk_all(np.zeros(self.dof))
-        S = np.empty((self.dof, 6))
-        for i, t in enumerate(self.joint_types):
-            frame = homes[i + 1] if self.convention == "modified" else homes[i]
-            unit = _Z_ROT if t == "revolute" else _Z_TRANS
-            S[i] = _adjoint(frame) @ unit
-        return Chain(
-            screws=S,
-            frame_homes=homes,
-            frame_joints=(0, *range(1, self.dof + 1), self.dof),
-            frame_names=("frame0", *[f"frame{i + 1}" for i in range(self.dof)], "tool"),
-            joint_names=self.joint_names,
-            joint_types=self.joint_types,
-            limits=self.limits,
-            name=self.name,
-        )
+        """The exact PoE `Chain` of this table (screws, home poses of frames {0}..{n}, tool;
+        see `dh_chain`)."""
+        return dh_chain(self.fk_all(np.zeros(self.dof)), self.convention, self.joint_types, self.joint_names,
+                        self.limits, self.name)
 
     def __repr__(self) -> str:
         """The table as text (m, rad): one row per joint, the joint variable marked, limits,
@@ -221,6 +203,39 @@ def dh_link_transforms(robot: DHRobot, q: ArrayLike) -> FloatArray:
         T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = sa, ca, d
     T[..., 3, 3] = 1.0
     return T
+
+
+def dh_chain(
+    homes: FloatArray,
+    convention: str,
+    joint_types: tuple[str, ...],
+    joint_names: tuple[str, ...],
+    limits: FloatArray | None,
+    name: str,
+) -> Chain:
+    """The exact PoE `Chain` of a DH-like table from the home poses (n + 2, 4, 4) of its frames
+    {0}, {1}, …, {n} and the tool; shared by every DH-like model, so that all of them name their
+    frames alike: ``frame0`` (at ``T_s0``), ``frame1`` … ``frame<n>``, ``tool``.
+
+    Modified DH: joint i moves about/along ``ẑ_i`` of frame {i}, so
+    ``S_i = [Ad_{T_s0 T_0i(0)}] ẑ``; standard DH: about/along ``ẑ_{i-1}``, so
+    ``S_i = [Ad_{T_s0 T_0,i-1(0)}] ẑ`` (ẑ the unit rotation or translation screw). No input
+    checks beyond the `Chain`'s own (internal)."""
+    n = len(joint_types)
+    S = np.empty((n, 6))
+    for i, t in enumerate(joint_types):
+        frame = homes[i + 1] if convention == "modified" else homes[i]
+        S[i] = _adjoint(frame) @ (_Z_ROT if t == "revolute" else _Z_TRANS)
+    return Chain(
+        screws=S,
+        frame_homes=homes,
+        frame_joints=(0, *range(1, n + 1), n),
+        frame_names=("frame0", *[f"frame{i + 1}" for i in range(n)], "tool"),
+        joint_names=joint_names,
+        joint_types=joint_types,
+        limits=limits,
+        name=name,
+    )
 
 
 def compose(base: FloatArray, links: FloatArray, tool: FloatArray) -> FloatArray:

@@ -1,0 +1,211 @@
+"""Modified DH tables with Hayati's β: the geometry of a calibrated serial arm.
+
+Each joint i (row i of a modified, Craig, DH table) has the link transform::
+
+    T_{i-1,i}(q_i) = Rot(x, α_{i-1}) Trans(x, a_{i-1}) Rot(y, β_i) Trans(z, d_i) Rot(z, φ_i)
+
+with ``φ_i = θ_i + q_i`` for a revolute joint (θ_i is the encoder offset) and ``d_i + q_i`` in
+place of ``d_i`` for a prismatic one. ``β_i = 0`` is plain modified DH (Craig 1986, eq. 3.6).
+Hayati's extra rotation about y (Hayati 1983; Hayati & Mirmirani 1985) keeps the parameters of
+a row continuous where consecutive joint axes are (nearly) parallel and the common normal, hence
+the DH ``d``, is ill defined. ``T_sb(q) = T_s0 T_01(q_1) ⋯ T_{n-1,n}(q_n) T_nb``. SI units.
+
+This is the table as data (what a calibrated description file holds); the calibration's
+parameterisation of it (parameter names and vector, steps) is
+`kinchain.calibration.KinematicModel`, a subclass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError, check_array, check_transform, readonly_array
+from kinchain.kinematics.chain import JOINT_TYPES, Chain
+from kinchain.kinematics.derive import standard_to_modified
+from kinchain.kinematics.dh import DHRobot, compose, compose_all, dh_chain
+
+__all__ = ["HayatiRobot"]
+
+#: The fields of a `HayatiRobot`, in order (a subclass adds its own after them).
+_FIELDS = ("a", "alpha", "beta", "d", "theta", "hayati", "joint_types", "joint_names", "limits",
+           "base", "tool", "name")
+
+
+@dataclass(frozen=True, eq=False)
+class HayatiRobot:
+    """A serial arm in modified DH with Hayati's β on some rows, plus base and tool.
+
+    Attributes
+    ----------
+    a, alpha, beta, d, theta : ndarray (n,)
+        Row i: ``a_{i-1}, α_{i-1}, β_i, d_i, θ_i`` (m, rad). ``theta`` is the joint angle
+        offset of a revolute joint (the encoder correction) and the constant angle of a
+        prismatic one; ``d`` the constant offset (added to q for a prismatic joint).
+    hayati : tuple of bool (n,)
+        Rows that carry β (a ``beta`` column in a description); β of the other rows is 0.
+    joint_types, joint_names, limits, base (T_s0), tool (T_nb), name
+        As in `kinchain.DHRobot`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> arm = HayatiRobot(a=[0, 1], alpha=[0, 0], beta=[0, 0.1], d=[0, 0], theta=[0, 0],
+    ...                   hayati=(False, True), joint_types=("revolute",) * 2,
+    ...                   joint_names=("j1", "j2"))
+    >>> bool(np.allclose(arm.to_chain().fk([0.3, -0.2]), arm.fk([0.3, -0.2]), atol=1e-12))
+    True
+    """
+
+    a: FloatArray
+    alpha: FloatArray
+    beta: FloatArray
+    d: FloatArray
+    theta: FloatArray
+    hayati: tuple[bool, ...]
+    joint_types: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    limits: FloatArray | None = None
+    base: FloatArray = field(default_factory=lambda: np.eye(4))
+    tool: FloatArray = field(default_factory=lambda: np.eye(4))
+    name: str = "arm"
+
+    def __post_init__(self) -> None:
+        n = None
+        for key in ("a", "alpha", "beta", "d", "theta"):
+            v = check_array(getattr(self, key), key, (None,))
+            if v.ndim != 1 or (n is not None and v.shape[0] != n):
+                raise KinchainError(
+                    f"expected `{key}` with shape ({n if n is not None else 'n'},), got {v.shape}"
+                )
+            n = v.shape[0]
+            object.__setattr__(self, key, readonly_array(v))
+        assert n is not None
+        if len(self.hayati) != n:
+            raise KinchainError(f"expected {n} entries in `hayati`, got {len(self.hayati)}")
+        object.__setattr__(self, "hayati", tuple(bool(h) for h in self.hayati))
+        bad = [i + 1 for i in range(n) if not self.hayati[i] and self.beta[i] != 0.0]
+        if bad:
+            raise KinchainError(f"rows {bad} have a non-zero beta but are not Hayati rows")
+        if len(self.joint_types) != n or any(t not in JOINT_TYPES for t in self.joint_types):
+            raise KinchainError(
+                f"expected `joint_types` to be {n} of {JOINT_TYPES}, got {list(self.joint_types)}"
+            )
+        if len(self.joint_names) != n:
+            raise KinchainError(f"expected {n} `joint_names`, got {list(self.joint_names)}")
+        if self.limits is not None:
+            object.__setattr__(
+                self, "limits", readonly_array(check_array(self.limits, "limits", (2,), finite=False))
+            )
+        for key in ("base", "tool"):
+            T = check_transform(getattr(self, key), key)
+            if T.shape != (4, 4):
+                raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
+            object.__setattr__(self, key, readonly_array(T))
+
+    def __repr__(self) -> str:
+        kinds = "".join("R" if t == "revolute" else "P" for t in self.joint_types)
+        hay = f", Hayati rows {self.hayati_rows}" if self.hayati_rows else ""
+        return f"HayatiRobot({self.name!r}, {kinds}, modified DH{hay})"
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_dh(cls, robot: DHRobot, *, hayati: bool | Sequence[bool] = False) -> HayatiRobot:
+        """The table of a DH `robot` (a standard table is converted first, exactly, by
+        `kinchain.kinematics.derive.standard_to_modified`) with β = 0, carried by the rows
+        `hayati` (True/False for all rows, or one bool per row)."""
+        if not isinstance(robot, DHRobot):
+            raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
+        if robot.convention != "modified":
+            robot = standard_to_modified(robot)
+        n = robot.dof
+        if isinstance(hayati, (bool, np.bool_)):
+            flags = (bool(hayati),) * n
+        else:
+            flags = tuple(bool(h) for h in hayati)
+            if len(flags) != n:
+                raise KinchainError(f"expected {n} entries in `hayati`, got {len(flags)}")
+        return cls(a=robot.a, alpha=robot.alpha, beta=np.zeros(n), d=robot.d, theta=robot.theta,
+                   hayati=flags, joint_types=robot.joint_types, joint_names=robot.joint_names,
+                   limits=robot.limits, base=robot.base, tool=robot.tool, name=robot.name)
+
+    def replace(self, **changes: Any) -> HayatiRobot:
+        """A copy with some fields changed (e.g. ``robot.replace(tool=T)``)."""
+        fields = {f: getattr(self, f) for f in _FIELDS}
+        fields.update(changes)
+        return HayatiRobot(**fields)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dof(self) -> int:
+        return int(self.a.shape[0])
+
+    @property
+    def hayati_rows(self) -> list[int]:
+        """1-based rows that carry Hayati's β."""
+        return [i + 1 for i, h in enumerate(self.hayati) if h]
+
+    @property
+    def is_plain_dh(self) -> bool:
+        """True when every β is exactly 0 (the table is a modified DH table)."""
+        return bool(np.all(self.beta == 0.0))
+
+    # ------------------------------------------------------------------ kinematics
+    def link_transforms(self, q: Any) -> FloatArray:
+        """``T_{i-1,i}(q_i)`` of every row, shape (..., n, 4, 4)."""
+        q = check_array(q, "q", (self.dof,))
+        prism = np.array([t == "prismatic" for t in self.joint_types])
+        phi = self.theta + np.where(prism, 0.0, q)
+        d = self.d + np.where(prism, q, 0.0)
+        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
+        cb, sb = np.cos(self.beta), np.sin(self.beta)
+        c, s = np.cos(phi), np.sin(phi)
+        shape = phi.shape
+        ca, sa, cb, sb = (np.broadcast_to(x, shape) for x in (ca, sa, cb, sb))
+        a = np.broadcast_to(self.a, shape)
+        # Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ), multiplied out.
+        T = np.zeros((*shape, 4, 4))
+        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = cb * c, -cb * s, sb, a + sb * d
+        T[..., 1, 0] = sa * sb * c + ca * s
+        T[..., 1, 1] = -sa * sb * s + ca * c
+        T[..., 1, 2] = -sa * cb
+        T[..., 1, 3] = -sa * cb * d
+        T[..., 2, 0] = -ca * sb * c + sa * s
+        T[..., 2, 1] = ca * sb * s + sa * c
+        T[..., 2, 2] = ca * cb
+        T[..., 2, 3] = ca * cb * d
+        T[..., 3, 3] = 1.0
+        return T
+
+    def fk(self, q: Any) -> FloatArray:
+        """``T_sb(q)``, shape (..., 4, 4)."""
+        return compose(self.base, self.link_transforms(q), self.tool)
+
+    def fk_all(self, q: Any) -> FloatArray:
+        """Poses of frames {0}, {1}, …, {n} and the tool {b}: (..., n + 2, 4, 4)."""
+        return compose_all(self.base, self.link_transforms(q), self.tool)
+
+    # ------------------------------------------------------------------ export
+    def to_dhrobot(self) -> DHRobot:
+        """The modified-DH `DHRobot` (only when every β is 0)."""
+        if not self.is_plain_dh:
+            raise KinchainError(
+                f"rows {[i + 1 for i in range(self.dof) if self.beta[i] != 0]} have a Hayati beta; "
+                "a DH table cannot hold it (use to_chain())"
+            )
+        return DHRobot("modified", a=self.a, alpha=self.alpha, d=self.d, theta=self.theta,
+                       joint_types=self.joint_types, joint_names=self.joint_names, limits=self.limits,
+                       base=self.base, tool=self.tool, name=self.name)
+
+    def to_chain(self) -> Chain:
+        """The exact PoE `Chain`: joint i moves about/along ẑ of frame {i}; its frames are those
+        of `DHRobot.to_chain` (``frame0`` at ``T_s0``, ``frame1`` … ``frame<n>``, ``tool``)."""
+        return dh_chain(self.fk_all(np.zeros(self.dof)), "modified", self.joint_types, self.joint_names,
+                        self.limits, self.name)
+
+    def to_robot(self) -> DHRobot | Chain:
+        """A `DHRobot` when every β is 0, otherwise the exact PoE `Chain`."""
+        return self.to_dhrobot() if self.is_plain_dh else self.to_chain()
