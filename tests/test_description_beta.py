@@ -103,3 +103,35 @@ def test_simulate_writes_the_true_table_with_its_beta(tmp_path):
     chain = kinchain.load(true_path)
     q = np.random.default_rng(2).uniform(-3, 3, (10, 6))
     np.testing.assert_allclose(chain.fk(q), true.fk(q), atol=1e-13)
+
+
+def test_kinchain_dh_prints_the_beta_table_in_mm_and_degrees(tmp_path, capsys):
+    """Issue 28 item 3: `kinchain dh` honours --mm/--degrees for a table with β, in every
+    format and in the -o file (which states its units and reads back to the same robot)."""
+    import json
+    import math
+
+    true, _ = perturb("ur5", seed=3)
+    path = tmp_path / "cal.toml"
+    path.write_text(dumps_description(true))
+    assert main(["dh", str(path), "--mm", "--degrees"]) == 0
+    out = capsys.readouterr().out
+    assert "a_{i-1} [mm]" in out and "β_i [deg]" in out and "translation in mm" in out
+    assert f"{true.a[2] * 1e3:.6g}" in out and f"{math.degrees(true.beta[2]):.6g}" in out
+    assert main(["dh", str(path), "--mm", "--format", "csv"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == "i,joint,type,alpha_{i-1}_rad,a_{i-1}_mm,beta_i_rad,d_i_mm,phi_i_rad,variable"
+    vals = np.array([[float(x) for x in ln.split(",")[3:8]] for ln in lines[1:]])
+    np.testing.assert_allclose(vals, np.c_[true.alpha, true.a * 1e3, true.beta, true.d * 1e3, true.theta], rtol=1e-15)
+    out_file = tmp_path / "cal_mm.yaml"
+    assert main(["dh", str(path), "--mm", "--degrees", "--format", "json", "-o", str(out_file)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["units"] == {"length": "mm", "angle": "deg"} and data["convention"] == "modified+beta"
+    np.testing.assert_allclose([r["beta"] for r in data["rows"]], np.degrees(true.beta), rtol=1e-14)
+    np.testing.assert_allclose([r["d_i"] for r in data["rows"]], true.d * 1e3, rtol=1e-14)
+    np.testing.assert_allclose(np.array(data["base"])[:3, 3], true.base[:3, 3] * 1e3, rtol=1e-14)
+    assert "length_unit: \"mm\"" in out_file.read_text() and "angle_unit: \"deg\"" in out_file.read_text()
+    back = loads_description(out_file.read_text(), fmt="yaml", as_model=True)
+    assert back.hayati == true.hayati
+    q = np.random.default_rng(5).uniform(-3, 3, (20, 6))
+    np.testing.assert_allclose(back.fk(q), true.fk(q), atol=1e-12)
