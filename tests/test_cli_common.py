@@ -84,3 +84,17 @@ def test_simulate_zero_noise_is_allowed(tmp_path: Path) -> None:
     out = tmp_path / "m.csv"
     assert main(["simulate", "planar3r", "-n", "3", "-o", str(out), "--sigma-pos", "0", "--sigma-rot", "0"]) == 0
     assert out.read_text().count("\n") >= 4
+
+
+def test_json_ready_gives_plain_data_with_null_for_non_finite() -> None:
+    import json
+
+    import numpy as np
+
+    from kinchain._jsonout import json_ready
+
+    data = {1: np.float64(np.nan), "a": np.arange(2), "t": (np.int64(3), np.float32(0.5)), "s": "x", "i": -np.inf}
+    out = json_ready(data)
+    assert out == {"1": None, "a": [0, 1], "t": [3, 0.5], "s": "x", "i": None}
+    assert type(out["t"][0]) is int and type(out["t"][1]) is float
+    assert json.loads(json.dumps(out, allow_nan=False)) == out

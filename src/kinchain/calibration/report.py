@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from kinchain._jsonout import json_ready as _clean
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.solver import CalibrationResult, ErrorStats, pose_errors
 from kinchain.lie.so3 import _log as _log3
@@ -269,21 +270,6 @@ def report_dict(
     d["output"] = output
     d["units"] = "m, rad"
     return _clean(d)
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x
 
 
 def plot_report(

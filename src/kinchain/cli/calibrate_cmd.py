@@ -365,8 +365,8 @@ def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
 
 def _run_observations(args: argparse.Namespace, nominal: Any, obs: Any) -> int:
     """Calibration from several markers, distances, planes or fixed points (one residual)."""
+    from kinchain._jsonout import json_ready as _clean
     from kinchain.calibration.general import calibrate_observations
-    from kinchain.calibration.report import _clean
     from kinchain.description import description_format, dumps_description
 
     fixed = split_names(args.fix)

@@ -43,8 +43,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kinchain._jsonout import json_ready as _clean
     from kinchain.calibration.evaluate import evaluate
-    from kinchain.calibration.report import _clean
 
     check_outputs({"--json": args.json, "--plot": args.plot}, [args.robot, args.measurements, args.covariance])
     if args.plot:
