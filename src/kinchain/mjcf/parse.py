@@ -1,8 +1,8 @@
 """Reading MuJoCo MJCF files into kinchain's robot model, safely, with line numbers.
 
-The XML layer is the URDF reader's (`kinchain.urdf.parse`): `defusedxml.sax` with document type
-declarations refused (no entities, no external references), a size limit before parsing, and
-the line of every start tag from the SAX locator. On top of it this module implements the part
+The XML layer is the one shared with the URDF reader (`kinchain._xml`): `defusedxml.sax` with
+document type declarations refused (no entities, no external references), a size limit before
+parsing, and the file and line of every start tag from the SAX locator. On top of it this module implements the part
 of MJCF that fixes the kinematic tree, with MuJoCo's semantics (the MuJoCo XML reference,
 mujoco.readthedocs.io/en/stable/XMLreference.html, and its ``mj_kinematics``):
 
@@ -38,16 +38,17 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain._xml import Node, ReadError, clip, cycles, name_list, parse_xml, read_bounded
 from kinchain.lie.se3 import from_rp
 from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
-from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
+from kinchain.urdf.parse import UrdfWarning
 
 _I3, _O3 = np.eye(3), np.zeros(3)  # rotation / translation of a pure translation / rotation
 _I3.flags.writeable = _O3.flags.writeable = False
@@ -98,50 +99,22 @@ class MjcfWarning(UrdfWarning):
     joint coupling, kept as an independent coordinate)."""
 
 
-@dataclass
-class _El:
-    """An XML element with the file it came from (includes mix files)."""
-
-    tag: str
-    attrib: dict[str, str]
-    line: int
-    source: str
-    children: list[_El] = field(default_factory=list)
-
-
-def _convert(node: _Node, source: str) -> _El:
-    root = _El(node.tag, node.attrib, node.line, source)
-    stack = [(node, root)]
-    while stack:
-        n, e = stack.pop()
-        for c in n.children:
-            ce = _El(c.tag, c.attrib, c.line, source)
-            e.children.append(ce)
-            stack.append((c, ce))
-    return root
-
-
-def _fail(el: _El | None, what: str, msg: str, source: str = "<mjcf>") -> KinchainError:
+def _fail(el: Node | None, what: str, msg: str, source: str = "<mjcf>") -> KinchainError:
     where = source if el is None else f"{el.source}:{el.line}"
-    return KinchainError(f"{where}: error: {_clip(what, 120)}: {_clip(msg, 600)}")
+    return KinchainError(f"{where}: error: {clip(what, 120)}: {clip(msg, 600)}")
 
 
-def _describe(el: _El) -> str:
+def _describe(el: Node) -> str:
     name = el.attrib.get("name")
-    return f"{el.tag} {_clip(name, 80)!r}" if name else f"<{el.tag}>"
+    return f"{el.tag} {clip(name, 80)!r}" if name else f"<{el.tag}>"
 
 
 # ------------------------------------------------------------------------------ reading
-def _read_file(path: Path, budget: list[int], max_bytes: int, el: _El | None, what: str) -> bytes:
-    if not path.exists():
-        raise _fail(el, what, f"no such file {str(path)!r}", str(path))
-    if not path.is_file():
-        raise _fail(el, what, f"{str(path)!r} is not a regular file", str(path))
+def _read_file(path: Path, budget: list[int], max_bytes: int, el: Node | None, what: str) -> bytes:
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(budget[0] + 1)
-    except OSError as exc:
-        raise _fail(el, what, f"cannot read {str(path)!r}: {exc.strerror or exc}", str(path)) from None
+        data = read_bounded(path, budget[0])
+    except ReadError as exc:
+        raise _fail(el, what, f"{str(path)!r}: {exc}", str(path)) from None
     if len(data) > budget[0]:
         where = str(path) if el is None else f"{el.source}:{el.line}"
         raise KinchainError(
@@ -152,12 +125,8 @@ def _read_file(path: Path, budget: list[int], max_bytes: int, el: _El | None, wh
     return data
 
 
-def _xml(data: bytes, source: str) -> _El:
-    try:
-        node = _parse_xml(data, source)
-    except KinchainError as exc:
-        raise KinchainError(str(exc).replace("refused in URDF", "refused in MJCF")) from None
-    return _convert(node, source)
+def _xml(data: bytes, source: str) -> Node:
+    return parse_xml(data, source, "MJCF")
 
 
 def _is_file(p: Path) -> bool:
@@ -167,13 +136,13 @@ def _is_file(p: Path) -> bool:
         return False
 
 
-def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_bytes: int) -> None:
+def _expand_includes(root: Node, main_dir: Path | None, budget: list[int], max_bytes: int) -> None:
     """Replace every ``<include>`` by the children of the included file's top element."""
     count = [0]
     top_file = None if main_dir is None else root.source
 
-    def expand(children: list[_El], depth: int, files: tuple[str, ...]) -> list[_El]:
-        out: list[_El] = []
+    def expand(children: list[Node], depth: int, files: tuple[str, ...]) -> list[Node]:
+        out: list[Node] = []
         for c in children:
             if c.tag != "include":
                 out.append(c)
@@ -191,12 +160,12 @@ def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_by
             candidates = [p] if p.is_absolute() else [main_dir / p, Path(c.source).parent / p]
             found = next((q for q in candidates if _is_file(q)), None)
             if found is None:
-                looked = " or ".join(repr(_clip(str(q), 300)) for q in dict.fromkeys(candidates))
-                raise _fail(c, what, f"included file {_clip(name, 200)!r} not found (looked for {looked})")
+                looked = " or ".join(repr(clip(str(q), 300)) for q in dict.fromkeys(candidates))
+                raise _fail(c, what, f"included file {clip(name, 200)!r} not found (looked for {looked})")
             try:
                 real = str(found.resolve())
             except (OSError, RuntimeError) as exc:  # e.g. a symlink loop
-                raise _fail(c, what, f"cannot resolve {_clip(str(found), 300)!r}: {exc}") from None
+                raise _fail(c, what, f"cannot resolve {clip(str(found), 300)!r}: {exc}") from None
             if real in files:
                 loop = " -> ".join(Path(f).name for f in (*files, real))
                 raise _fail(c, what, f"include loop: {loop}")
@@ -209,7 +178,7 @@ def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_by
             out.extend(expand(sub.children, depth + 1, (*files, real)))
         return out
 
-    pending: list[tuple[_El, int, tuple[str, ...]]] = []
+    pending: list[tuple[Node, int, tuple[str, ...]]] = []
     start = (str(Path(top_file).resolve()),) if top_file else ()
     root.children = expand(root.children, 0, start)
     while pending:
@@ -219,13 +188,13 @@ def _expand_includes(root: _El, main_dir: Path | None, budget: list[int], max_by
 
 
 # ------------------------------------------------------------------------------ numbers
-def _floats(el: _El, attr: str, text: str, n: int | tuple[int, int], what: str) -> tuple[float, ...]:
+def _floats(el: Node, attr: str, text: str, n: int | tuple[int, int], what: str) -> tuple[float, ...]:
     lo, hi = (n, n) if isinstance(n, int) else n
     parts = text.split(maxsplit=hi)
     if not lo <= len(parts) <= hi:
         got = str(len(parts)) if len(parts) <= hi else "more"
         want = str(lo) if lo == hi else f"{lo} to {hi}"
-        raise _fail(el, what, f'{attr}="{_clip(text, 80)}": expected {want} numbers, got {got}')
+        raise _fail(el, what, f'{attr}="{clip(text, 80)}": expected {want} numbers, got {got}')
     out = []
     for p in parts:
         try:
@@ -233,20 +202,20 @@ def _floats(el: _El, attr: str, text: str, n: int | tuple[int, int], what: str) 
                 raise ValueError(p)
             x = float(p)
         except ValueError:
-            raise _fail(el, what, f'{attr}="{_clip(text, 80)}": {_clip(p, 40)!r} is not a number') from None
+            raise _fail(el, what, f'{attr}="{clip(text, 80)}": {clip(p, 40)!r} is not a number') from None
         if not math.isfinite(x):
-            raise _fail(el, what, f'{attr}="{_clip(text, 80)}": expected finite numbers, got {p!r}')
+            raise _fail(el, what, f'{attr}="{clip(text, 80)}": expected finite numbers, got {p!r}')
         out.append(x)
     return tuple(out)
 
 
-def _keyword(el: _El, attr: str, text: str, allowed: tuple[str, ...], what: str) -> str:
+def _keyword(el: Node, attr: str, text: str, allowed: tuple[str, ...], what: str) -> str:
     if text not in allowed:
-        raise _fail(el, what, f'{attr}="{_clip(text, 40)}": expected one of {list(allowed)}')
+        raise _fail(el, what, f'{attr}="{clip(text, 40)}": expected one of {list(allowed)}')
     return text
 
 
-def _unit(v: FloatArray, el: _El, what: str, attr: str, eps: float = 1e-14) -> FloatArray:
+def _unit(v: FloatArray, el: Node, what: str, attr: str, eps: float = 1e-14) -> FloatArray:
     n = float(np.linalg.norm(v))
     if n < eps:
         raise _fail(el, what, f"{attr}: the vector {[float(x) for x in v]} is too small")
@@ -365,8 +334,8 @@ class MjcfModel:
         if name in self.sites:
             return self.sites[name]
         raise KinchainError(
-            f"{self.source}: no body or site {_clip(name, 80)!r}; bodies are {_some(list(self.bodies))}, "
-            f"sites {_some(list(self.sites))}"
+            f"{self.source}: no body or site {clip(name, 80)!r}; bodies are {name_list(list(self.bodies), 20)}, "
+            f"sites {name_list(list(self.sites), 20)}"
         )
 
     def chain(self, base: str | None = None, tip: str | None = None) -> Chain:
@@ -415,7 +384,7 @@ class MjcfModel:
         balls = [n for n, k in self.joint_kinds.items() if k == "ball"]
         if balls:
             raise KinchainError(
-                f"{self.source}: ball joints {_some(balls, 5)} have no URDF equivalent; "
+                f"{self.source}: ball joints {name_list(balls, 5)} have no URDF equivalent; "
                 "export a chain without them (--base/--tip) instead"
             )
         return robot_to_urdf(self.robot)
@@ -427,16 +396,10 @@ class MjcfModel:
         )
 
 
-def _some(names: list[str], k: int = 20) -> str:
-    if len(names) <= k:
-        return str(names)
-    return str(names[:k])[:-1] + f", ... ({len(names)} in all)]"
-
-
 class _Reader:
     """One pass over the expanded element tree: compiler, defaults, bodies, equalities."""
 
-    def __init__(self, root: _El, source: str) -> None:
+    def __init__(self, root: Node, source: str) -> None:
         self.root = root
         self.source = source
         self.angle_scale = math.pi / 180.0  # MJCF's default angle unit is the degree
@@ -466,23 +429,23 @@ class _Reader:
             if "eulerseq" in a:
                 seq = a["eulerseq"]
                 if len(seq) != 3 or any(ch not in "xyzXYZ" for ch in seq):
-                    raise _fail(el, what, f'eulerseq="{_clip(seq, 20)}": expected 3 letters of xyzXYZ')
+                    raise _fail(el, what, f'eulerseq="{clip(seq, 20)}": expected 3 letters of xyzXYZ')
                 self.eulerseq = seq
             if "autolimits" in a:
                 self.autolimits = _keyword(el, "autolimits", a["autolimits"], ("true", "false"), what) == "true"
             if a.get("coordinate", "local") != "local":
-                raise _fail(el, what, f'coordinate="{_clip(a["coordinate"], 20)}": only local coordinates '
+                raise _fail(el, what, f'coordinate="{clip(a["coordinate"], 20)}": only local coordinates '
                             "are supported (MuJoCo removed global coordinates in 2.3.3)")
 
     def defaults(self) -> None:
         self.classes["main"] = {}
-        stack: list[tuple[_El, str]] = []
+        stack: list[tuple[Node, str]] = []
         for el in self.root.children:
             if el.tag == "default":
                 cls = el.attrib.get("class", "main")
                 if cls != "main":
                     raise _fail(el, "<default>", f"the top-level default class is 'main', it cannot be "
-                                f"renamed {_clip(cls, 80)!r} (as in MuJoCo)")
+                                f"renamed {clip(cls, 80)!r} (as in MuJoCo)")
                 stack.append((el, "main"))
         while stack:
             el, cls = stack.pop()
@@ -498,25 +461,25 @@ class _Reader:
                     self._add_class(c, sub, cls)
                     stack.append((c, sub))
 
-    def _add_class(self, el: _El, name: str, parent: str) -> None:
+    def _add_class(self, el: Node, name: str, parent: str) -> None:
         if name in self.classes:
-            raise _fail(el, "<default>", f"repeated default class {_clip(name, 80)!r}")
+            raise _fail(el, "<default>", f"repeated default class {clip(name, 80)!r}")
         # a class starts from its parent's values (complete: a parent's own values are read
         # before its nested classes are made)
         self.classes[name] = {tag: dict(d) for tag, d in self.classes[parent].items()}
 
-    def attrs(self, el: _El, childclass: str | None, tag: str | None = None) -> dict[str, str]:
+    def attrs(self, el: Node, childclass: str | None, tag: str | None = None) -> dict[str, str]:
         """The element's attributes over its default class's (for `tag`, default its own)."""
         cls = el.attrib.get("class", childclass or "main")
         if cls not in self.classes:
-            raise _fail(el, _describe(el), f"unknown default class {_clip(cls, 80)!r}")
+            raise _fail(el, _describe(el), f"unknown default class {clip(cls, 80)!r}")
         out = dict(self.classes[cls].get(tag or el.tag, {}))
         out.pop("class", None)
         out.update(el.attrib)
         return out
 
     # ---- orientation
-    def orientation(self, el: _El, a: dict[str, str], what: str, own: dict[str, str]) -> FloatArray:
+    def orientation(self, el: Node, a: dict[str, str], what: str, own: dict[str, str]) -> FloatArray:
         """The rotation that `el`'s attributes give (its own attributes win over defaults)."""
         mine = [k for k in _ORIENT if k in own]
         keys = mine or [k for k in _ORIENT if k in a]
@@ -555,7 +518,7 @@ class _Reader:
         z = _unit(np.array(_floats(el, k, text, 3, what)), el, what, k)
         return _z2rot(z)
 
-    def pose(self, el: _El, a: dict[str, str], what: str) -> FloatArray:
+    def pose(self, el: Node, a: dict[str, str], what: str) -> FloatArray:
         if "fromto" in a and el.tag == "site":
             v = np.array(_floats(el, "fromto", a["fromto"], 6, what))
             d = v[:3] - v[3:]  # MuJoCo's frame for fromto has z from `to` towards `from`
@@ -584,10 +547,10 @@ class _Reader:
         """A free joint name (see `_free_name`) beside the joints and those named in the file."""
         return self._free_name(name, self.joint_names, self._real_joints)
 
-    def add_link(self, name: str, el: _El | None) -> None:
+    def add_link(self, name: str, el: Node | None) -> None:
         self.links.append(Link(name, line=None if el is None else el.line))
 
-    def add_joint(self, name: str, jtype: str, parent: str, child: str, T: FloatArray, el: _El | None,
+    def add_joint(self, name: str, jtype: str, parent: str, child: str, T: FloatArray, el: Node | None,
                   axis: FloatArray | None = None, limit: Limit | None = None) -> None:
         ax = (1.0, 0.0, 0.0) if axis is None else (float(axis[0]), float(axis[1]), float(axis[2]))
         self.joints.append(
@@ -610,7 +573,7 @@ class _Reader:
                     (self._real_bodies if el.tag == "body" else self._real_joints).add(el.attrib["name"])
                 stack.extend(el.children)
         # bodies in MuJoCo's order (depth first, document order)
-        todo: list[tuple[_El, str, FloatArray, str | None, int]] = []
+        todo: list[tuple[Node, str, FloatArray, str | None, int]] = []
         for w in reversed(worlds):
             if "childclass" in w.attrib or "class" in w.attrib:
                 raise _fail(w, "<worldbody>", "the world body takes no class or childclass")
@@ -633,18 +596,18 @@ class _Reader:
                 raise _fail(el, f"<{el.tag}>", f"<{el.tag}> is not supported by kinchain's MJCF reader "
                             "(expand it into plain bodies first, e.g. save the compiled model with MuJoCo)")
 
-    def _children_todo(self, el: _El, parent: str, T: FloatArray, cc: str | None,
-                       depth: int) -> list[tuple[_El, str, FloatArray, str | None, int]]:
+    def _children_todo(self, el: Node, parent: str, T: FloatArray, cc: str | None,
+                       depth: int) -> list[tuple[Node, str, FloatArray, str | None, int]]:
         allowed = _BODY_CHILDREN if el.tag == "body" else _FRAME_CHILDREN
         for c in el.children:
             if c.tag not in allowed:
-                raise _fail(c, f"<{_clip(c.tag, 40)}>", f"unknown element in <{el.tag}>")
+                raise _fail(c, f"<{clip(c.tag, 40)}>", f"unknown element in <{el.tag}>")
         return [(c, parent, T, cc, depth) for c in reversed(el.children) if c.tag in _TREE]
 
-    def _collect_joints(self, el: _El, cc: str | None) -> list[tuple[_El, FloatArray, str | None]]:
+    def _collect_joints(self, el: Node, cc: str | None) -> list[tuple[Node, FloatArray, str | None]]:
         """The body's joints in document order, with the pose of the frame that holds them."""
         out = []
-        stack: list[tuple[_El, FloatArray, str | None]] = [(el, np.eye(4), cc)]
+        stack: list[tuple[Node, FloatArray, str | None]] = [(el, np.eye(4), cc)]
         while stack:
             e, T, c = stack.pop()
             for ch in e.children:
@@ -659,8 +622,8 @@ class _Reader:
         out.sort(key=lambda t: order[id(t[0])])
         return out
 
-    def body(self, el: _El, parent: str, T_container: FloatArray, cc: str | None,
-             depth: int) -> list[tuple[_El, str, FloatArray, str | None, int]]:
+    def body(self, el: Node, parent: str, T_container: FloatArray, cc: str | None,
+             depth: int) -> list[tuple[Node, str, FloatArray, str | None, int]]:
         idx = len(self.bodies)
         raw = el.attrib.get("name")
         if raw:
@@ -674,28 +637,28 @@ class _Reader:
         else:
             name = self._link_name(f"body{idx}")
         self.bodies.append(name)
-        what = f"body {_clip(name, 80)!r}"
+        what = f"body {clip(name, 80)!r}"
         if "class" in el.attrib:
             raise _fail(el, what, "a body takes `childclass`, not `class`")
         mycc = el.attrib.get("childclass", cc)
         if mycc is not None and mycc not in self.classes:
-            raise _fail(el, what, f"unknown default class {_clip(mycc, 80)!r} in childclass")
+            raise _fail(el, what, f"unknown default class {clip(mycc, 80)!r} in childclass")
         T_pb = T_container @ self.pose(el, el.attrib, what)
         self.add_link(name, el)
         self._body_joints(el, name, parent, T_pb, self._collect_joints(el, mycc))
         return self._children_todo(el, name, np.eye(4), mycc, depth + 1)
 
-    def _joint_name(self, j: _El, body: str, k: int) -> str:
+    def _joint_name(self, j: Node, body: str, k: int) -> str:
         raw = j.attrib.get("name")
         if raw:
             if raw in self.kinds:
-                raise _fail(j, f"joint {_clip(raw, 80)!r}", "repeated joint name")
+                raise _fail(j, f"joint {clip(raw, 80)!r}", "repeated joint name")
             self.joint_names.add(raw)
             return raw
         return self._joint_name_free(f"{body}:joint{k}")
 
-    def _body_joints(self, el: _El, body: str, parent: str, T_pb: FloatArray,
-                     jels: list[tuple[_El, FloatArray, str | None]]) -> None:
+    def _body_joints(self, el: Node, body: str, parent: str, T_pb: FloatArray,
+                     jels: list[tuple[Node, FloatArray, str | None]]) -> None:
         if not jels:
             self.add_joint(self._joint_name_free(f"{body}:weld"), "fixed", parent, body, T_pb, el)
             return
@@ -703,7 +666,7 @@ class _Reader:
         prev = parent
         for k, (j, Tf, cc) in enumerate(jels):
             name = self._joint_name(j, body, k)
-            what = f"joint {_clip(name, 80)!r}"
+            what = f"joint {clip(name, 80)!r}"
             if j.tag == "freejoint":
                 jtype = "free"
                 a = dict(j.attrib)
@@ -752,7 +715,7 @@ class _Reader:
         if prev != body:
             self.add_joint(self._joint_name_free(f"{body}:offset"), "fixed", prev, body, residual, el)
 
-    def _limit(self, j: _El, a: dict[str, str], what: str, scale: float) -> Limit | None:
+    def _limit(self, j: Node, a: dict[str, str], what: str, scale: float) -> Limit | None:
         lim = _keyword(j, "limited", a.get("limited", "auto"), ("true", "false", "auto"), what)
         lo, hi = _floats(j, "range", a["range"], 2, what) if "range" in a else (0.0, 0.0)
         if lim == "auto":
@@ -770,10 +733,10 @@ class _Reader:
                         + ("" if "range" in a else ' (limited="true" needs a range)'))
         return Limit(lower=lo * scale, upper=hi * scale)
 
-    def site(self, el: _El, parent: str, T: FloatArray, cc: str | None) -> None:
+    def site(self, el: Node, parent: str, T: FloatArray, cc: str | None) -> None:
         raw = el.attrib.get("name")
         a = self.attrs(el, cc)
-        what = f"site {_clip(raw, 80)!r}" if raw else "<site>"
+        what = f"site {clip(raw, 80)!r}" if raw else "<site>"
         Ts = T @ self.pose(el, a, what)
         if not raw:
             return  # an unnamed site cannot be asked for
@@ -788,7 +751,7 @@ class _Reader:
     # ---- equality couplings
     def equalities(self) -> None:
         by_name = {j.name: i for i, j in enumerate(self.joints)}
-        coupled: dict[str, _El] = {}
+        coupled: dict[str, Node] = {}
         for sec in self.root.children:
             if sec.tag != "equality":
                 continue
@@ -796,7 +759,7 @@ class _Reader:
                 if el.tag != "joint":
                     continue
                 a = self.attrs(el, None, "equality")
-                what = f"equality {_clip(el.attrib['name'], 80)!r}" if el.attrib.get("name") else "<equality><joint>"
+                what = f"equality {clip(el.attrib['name'], 80)!r}" if el.attrib.get("name") else "<equality><joint>"
                 if _keyword(el, "active", a.get("active", "true"), ("true", "false"), what) == "false":
                     continue
                 y = a.get("joint1")
@@ -805,7 +768,7 @@ class _Reader:
                 x = a.get("joint2")
                 for nm in (y, x):
                     if nm is not None and nm not in self.kinds:
-                        raise _fail(el, what, f"unknown joint {_clip(nm, 80)!r}")
+                        raise _fail(el, what, f"unknown joint {clip(nm, 80)!r}")
                 c = _floats(el, "polycoef", a.get("polycoef", "0 1 0 0 0"), (1, 5), what)
                 c = c + (0.0, 1.0, 0.0, 0.0, 0.0)[len(c):]  # missing coefficients keep their defaults (MuJoCo)
                 kinds = {self.kinds[y], *(() if x is None else (self.kinds[x],))}
@@ -842,7 +805,7 @@ class _Reader:
                 if j.mimic is not None and j.mimic.joint in self.locked:
                     self._lock(i, j.mimic.multiplier * self.locked[j.mimic.joint] + j.mimic.offset)
                     changed = True
-        for cyc in _cycles(nxt):
+        for cyc in cycles(nxt):
             raise _fail(coupled[cyc[0]], "<equality><joint>", f"joint couplings form a loop {[*cyc, cyc[0]]}")
 
     def _lock(self, i: int, v: float) -> None:
@@ -859,10 +822,10 @@ class _Reader:
         root = self.root
         if root.tag != "mujoco":
             hint = " (a URDF document: kinchain reads those from .urdf files)" if root.tag == "robot" else ""
-            raise _fail(root, f"<{_clip(root.tag, 40)}>", f"the root element is not <mujoco>{hint}")
+            raise _fail(root, f"<{clip(root.tag, 40)}>", f"the root element is not <mujoco>{hint}")
         for el in root.children:
             if el.tag not in _TOP:
-                raise _fail(el, f"<{_clip(el.tag, 40)}>", "unknown element in <mujoco>")
+                raise _fail(el, f"<{clip(el.tag, 40)}>", "unknown element in <mujoco>")
         self._real_bodies: set[str] = set()
         self._real_joints: set[str] = set()
         self._seen_bodies: set[str] = set()
@@ -888,7 +851,7 @@ def _z2rot(z: FloatArray) -> FloatArray:
     return _rot(axis / s, math.atan2(s, float(z[2])))
 
 
-def _walk_joints(body: _El) -> list[_El]:
+def _walk_joints(body: Node) -> list[Node]:
     """The joints of `body` and of the frames inside it (not of child bodies), document order."""
     out = []
     stack = [body]
@@ -901,11 +864,11 @@ def _walk_joints(body: _El) -> list[_El]:
     return out
 
 
-def _warn(el: _El, what: str, msg: str) -> None:
+def _warn(el: Node, what: str, msg: str) -> None:
     warnings.warn(f"{el.source}:{el.line}: {what}: {msg}", MjcfWarning, stacklevel=5)
 
 
-def _read_source(src: Any, max_bytes: int) -> tuple[_El, Path | None, list[int]]:
+def _read_source(src: Any, max_bytes: int) -> tuple[Node, Path | None, list[int]]:
     if not isinstance(max_bytes, int) or isinstance(max_bytes, bool) or max_bytes <= 0:
         raise KinchainError(f"expected `max_bytes` to be a positive integer, got {max_bytes!r}")
     budget = [max_bytes]
@@ -924,9 +887,9 @@ def _read_source(src: Any, max_bytes: int) -> tuple[_El, Path | None, list[int]]
     try:
         exists = path.exists()
     except (OSError, ValueError) as exc:
-        raise KinchainError(f"{_clip(str(path), 300)}: cannot open: {exc.__class__.__name__}") from None
+        raise KinchainError(f"{clip(str(path), 300)}: cannot open: {exc.__class__.__name__}") from None
     if not exists:
-        raise KinchainError(f"{_clip(str(path), 300)}: no such file")
+        raise KinchainError(f"{clip(str(path), 300)}: no such file")
     data = _read_file(path, budget, max_bytes, None, "<mujoco>")
     return _xml(data, str(path)), path.parent, budget
 

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError, did_you_mean
+from kinchain._xml import name_list
 
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
@@ -44,13 +45,6 @@ __all__ = [
 URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 #: Joint types that are one coordinate of a serial chain.
 MOVING_TYPES = ("revolute", "continuous", "prismatic")
-
-
-def _some(names: list[str], k: int = 30) -> str:
-    """A list of names for a message, shortened past `k` entries."""
-    if len(names) <= k:
-        return str(names)
-    return str(names[:k])[:-1] + f", ... ({len(names)} in all)]"
 
 
 def rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
@@ -286,7 +280,7 @@ class UrdfRobot:
         except KeyError:
             raise KinchainError(
                 f"{self.source}: no link {name!r}{did_you_mean(name, (lk.name for lk in self.links))}; "
-                f"links are {_some([lk.name for lk in self.links])}"
+                f"links are {name_list([lk.name for lk in self.links], 30)}"
             ) from None
 
     def joint(self, name: str) -> Joint:
@@ -295,7 +289,7 @@ class UrdfRobot:
         except KeyError:
             raise KinchainError(
                 f"{self.source}: no joint {name!r}{did_you_mean(name, (j.name for j in self.joints))}; "
-                f"joints are {_some([j.name for j in self.joints])}"
+                f"joints are {name_list([j.name for j in self.joints], 30)}"
             ) from None
 
     def parent_joint(self, link: str) -> Joint | None:

@@ -1,11 +1,9 @@
 """Reading URDF (and xacro) files into a `UrdfRobot`, safely, with line numbers.
 
-The XML is parsed by `defusedxml.sax` (the standard library's expat behind defusedxml's guards)
-with document type declarations refused outright, so there are no entities to expand (no
-"billion laughs") and no external entities or DTDs to fetch (no local file is ever read
-through the XML). Inputs larger than `max_bytes` are refused before parsing. A SAX content
-handler builds a small element tree that keeps the line of every start tag, so that every
-problem names the file, the element and the line.
+The XML layer, shared with the MJCF reader, is `kinchain._xml`: `defusedxml.sax` with document
+type declarations refused outright (no entities to expand, no external entities or DTDs to
+fetch), inputs larger than `max_bytes` refused before parsing, and an element tree that keeps
+the line of every start tag, so that every problem names the file, the element and the line.
 
 One pass over that tree both builds the model and collects every problem (`Problem`):
 `parse_urdf` raises on the first error (warnings go through `warnings.warn`), while
@@ -21,14 +19,13 @@ import signal
 import sys
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
-from xml.sax import SAXParseException
-from xml.sax.handler import ContentHandler
 
 from kinchain._optional import require
 from kinchain._validation import KinchainError
+from kinchain._xml import Node, ReadError, clip, cycles, name_list, parse_xml, read_bounded
 from kinchain.urdf.model import (
     URDF_JOINT_TYPES,
     Collision,
@@ -96,95 +93,11 @@ class Problem:
         return self.source if self.line is None else f"{self.source}:{self.line}"
 
 
-# ------------------------------------------------------------------------------ XML layer
-@dataclass(slots=True)  # hundreds of thousands of them for a large robot
-class _Node:
-    tag: str
-    attrib: dict[str, str]
-    line: int
-    children: list[_Node] = field(default_factory=list)
-
-    def find(self, tag: str) -> _Node | None:
-        for c in self.children:
-            if c.tag == tag:
-                return c
-        return None
-
-    def findall(self, tag: str) -> list[_Node]:
-        return [c for c in self.children if c.tag == tag]
-
-
-class _TreeBuilder(ContentHandler):
-    def __init__(self) -> None:
-        super().__init__()
-        self.root: _Node | None = None
-        self.stack: list[_Node] = []
-        self.locator: Any = None
-
-    def setDocumentLocator(self, locator: Any) -> None:
-        self.locator = locator
-
-    def line(self) -> int:
-        return int(self.locator.getLineNumber()) if self.locator is not None else 0
-
-    def startElement(self, name: str, attrs: Any) -> None:
-        node = _Node(name, dict(attrs.items()), self.line())
-        if self.stack:
-            self.stack[-1].children.append(node)
-        else:
-            self.root = node
-        self.stack.append(node)
-
-    def endElement(self, name: str) -> None:
-        self.stack.pop()
-
-
-def _parse_xml(data: bytes, source: str) -> _Node:
-    """Parse XML bytes with DTDs, entities and external references refused."""
-    try:
-        import defusedxml
-        import defusedxml.sax
-    except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise KinchainError(
-            f"{source}: reading URDF needs the `defusedxml` package: pip install defusedxml"
-        ) from exc
-    handler = _TreeBuilder()
-    try:
-        defusedxml.sax.parseString(
-            data, handler, forbid_dtd=True, forbid_entities=True, forbid_external=True
-        )
-    except SAXParseException as exc:
-        raise KinchainError(
-            f"{source}:{exc.getLineNumber()}: malformed XML: {exc.getMessage()}"
-        ) from None
-    except defusedxml.DTDForbidden:
-        raise KinchainError(
-            f"{source}:{handler.line()}: <!DOCTYPE>: document type declarations are refused in "
-            "URDF (they allow entity expansion and external entities)"
-        ) from None
-    except defusedxml.EntitiesForbidden:  # pragma: no cover - a DTD is refused first
-        raise KinchainError(f"{source}:{handler.line()}: entity declarations are refused") from None
-    except defusedxml.ExternalReferenceForbidden:  # pragma: no cover - a DTD is refused first
-        raise KinchainError(f"{source}:{handler.line()}: external references are refused") from None
-    except defusedxml.DefusedXmlException as exc:  # pragma: no cover
-        raise KinchainError(f"{source}:{handler.line()}: refused XML: {exc}") from None
-    except (UnicodeError, ValueError) as exc:
-        raise KinchainError(f"{source}: cannot decode the XML: {exc}") from None
-    if handler.root is None:  # pragma: no cover - expat reports "no element found"
-        raise KinchainError(f"{source}: empty XML document")
-    return handler.root
-
-
 def _read_bytes(path: Path, max_bytes: int) -> bytes:
-    if not path.exists():
-        raise KinchainError(f"{path}: no such file")
-    if not path.is_file():
-        raise KinchainError(f"{path}: not a regular file")
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(max_bytes + 1)
-    except OSError as exc:
-        raise KinchainError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        data = read_bounded(path, max_bytes)
+    except ReadError as exc:
+        raise KinchainError(f"{path}: {exc}") from None
     if len(data) > max_bytes:
         raise KinchainError(f"{path}: larger than the limit of {max_bytes} bytes (max_bytes)")
     return data
@@ -251,7 +164,7 @@ def _expand_xacro(
 ) -> bytes:
     if not allow:
         raise KinchainError(f"{path}: {_XACRO_REFUSED}")
-    _parse_xml(data, str(path))  # the same refusals (DTD, entities) before xacro sees the file
+    parse_xml(data, str(path), "URDF")  # the same refusals (DTD, entities) before xacro sees the file
     xacro: Any = require("xacro", "xacro", f"{path}: expanding a .xacro file")
     warnings.warn(
         f"{path}: expanding xacro runs the Python expressions in the file (allow_xacro); they run "
@@ -379,18 +292,18 @@ class _Builder:
 
     def error(self, element: str, line: int | None, msg: str) -> None:
         self.problems.append(
-            Problem("error", _clip(msg, 600), _clip(element, 120), line, self.source)
+            Problem("error", clip(msg, 600), clip(element, 120), line, self.source)
         )
 
     def warn(self, element: str, line: int | None, msg: str) -> None:
         self.problems.append(
-            Problem("warning", _clip(msg, 600), _clip(element, 120), line, self.source)
+            Problem("warning", clip(msg, 600), clip(element, 120), line, self.source)
         )
 
     # ---- numbers
     def floats(
         self,
-        node: _Node | None,
+        node: Node | None,
         attr: str,
         n: int,
         default: tuple[float, ...],
@@ -412,7 +325,7 @@ class _Builder:
             self.error(
                 what,
                 node.line,
-                f'<{node.tag} {attr}="{_clip(text, 80)}">: expected {n} '
+                f'<{node.tag} {attr}="{clip(text, 80)}">: expected {n} '
                 f"number{'s' if n > 1 else ''}, got {got}",
             )
             return default
@@ -426,14 +339,14 @@ class _Builder:
                 self.error(
                     what,
                     node.line,
-                    f'<{node.tag} {attr}="{_clip(text, 80)}">: {p!r} is not a number',
+                    f'<{node.tag} {attr}="{clip(text, 80)}">: {p!r} is not a number',
                 )
                 return default
             if math.isnan(x) or (math.isinf(x) and not allow_inf):
                 self.error(
                     what,
                     node.line,
-                    f'<{node.tag} {attr}="{_clip(text, 80)}">: expected finite numbers, got {p!r}',
+                    f'<{node.tag} {attr}="{clip(text, 80)}">: expected finite numbers, got {p!r}',
                 )
                 return default
             out.append(x)
@@ -441,7 +354,7 @@ class _Builder:
 
     def number(
         self,
-        node: _Node | None,
+        node: Node | None,
         attr: str,
         default: float,
         what: str,
@@ -453,7 +366,7 @@ class _Builder:
             0
         ]
 
-    def origin(self, parent: _Node, what: str) -> Origin:
+    def origin(self, parent: Node, what: str) -> Origin:
         nodes = parent.findall("origin")
         if not nodes:
             return Origin()
@@ -465,7 +378,7 @@ class _Builder:
         return Origin(xyz=(xyz[0], xyz[1], xyz[2]), rpy=(rpy[0], rpy[1], rpy[2]))
 
     # ---- links
-    def geometry(self, parent: _Node, what: str) -> Geometry | None:
+    def geometry(self, parent: Node, what: str) -> Geometry | None:
         g = parent.find("geometry")
         if g is None:
             self.warn(what, parent.line, f"<{parent.tag}> has no <geometry>")
@@ -499,7 +412,7 @@ class _Builder:
         self.warn(what, s.line, f"unknown geometry <{s.tag}>; kept as a named shape only")
         return Geometry(s.tag)
 
-    def material(self, m: _Node, what: str) -> Material:
+    def material(self, m: Node, what: str) -> Material:
         rgba = None
         c = m.find("color")
         if c is not None:
@@ -512,7 +425,7 @@ class _Builder:
             texture=None if t is None else t.attrib.get("filename"),
         )
 
-    def link(self, node: _Node) -> Link | None:
+    def link(self, node: Node) -> Link | None:
         name = node.attrib.get("name")
         if not name:
             self.error("<link>", node.line, "a <link> is missing the attribute `name`")
@@ -553,7 +466,7 @@ class _Builder:
         return Link(name, inertial, tuple(visuals), tuple(collisions), node.line)
 
     # ---- joints
-    def joint(self, node: _Node) -> Joint | None:
+    def joint(self, node: Node) -> Joint | None:
         name = node.attrib.get("name")
         if not name:
             self.error("<joint>", node.line, "a <joint> is missing the attribute `name`")
@@ -658,7 +571,7 @@ class _Builder:
         )
 
     # ---- the whole robot
-    def robot(self, root: _Node) -> UrdfRobot | None:
+    def robot(self, root: Node) -> UrdfRobot | None:
         if root.tag != "robot":
             self.error(f"<{root.tag}>", root.line, "the root element is not <robot>")
             return None
@@ -717,7 +630,7 @@ class _Builder:
             name or "robot", tuple(links), tuple(joints), tuple(materials), self.source
         )
 
-    def _check_tree(self, links: list[Link], joints: list[Joint], root: _Node) -> None:
+    def _check_tree(self, links: list[Link], joints: list[Joint], root: Node) -> None:
         names = {lk.name for lk in links}
         parent_of: dict[str, Joint] = {}
         for j in joints:
@@ -741,20 +654,20 @@ class _Builder:
         # cycles: each link has one parent, so following parents finds every cycle in O(n)
         up = {child: j.parent for child, j in parent_of.items()}
         on_cycle: set[str] = set()
-        for cyc in _cycles(up):
+        for cyc in cycles(up):
             on_cycle.update(cyc)
             js = [parent_of[lk].name for lk in cyc]
             self.error(
                 f"joint {js[0]!r}",
                 parent_of[cyc[0]].line,
-                f"the joints {_names(js)} form a cycle through links {_names(cyc)}",
+                f"the joints {name_list(js)} form a cycle through links {name_list(cyc)}",
             )
         roots = [lk.name for lk in links if lk.name not in parent_of]
         if len(roots) > 1:
             self.error(
                 "<robot>",
                 root.line,
-                f"several root links {_names(roots)} (links that are no joint's child); "
+                f"several root links {name_list(roots)} (links that are no joint's child); "
                 "a URDF must be one tree",
             )
         elif not roots and links and not on_cycle:  # pragma: no cover - implies a cycle
@@ -787,46 +700,9 @@ class _Builder:
                 self.error(what, j.line, f"mimics the {ref.type} joint {ref.name!r}")
                 continue
             nxt[j.name] = ref.name
-        for cyc in _cycles(nxt):
+        for cyc in cycles(nxt):
             j = by_name[cyc[0]]
-            self.error(f"joint {j.name!r}", j.line, f"mimic loop {_names([*cyc, cyc[0]])}")
-
-
-def _clip(text: str, k: int) -> str:
-    """`text`, cut to `k` characters (hostile files can hold megabyte-long names)."""
-    if len(text) <= k:
-        return text
-    half = (k - 30) // 2
-    return f"{text[:half]} ...({len(text)} characters)... {text[-half:]}"
-
-
-def _names(items: list[str], k: int = 10) -> str:
-    """A list of names for a message, shortened past `k`."""
-    if len(items) <= k:
-        return str(list(items))
-    return str(list(items[:k]))[:-1] + f", ... ({len(items)} in all)]"
-
-
-def _cycles(nxt: dict[str, str]) -> list[list[str]]:
-    """Every cycle of a graph where each node has at most one successor, in O(n)."""
-    state: dict[str, int] = {}  # 1: on the current walk, 2: done
-    out = []
-    for start in nxt:
-        if start in state:
-            continue
-        path: list[str] = []
-        index: dict[str, int] = {}
-        node: str | None = start
-        while node is not None and node not in state:
-            state[node] = 1
-            index[node] = len(path)
-            path.append(node)
-            node = nxt.get(node)
-        if node is not None and state[node] == 1:
-            out.append(path[index[node] :])
-        for n in path:
-            state[n] = 2
-    return out
+            self.error(f"joint {j.name!r}", j.line, f"mimic loop {name_list([*cyc, cyc[0]])}")
 
 
 def _build(
@@ -835,7 +711,7 @@ def _build(
     data, source = read_urdf_text(
         src, xacro_args=xacro_args, max_bytes=max_bytes, allow_xacro=allow_xacro
     )
-    root = _parse_xml(data, source)
+    root = parse_xml(data, source, "URDF")
     b = _Builder(source)
     robot = b.robot(root)
     return robot, b.problems
