@@ -20,13 +20,12 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
 from kinchain.lie.se3 import cross3
-from kinchain.urdf.model import Joint, UrdfRobot
-from kinchain.urdf.parse import UrdfWarning
+from kinchain.urdf.tree import Joint, UrdfTree, UrdfWarning
 
 __all__ = ["chain_from_urdf", "default_tip"]
 
 
-def default_tip(robot: UrdfRobot, base: str) -> str:
+def default_tip(robot: UrdfTree, base: str) -> str:
     """The single leaf below `base`, or an error that lists the candidate tips."""
     leaves = robot.leaves_below(base)
     if len(leaves) == 1:
@@ -38,7 +37,7 @@ def default_tip(robot: UrdfRobot, base: str) -> str:
 
 
 def _resolve_mimic(
-    robot: UrdfRobot, j: Joint, memo: dict[str, tuple[str, float, float]]
+    robot: UrdfTree, j: Joint, memo: dict[str, tuple[str, float, float]]
 ) -> tuple[str, float, float]:
     """``(reference, a, b)`` with ``θ_j = a θ_reference + b`` and the reference not a mimic.
 
@@ -69,7 +68,7 @@ def _resolve_mimic(
     return top
 
 
-def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None = None) -> Chain:
+def chain_from_urdf(robot: UrdfTree, base: str | None = None, tip: str | None = None) -> Chain:
     """The `Chain` from link `base` to link `tip` of a URDF robot, in the `base` frame.
 
     Parameters
@@ -94,7 +93,7 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
     KinchainError
         Unknown links, a tip not below the base, a floating or planar joint on the path.
     """
-    if not isinstance(robot, UrdfRobot):
+    if not isinstance(robot, UrdfTree):
         raise KinchainError(f"expected `robot` to be a UrdfRobot, got {type(robot).__name__}")
     base = robot.root if base is None else str(base)
     robot.link(base)
@@ -155,7 +154,7 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
 
 
 def _coupling(
-    robot: UrdfRobot, moving: list[Joint], base: str, tip: str
+    robot: UrdfTree, moving: list[Joint], base: str, tip: str
 ) -> tuple[np.ndarray | None, np.ndarray | None, tuple[int, ...] | None]:
     """Coupling rows, offsets and, per coordinate, the joint that carries it (see Chain)."""
     if not any(j.mimic is not None for j in moving):

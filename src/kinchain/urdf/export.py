@@ -22,7 +22,7 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
-from kinchain.urdf.model import Geometry, Link, Material, Origin, UrdfRobot
+from kinchain.urdf.tree import Geometry, Link, Material, Origin, UrdfTree
 
 __all__ = ["chain_to_urdf", "origin_from_matrix", "robot_to_urdf", "save_urdf", "to_urdf"]
 
@@ -318,13 +318,13 @@ def _link_xml(lk: Link) -> str:
     return f"  <link name={quoteattr(lk.name)}>\n{''.join(parts)}  </link>\n"
 
 
-def robot_to_urdf(robot: UrdfRobot) -> str:
+def robot_to_urdf(robot: UrdfTree) -> str:
     """The whole `UrdfRobot` as URDF text (links with inertials and geometry, every joint).
 
     Axes are written normalised (as kinchain uses them); elements kinchain does not model
     (``<transmission>``, ``<gazebo>``, ``<safety_controller>``, ``<calibration>``) are left out.
     """
-    if not isinstance(robot, UrdfRobot):
+    if not isinstance(robot, UrdfTree):
         raise KinchainError(f"expected `robot` to be a UrdfRobot, got {type(robot).__name__}")
     out = [f'<?xml version="1.0"?>\n<robot name={quoteattr(robot.name)}>\n']
     out += [_material_xml(m, "  ") for m in robot.materials]
@@ -361,7 +361,7 @@ def to_urdf(model: Any, *, name: str | None = None) -> str:
     """URDF text for a `Chain`, a `DHRobot` (via its chain) or a `UrdfRobot`."""
     from kinchain.kinematics.dh import DHRobot
 
-    if isinstance(model, UrdfRobot):
+    if isinstance(model, UrdfTree):
         return robot_to_urdf(model)
     if isinstance(model, DHRobot):
         model = model.to_chain()

@@ -39,6 +39,7 @@ from kinchain.urdf.model import (
     Mimic,
     Origin,
     UrdfRobot,
+    UrdfWarning,
     Visual,
 )
 
@@ -56,10 +57,6 @@ __all__ = [
 DEFAULT_MAX_BYTES = 16 * 1024 * 1024
 #: |axis| may differ from 1 by this much before normalising it warns.
 AXIS_WARN_TOL = 1e-6
-
-
-class UrdfWarning(UserWarning):
-    """Something in a URDF file that kinchain fixed or ignored (e.g. a non-unit axis)."""
 
 
 @dataclass(frozen=True)
