@@ -101,8 +101,7 @@ def _rows(r: DHRobot | HayatiRobot, degrees: bool = False, mm: bool = False) -> 
     theta_i), in m and rad (or mm, deg)."""
     lf = 1000.0 if mm else 1.0
     ang = math.degrees if degrees else float
-    beta = isinstance(r, HayatiRobot)
-    standard = not beta and r.convention == "standard"
+    standard = isinstance(r, DHRobot) and r.convention == "standard"
     ia, ial, ith = ("a_i", "alpha_i", "theta_i") if standard else ("a_{i-1}", "alpha_{i-1}", "phi_i")
     rows = []
     for i in range(r.dof):
