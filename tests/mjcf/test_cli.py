@@ -155,3 +155,53 @@ def test_check_reports_the_error_with_its_line_or_a_clean_file(capsys, tmp_path)
                          '<equality><joint joint1="y" joint2="x" polycoef="0 1 1 0 0"/></equality></mujoco>')
     rc, out, _ = run(capsys, "check", nonlinear, "--strict")
     assert rc == 1 and out.startswith(f"{nonlinear}:2: warning: <equality><joint>: the coupling of 'y' to 'x' is not")
+
+
+SITE_BASE = """<mujoco><compiler angle="radian"/><worldbody>
+<body name="base" pos="0.1 0.2 0.3" quat="3 0.2 -0.4 1"><geom size="0.05"/>
+ <site name="base_mark" pos="0.05 -0.02 0.01" quat="1 2 3 4"/>
+ <body name="l1" pos="0 0 0.2"><geom size="0.05"/><joint name="j1" axis="0 1 0"/>
+  <body name="l2" pos="0 0.3 0.2" quat="0.5 0.5 0 0"><geom size="0.05"/><joint name="j2" axis="1 0 0"/>
+   <frame name="flange" pos="0 0 0.1" zaxis="1 1 0"><site name="at_flange"/></frame>
+   <site name="tcp" pos="0 0 0.3"/></body></body></body>
+<body name="drone" pos="1 2 3" quat="2 0.3 0.1 0.5"><freejoint/><geom size="0.05"/>
+ <body name="arm" pos="0 0 0.2"><geom size="0.05"/><joint name="k1" axis="0 1 0"/>
+  <site name="grip" pos="0 0 0.3"/></body></body>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize(
+    ("base", "tip", "mj_base", "mj_tip", "q"),
+    [
+        ("base_mark", "tcp", "base_mark", "tcp", [0.3, -1.1]),  # a site as the base
+        ("base_mark", "flange", "base_mark", "at_flange", [0.3, -1.1]),  # a <frame> as the tip
+        ("world", "grip", None, "grip", [0.7]),  # through a free-joint root with an unnormalised quat
+    ],
+)
+def test_fk_from_a_site_or_the_world_is_mujocos(capsys, tmp_path, base, tip, mj_base, mj_tip, q):
+    """Issue 28 item 1, on the command line: `kinchain fk --base/--tip` with sites, frames and a
+    free-joint root against MuJoCo's mj_kinematics."""
+    import json
+
+    import mujoco
+
+    path = tmp_path / "scene.xml"
+    path.write_text(SITE_BASE)
+    rc, out, err = run(capsys, "fk", path, "--base", base, "--tip", tip, "--q", *map(str, q), "--json")
+    assert rc == 0, err
+    assert ("held at its initial pose" in err) == (base == "world")
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    adr = {m.jnt(k).name: m.jnt_qposadr[k] for k in range(m.njnt)}
+    for name, v in zip(("k1",) if base == "world" else ("j1", "j2"), q, strict=True):
+        d.qpos[adr[name]] = v
+    mujoco.mj_kinematics(m, d)
+
+    def pose(site):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = d.site_xmat[m.site(site).id].reshape(3, 3), d.site_xpos[m.site(site).id]
+        return T
+
+    T_ref = (np.eye(4) if mj_base is None else np.linalg.inv(pose(mj_base))) @ pose(mj_tip)
+    np.testing.assert_allclose(json.loads(out)["T"], T_ref, atol=1e-12)

@@ -349,8 +349,111 @@ def test_free_joint_at_the_root_is_the_base():
     model, _ = check_all_chains(src)
     chain = model.chain()
     assert chain.frame_names[0] == "robot" and chain.joint_names == ("j1",)
-    with pytest.raises(kinchain.KinchainError, match="free joint"):
-        model.chain(base="world", tip="t")
+
+
+# An unnormalised quat (MuJoCo normalises every orientation) on a free-joint root and on the
+# bodies and sites below it, in every orientation form: from the world, the free joint is held
+# at its qpos0 and every pose is MuJoCo's world pose (issue 28 item 1).
+FREE_FORMS = ['quat="2 0.3 0.1 0.5"', 'axisangle="1 2 3 0.7"', 'euler="0.3 0.2 0.9"',
+              'xyaxes="1 1 0 -1 2 0.5"', 'zaxis="0.2 0.5 2"']
+
+
+@pytest.mark.parametrize("form", FREE_FORMS)
+def test_a_chain_from_the_world_through_a_free_root_is_mujocos_world_pose(form):
+    body = (
+        f'<body name="robot" pos="1 2 3" {form}><freejoint/>' + GEOM
+        + f'<body name="l1" pos="0 0 0.2" {form}>' + GEOM + '<joint name="j1" axis="0 1 0"/>'
+        f'<body name="l2" pos="0.1 0 0.3" {form}>' + GEOM + '<joint name="j2" axis="1 0 0"/>'
+        f'<site name="t" pos="0 0 0.3" {form}/></body></body></body>'
+    )
+    src = mjcf(body, '<compiler angle="radian"/>')
+    model = km.parse_mjcf(src)
+    with pytest.warns(km.MjcfWarning, match=r"free joint 'robot:joint0' of body 'robot' is held at its initial pose"):
+        chain = model.chain(base="world", tip="t")
+    assert chain.frame_names == ("world", "robot", "l1", "l2", "t") and chain.joint_names == ("j1", "j2")
+    err, n = compare(src, model, chain, n=20)
+    assert err < TOL and n == 5
+    m = mj_model(src)
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[7:9] = [0.4, -0.3]
+    mujoco.mj_kinematics(m, d)  # directly too: the site in MuJoCo's world frame
+    np.testing.assert_allclose(chain.fk([0.4, -0.3])[:3, 3], d.site_xpos[0], atol=TOL)
+    np.testing.assert_allclose(chain.fk([0.4, -0.3])[:3, :3], d.site_xmat[0].reshape(3, 3), atol=TOL)
+    # from the floating body (the default base) the same chain, in that body's frame
+    err, _ = compare(src, model, model.chain(tip="t"))
+    assert err < TOL
+
+
+# A site, or a named <frame>, as the base or the tip (issue 28 item 1): the chain runs from the
+# site's (frame's) body and the site's (frame's) pose is the base frame. MuJoCo has no frames at
+# run time (it compiles them away): a site at the frame's origin gives its pose there.
+SITE_ARM = mjcf(
+    '<body name="base" pos="0.1 0.2 0.3" quat="3 0.2 -0.4 1">' + GEOM
+    + '<site name="base_mark" pos="0.05 -0.02 0.01" quat="1 2 3 4"/>'
+    '<frame name="fr" pos="0.3 0.1 0" euler="0.2 0.3 -0.4"><site name="at_fr"/></frame>'
+    '<body name="l1" pos="0 0 0.2">' + GEOM + '<joint name="j1" axis="0 1 0" range="-2 2"/>'
+    '<body name="l2" pos="0 0.3 0.2" quat="0.5 0.5 0 0">' + GEOM + '<joint name="j2" axis="1 0 0"/>'
+    '<frame name="tipframe" pos="0 0 0.1" zaxis="1 1 0"><site name="at_tip"/></frame>'
+    '<site name="tcp" pos="0 0 0.3"/></body></body></body>'
+    '<site name="world_mark" pos="0.5 0 0.1" euler="0 0 0.5"/>',
+    '<compiler angle="radian"/>',
+)
+
+
+def _site_pose(m, d, name):
+    T = np.eye(4)
+    T[:3, :3] = d.site_xmat[m.site(name).id].reshape(3, 3)
+    T[:3, 3] = d.site_xpos[m.site(name).id]
+    return T
+
+
+@pytest.mark.parametrize(
+    ("base", "tip", "mj_base", "mj_tip"),
+    [
+        ("base_mark", "tcp", "base_mark", "tcp"),
+        ("fr", "tcp", "at_fr", "tcp"),
+        ("base_mark", "tipframe", "base_mark", "at_tip"),
+        ("world_mark", "tcp", "world_mark", "tcp"),
+        ("base", "tipframe", None, "at_tip"),
+        ("world", "tipframe", None, "at_tip"),
+    ],
+)
+def test_a_site_or_frame_is_the_base_or_the_tip(base, tip, mj_base, mj_tip):
+    model = km.parse_mjcf(SITE_ARM)
+    chain = model.chain(base=base, tip=tip)
+    assert chain.frame_names[0] == base and chain.frame_names[-1] == tip and chain.joint_names == ("j1", "j2")
+    m = mj_model(SITE_ARM)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    for q in rng.uniform(-2, 2, (10, 2)):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        T_sb = np.eye(4) if mj_base is None else _site_pose(m, d, mj_base)
+        if base == "base":  # a body as the base: MuJoCo's xpos/xmat of it
+            T_sb[:3, :3], T_sb[:3, 3] = d.xmat[m.body("base").id].reshape(3, 3), d.xpos[m.body("base").id]
+        np.testing.assert_allclose(chain.fk(q), np.linalg.inv(T_sb) @ _site_pose(m, d, mj_tip), atol=TOL)
+    # every body and site of the chain too, with the oracle, where the base is a body or site
+    if base in model.sites or base in model.bodies:
+        err, _ = compare(SITE_ARM, model, chain)
+        assert err < TOL
+
+
+def test_a_site_base_keeps_the_rest_of_the_chain_and_its_errors():
+    model = km.parse_mjcf(SITE_ARM)
+    from_body = model.chain(base="base", tip="tcp")
+    from_site = model.chain(base="base_mark", tip="tcp")
+    q = np.array([0.3, -1.1])
+    T_bs = model.robot.joint("base_mark:site").origin.matrix
+    np.testing.assert_allclose(from_site.fk(q), np.linalg.inv(T_bs) @ from_body.fk(q), atol=TOL)
+    np.testing.assert_allclose(from_site.fk(q, frame="base"), np.linalg.inv(T_bs), atol=TOL)
+    np.testing.assert_array_equal(from_site.limits, from_body.limits)
+    with pytest.raises(kinchain.KinchainError, match="same frame"):
+        model.chain(base="base_mark", tip="base_mark")
+    with pytest.raises(kinchain.KinchainError, match="not below"):
+        model.chain(base="at_tip", tip="base_mark")  # the site's body l2 is below the tip's
+    with pytest.raises(kinchain.KinchainError, match=r"no body or site 'nope'.*frames \['fr', 'tipframe'\]"):
+        model.chain(base="nope")
 
 
 def test_ball_joint_on_the_chain_is_refused_by_name_and_a_chain_below_it_works():

@@ -29,7 +29,9 @@ The result is a `UrdfRobot` (the same tree and chain machinery as URDF): a link 
 world body is ``world``), per named site (a fixed joint from its body) and per joint frame of a
 body whose joints are not all at the body origin; hinge -> ``revolute`` (limited) or
 ``continuous``, slide -> ``prismatic``, no joint -> ``fixed``, ball and free -> ``floating``
-(refused on a chain). ``<equality><joint>`` constraints with a linear ``polycoef``
+(refused on a chain; a free joint at the root is the base, or held at ``qpos0`` from the world).
+Named ``<frame>`` elements are kept in `MjcfModel.frames`: sites and frames can be the base or
+the tip of a chain. ``<equality><joint>`` constraints with a linear ``polycoef``
 become mimic joints: ``y - y0 = a0 + a1 (x - x0)`` gives ``y = a1 x + (y0 + a0 - a1 x0)``.
 """
 
@@ -38,7 +40,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -46,7 +48,7 @@ import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain._xml import Node, ReadError, clip, cycles, name_list, parse_xml, read_bounded
-from kinchain.lie.se3 import from_rp
+from kinchain.lie.se3 import from_rp, inv
 from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning
 
@@ -312,6 +314,9 @@ class MjcfModel:
         Joints that an ``<equality><joint>`` without ``joint2`` holds at ``qpos = ref + a0``
         (fixed joints in `robot`) -> that value.
     source : str
+    frames : dict
+        Named ``<frame>`` -> (link name of its body, its pose (4, 4) in that body). Frames are
+        no links of `robot` (MuJoCo compiles them away); a chain can start or end at one.
     """
 
     robot: UrdfRobot
@@ -320,6 +325,7 @@ class MjcfModel:
     joint_kinds: dict[str, str]
     locked: dict[str, float]
     source: str
+    frames: dict[str, tuple[str, FloatArray]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -336,21 +342,47 @@ class MjcfModel:
         raise KinchainError(
             f"{self.source}: no body or site {clip(name, 80)!r}; bodies are {name_list(list(self.bodies), 20)}, "
             f"sites {name_list(list(self.sites), 20)}"
+            + (f", frames {name_list(list(self.frames), 20)}" if self.frames else "")
         )
 
+    def _end(self, name: str, base: bool) -> tuple[str, str, FloatArray | None]:
+        """(the frame's name in a chain, the link it sits on, its pose in that link or None
+        when it is the link itself) of a body, site or named ``<frame>``.
+
+        A site is a link on a fixed joint from its body (so that it is a tip as it is); as a
+        base, it is its body with the site's pose as the base frame, as a ``<frame>`` is."""
+        try:
+            link = self.frame(name)
+        except KinchainError:
+            if name not in self.frames:
+                raise
+            body, T = self.frames[name]
+            return name, body, T
+        j = self.robot.parent_joint(link)
+        if base and link in self.sites.values() and j is not None:
+            return link, j.parent, j.origin.matrix
+        return link, link, None
+
     def chain(self, base: str | None = None, tip: str | None = None) -> Chain:
-        """The serial chain from body/site `base` to body/site `tip`, in the `base` frame.
+        """The serial chain from body/site/frame `base` to body/site/frame `tip`, in the `base`
+        frame.
 
         `base` defaults to the world, or to the body of a free joint that the path from the
         world to `tip` starts with (a floating base: the chain is then in that body's frame);
-        `tip` defaults to the single leaf below `base` (several: an error lists them). Ball
-        and free joints on the chain are refused.
+        `tip` defaults to the single leaf below `base` (several: an error lists them). A site
+        or named ``<frame>`` as the base: the chain runs from its body, in the site's (frame's)
+        pose, which is the chain's first frame. With ``base="world"`` given, a free joint at
+        the root is held at its initial pose (MuJoCo's ``qpos0``: the body's ``pos`` and
+        normalised orientation), with a `MjcfWarning`, so that poses are MuJoCo's world poses.
+        Ball joints, and free joints elsewhere, on the chain are refused.
         """
         from kinchain.urdf.chain import chain_from_urdf, default_tip
 
         robot = self.robot
-        b = None if base is None else self.frame(str(base))
-        t = None if tip is None else self.frame(str(tip))
+        b_name, b, T_base = (None, None, None) if base is None else self._end(str(base), True)
+        t_name, t, T_tip = (None, None, None) if tip is None else self._end(str(tip), False)
+        if b_name is not None and b_name == t_name:
+            raise KinchainError(f"{self.source}: the base and the tip are the same frame {clip(b_name, 80)!r}")
         if b is None:
             b = robot.root
             if t is not None:
@@ -364,16 +396,36 @@ class MjcfModel:
                     b = free[0].child
         if t is None:
             t = default_tip(robot, b)
-        for j in robot.path(b, t):
+        held = []
+        for k, j in enumerate(robot.path(b, t)):
             kind = self.joint_kinds.get(j.name)
-            if kind in ("ball", "free"):
+            if kind == "free" and k == 0 and base is not None:
+                held.append(j)
+            elif kind in ("ball", "free"):
                 raise KinchainError(
                     f"{self.source}: joint {j.name!r} on the chain {b!r} -> {t!r} is a {kind} joint; "
                     "a serial chain takes hinge, slide and fixed (weld) joints only"
                     + (" (a free joint at the root is the base: leave base unset or pick a body below it)"
                        if kind == "free" else " (pick a base below it with base=...)")
                 )
-        return chain_from_urdf(robot, b, t)
+        if held:
+            j = held[0]
+            warnings.warn(
+                f"{self.source}: free joint {j.name!r} of body {j.child!r} is held at its initial pose "
+                "(MuJoCo's qpos0: the body's pos and normalised orientation); the chain is in the world frame",
+                MjcfWarning,
+                stacklevel=2,
+            )
+            joints = tuple(replace(x, type="fixed") if x is j else x for x in robot.joints)
+            robot = UrdfRobot(robot.name, robot.links, joints, robot.materials, robot.source)
+        chain = chain_from_urdf(robot, b, t)
+        if T_tip is not None:
+            assert t_name is not None
+            chain = chain.with_tool(T_tip, name=t_name)
+        if T_base is not None:
+            assert b_name is not None
+            chain = _in_frame(chain, T_base, b_name)
+        return chain
 
     def to_urdf(self) -> str:
         """The whole kinematic tree written as URDF text (links = bodies, sites and joint frames;
@@ -396,6 +448,27 @@ class MjcfModel:
         )
 
 
+def _in_frame(chain: Chain, T_bf: FloatArray, name: str) -> Chain:
+    """`chain` expressed in frame `name`, whose pose in the chain's base frame is `T_bf`; that
+    frame becomes the chain's first (poses ``T_f,x = T_bf⁻¹ T_b,x``, screws moved alike)."""
+    from kinchain.kinematics.chain import Chain
+
+    moved = chain.with_base(inv(T_bf))
+    return Chain(
+        screws=moved.screws,
+        frame_homes=np.concatenate([np.eye(4)[None], moved.frame_homes]),
+        frame_joints=(0, *moved.frame_joints),
+        frame_names=(name, *moved.frame_names),
+        joint_names=moved.joint_names,
+        joint_types=moved.joint_types,
+        limits=moved.limits,
+        coupling=moved.coupling,
+        coupling_offset=moved.coupling_offset,
+        coordinate_joints=moved.coordinate_joints,
+        name=moved.name,
+    )
+
+
 class _Reader:
     """One pass over the expanded element tree: compiler, defaults, bodies, equalities."""
 
@@ -415,6 +488,7 @@ class _Reader:
         self.kinds: dict[str, str] = {}
         self.refs: dict[str, float] = {}
         self.locked: dict[str, float] = {}
+        self.frames: dict[str, tuple[str, FloatArray]] = {}
 
     # ---- compiler and defaults
     def compiler(self) -> None:
@@ -584,6 +658,7 @@ class _Reader:
                 raise _fail(el, _describe(el), f"bodies and frames nested deeper than {MAX_BODY_DEPTH}")
             if el.tag == "frame":
                 Tf = T @ self.pose(el, el.attrib, _describe(el))
+                self.frame(el, parent, Tf)
                 todo.extend(self._children_todo(el, parent, Tf, el.attrib.get("childclass", cc), depth + 1))
             elif el.tag == "body":
                 todo.extend(self.body(el, parent, T, cc, depth))
@@ -733,6 +808,17 @@ class _Reader:
                         + ("" if "range" in a else ' (limited="true" needs a range)'))
         return Limit(lower=lo * scale, upper=hi * scale)
 
+    def frame(self, el: Node, parent: str, T: FloatArray) -> None:
+        """Record a named ``<frame>`` (its body's link and its pose there)."""
+        raw = el.attrib.get("name")
+        if not raw:
+            return
+        if raw in self.frames:
+            raise _fail(el, f"frame {clip(raw, 80)!r}", "repeated frame name")
+        T = T.copy()
+        T.flags.writeable = False
+        self.frames[raw] = (parent, T)
+
     def site(self, el: Node, parent: str, T: FloatArray, cc: str | None) -> None:
         raw = el.attrib.get("name")
         a = self.attrs(el, cc)
@@ -839,7 +925,7 @@ class _Reader:
         except KinchainError as exc:  # pragma: no cover - the reader builds a tree
             raise KinchainError(f"{self.source}: error: {exc}") from None
         return MjcfModel(robot, tuple(self.bodies), dict(self.sites), dict(self.kinds), dict(self.locked),
-                         self.source)
+                         self.source, dict(self.frames))
 
 
 def _z2rot(z: FloatArray) -> FloatArray:
