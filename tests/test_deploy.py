@@ -61,7 +61,7 @@ def test_errors():
 def test_cli_compensate_and_ik(tmp_path, capsys):
     true, _ = perturb("ur5", length_dev=5e-4, angle_dev=1e-3, offset_dev=1e-3, seed=5)
     cal = tmp_path / "true.toml"
-    save_description(true.to_robot(), cal)
+    save_description(true, cal)  # the calibrated table itself: modified DH with β, base and tool
     q = _commands("ur5", 30, seed=6)
     names = kinchain.load("ur5").coordinate_names
     cmd = tmp_path / "commands.csv"

@@ -643,7 +643,8 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
         if not np.array_equal(robot.frame_homes[0], np.eye(4)):
             raise KinchainError(
                 f"chain {robot.name!r} has its first frame away from {{s}} (e.g. after "
-                "with_base), which a PoE description cannot hold; save the chain before with_base"
+                "with_base, or a DH table's frame0 at its base), which a PoE description cannot hold; "
+                "save the chain before with_base, or the DH table itself"
             )
         top += [("kind", "poe"), ("name", robot.name), ("M", robot.home.tolist())]
         for i in range(n):
