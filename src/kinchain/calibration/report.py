@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinchain._jsonout import json_ready as _clean
+
 if TYPE_CHECKING:
     from kinchain.calibration.result import CalibrationResult, ErrorStats
 from kinchain.lie.so3 import _log as _log3
@@ -303,18 +305,3 @@ def report_dict(
     d["output"] = output
     d["units"] = "m, rad"
     return _clean(d)
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x
