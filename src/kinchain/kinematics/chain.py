@@ -29,11 +29,13 @@ from kinchain._validation import (
     did_you_mean,
     readonly_array,
 )
-from kinchain.kinematics import _fast, autodiff, derivatives, poe
+from kinchain.kinematics import _fast, autodiff, derivatives, gravity, poe
 from kinchain.kinematics._chunks import over_batch
 from kinchain.lie.se3 import _adjoint_rows, _foot, _inv, _screw_line
 
 __all__ = ["JOINT_TYPES", "Chain"]
+
+_gravity_torques = gravity.gravity_torques  # the method's parameter `gravity` shadows the module
 
 JOINT_TYPES = ("revolute", "prismatic")
 
@@ -67,6 +69,14 @@ class Chain:
         ``coupling`` is that coordinate's unit row, its offset 0). None: the first such joint
         (ambiguous only when a mimic with multiplier 1 and offset 0 precedes its reference).
     name : str
+    inertials : ndarray, shape (k, 4), or None
+        Lumped masses for `gravity_torques`: row f is ``(m, cx, cy, cz)``, the mass (kg) of
+        everything rigidly attached to frame f (the link, links fixed to it, and subtrees of
+        the robot that hang off it with their own joints at zero) and its centre of mass in
+        frame f's coordinates (m); frames of one rigid body share it out as the loader likes
+        (only the sum per body counts). A row of NaN marks a mass that is not known (an MJCF
+        body with mesh geoms and no ``<inertial>``). None: no inertials (a kinematic model).
+        Rows of frames that no joint moves cause no joint torque. See ``docs/gravity.md``.
     """
 
     screws: FloatArray
@@ -80,6 +90,7 @@ class Chain:
     coupling_offset: FloatArray | None = None
     name: str = "chain"
     coordinate_joints: tuple[int, ...] | None = None
+    inertials: FloatArray | None = None
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -147,6 +158,8 @@ class Chain:
                     f"whose coupling row is that coordinate's unit row with offset 0, got {idx}"
                 )
             object.__setattr__(self, "coordinate_joints", idx)
+        if self.inertials is not None:
+            object.__setattr__(self, "inertials", readonly_array(gravity.check_inertials(self.inertials, k)))
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -160,6 +173,7 @@ class Chain:
         limits: ArrayLike | None = None,
         link_homes: ArrayLike | None = None,
         name: str = "chain",
+        inertials: ArrayLike | None = None,
     ) -> Chain:
         """Chain from space screws ``S`` (n, 6) and home pose ``M`` (4, 4).
 
@@ -169,7 +183,9 @@ class Chain:
         `link_homes` (n, 4, 4) gives the home pose of the link
         frame after each joint; by default link frame i sits on joint axis i at the point
         nearest the previous frame's origin (a prismatic joint, which has no line, keeps the
-        previous origin), with the orientation of {s}.
+        previous origin), with the orientation of {s}. `inertials` (n, 4) gives, per link,
+        ``(m, cx, cy, cz)``: its mass (kg) and centre of mass in its link frame (m), for
+        `gravity_torques` (the base and the tool frame get none).
 
         Examples
         --------
@@ -219,6 +235,10 @@ class Chain:
             raise KinchainError(f"expected `link_homes` with shape ({n}, 4, 4), got {L.shape}")
         homes = np.concatenate([np.eye(4)[None], L, M[None]], axis=0)
         fnames = ["base", *[f"link{i + 1}" for i in range(n)], "tool"]
+        rows = None
+        if inertials is not None:
+            per_link = check_array(inertials, "inertials", (n, 4), finite=False, batch=False)
+            rows = np.concatenate([np.zeros((1, 4)), per_link, np.zeros((1, 4))], axis=0)
         return cls(
             screws=S,
             frame_homes=homes,
@@ -228,6 +248,7 @@ class Chain:
             joint_types=tuple(joint_types),
             limits=cast("FloatArray | None", limits),  # checked by __post_init__
             name=name,
+            inertials=rows,
         )
 
     # ---------------------------------------------------------------- derived quantities
@@ -566,6 +587,21 @@ class Chain:
         ``params=``: gradients with respect to the geometry (learning, calibration)."""
         return autodiff.parameters(self, like)
 
+    def gravity_torques(
+        self,
+        q: ArrayLike,
+        *,
+        gravity: ArrayLike = gravity.STANDARD_GRAVITY,
+        payload: ArrayLike | None = None,
+    ) -> FloatArray:
+        """Static generalised gravity forces ``τ_j = Σ_i J_{c_i,j}ᵀ (m_i g)`` (..., dof) on the
+        actuated joints (N m, N): minus pinocchio's ``computeGeneralizedGravity``. `gravity`
+        (3,) is the gravity vector in {s} (default ``(0, 0, -9.81)``); `payload` a mass (kg) at
+        the tool origin, ``(mass, cx, cy, cz)`` with the centre in the tool frame {b}, or such
+        rows per configuration. Needs `inertials`; details in
+        `kinchain.kinematics.gravity.gravity_torques` and ``docs/gravity.md``."""
+        return _gravity_torques(self, q, gravity=gravity, payload=payload)
+
     # ---------------------------------------------------------------- base and tool
     def with_base(self, T_s0: ArrayLike) -> Chain:
         """The same chain mounted on a base: every pose becomes ``T_s0 @ T_0f``."""
@@ -580,10 +616,12 @@ class Chain:
         names = list(self.frame_names)
         if name in names:
             names[names.index(name)] = f"{name}_flange"
+        rows = None if self.inertials is None else np.concatenate([self.inertials, np.zeros((1, 4))])
         return self._replace(
             frame_homes=homes,
             frame_joints=(*self.frame_joints, self.n_joints),
             frame_names=(*names, name),
+            inertials=rows,
         )
 
     def subchain(self, base: str | int | None = None, tip: str | int | None = None) -> Chain:
@@ -591,7 +629,10 @@ class Chain:
 
         Joints that move `base` are dropped (they move base and tip together), as are joints
         after `tip`; poses become ``T_base,f = T_s,base⁻¹ T_sf``, valid for the remaining
-        joints' coordinates. Chains with mimic couplings are cut only at the ends.
+        joints' coordinates. Chains with mimic couplings are cut only at the ends. Inertials:
+        the kept frames keep theirs, and the masses of the frames after `tip` are added to
+        `tip`'s at their home poses (joints after `tip` at zero, as the off-chain subtrees of a
+        URDF), so that `gravity_torques` of the remaining joints still sees them.
         """
         b = 0 if base is None else self.frame_index(base)
         t = len(self.frame_names) - 1 if tip is None else self.frame_index(tip)
@@ -605,7 +646,18 @@ class Chain:
         Tinv = _inv(self.frame_homes[b])
         S = _adjoint_rows(Tinv, self.screws[j0:j1])
         keep = list(range(b, t + 1))
+        rows = None
+        if self.inertials is not None:
+            rows = self.inertials[keep].copy()
+            rest = list(range(t, len(self.frame_names)))  # tip and what it carries at home
+            if len(rest) > 1:
+                Ht = _inv(self.frame_homes[t])
+                H = Ht @ self.frame_homes[rest]
+                pts = np.einsum("fij,fj->fi", H[:, :3, :3], self.inertials[rest, 1:]) + H[:, :3, 3]
+                m, c = gravity.combine_masses(self.inertials[rest, 0], pts)
+                rows[-1] = (m, *c) if np.isfinite(m) else np.nan
         return self._replace(
+            inertials=rows,
             screws=S.reshape(-1, 6),
             frame_homes=Tinv @ self.frame_homes[keep],
             frame_joints=tuple(self.frame_joints[k] - j0 for k in keep),
@@ -620,7 +672,7 @@ class Chain:
             f: getattr(self, f)
             for f in ("screws", "frame_homes", "frame_joints", "frame_names", "joint_names",
                       "joint_types", "limits", "coupling", "coupling_offset", "name",
-                      "coordinate_joints")
+                      "coordinate_joints", "inertials")
         }
         if "coupling" in changes and "coordinate_joints" not in changes:
             fields["coordinate_joints"] = None  # they describe the old coupling

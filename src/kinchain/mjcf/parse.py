@@ -45,8 +45,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.kinematics.gravity import combine_masses
 from kinchain.lie.se3 import from_rp
-from kinchain.urdf.model import Joint, Limit, Link, Mimic, Origin, UrdfRobot
+from kinchain.urdf.model import Inertial, Joint, Limit, Link, Mimic, Origin, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning, _clip, _cycles, _Node, _parse_xml
 
 _I3, _O3 = np.eye(3), np.zeros(3)  # rotation / translation of a pure translation / rotation
@@ -343,6 +344,11 @@ class MjcfModel:
         Joints that an ``<equality><joint>`` without ``joint2`` holds at ``qpos = ref + a0``
         (fixed joints in `robot`) -> that value.
     source : str
+    unknown_mass : tuple of str
+        Bodies whose mass kinchain does not compute (mesh or other non-primitive geoms and no
+        ``<inertial>``); a chain that carries one has NaN inertials there, which
+        `Chain.gravity_torques` refuses. The links' `Inertial` hold the rest (see
+        ``docs/gravity.md``).
     """
 
     robot: UrdfRobot
@@ -351,6 +357,7 @@ class MjcfModel:
     joint_kinds: dict[str, str]
     locked: dict[str, float]
     source: str
+    unknown_mass: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -404,12 +411,13 @@ class MjcfModel:
                     + (" (a free joint at the root is the base: leave base unset or pick a body below it)"
                        if kind == "free" else " (pick a base below it with base=...)")
                 )
-        return chain_from_urdf(robot, b, t)
+        return chain_from_urdf(robot, b, t, unknown_mass=self.unknown_mass)
 
     def to_urdf(self) -> str:
         """The whole kinematic tree written as URDF text (links = bodies, sites and joint frames;
-        couplings as ``<mimic>``; a free joint as a floating joint). Inertia and geometry are not
-        carried over. Raises `KinchainError` for ball joints, which URDF cannot express."""
+        couplings as ``<mimic>``; a free joint as a floating joint). Explicit ``<inertial>``
+        elements are carried over, masses inferred from geoms with their centre and a zero
+        inertia; geometry is not. Raises `KinchainError` for ball joints, which URDF cannot express."""
         from kinchain.urdf.export import robot_to_urdf
 
         balls = [n for n, k in self.joint_kinds.items() if k == "ball"]
@@ -452,6 +460,9 @@ class _Reader:
         self.kinds: dict[str, str] = {}
         self.refs: dict[str, float] = {}
         self.locked: dict[str, float] = {}
+        self.inertia_from_geom = "auto"
+        self.inertia_groups = (0, 5)
+        self.unknown_mass: list[str] = []
 
     # ---- compiler and defaults
     def compiler(self) -> None:
@@ -470,6 +481,16 @@ class _Reader:
                 self.eulerseq = seq
             if "autolimits" in a:
                 self.autolimits = _keyword(el, "autolimits", a["autolimits"], ("true", "false"), what) == "true"
+            if "inertiafromgeom" in a:
+                self.inertia_from_geom = _keyword(el, "inertiafromgeom", a["inertiafromgeom"],
+                                                  ("false", "true", "auto"), what)
+            if "inertiagrouprange" in a:
+                lo, hi = _floats(el, "inertiagrouprange", a["inertiagrouprange"], 2, what)
+                self.inertia_groups = (int(lo), int(hi))
+            for k in ("settotalmass", "boundmass", "boundinertia"):
+                if k in a and _floats(el, k, a[k], 1, what)[0] > 0:
+                    _warn(el, what, f"{k} is not applied to the masses kinchain reads (gravity torques "
+                          "use the masses of <inertial> and geoms as written)")
             if a.get("coordinate", "local") != "local":
                 raise _fail(el, what, f'coordinate="{_clip(a["coordinate"], 20)}": only local coordinates '
                             "are supported (MuJoCo removed global coordinates in 2.3.3)")
@@ -584,8 +605,96 @@ class _Reader:
         """A free joint name (see `_free_name`) beside the joints and those named in the file."""
         return self._free_name(name, self.joint_names, self._real_joints)
 
-    def add_link(self, name: str, el: _El | None) -> None:
-        self.links.append(Link(name, line=None if el is None else el.line))
+    def add_link(self, name: str, el: _El | None, inertial: Inertial | None = None) -> None:
+        self.links.append(Link(name, inertial, line=None if el is None else el.line))
+
+    # ---- masses (for gravity torques)
+    def _inertial(self, el: _El, name: str, cc: str | None, what: str) -> Inertial | None:
+        """The body's `<inertial>` (mass, pose, inertia), or, as MuJoCo's ``inertiafromgeom``
+        says, the mass and centre of mass of its primitive geoms (inertia left 0); a body
+        whose geoms include a mesh (or another non-primitive shape) is noted in `unknown_mass`."""
+        own = [c for c in el.children if c.tag == "inertial"]
+        if len(own) > 1:
+            raise _fail(own[1], what, "a body has at most one <inertial>")
+        if own and self.inertia_from_geom != "true":
+            return self._explicit_inertial(own[0], what)
+        if self.inertia_from_geom == "false":
+            return None
+        masses: list[float] = []
+        points: list[FloatArray] = []
+        stack: list[tuple[_El, FloatArray, str | None]] = [(el, np.eye(4), cc)]
+        while stack:  # the body's geoms and those of the frames inside it
+            e, T, c = stack.pop()
+            for ch in e.children:
+                if ch.tag == "geom":
+                    got = self._geom_mass(ch, T, c)
+                    if got is None:
+                        self.unknown_mass.append(name)
+                        return None
+                    if got[0] > 0:
+                        masses.append(got[0])
+                        points.append(got[1])
+                elif ch.tag == "frame":
+                    stack.append((ch, T @ self.pose(ch, ch.attrib, _describe(ch)), ch.attrib.get("childclass", c)))
+        if not masses:
+            return None
+        m, com = combine_masses(masses, points)
+        return Inertial(Origin(xyz=(float(com[0]), float(com[1]), float(com[2]))), m)
+
+    def _explicit_inertial(self, el: _El, what: str) -> Inertial:
+        a = el.attrib
+        w = f"{what} <inertial>"
+        for k in ("pos", "mass"):
+            if k not in a:
+                raise _fail(el, w, f"missing the attribute `{k}`")
+        mass = _floats(el, "mass", a["mass"], 1, w)[0]
+        if mass < 0:
+            raise _fail(el, w, f"negative mass {mass:g}")
+        T = self.pose(el, a, w)
+        inertia = (0.0,) * 6
+        if "fullinertia" in a:  # MJCF order ixx iyy izz ixy ixz iyz; URDF's ixx ixy ixz iyy iyz izz
+            xx, yy, zz, xy, xz, yz = _floats(el, "fullinertia", a["fullinertia"], 6, w)
+            inertia = (xx, xy, xz, yy, yz, zz)
+        elif "diaginertia" in a:
+            xx, yy, zz = _floats(el, "diaginertia", a["diaginertia"], 3, w)
+            inertia = (xx, 0.0, 0.0, yy, 0.0, zz)
+        return Inertial(_origin(T), mass, inertia)
+
+    def _geom_mass(self, g: _El, T: FloatArray, cc: str | None) -> tuple[float, FloatArray] | None:
+        """(mass, centre in the body frame) of a geom, from its volume (MuJoCo's primitive
+        formulas) times ``density`` unless ``mass`` is given; (0, ·) for a geom outside the
+        compiler's ``inertiagrouprange``; None for shapes kinchain does not integrate."""
+        a = self.attrs(g, cc)
+        what = f"geom {_clip(a['name'], 80)!r}" if a.get("name") else "<geom>"
+        group = int(_floats(g, "group", a["group"], 1, what)[0]) if "group" in a else 0
+        if not self.inertia_groups[0] <= group <= self.inertia_groups[1]:
+            return 0.0, np.zeros(3)
+        kind = a.get("type", "sphere")
+        if kind not in ("sphere", "capsule", "cylinder", "ellipsoid", "box") or a.get("shellinertia") == "true":
+            return None
+        size = [*_floats(g, "size", a.get("size", "0 0 0"), (1, 3), what), 0.0, 0.0]
+        if "fromto" in a and kind != "sphere":
+            v = np.array(_floats(g, "fromto", a["fromto"], 6, what))
+            centre = (v[:3] + v[3:]) / 2
+            half = float(np.linalg.norm(v[3:] - v[:3])) / 2
+            size[1 if kind in ("capsule", "cylinder") else 2] = half
+        else:
+            centre = np.array(_floats(g, "pos", a["pos"], 3, what)) if "pos" in a else np.zeros(3)
+        r = size[0]
+        volume = {
+            "sphere": 4 / 3 * math.pi * r**3,
+            "capsule": math.pi * r * r * 2 * size[1] + 4 / 3 * math.pi * r**3,
+            "cylinder": math.pi * r * r * 2 * size[1],
+            "ellipsoid": 4 / 3 * math.pi * size[0] * size[1] * size[2],
+            "box": 8 * size[0] * size[1] * size[2],
+        }[kind]
+        if "mass" in a:
+            mass = _floats(g, "mass", a["mass"], 1, what)[0]
+        else:
+            mass = (_floats(g, "density", a["density"], 1, what)[0] if "density" in a else 1000.0) * volume
+        if mass < 0:
+            raise _fail(g, what, f"negative mass {mass:g}")
+        return mass, T[:3, :3] @ centre + T[:3, 3]
 
     def add_joint(self, name: str, jtype: str, parent: str, child: str, T: FloatArray, el: _El | None,
                   axis: FloatArray | None = None, limit: Limit | None = None) -> None:
@@ -681,7 +790,7 @@ class _Reader:
         if mycc is not None and mycc not in self.classes:
             raise _fail(el, what, f"unknown default class {_clip(mycc, 80)!r} in childclass")
         T_pb = T_container @ self.pose(el, el.attrib, what)
-        self.add_link(name, el)
+        self.add_link(name, el, self._inertial(el, name, mycc, what))
         self._body_joints(el, name, parent, T_pb, self._collect_joints(el, mycc))
         return self._children_todo(el, name, np.eye(4), mycc, depth + 1)
 
@@ -876,7 +985,7 @@ class _Reader:
         except KinchainError as exc:  # pragma: no cover - the reader builds a tree
             raise KinchainError(f"{self.source}: error: {exc}") from None
         return MjcfModel(robot, tuple(self.bodies), dict(self.sites), dict(self.kinds), dict(self.locked),
-                         self.source)
+                         self.source, tuple(self.unknown_mass))
 
 
 def _z2rot(z: FloatArray) -> FloatArray:

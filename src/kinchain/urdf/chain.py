@@ -9,16 +9,25 @@ so that ``T_base,tip(θ) = e^[S1]θ1 ⋯ e^[Sn]θn T_base,tip(0)`` equals the UR
 
 Mimic joints, ``θ_j = multiplier · θ_ref + offset``, become rows of the chain's `coupling`;
 the coordinates q are the remaining (actuated) joints, in chain order.
+
+Inertials (`Chain.inertials`, for gravity torques): each link frame of the chain gets the mass
+and centre of mass of the link's own ``<inertial>`` together with everything that hangs off it
+and is not on the chain (a gripper, a camera, the other fingers, a head), whole subtrees with
+their own joints at zero (the URDF's home: mimic offsets are not applied). Only ``mass`` and
+the ``<origin xyz>`` of each ``<inertial>`` count; a link without one has no mass. A robot
+without any ``<inertial>`` gives a chain without inertials.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Collection
 
 import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
+from kinchain.kinematics.gravity import combine_masses
 from kinchain.lie.se3 import cross3
 from kinchain.urdf.model import Joint, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning
@@ -69,7 +78,13 @@ def _resolve_mimic(
     return top
 
 
-def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None = None) -> Chain:
+def chain_from_urdf(
+    robot: UrdfRobot,
+    base: str | None = None,
+    tip: str | None = None,
+    *,
+    unknown_mass: Collection[str] = (),
+) -> Chain:
     """The `Chain` from link `base` to link `tip` of a URDF robot, in the `base` frame.
 
     Parameters
@@ -80,6 +95,9 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
         ``T_base,f = T_root,base⁻¹ T_root,f``.
     tip : str, optional
         Tip link (default: the single leaf below `base`; with several, an error lists them).
+    unknown_mass : collection of str
+        Links whose mass is not known (MJCF bodies with mesh geoms and no ``<inertial>``): the
+        frames that carry them get NaN inertial rows, which `Chain.gravity_torques` refuses.
 
     Returns
     -------
@@ -87,7 +105,8 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
         ``frame_names`` are the links from `base` to `tip` (fixed-joint links included),
         ``joint_names`` the moving joints, ``coordinate_names`` the actuated ones (mimic
         joints excluded, coupled through ``coupling``), limits ``(lower, upper)`` with ±inf
-        for continuous joints.
+        for continuous joints, ``inertials`` per link frame as the module's docstring says
+        (None when the robot has no ``<inertial>`` at all).
 
     Raises
     ------
@@ -151,7 +170,36 @@ def chain_from_urdf(robot: UrdfRobot, base: str | None = None, tip: str | None =
         coupling_offset=offset,
         coordinate_joints=coordinate_joints,
         name=robot.name,
+        inertials=_inertials(robot, names, set(unknown_mass)),
     )
+
+
+def _inertials(robot: UrdfRobot, frames: list[str], unknown: set[str]) -> np.ndarray | None:
+    """``(m, cx, cy, cz)`` per chain link: the link and the subtrees off the chain below it,
+    their joints at zero, centre of mass in the link frame (None: no inertial in the robot)."""
+    if not unknown and all(lk.inertial is None for lk in robot.links):
+        return None
+    on_chain = set(frames)
+    rows = np.zeros((len(frames), 4))
+    for f, link in enumerate(frames):
+        masses, points = [], []
+        stack = [(link, np.eye(4))]
+        while stack:  # the link, then every subtree that leaves the chain from it
+            name, T = stack.pop()
+            lk = robot.link(name)
+            if name in unknown:
+                masses.append(np.nan)
+                points.append(T[:3, 3])
+            elif lk.inertial is not None:
+                masses.append(lk.inertial.mass)
+                points.append(T[:3, :3] @ np.asarray(lk.inertial.origin.xyz) + T[:3, 3])
+            for j in robot.child_joints(name):
+                if j.child not in on_chain:
+                    stack.append((j.child, T @ j.origin.matrix))
+        if masses:
+            m, c = combine_masses(masses, points)
+            rows[f] = (m, *c) if np.isfinite(m) else np.nan
+    return rows
 
 
 def _coupling(
