@@ -29,6 +29,7 @@ from kinchain.kinematics import fk_body as fk_body
 from kinchain.kinematics import fk_dh as fk_dh
 from kinchain.kinematics import fk_space as fk_space
 from kinchain.kinematics import get_backend as get_backend
+from kinchain.kinematics import gravity_torques as gravity_torques
 from kinchain.kinematics import jacobian_body as jacobian_body
 from kinchain.kinematics import jacobian_space as jacobian_space
 from kinchain.kinematics import redundancy as redundancy
@@ -74,6 +75,7 @@ __all__ = [
     "fk_dh",
     "fk_space",
     "get_backend",
+    "gravity_torques",
     "jacobian_body",
     "jacobian_space",
     "load",

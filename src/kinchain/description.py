@@ -31,7 +31,8 @@ none. Values are converted to m and rad on reading (`UNIT_FIELDS` lists them), s
 A PoE file has ``kind = "poe"``, ``M = [[...4 rows...]]`` and per joint either
 ``screw = [wx, wy, wz, vx, vy, vz]`` or ``axis = [...]`` with ``point = [...]`` (and optional
 ``pitch``) for a revolute joint / ``axis`` alone for a prismatic one, plus optional
-``link_home`` (4x4). Floats are written with ``repr`` so that save -> load is exact, in
+``link_home`` (4x4) and, for gravity torques, ``mass`` (kg) and ``com`` (its centre, a length,
+in the link frame after the joint). Floats are written with ``repr`` so that save -> load is exact, in
 both formats. The same DH file in YAML::
 
     kind: dh
@@ -64,6 +65,7 @@ from kinchain._optional import require
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
 from kinchain.kinematics.dh import CONVENTIONS, DHRobot
+from kinchain.kinematics.gravity import combine_masses
 from kinchain.lie.se3 import screw_axis
 
 if sys.version_info >= (3, 11):
@@ -86,7 +88,7 @@ __all__ = [
 YAML_SUFFIXES = (".yaml", ".yml")
 
 _DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits"}
-_POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home"}
+_POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home", "mass", "com"}
 _TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit"}
 
 #: Length units a description may state (``length_unit``) and their size in metres.
@@ -95,7 +97,7 @@ LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: Which joint fields are lengths and which angles (limits: by the joint type; pitch: length
 #: per angle; base, tool, M, link_home: their translation column).
-UNIT_FIELDS = {"length": ("a", "d", "point"), "angle": ("alpha", "theta", "beta")}
+UNIT_FIELDS = {"length": ("a", "d", "point", "com"), "angle": ("alpha", "theta", "beta")}
 
 
 class DescriptionError(KinchainError):
@@ -485,7 +487,26 @@ def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[st
     if homes and len(homes) != len(joints):
         raise DescriptionError(f"{path}: give 'link_home' for every joint or for none")
     return Chain.from_poe(S, M, joint_types=types, joint_names=names, limits=lim,
-                          link_homes=np.array(homes) if homes else None, name=name)
+                          link_homes=np.array(homes) if homes else None, name=name,
+                          inertials=_poe_inertials(joints, names, path, lf))
+
+
+def _poe_inertials(joints: list[dict[str, Any]], names: list[str], path: str, lf: float) -> np.ndarray | None:
+    """``(mass, com)`` per link from the joints' optional ``mass`` (kg, >= 0; absent: 0) and
+    ``com`` (a length, in the link frame; absent: its origin); None when no joint has a mass."""
+    if not any("mass" in j or "com" in j for j in joints):
+        return None
+    rows = np.zeros((len(joints), 4))
+    for i, j in enumerate(joints):
+        if "com" in j and "mass" not in j:
+            raise DescriptionError(f"{_where(path, i, names[i], 'com')}: a 'com' needs the link's 'mass'")
+        if "mass" in j:
+            rows[i, 0] = _number(j["mass"], _where(path, i, names[i], "mass"))
+            if rows[i, 0] < 0:
+                raise DescriptionError(f"{_where(path, i, names[i], 'mass')}: expected a mass >= 0 kg, got {rows[i, 0]}")
+        if "com" in j:
+            rows[i, 1:] = _vector(j["com"], 3, _where(path, i, names[i], "com")) * lf
+    return rows
 
 
 # ------------------------------------------------------------------------------------ YAML
@@ -647,15 +668,35 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
                 "with_base), which a PoE description cannot hold; save the chain before with_base"
             )
         top += [("kind", "poe"), ("name", robot.name), ("M", robot.home.tolist())]
+        rows = _link_inertials(robot)
         for i in range(n):
             j = [("name", robot.joint_names[i]), ("type", robot.joint_types[i]),
                  ("screw", robot.screws[i].tolist()), ("link_home", robot.frame_homes[i + 1].tolist())]
             if robot.limits is not None:
                 j.append(("limits", robot.limits[i].tolist()))
+            if rows is not None:
+                j += [("mass", float(rows[i, 0])), ("com", rows[i, 1:].tolist())]
             joints.append(j)
     else:
         raise KinchainError(f"expected a Chain or DHRobot (or a KinematicModel), got {type(robot).__name__}")
     return top, joints
+
+
+def _link_inertials(chain: Chain) -> np.ndarray | None:
+    """The chain's inertials as the rows of its n links (a mass on the tool frame, which moves
+    with the last link, added to that link's; the base frame's moves with no joint)."""
+    if chain.inertials is None or chain.n_joints == 0:
+        return None
+    n, rows = chain.n_joints, np.array(chain.inertials[1:-1])
+    if np.isnan(chain.inertials[1:]).any():
+        raise KinchainError(f"chain {chain.name!r} has masses that are not known (NaN inertials); "
+                            "a description file cannot hold them")
+    tool = chain.inertials[-1]
+    if tool[0] > 0:
+        T_nb = np.linalg.solve(chain.frame_homes[n], chain.home)
+        m, c = combine_masses([rows[-1, 0], tool[0]], [rows[-1, 1:], T_nb[:3, :3] @ tool[1:] + T_nb[:3, 3]])
+        rows[-1] = (m, *c)
+    return rows
 
 
 def _number_text(x: float, yaml: bool) -> str:
@@ -710,6 +751,8 @@ def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]
             return [conv(y, f) for y in x]
         if key == "screw" and jtype == "revolute":
             return [*x[:3], *(conv(y, lf) for y in x[3:])]
+        if key == "com":
+            return [conv(y, lf) for y in x]
         return v
 
     top, joints = doc

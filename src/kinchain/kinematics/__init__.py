@@ -14,6 +14,7 @@ from kinchain.kinematics.derive import standard_to_modified as standard_to_modif
 from kinchain.kinematics.dh import DHRobot as DHRobot
 from kinchain.kinematics.dh import dh_link_transforms as dh_link_transforms
 from kinchain.kinematics.dh import fk_dh as fk_dh
+from kinchain.kinematics.gravity import gravity_torques as gravity_torques
 from kinchain.kinematics.poe import fk_body as fk_body
 from kinchain.kinematics.poe import fk_space as fk_space
 from kinchain.kinematics.poe import jacobian_body as jacobian_body
@@ -30,6 +31,7 @@ __all__ = [
     "fk_dh",
     "fk_space",
     "get_backend",
+    "gravity_torques",
     "jacobian_body",
     "jacobian_space",
     "modified_to_standard",
