@@ -650,6 +650,8 @@ class _Reader:
         mass = _floats(el, "mass", a["mass"], 1, w)[0]
         if mass < 0:
             raise _fail(el, w, f"negative mass {mass:g}")
+        if "fullinertia" in a and any(k in a for k in _ORIENT):
+            raise _fail(el, w, "fullinertia takes no orientation (it is in the body frame), as in MuJoCo")
         T = self.pose(el, a, w)
         inertia = (0.0,) * 6
         if "fullinertia" in a:  # MJCF order ixx iyy izz ixy ixz iyz; URDF's ixx ixy ixz iyy iyz izz
