@@ -225,18 +225,19 @@ def gravity_torques(
     bodies, m = _bodies(chain)
     T = bodies.fk_all(theta)  # (..., n + 1, 4, 4): centres of the bodies, then the tool
     J = bodies.jacobian(theta)  # (..., 6, n): the joints' space twists
-    # Σ_{s >= i} m_s c_s and Σ_{s >= i} m_s: what joint i carries (bodies s > i, 0-based i)
-    mc = np.cumsum((m[:, None] * T[..., :n, :3, 3])[..., ::-1, :], axis=-2)[..., ::-1, :]
-    mass = np.broadcast_to(np.cumsum(m[::-1])[::-1], (*batch, n))
+    # Σ_{s >= i} m_s c_s and Σ_{s >= i} m_s: what joint i carries (bodies s > i, 0-based i),
+    # as one product with the upper triangle U[i, s] = m_s (s >= i)
+    U = np.triu(np.broadcast_to(m, (n, n)))
+    mc = U @ T[..., :n, :3, 3]
+    mass = np.broadcast_to(U.sum(axis=1), (*batch, n))
     if pay is not None:
         mp, cp = pay
         point = np.einsum("...ij,...j->...i", T[..., n, :3, :3], cp) + T[..., n, :3, 3]
         mc = mc + (mp[..., None] * point)[..., None, :]
         mass = mass + mp[..., None]
-    # τ_i = ω_i · (Σ m c) × g + v_i · (Σ m) g
-    tau = np.einsum("...ki,...ik->...i", J[..., :3, :], np.cross(mc, g)) + mass * np.einsum(
-        "...ki,k->...i", J[..., 3:, :], g
-    )
+    # τ_i = ω_i · ((Σ m c) × g) + (Σ m) v_i · g, with a × g = a @ [g]× (rows) for speed
+    skew_g = np.array([[0.0, -g[2], g[1]], [g[2], 0.0, -g[0]], [-g[1], g[0], 0.0]])
+    tau = np.einsum("...ki,...ik->...i", J[..., :3, :], mc @ skew_g) + mass * (g @ J[..., 3:, :])
     if chain.coupling is not None:
         tau = tau @ chain.coupling
     return np.asarray(tau, dtype=dtype)
