@@ -465,3 +465,17 @@ def test_unknown_masses_are_refused_by_name():
     rows0[0] = np.nan  # the base frame moves with no joint: its mass does not matter
     assert_close(base._replace(inertials=rows0).gravity_torques([0.1, 0.2, 0.3]),
                  base.gravity_torques([0.1, 0.2, 0.3]), atol=0)
+
+
+def test_masses_past_the_largest_float_are_unknown_not_an_error():
+    def link(name):
+        return (f'<link name="{name}"><inertial><mass value="1e308"/>'
+                '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>')
+
+    xml = ('<robot name="huge">' + link("a") + link("b") + link("c")
+           + '<joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>'
+           + '<joint name="f" type="fixed"><parent link="b"/><child link="c"/></joint></robot>')
+    chain = ku.parse_urdf(xml).chain(tip="b")  # b and c together overflow
+    assert np.isnan(chain.inertials[1]).all()
+    with pytest.raises(KinchainError, match=r"mass of frames \['b'\] is not known"):
+        chain.gravity_torques([0.0])

@@ -503,7 +503,8 @@ def _poe_inertials(joints: list[dict[str, Any]], names: list[str], path: str, lf
         if "mass" in j:
             rows[i, 0] = _number(j["mass"], _where(path, i, names[i], "mass"))
             if rows[i, 0] < 0:
-                raise DescriptionError(f"{_where(path, i, names[i], 'mass')}: expected a mass >= 0 kg, got {rows[i, 0]}")
+                where = _where(path, i, names[i], "mass")
+                raise DescriptionError(f"{where}: expected a mass >= 0 kg, got {rows[i, 0]}")
         if "com" in j:
             rows[i, 1:] = _vector(j["com"], 3, _where(path, i, names[i], "com")) * lf
     return rows

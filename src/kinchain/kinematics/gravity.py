@@ -96,8 +96,6 @@ def _bodies(chain: Chain) -> tuple[Chain, FloatArray]:
     cached = chain._cache.get("gravity")
     if cached is not None:
         return cached
-    from kinchain.kinematics.chain import Chain
-
     assert chain.inertials is not None
     n = chain.n_joints
     fj = np.asarray(chain.frame_joints)
@@ -119,13 +117,14 @@ def _bodies(chain: Chain) -> tuple[Chain, FloatArray]:
         if sel.any():
             masses[s - 1], homes[s - 1, :3, 3] = combine_masses(rows[sel, 0], points[sel])
     homes[n] = chain.home
-    bodies = Chain(
-        screws=chain.screws,
+    bodies = chain._replace(  # the same joints, uncoupled (θ in), frames at the centres
         frame_homes=homes,
         frame_joints=(*range(1, n + 1), n),
         frame_names=(*(f"com{s}" for s in range(1, n + 1)), "tool"),
-        joint_names=chain.joint_names,
-        joint_types=chain.joint_types,
+        limits=None,
+        coupling=None,
+        coupling_offset=None,
+        inertials=None,
         name=f"{chain.name}:masses",
     )
     masses.setflags(write=False)

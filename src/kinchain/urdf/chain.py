@@ -27,7 +27,6 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.kinematics.chain import Chain
-from kinchain.kinematics.gravity import combine_masses
 from kinchain.lie.se3 import cross3
 from kinchain.urdf.model import Joint, UrdfRobot
 from kinchain.urdf.parse import UrdfWarning
@@ -179,27 +178,57 @@ def _inertials(robot: UrdfRobot, frames: list[str], unknown: set[str]) -> np.nda
     their joints at zero, centre of mass in the link frame (None: no inertial in the robot)."""
     if not unknown and all(lk.inertial is None for lk in robot.links):
         return None
-    on_chain = set(frames)
-    rows = np.zeros((len(frames), 4))
-    for f, link in enumerate(frames):
-        masses, points = [], []
-        stack = [(link, np.eye(4))]
-        while stack:  # the link, then every subtree that leaves the chain from it
-            name, T = stack.pop()
-            lk = robot.link(name)
-            if name in unknown:
-                masses.append(np.nan)
-                points.append(T[:3, 3])
-            elif lk.inertial is not None:
-                masses.append(lk.inertial.mass)
-                points.append(T[:3, :3] @ np.asarray(lk.inertial.origin.xyz) + T[:3, 3])
-            for j in robot.child_joints(name):
-                if j.child not in on_chain:
-                    stack.append((j.child, T @ j.origin.matrix))
-        if masses:
-            m, c = combine_masses(masses, points)
-            rows[f] = (m, *c) if np.isfinite(m) else np.nan
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd origins (1e300): unknown, below
+        below = _subtree_moments(robot, frozenset(unknown))
+        on_chain = set(frames)
+        rows = np.zeros((len(frames), 4))
+        for f, link in enumerate(frames):
+            m, h = _own_moment(robot, link, unknown)
+            for j in robot.child_joints(link):
+                if j.child not in on_chain:  # a subtree that leaves the chain here
+                    mc, hc, O = below[j.child]
+                    m, h = m + mc, h + O[:3, :3] @ hc + mc * O[:3, 3]
+            if m > 0 or np.isnan(m):
+                rows[f] = (m, *(h / m))
+    rows[~np.isfinite(rows).all(axis=1)] = np.nan  # an unknown part, or a sum past the floats
     return rows
+
+
+def _own_moment(robot: UrdfRobot, link: str, unknown: set[str] | frozenset[str]) -> tuple[float, np.ndarray]:
+    """(mass, first moment m c in the link frame) of the link's own <inertial>."""
+    if link in unknown:
+        return float("nan"), np.full(3, np.nan)
+    inertial = robot.link(link).inertial
+    if inertial is None:
+        return 0.0, np.zeros(3)
+    return inertial.mass, inertial.mass * np.asarray(inertial.origin.xyz, dtype=float)
+
+
+def _subtree_moments(
+    robot: UrdfRobot, unknown: frozenset[str]
+) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """Per link: (mass, first moment in the link frame) of its whole subtree with every joint
+    at zero, and the origin of the joint above it; one bottom-up pass, cached on the robot
+    (building chain after chain of one tree stays O(path))."""
+    per_unknown = robot._index.setdefault("subtree_moments", {})
+    cached = per_unknown.get(unknown)
+    if cached is not None:
+        return cached
+    order, stack = [], [robot.root]
+    while stack:
+        lk = stack.pop()
+        order.append(lk)
+        stack.extend(j.child for j in robot.child_joints(lk))
+    out: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+    for lk in reversed(order):  # children before parents
+        m, h = _own_moment(robot, lk, unknown)
+        for j in robot.child_joints(lk):
+            mc, hc, O = out[j.child]
+            m, h = m + mc, h + O[:3, :3] @ hc + mc * O[:3, 3]
+        parent = robot.parent_joint(lk)
+        out[lk] = (m, h, np.eye(4) if parent is None else parent.origin.matrix)
+    per_unknown[unknown] = out
+    return out
 
 
 def _coupling(
