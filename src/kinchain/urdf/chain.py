@@ -9,11 +9,19 @@ so that ``T_base,tip(θ) = e^[S1]θ1 ⋯ e^[Sn]θn T_base,tip(0)`` equals the UR
 
 Mimic joints, ``θ_j = multiplier · θ_ref + offset``, become rows of the chain's `coupling`;
 the coordinates q are the remaining (actuated) joints, in chain order.
+
+Inertials (`Chain.inertials`, for gravity torques): each link frame of the chain gets the mass
+and centre of mass of the link's own ``<inertial>`` together with everything that hangs off it
+and is not on the chain (a gripper, a camera, the other fingers, a head), whole subtrees with
+their own joints at zero (the URDF's home: mimic offsets are not applied). Only ``mass`` and
+the ``<origin xyz>`` of each ``<inertial>`` count; a link without one has no mass. A robot
+without any ``<inertial>`` gives a chain without inertials.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Collection
 
 import numpy as np
 
@@ -68,7 +76,13 @@ def _resolve_mimic(
     return top
 
 
-def chain_from_urdf(robot: UrdfTree, base: str | None = None, tip: str | None = None) -> Chain:
+def chain_from_urdf(
+    robot: UrdfTree,
+    base: str | None = None,
+    tip: str | None = None,
+    *,
+    unknown_mass: Collection[str] = (),
+) -> Chain:
     """The `Chain` from link `base` to link `tip` of a URDF robot, in the `base` frame.
 
     Parameters
@@ -79,6 +93,9 @@ def chain_from_urdf(robot: UrdfTree, base: str | None = None, tip: str | None = 
         ``T_base,f = T_root,base⁻¹ T_root,f``.
     tip : str, optional
         Tip link (default: the single leaf below `base`; with several, an error lists them).
+    unknown_mass : collection of str
+        Links whose mass is not known (MJCF bodies with mesh geoms and no ``<inertial>``): the
+        frames that carry them get NaN inertial rows, which `Chain.gravity_torques` refuses.
 
     Returns
     -------
@@ -86,7 +103,8 @@ def chain_from_urdf(robot: UrdfTree, base: str | None = None, tip: str | None = 
         ``frame_names`` are the links from `base` to `tip` (fixed-joint links included),
         ``joint_names`` the moving joints, ``coordinate_names`` the actuated ones (mimic
         joints excluded, coupled through ``coupling``), limits ``(lower, upper)`` with ±inf
-        for continuous joints.
+        for continuous joints, ``inertials`` per link frame as the module's docstring says
+        (None when the robot has no ``<inertial>`` at all).
 
     Raises
     ------
@@ -150,7 +168,66 @@ def chain_from_urdf(robot: UrdfTree, base: str | None = None, tip: str | None = 
         coupling_offset=offset,
         coordinate_joints=coordinate_joints,
         name=robot.name,
+        inertials=_inertials(robot, names, set(unknown_mass)),
     )
+
+
+def _inertials(robot: UrdfTree, frames: list[str], unknown: set[str]) -> np.ndarray | None:
+    """``(m, cx, cy, cz)`` per chain link: the link and the subtrees off the chain below it,
+    their joints at zero, centre of mass in the link frame (None: no inertial in the robot)."""
+    if not unknown and all(lk.inertial is None for lk in robot.links):
+        return None
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd origins (1e300): unknown, below
+        below = _subtree_moments(robot, frozenset(unknown))
+        on_chain = set(frames)
+        rows = np.zeros((len(frames), 4))
+        for f, link in enumerate(frames):
+            m, h = _own_moment(robot, link, unknown)
+            for j in robot.child_joints(link):
+                if j.child not in on_chain:  # a subtree that leaves the chain here
+                    mc, hc, O = below[j.child]
+                    m, h = m + mc, h + O[:3, :3] @ hc + mc * O[:3, 3]
+            if m > 0 or np.isnan(m):
+                rows[f] = (m, *(h / m))
+    rows[~np.isfinite(rows).all(axis=1)] = np.nan  # an unknown part, or a sum past the floats
+    return rows
+
+
+def _own_moment(robot: UrdfTree, link: str, unknown: set[str] | frozenset[str]) -> tuple[float, np.ndarray]:
+    """(mass, first moment m c in the link frame) of the link's own <inertial>."""
+    if link in unknown:
+        return float("nan"), np.full(3, np.nan)
+    inertial = robot.link(link).inertial
+    if inertial is None:
+        return 0.0, np.zeros(3)
+    return inertial.mass, inertial.mass * np.asarray(inertial.origin.xyz, dtype=float)
+
+
+def _subtree_moments(
+    robot: UrdfTree, unknown: frozenset[str]
+) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """Per link: (mass, first moment in the link frame) of its whole subtree with every joint
+    at zero, and the origin of the joint above it; one bottom-up pass, cached on the robot
+    (building chain after chain of one tree stays O(path))."""
+    per_unknown = robot._index.setdefault("subtree_moments", {})
+    cached = per_unknown.get(unknown)
+    if cached is not None:
+        return cached
+    order, stack = [], [robot.root]
+    while stack:
+        lk = stack.pop()
+        order.append(lk)
+        stack.extend(j.child for j in robot.child_joints(lk))
+    out: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+    for lk in reversed(order):  # children before parents
+        m, h = _own_moment(robot, lk, unknown)
+        for j in robot.child_joints(lk):
+            mc, hc, O = out[j.child]
+            m, h = m + mc, h + O[:3, :3] @ hc + mc * O[:3, 3]
+        parent = robot.parent_joint(lk)
+        out[lk] = (m, h, np.eye(4) if parent is None else parent.origin.matrix)
+    per_unknown[unknown] = out
+    return out
 
 
 def _coupling(
