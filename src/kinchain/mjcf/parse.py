@@ -704,7 +704,7 @@ class _Reader:
         formulas) times ``density`` unless ``mass`` is given; (0, ·) for a geom outside the
         compiler's ``inertiagrouprange``; None for shapes kinchain does not integrate."""
         a = self.attrs(g, cc)
-        what = f"geom {clip(a["name"], 80)!r}" if a.get("name") else "<geom>"
+        what = f"geom {clip(a['name'], 80)!r}" if a.get("name") else "<geom>"
         group = int(_floats(g, "group", a["group"], 1, what)[0]) if "group" in a else 0
         if not self.inertia_groups[0] <= group <= self.inertia_groups[1]:
             return 0.0, np.zeros(3)
