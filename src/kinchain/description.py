@@ -88,9 +88,12 @@ __all__ = [
 #: Suffixes read and written as YAML; every other description file is TOML.
 YAML_SUFFIXES = (".yaml", ".yml")
 
-_DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits"}
+_DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits", "mass", "com", "compliance", "backlash"}
+#: Joint fields of a calibrated DH table beyond geometry (`kinchain.kinematics.deflection`).
+_DEFLECTION_FIELDS = ("mass", "com", "compliance", "backlash")
 _POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home", "mass", "com"}
-_TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit"}
+_TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit",
+        "gravity", "torque_smoothing"}
 
 #: Length units a description may state (``length_unit``) and their size in metres.
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
@@ -413,14 +416,18 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
     beta = np.array(
         [_number(j.get("beta", 0.0), _where(path, i, names[i], "beta")) * af for i, j in enumerate(joints)]
     )
-    if any("beta" in j for j in joints):
+    deflect = any(k in j for j in joints for k in _DEFLECTION_FIELDS) or {"gravity", "torque_smoothing"} & set(data)
+    if any("beta" in j for j in joints) or deflect:
         # Hayati's β (a calibrated table): T = Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ)
         if conv != "modified":
-            raise DescriptionError(f"{_where(path, field='convention')}: a 'beta' column needs \"modified\"")
+            raise DescriptionError(
+                f"{_where(path, field='convention')}: a 'beta' column, masses, compliance or backlash need \"modified\""
+            )
+        extra_fields = _deflection_fields(data, joints, names, path, lf) if deflect else {}
         table = HayatiRobot(a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), beta=beta,
                             d=np.array(cols["d"]), theta=np.array(cols["theta"]),
                             hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
-                            joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name)
+                            joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name, **extra_fields)
         if as_model:
             return table
         return table.to_robot()  # a DHRobot when every β is 0, else the exact Chain
@@ -433,6 +440,40 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
                    theta=np.array(cols["theta"]),
                    joint_types=tuple(types), joint_names=tuple(names), limits=lim,
                    base=base, tool=tool, name=name)
+
+
+def _deflection_fields(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str], path: str,
+                       lf: float) -> dict[str, Any]:
+    """A calibrated table's joint model: per joint ``mass`` (kg) and ``com`` (frame {i}, a
+    length), ``compliance`` (rad/N m) and ``backlash`` (rad, not scaled by angle_unit: a
+    calibration writes SI); top-level ``gravity`` (m/s², in {s}) and ``torque_smoothing`` (N m)."""
+    n = len(joints)
+    out: dict[str, Any] = {}
+    if any("mass" in j or "com" in j for j in joints):
+        rows = np.zeros((n, 4))
+        for i, j in enumerate(joints):
+            if "com" in j and "mass" not in j:
+                raise DescriptionError(f"{_where(path, i, names[i], 'com')}: a 'com' needs the link's 'mass'")
+            if "mass" in j:
+                rows[i, 0] = _number(j["mass"], _where(path, i, names[i], "mass"))
+                if not rows[i, 0] >= 0:
+                    where = _where(path, i, names[i], "mass")
+                    raise DescriptionError(f"{where}: expected a mass >= 0 kg, got {rows[i, 0]}")
+            if "com" in j:
+                rows[i, 1:] = _vector(j["com"], 3, _where(path, i, names[i], "com")) * lf
+        out["inertials"] = rows
+    for key in ("compliance", "backlash"):
+        if any(key in j for j in joints):
+            out[key] = np.array(
+                [_number(j.get(key, 0.0), _where(path, i, names[i], key)) for i, j in enumerate(joints)]
+            )
+    if "gravity" in data:
+        out["gravity"] = _vector(data["gravity"], 3, _where(path, field="gravity"))
+    if "torque_smoothing" in data:
+        out["torque_smoothing"] = _number(data["torque_smoothing"], _where(path, field="torque_smoothing"))
+    if ("compliance" in out or "backlash" in out) and "inertials" not in out:
+        raise DescriptionError(f"{path}: compliance and backlash need each joint's 'mass' (and 'com') for the torques")
+    return out
 
 
 def _load_poe(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str], types: list[str],
@@ -639,7 +680,16 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
             row += [("d", float(robot.d[i])), ("theta", float(robot.theta[i]))]
             if robot.limits is not None:
                 row.append(("limits", np.asarray(robot.limits[i]).tolist()))
+            if robot.inertials is not None:
+                row += [("mass", float(robot.inertials[i, 0])), ("com", robot.inertials[i, 1:].tolist())]
+            for key in ("compliance", "backlash"):
+                v = getattr(robot, key)
+                if v is not None:
+                    row.append((key, float(v[i])))
             joints.append(row)
+        if robot.inertials is not None:
+            top += [("gravity", np.asarray(robot.gravity).tolist()),
+                    ("torque_smoothing", float(robot.torque_smoothing))]
     elif isinstance(robot, DHRobot):
         top += [("kind", "dh"), ("name", robot.name), ("convention", robot.convention)]
         if not np.array_equal(robot.base, np.eye(4)):

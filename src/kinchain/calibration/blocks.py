@@ -88,6 +88,10 @@ class BlockEval:
     group: Any
     pos: FloatArray
     rot: FloatArray | None = None
+    #: (configuration of each row (M,), −∂e/∂ζ of the model through that configuration (M, N)):
+    #: one slot per configuration a row uses (two for distances), for the joint terms' columns
+    #: (`kinchain.calibration.joints`); None: the configuration of a row is its unit, through A
+    slots: list[tuple[Any, FloatArray]] | None = None
 
 
 class Block:
@@ -117,7 +121,9 @@ class Block:
         """A value per extra parameter for the parameter table (NaN where it is a tangent step)."""
         return np.zeros(0)
 
-    def evaluate(self, model: KinematicModel, state: Any, jacobian: bool = True) -> BlockEval:
+    def evaluate(self, model: KinematicModel, state: Any, jacobian: bool = True, dq: Any = None) -> BlockEval:
+        """Residuals at `model` and `state`, the configurations moved by `dq` (the joint terms'
+        deflections, one row per configuration of `configurations()`; None: none)."""
         raise NotImplementedError
 
     @property
@@ -160,13 +166,14 @@ class PoseBlock(Block):
             return np.repeat(sp[:, None], 3, axis=1)
         return np.concatenate([np.repeat(1.0 / self.sr[:, None], 3, axis=1), np.repeat(sp[:, None], 3, axis=1)], axis=1)
 
-    def evaluate(self, model: KinematicModel, state: Any = None, jacobian: bool = True) -> BlockEval:
+    def evaluate(self, model: KinematicModel, state: Any = None, jacobian: bool = True, dq: Any = None) -> BlockEval:
         m = self.meas
-        T = model.fk(m.q)
+        q = m.q if dq is None else m.q + dq
+        T = model.fk(q)
         e = pose_error(self._T, m.position, T, self.r)  # (l, r)
         A = None
         if jacobian:
-            Phi, _ = calibration_matrix(model, m.q, r=self.r, rot_err=e[:, :3] if self.r == 6 else None)
+            Phi, _ = calibration_matrix(model, q, r=self.r, rot_err=e[:, :3] if self.r == 6 else None)
             A = Phi.reshape(-1, Phi.shape[-1])
         return BlockEval(
             e=e.reshape(-1),
@@ -226,8 +233,11 @@ class PointBlock(Block):
     def extra_values(self, state: dict[int, FloatArray]) -> FloatArray:
         return np.concatenate([state[k] for k in sorted(state)]) if state else np.zeros(0)
 
-    def evaluate(self, model: KinematicModel, state: dict[int, FloatArray], jacobian: bool = True) -> BlockEval:
+    def evaluate(
+        self, model: KinematicModel, state: dict[int, FloatArray], jacobian: bool = True, dq: Any = None
+    ) -> BlockEval:
         pr = self.rows
+        qa = pr.q if dq is None else pr.q + dq
         N = len(model.param_names())
         E = 3 * (pr.k - 1)
         es, As, ws, gs = [], [], [], []
@@ -237,7 +247,7 @@ class PointBlock(Block):
             if rows.size == 0:
                 continue
             u = np.zeros(3) if k == 0 else state[k + 1]
-            p, Phi, R = tool_points(model, pr.q[rows], u)
+            p, Phi, R = tool_points(model, qa[rows], u)
             e = pr.points[rows, k] - p
             es.append(e.reshape(-1))
             ws.append(np.repeat(1.0 / pr.sigma[rows, k], 3))
@@ -259,9 +269,9 @@ class PointBlock(Block):
             pos=np.sqrt(sq / np.maximum(n_seen, 1)),
         )
 
-    def marker_errors(self, model: KinematicModel, state: dict[int, FloatArray]) -> FloatArray:
+    def marker_errors(self, model: KinematicModel, state: dict[int, FloatArray], dq: Any = None) -> FloatArray:
         """The error norm (m) of every seen marker of every row (the cross-validation score)."""
-        T = model.fk(self.rows.q)
+        T = model.fk(self.rows.q if dq is None else self.rows.q + dq)
         out = []
         for k in range(self.rows.k):
             seen = self.rows.seen[:, k]
@@ -311,21 +321,26 @@ class DistanceBlock(Block):
     def extra_values(self, state: float) -> FloatArray:
         return np.array([state]) if self.rows.unknown_scale else np.zeros(0)
 
-    def evaluate(self, model: KinematicModel, state: float, jacobian: bool = True) -> BlockEval:
+    def evaluate(self, model: KinematicModel, state: float, jacobian: bool = True, dq: Any = None) -> BlockEval:
         dr = self.rows
-        pa, Pa, _ = tool_points(model, dr.q_a, np.zeros(3))
-        pb, Pb, _ = tool_points(model, dr.q_b, np.zeros(3))
+        m = len(dr.distance)
+        qa, qb = (dr.q_a, dr.q_b) if dq is None else (dr.q_a + dq[:m], dr.q_b + dq[m:])
+        pa, Pa, _ = tool_points(model, qa, np.zeros(3))
+        pb, Pb, _ = tool_points(model, qb, np.zeros(3))
         delta = pa - pb
         L = np.linalg.norm(delta, axis=1)
         e = state * dr.distance - L
         A = None
+        slots = None
         if jacobian:
             n = delta / np.where(L > 0, L, 1.0)[:, None]
             A = np.zeros((len(L), len(model.param_names()) + len(self.extra_names())))
-            A[:, : Pa.shape[2]] = np.einsum("mi,min->mn", n, Pa - Pb)
+            Aa, Ab = np.einsum("mi,min->mn", n, Pa), np.einsum("mi,min->mn", n, Pb)
+            A[:, : Pa.shape[2]] = Aa - Ab
             if dr.unknown_scale:
                 A[:, -1] = -dr.distance
-        return BlockEval(e=e, w=1.0 / dr.sigma, A=A, group=np.arange(len(L)), pos=np.abs(e))
+            slots = [(np.arange(m), Aa), (m + np.arange(m), -Ab)]
+        return BlockEval(e=e, w=1.0 / dr.sigma, A=A, group=np.arange(len(L)), pos=np.abs(e), slots=slots)
 
     @property
     def n_units(self) -> int:
@@ -410,9 +425,9 @@ class PlaneBlock(Block):
             raise KinchainError(f"{self.source}: plane {pid!r} was not estimated by the fit")
         return state[pid]
 
-    def evaluate(self, model: KinematicModel, state: _Planes, jacobian: bool = True) -> BlockEval:
+    def evaluate(self, model: KinematicModel, state: _Planes, jacobian: bool = True, dq: Any = None) -> BlockEval:
         pl = self.rows
-        p, Phi, _ = tool_points(model, pl.q, np.zeros(3))
+        p, Phi, _ = tool_points(model, pl.q if dq is None else pl.q + dq, np.zeros(3))
         N = Phi.shape[2]
         nc = [self.plane(state, pid) for pid in pl.plane]
         nrm = np.array([n for n, _ in nc])
@@ -472,9 +487,11 @@ class FixedBlock(Block):
     def extra_values(self, state: dict[str, FloatArray]) -> FloatArray:
         return np.concatenate([state[g] for g in self.ids]) if self.ids else np.zeros(0)
 
-    def evaluate(self, model: KinematicModel, state: dict[str, FloatArray], jacobian: bool = True) -> BlockEval:
+    def evaluate(
+        self, model: KinematicModel, state: dict[str, FloatArray], jacobian: bool = True, dq: Any = None
+    ) -> BlockEval:
         fx = self.rows
-        p, Phi, _ = tool_points(model, fx.q, np.zeros(3))
+        p, Phi, _ = tool_points(model, fx.q if dq is None else fx.q + dq, np.zeros(3))
         missing = sorted(set(fx.group) - set(state))
         if missing:
             raise KinchainError(f"{self.source}: fixed point(s) {missing} were not estimated by the fit")

@@ -175,7 +175,10 @@ def evaluate(
         from kinchain.calibration.registration import register as reg_frames
 
         km = reg_frames(km, meas, base=True, tool=register == "base+tool").model
-    T = km.fk(meas.q)
+    # a calibrated table with compliance or backlash: the links follow the deflected joints
+    T = km.fk(km.effective_q(meas.q))
+    if km.has_deflection:
+        notes.append("joint compliance/backlash of the model applied (gravity torques of its inertials)")
     dp = meas.position - T[:, :3, 3]
     er = None
     rot = None

@@ -33,6 +33,11 @@ DEFAULT_PRIOR: dict[str, float] = {
     "angle": math.radians(0.2),  # α_{i-1}, β_i, θ_i of a prismatic joint: 0.2°
     "offset": math.radians(1.0),  # θ_i of a revolute joint (encoder zero): 1°
     "offset_prismatic": 5e-3,  # d_i of a prismatic joint (encoder zero): 5 mm
+    # joint terms (kinchain.calibration.joints): the joints of light and service arms (belt
+    # and harmonic drives, thin links) are 1e3-1e4 N m/rad stiff; 1e-3 rad/N m is the scale
+    # of their compliance (the real TIAGo arm: fitted values up to 2e-3, docs/calibration.md)
+    "compliance": 1e-3,  # rad/N m
+    "backlash": math.radians(1.0),  # rad, half the free play
 }
 PRIOR_GROUPS = tuple(DEFAULT_PRIOR)
 
@@ -42,6 +47,10 @@ def parameter_group(model: KinematicModel, name: str) -> str | None:
     if name.startswith(("base.", "tool.")):
         return None
     kind = name.rstrip("0123456789")
+    if kind in ("compliance", "backlash"):
+        return kind
+    if kind not in ("a", "alpha", "beta", "d", "theta"):
+        return None
     i = int(name[len(kind):]) - 1
     prismatic = model.joint_types[i] == "prismatic"
     if kind == "theta":
@@ -51,14 +60,15 @@ def parameter_group(model: KinematicModel, name: str) -> str | None:
     return "length" if kind == "a" else "angle"
 
 
-def prior_sigmas(model: KinematicModel, prior: Any) -> FloatArray:
-    """Standard deviations (N,) in `model.param_names` order (inf: no prior).
+def prior_sigmas(model: KinematicModel, prior: Any, names: list[str] | None = None) -> FloatArray:
+    """Standard deviations (N,) in `model.param_names` order, or of `names` (inf: no prior).
 
     `prior` is "default" (`DEFAULT_PRIOR`), a positive float (the defaults times it), or a
     dict whose keys are group names (`PRIOR_GROUPS`) or parameter names (``"a3"``), with
     values in m or rad (``inf`` or None: no prior on it); groups not named keep the default.
     """
-    names = model.param_names()
+    allowed = set(model.param_names()) | set(names or [])
+    names = model.param_names() if names is None else list(names)
     groups = dict(DEFAULT_PRIOR)
     per: dict[str, float] = {}
     if isinstance(prior, str):
@@ -75,7 +85,7 @@ def prior_sigmas(model: KinematicModel, prior: Any) -> FloatArray:
                 raise KinchainError(f"expected `prior[{k!r}]` > 0 (m or rad), got {v}")
             if k in groups:
                 groups[k] = val
-            elif k in names and not k.startswith(("base.", "tool.")):
+            elif k in allowed and not k.startswith(("base.", "tool.")):
                 per[k] = val
             else:
                 raise KinchainError(

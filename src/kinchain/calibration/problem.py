@@ -10,6 +10,7 @@ import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.blocks import Block, BlockEval
+from kinchain.calibration.joints import JointTerms
 from kinchain.calibration.model import KinematicModel
 from kinchain.calibration.result import ErrorStats
 
@@ -20,10 +21,12 @@ class Problem:
     """The model's parameters and the residual blocks of every measurement type: the stacked
     residual, weights, calibration matrix and units that the one solver sees.
 
-    Columns: ``model.param_names()`` (N) followed by each block's extra unknowns.
+    Columns: ``model.param_names()`` (N), each block's extra unknowns, then the joint terms'
+    parameters (`kinchain.calibration.joints`: compliance, backlash), whose state is the last
+    entry of the states list.
     """
 
-    def __init__(self, model: KinematicModel, blocks: list[Block]):
+    def __init__(self, model: KinematicModel, blocks: list[Block], terms: JointTerms | None = None):
         self.blocks = blocks
         self.model_names = model.param_names()
         self.N = len(self.model_names)
@@ -36,8 +39,19 @@ class Problem:
                 raise KinchainError(f"two measurement blocks bring the same unknowns {clash[:3]}")
             self.cols.append(np.arange(self.N + len(extra), self.N + len(extra) + len(ex)))
             extra += ex
-        self.names = self.model_names + extra
+        self.terms = terms if terms is not None and len(terms) else None
+        self.term_cols = np.arange(self.N + len(extra), self.N + len(extra) + (len(self.terms) if self.terms else 0))
+        self.names = self.model_names + extra + (list(self.terms.names) if self.terms else [])
         self.kinds = [b.kind for b in blocks]
+        self.features: list[Any] = []
+        if self.terms is not None:
+            # each term's feature at every configuration of every block, once (nominal torques)
+            self.features = [self.terms.features(b.configurations(), getattr(b, "torque", None)) for b in blocks]
+            # the column of the joint's encoder offset: −∂e/∂q_j (θ_j revolute, d_j prismatic)
+            self.offset_col = np.array([
+                self.model_names.index(f"theta{j + 1}" if model.joint_types[j] == "revolute" else f"d{j + 1}")
+                for j in self.terms.joints
+            ])
 
     @property
     def n_units(self) -> int:
@@ -55,20 +69,37 @@ class Problem:
         return np.concatenate([b.lines for b in self.blocks])
 
     def initial_states(self, model: KinematicModel) -> list[Any]:
-        return [b.initial_state(model) for b in self.blocks]
+        states = [b.initial_state(model) for b in self.blocks]
+        return [*states, self.terms.values.copy()] if self.terms is not None else states
 
     def updated(self, model: KinematicModel, states: list[Any], delta: FloatArray) -> tuple[KinematicModel, list[Any]]:
         new = model.updated(delta[: self.N])
-        return new, [
-            b.updated(st, delta[c]) if len(c) else st for b, st, c in zip(self.blocks, states, self.cols, strict=True)
+        out = [
+            b.updated(st, delta[c]) if len(c) else st for b, st, c in zip(self.blocks, states, self.cols, strict=False)
         ]
+        if self.terms is not None:
+            out.append(states[-1] + delta[self.term_cols])
+        return new, out
+
+    def deflections(self, states: list[Any]) -> list[Any]:
+        """Per block, what the joint terms add to each configuration (None without terms)."""
+        if self.terms is None:
+            return [None] * len(self.blocks)
+        p = np.asarray(states[-1], dtype=float)
+        out = []
+        for b, f in zip(self.blocks, self.features, strict=True):
+            dq = np.zeros_like(b.configurations())
+            np.add.at(dq.T, self.terms.joints, (f * p).T)
+            out.append(dq)
+        return out
 
     def evaluate(self, model: KinematicModel, states: list[Any], jacobian: bool = True) -> _Stack:
         es, ws, As, gs, evs = [], [], [], [], []
         g0 = 0
         n_all = len(self.names)
-        for b, st, c in zip(self.blocks, states, self.cols, strict=True):
-            ev = b.evaluate(model, st, jacobian)
+        dqs = self.deflections(states)
+        for k_b, (b, st, c) in enumerate(zip(self.blocks, states, self.cols, strict=False)):
+            ev = b.evaluate(model, st, jacobian, dqs[k_b])
             es.append(ev.e)
             ws.append(ev.w)
             gs.append(ev.group + g0)
@@ -78,11 +109,18 @@ class Problem:
                 assert ev.A is not None
                 if len(self.blocks) == 1 and n_all == ev.A.shape[1]:
                     As.append(ev.A)
-                else:
-                    A = np.zeros((ev.A.shape[0], n_all))
-                    A[:, : self.N] = ev.A[:, : self.N]
-                    A[:, c] = ev.A[:, self.N :]
-                    As.append(A)
+                    continue
+                A = np.zeros((ev.A.shape[0], n_all))
+                A[:, : self.N] = ev.A[:, : self.N]
+                A[:, c] = ev.A[:, self.N :]
+                if self.terms is not None:
+                    # a term moves joint j by feature × p: its column is the feature of the row's
+                    # configuration times the joint's offset column, summed over the row's
+                    # configurations (two for a distance)
+                    f = self.features[k_b]
+                    for conf, A_slot in ev.slots or [(ev.group, ev.A[:, : self.N])]:
+                        A[:, self.term_cols] += f[conf] * A_slot[:, self.offset_col]
+                As.append(A)
         group = np.concatenate(gs)
         return _Stack(
             e=np.concatenate(es), w=np.concatenate(ws), A=np.concatenate(As) if jacobian else None, group=group,
@@ -126,4 +164,7 @@ def error_stats_of(dp: FloatArray, dr: FloatArray | None) -> ErrorStats:
 def states_for(res: Any, blocks: list[Block]) -> list[Any]:
     """The fitted unknowns of the result `res` for `blocks` of the same types (held-out rows)."""
     by_kind = dict(zip(res.kinds, res.states, strict=False))
-    return [by_kind.get(b.kind) for b in blocks]
+    out = [by_kind.get(b.kind) for b in blocks]
+    if getattr(res, "joint_terms", None) is not None:
+        out.append(res.joint_terms.values)
+    return out

@@ -118,7 +118,16 @@ class CalibrationResult:
         Per type: RMS of the units' position errors (m) before (registered nominal) and after,
         and on the held-out rows where there are some.
     states : list
-        The blocks' fitted unknowns (for scoring other rows of the same types).
+        The blocks' fitted unknowns (for scoring other rows of the same types), then the joint
+        terms' values.
+    joint_terms : JointTerms or None
+        The fitted compliance and backlash terms (`kinchain.calibration.joints`).
+    loo_pos_rms : float or None
+        The leave-one-unit-out position error of the fit (m RMS) in closed form: what a
+        cross-validation over the rows would estimate for rows not fitted on.
+    deflections : dict or None
+        Per joint term: the largest deflection over the fitting poses (rad) and the tool
+        displacement it makes there (m).
     """
 
     model: KinematicModel
@@ -157,6 +166,10 @@ class CalibrationResult:
     errors: dict[str, dict[str, float]] = field(default_factory=dict)
     states: list[Any] = field(default_factory=list, repr=False)
     n_units: int = 0
+    joint_terms: Any = None
+    deflections: dict[str, dict[str, float]] | None = None
+    loo_pos_rms: float | None = None
+    noise_scale: float = 1.0
 
     def __repr__(self) -> str:
         ho = (
@@ -229,6 +242,17 @@ class CalibrationResult:
             },
             "encoder_offsets": self.encoder_offsets,
             "kinds": self.kinds,
+            "leave_one_out_pos_rms": self.loo_pos_rms,
+            "joint_terms": None
+            if self.joint_terms is None
+            else {
+                "names": list(self.joint_terms.names),
+                "values": self.joint_terms.values.tolist(),
+                "units": self.joint_terms.units(),
+                "gravity": self.joint_terms.gravity.tolist(),
+                "torque_smoothing": self.joint_terms.smoothing,
+                "deflections": self.deflections,
+            },
             "extras": self.extras,
             "errors_by_type": self.errors,
             "outlier_lines": self.outliers,

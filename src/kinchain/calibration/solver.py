@@ -160,6 +160,7 @@ class _Solution:
     unit_weights: FloatArray
     threshold: float
     outlier_mask: Any
+    loo: float | None = None
 
 
 def _analyse(
@@ -225,27 +226,35 @@ def _solve(
         s = max(robust_scale(d), 1e-300)
         return _loss_weights(loss, d / s, c)
 
-    center = model.param_vector() if prior_center is None else np.asarray(prior_center, dtype=float)
+    # The prior's centre and σ over every column: the model's parameters (centre: the nominal
+    # values) and the joint terms (centre 0); the measurement types' own unknowns take none.
+    center = np.zeros(n_all)
+    center[:N] = model.param_vector() if prior_center is None else np.asarray(prior_center, dtype=float)[:N]
     psig = np.full(n_all, np.inf)
     if prior is not None:
-        psig[:N] = np.asarray(prior, dtype=float)[:N]
+        pv = np.asarray(prior, dtype=float)
+        psig[: len(pv)] = pv
     psig[:12] = np.inf  # base and tool: no prior (the measurement frame may be anywhere)
-    has_prior = prior is not None
+    has_prior = prior is not None and bool(np.any(np.isfinite(psig)))
+    tc = problem.term_cols
 
-    def prior_residual(m: KinematicModel, cols: Any) -> FloatArray:
-        """``(ζ_j − ζ0_j) / σ_j`` of the model parameters `cols` (0 where no prior)."""
+    def values(m: KinematicModel, sts: list[Any]) -> FloatArray:
+        v = np.full(n_all, np.nan)
+        v[:N] = m.param_vector()
+        if len(tc):
+            v[tc] = sts[-1]
+        return v
+
+    def prior_residual(m: KinematicModel, sts: list[Any], cols: Any) -> FloatArray:
+        """``(ζ_j − ζ0_j) / σ_j`` of the parameters `cols` (0 where no prior)."""
         cols = np.asarray(cols, dtype=int)
-        mine = cols < N
-        out = np.zeros(len(cols))
-        if mine.any():
-            sig = psig[cols[mine]]
-            has = np.isfinite(sig)
-            v = m.param_vector()[cols[mine]] - center[cols[mine]]
-            out[mine] = np.where(has, v / np.where(has, sig, 1.0), 0.0)
-        return out
+        sig = psig[cols]
+        has = np.isfinite(sig)
+        v = np.where(has, values(m, sts)[cols] - center[cols], 0.0)
+        return np.where(has, v / np.where(has, sig, 1.0), 0.0)
 
-    def prior_cost(m: KinematicModel) -> float:
-        return 0.5 * float(np.sum(prior_residual(m, free) ** 2)) if has_prior else 0.0
+    def prior_cost(m: KinematicModel, sts: list[Any]) -> float:
+        return 0.5 * float(np.sum(prior_residual(m, sts, free) ** 2)) if has_prior else 0.0
 
     def data_cost(st: _Stack, w: FloatArray) -> float:
         return 0.5 * float(np.sum(w * st.unit_norms() ** 2))
@@ -254,13 +263,13 @@ def _solve(
         """The cost after the step `full` under the unit weights w, and (model, states, stack)."""
         m_t, s_t = problem.updated(m, sts, full)
         st_t = problem.evaluate(m_t, s_t)
-        return data_cost(st_t, w) + prior_cost(m_t), (m_t, s_t, st_t)
+        return data_cost(st_t, w) + prior_cost(m_t, s_t), (m_t, s_t, st_t)
 
     def pos_rot(st: _Stack) -> tuple[float, float | None]:
         s = problem.stats(st)
         return s.pos_rms, s.rot_rms
 
-    def system(m: KinematicModel, st: _Stack, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def system(m: KinematicModel, sts: list[Any], st: _Stack, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         assert st.A is not None
         sw = np.sqrt(w[st.group]) * st.w
         J = st.A[:, free] / D * sw[:, None]
@@ -269,7 +278,7 @@ def _solve(
             # Prior rows: minimise ‖r_p + Δζ/σ‖² with Δζ = δ/D (see the docstring).
             sig = psig[free]
             J = np.concatenate([J, np.diag(np.where(np.isfinite(sig), 1.0 / (sig * D), 0.0))])
-            b = np.concatenate([b, -prior_residual(m, free)])
+            b = np.concatenate([b, -prior_residual(m, sts, free)])
         return J, b
 
     def stationary(J: FloatArray, b: FloatArray) -> bool:
@@ -281,7 +290,7 @@ def _solve(
         return bool(np.max(cos) <= gtol)
 
     w = weights(stack)
-    cost = data_cost(stack, w) + prior_cost(model)
+    cost = data_cost(stack, w) + prior_cost(model, states)
     lam = 1e-3 if method == "lm" else 0.0
     history = [IterationRecord(0, cost, *pos_rot(stack), 0.0, lam, True)]
     if callback:
@@ -294,7 +303,7 @@ def _solve(
     final_ident = ident
     while True:
         while not converged and it < max_iter:
-            J, b = system(model, stack, w)
+            J, b = system(model, states, stack, w)
             if stationary(J, b):
                 converged, reason = True, f"gradient below tolerance {gtol:g} (a stationary point)"
                 break
@@ -313,7 +322,7 @@ def _solve(
             model, states, stack = trial, s_t, st_t
             cost_same_w = cost_t
             w = weights(stack)
-            cost = data_cost(stack, w) + prior_cost(model)
+            cost = data_cost(stack, w) + prior_cost(model, states)
             if method == "lm":
                 lam = max(lam / 10.0, 1e-12)
             history.append(IterationRecord(it, cost, *pos_rot(stack), step, lam, True))
@@ -345,7 +354,7 @@ def _solve(
         reason = f"maximum number of iterations ({max_iter}) reached"
         lam = 1e-3 if method == "lm" else 0.0
     # Covariance and standard errors at the solution.
-    J, _ = system(model, stack, w)
+    J, b_all = system(model, states, stack, w)
     M = len(stack.e)
     Jd, Jp = J[:M], J[M:]
     ssr = float(np.sum(w * stack.unit_norms() ** 2))
@@ -364,14 +373,62 @@ def _solve(
     else:
         cov = np.full((len(free), len(free)), np.nan)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    sw_rows = np.sqrt(w[stack.group]) * stack.w
+    loo = None if H_inv is None else _leave_one_out(problem, stack, Jd, b_all[:M], H_inv, sw_rows)
     # Outliers: units far beyond the robust scale (and beyond the stated σ).
     d = stack.unit_norms()
     thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * max(robust_scale(d), 1.0)
     return _Solution(
         model=model, states=states, ident=ident, refined=refined, converged=converged, reason=reason, iterations=it,
         history=history, free=free, cov=cov, stderr=stderr, sigma_hat=None if s2 is None else float(np.sqrt(s2)),
-        unit_weights=w, threshold=max(robust_scale(d), 1.0), outlier_mask=d > thr_units,
+        unit_weights=w, threshold=max(robust_scale(d), 1.0), outlier_mask=d > thr_units, loo=loo,
     )
+
+
+def _leave_one_out(
+    problem: Problem, stack: _Stack, J: FloatArray, r: FloatArray, H_inv: FloatArray, sw: FloatArray
+) -> float | None:
+    """The leave-one-unit-out position error (m RMS) of the fit, in closed form.
+
+    For the least-squares problem linearised at the solution (weighted rows J, residual r,
+    ``H = JᵀJ + J_pᵀJ_p`` with the prior's rows), the residual of unit g when the fit leaves g
+    out is ``(I − J_g H⁻¹ J_gᵀ)⁻¹ r_g`` (the grouped form of the PRESS identity, exact for a
+    linear model with a quadratic prior: Allen 1974; Hastie, Tibshirani & Friedman, *The
+    Elements of Statistical Learning*, 2009, eq. 7.52). Unwhitened and reduced to the units'
+    positions (every marker, pose position, distance, contact), it estimates the k-fold
+    cross-validation error of `kinchain.calibration.selection.cross_validate` at the cost of
+    one fit. None where a unit's hat block is singular (a unit that alone fixes a parameter).
+    """
+    e = np.empty(len(r))
+    order = np.argsort(stack.group, kind="stable")
+    bounds = np.cumsum(np.concatenate([[0], stack.dims]))
+    for g in range(len(stack.dims)):
+        idx = order[bounds[g] : bounds[g + 1]]
+        Jg = J[idx]
+        Hgg = Jg @ H_inv @ Jg.T
+        try:
+            rg = np.linalg.solve(np.eye(len(idx)) - Hgg, r[idx])
+        except np.linalg.LinAlgError:
+            return None
+        e[idx] = rg / sw[idx]
+    if not np.all(np.isfinite(e)):
+        return None
+    # position rows and the number of measured points (a 3-vector or a 1-d distance/contact each)
+    sq, n_pts, start = 0.0, 0, 0
+    for blk, ev in zip(problem.blocks, stack.evals, strict=True):
+        m = len(ev.e)
+        eb = e[start : start + m]
+        start += m
+        if isinstance(blk, PoseBlock) and blk.r == 6:
+            sq += float(np.sum(eb.reshape(-1, 6)[:, 3:] ** 2))
+            n_pts += blk.n_units
+        elif blk.r == 1:
+            sq += float(np.sum(eb**2))
+            n_pts += m
+        else:
+            sq += float(np.sum(eb**2))
+            n_pts += m // 3
+    return float(np.sqrt(sq / max(n_pts, 1)))
 
 
 LEVELS = ("registration", "offsets", "full")
@@ -487,6 +544,12 @@ def calibrate(
     checks: bool = True,
     select: float | None = None,
     callback: Callable[[IterationRecord], None] | None = None,
+    compliance: Any = None,
+    backlash: Any = None,
+    payload: Any = None,
+    gravity: Any = None,
+    gravity_model: Any = None,
+    sigma_from_fit: bool = False,
 ) -> CalibrationResult:
     """Calibrate the kinematic parameters of `robot` from measurements of any type.
 
@@ -555,6 +618,24 @@ def calibrate(
         `kinchain.calibration.sanity.check_measurements`).
     callback : callable, optional
         Called with each `IterationRecord` (progress display).
+    compliance, backlash : None, True or joints
+        Joint terms beyond geometry (`kinchain.calibration.joints`): a compliance c_j (rad/Nm)
+        with ``q_eff = q + c_j τ_j(q)``, and a backlash b_j (rad) with ``+ b_j tanh(τ_j/τ₀)``,
+        τ the static gravity torques of the robot's inertials; True: every revolute joint but
+        the first; or joint names / 1-based numbers. Estimated at the offsets and full levels.
+    payload : None, float or (4,)
+        A payload in the tool frame for the gravity torques: a mass (kg) at the tool origin
+        or ``(mass, cx, cy, cz)`` (see `kinchain.Chain.gravity_torques`).
+    gravity : (3,), optional
+        Gravity in the robot's base frame (m/s²; default ``(0, 0, -9.81)``).
+    gravity_model : Chain, optional
+        The chain whose inertials give the torques (default: `robot` when it is a Chain with
+        inertials, or the file or built-in robot `robot` names).
+    sigma_from_fit : bool
+        Where no noise is stated: scale the σ of the rows until the fit's own residual matches
+        them (σ ← σ σ̂, repeated until σ̂ is within 1 % of 1, at most 8 fits): the level of
+        noise and unmodelled error the model leaves, to which a prior's strength is relative
+        (an empirical-Bayes choice of the noise). ``warnings`` says what was used.
 
     Returns
     -------
@@ -564,6 +645,17 @@ def calibrate(
     """
     from kinchain.calibration.priors import prior_sigmas
     from kinchain.calibration.sanity import check_measurements
+
+    if sigma_from_fit:
+        return _sigma_from_fit(
+            robot, measurements, holdout,
+            dict(level=level, register=register, fixed=fixed, prior=prior, method=method, loss=loss, f_scale=f_scale,
+                 max_iter=max_iter, tol=tol, xtol=xtol, ftol=ftol, gtol=gtol, sigma_pos=sigma_pos,
+                 sigma_rot=sigma_rot, hayati=hayati, hayati_threshold=hayati_threshold, rank_tol=rank_tol,
+                 position_only=position_only, checks=checks, select=select, callback=callback,
+                 compliance=compliance, backlash=backlash, payload=payload, gravity=gravity,
+                 gravity_model=gravity_model),
+        )
 
     if method not in ("lm", "gn"):
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
@@ -594,6 +686,14 @@ def calibrate(
             raise KinchainError("`position_only` applies to pose tables; observation rows are points already")
         measurements = measurements.position_only()
         holdout = None if holdout is None else holdout.position_only()  # type: ignore[union-attr]
+    terms = None
+    if compliance not in (None, False) or backlash not in (None, False):
+        from kinchain.calibration.joints import joint_terms
+
+        terms = joint_terms(
+            nominal, compliance=compliance, backlash=backlash, chain=_gravity_chain(robot, gravity_model),
+            gravity=gravity, payload=payload,
+        )
     blocks = blocks_of(measurements, sigma_pos, sigma_rot)
     for b in blocks:
         q = b.configurations()
@@ -603,11 +703,16 @@ def calibrate(
         check_joint_count(b.source, b.configurations().shape[1], nominal)
     if ho_blocks is not None and [b.kind for b in ho_blocks] != [b.kind for b in blocks]:
         raise KinchainError("expected `holdout` with the same measurement types as the fitting data")
-    problem = Problem(nominal, blocks)
+    problem = Problem(nominal, blocks, terms)
     names = problem.names
     N = problem.N
     user_fixed = resolve_fixed(names, fixed)
-    psig = None if prior is None else prior_sigmas(nominal, prior)
+    psig = None
+    if prior is not None:
+        psig = np.full(len(names), np.inf)
+        psig[:N] = prior_sigmas(nominal, prior)
+        if terms is not None:
+            psig[problem.term_cols] = prior_sigmas(nominal, prior, names=list(terms.names))
     by_model = held_by_types(nominal, blocks, user_fixed)
     if checks:
         # The unit and data checks on what measures the tool's position: the poses, or
@@ -667,7 +772,11 @@ def calibrate(
     held: list[str] = []
     m_cur = start
     for stage in LEVELS[: LEVELS.index(level) + 1]:
-        held = sorted(set(user_fixed) | set(level_fixed(nominal, stage)), key=names.index)
+        held = sorted(
+            set(user_fixed) | set(level_fixed(nominal, stage)) | (set(terms.names) if terms and stage == "registration"
+                                                                  else set()),
+            key=names.index,
+        )
         sol = _solve(
             problem, m_cur, states, fixed=held, prior=psig if stage != "registration" else None,
             prior_center=nom_vec, **common,
@@ -742,6 +851,8 @@ def calibrate(
             held = sorted(set(held) | {nm for _, nm, _, _ in drop}, key=names.index)
             sol = again(sol, [nm for _, nm, _, _ in drop], held)
     model = sol.model
+    if terms is not None:
+        model = _with_deflection(model, nominal, terms.with_values(sol.states[-1]))
     # The parameter table against the nominal as given (the stages each start elsewhere).
     status = status_of(sol)
     lvl_held = set(level_fixed(nominal, level)) - set(user_fixed)
@@ -750,8 +861,11 @@ def calibrate(
     for nm in selection:
         status[nm] = "held (selection)"
     se: dict[str, float | None] = {names[j]: float(sol.stderr[k]) for k, j in enumerate(sol.free)}
-    extra0 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, states0, strict=True)] or [np.zeros(0)])
-    extra1 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, sol.states, strict=True)] or [np.zeros(0)])
+    extra0 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, states0, strict=False)] + [np.zeros(0)])
+    extra1 = np.concatenate([b.extra_values(s) for b, s in zip(blocks, sol.states, strict=False)] + [np.zeros(0)])
+    if terms is not None:
+        extra0 = np.concatenate([extra0, states0[-1]])
+        extra1 = np.concatenate([extra1, sol.states[-1]])
     params = _parameter_table(nominal, model, names, se, status, extra0, extra1)
     offsets = {}
     for i, jn in enumerate(nominal.joint_names):
@@ -771,7 +885,7 @@ def calibrate(
     ho_b = ho_a = ho_inl = None
     ho_outliers: list[int] = []
     if ho_blocks is not None:
-        hp = Problem(nominal, ho_blocks)
+        hp = Problem(nominal, ho_blocks, terms)
         sb = hp.evaluate(before, states0, jacobian=False)
         sa = hp.evaluate(model, sol.states, jacobian=False)
         ho_b, ho_a = hp.stats(sb), hp.stats(sa)
@@ -823,10 +937,13 @@ def calibrate(
         selection=selection,
         prior=None if psig is None else {n: float(v) for n, v in zip(names, psig, strict=False) if np.isfinite(v)},
         kinds=problem.kinds,
-        extras={k: v for b, s in zip(blocks, sol.states, strict=True) for k, v in b.describe(s).items()},
+        extras={k: v for b, s in zip(blocks, sol.states, strict=False) for k, v in b.describe(s).items()},
+        joint_terms=None if terms is None else terms.with_values(sol.states[-1]),
+        deflections=None if terms is None else _deflection_summary(problem, model, sol.states),
         errors=errors,
         states=sol.states,
         n_units=problem.n_units,
+        loo_pos_rms=sol.loo,
     )
     from kinchain.calibration.prediction import predicted_summary
 
@@ -864,13 +981,15 @@ def _unit_subset(problem: Problem, units: Any, model: KinematicModel, states: li
     """The stack of the units `units` (global unit indices) only, for statistics."""
     subs, sub_states = [], []
     start = 0
-    for b, st in zip(problem.blocks, states, strict=True):
+    for b, st in zip(problem.blocks, states, strict=False):
         mine = units[(units >= start) & (units < start + b.n_units)] - start
         if mine.size:
             subs.append(b.subset(mine))
             sub_states.append(st)
         start += b.n_units
-    return Problem(model, subs).evaluate(model, sub_states, jacobian=False)
+    if problem.terms is not None:
+        sub_states.append(states[-1])
+    return Problem(model, subs, problem.terms).evaluate(model, sub_states, jacobian=False)
 
 
 def _is_angle(name: str) -> bool:
@@ -935,3 +1054,121 @@ def _parameter_table(
             }
         )
     return rows
+
+
+def _gravity_chain(robot: Any, given: Any) -> Any:
+    """The chain whose inertials give the gravity torques: `given`, `robot` itself when it is a
+    Chain, or the file or built-in robot that `robot` names (None when it has no inertials)."""
+    from kinchain.kinematics.chain import Chain
+
+    if given is not None:
+        return given
+    if isinstance(robot, Chain):
+        return robot
+    if isinstance(robot, str):
+        from kinchain.loader import load
+
+        got = load(robot)
+        return got if isinstance(got, Chain) else None
+    return None
+
+
+def _deflection_summary(problem: Problem, model: KinematicModel, states: list[Any]) -> dict[str, dict[str, float]]:
+    """Per joint term: the largest joint deflection over the fitting configurations (rad) and
+    the tool displacement it makes there (m)."""
+    from kinchain.calibration.regressor import calibration_matrix
+
+    assert problem.terms is not None
+    q = problem.configurations()
+    feats = np.concatenate(problem.features)
+    p = np.asarray(states[-1], dtype=float)
+    Phi, _ = calibration_matrix(model, q, r=3)
+    out = {}
+    for k, nm in enumerate(problem.terms.names):
+        d = feats[:, k] * p[k]
+        col = Phi[:, :, problem.offset_col[k]]
+        tool = np.linalg.norm(col * d[:, None], axis=1)
+        out[nm] = {"max_deflection": float(np.max(np.abs(d))), "max_tool_displacement": float(np.max(tool))}
+    return out
+
+
+def _sigma_from_fit(robot: Any, data: Any, holdout: Any, options: dict[str, Any]) -> CalibrationResult:
+    """`calibrate` with the rows' σ scaled until σ̂ ≈ 1 (see its `sigma_from_fit`)."""
+    sp = options.pop("sigma_pos")
+    sr = options.pop("sigma_rot")
+    sp = sp or DEFAULT_SIGMA_POS
+    sr = sr or DEFAULT_SIGMA_ROT
+    scale = 1.0
+    res = None
+    for _ in range(8):
+        d, h = _scaled(data, scale, sp, sr), None if holdout is None else _scaled(holdout, scale, sp, sr)
+        res = calibrate(robot, d, holdout=h, sigma_pos=sp * scale, sigma_rot=sr * scale, **options)
+        options["checks"] = False  # checked once
+        if res.sigma_hat is None or not np.isfinite(res.sigma_hat):
+            break
+        done = abs(res.sigma_hat - 1.0) < 0.01
+        scale *= res.sigma_hat
+        if done:
+            break
+    assert res is not None
+    what = (
+        f"σ_pos = {sp * scale * 1e3:.4g} mm" + (f", σ_rot = {sr * scale:.4g} rad" if isinstance(data, Measurements)
+                                                 and data.rotation is not None else "")
+        if isinstance(data, Measurements)
+        else f"σ = {float(np.median(_all_sigma(data))) * scale * 1e3:.4g} mm per coordinate"
+    )
+    note = (f"no measurement noise stated: {what}, where the fit's own residual matches it (σ̂ = 1); the prior's "
+            "strength is relative to it")
+    return replace(res, warnings=[*res.warnings, note], noise_scale=scale)
+
+
+def _all_sigma(obs: Observations) -> FloatArray:
+    parts = (obs.points, obs.distances, obs.planes, obs.fixed)
+    return np.concatenate([p.sigma.reshape(-1) for p in parts if p is not None])
+
+
+def _scaled(data: Any, scale: float, sp: float, sr: float) -> Any:
+    """`data` with every σ multiplied by `scale` (Measurements: their σ columns; the option σ
+    are scaled by the caller)."""
+    if isinstance(data, Measurements):
+        return replace(
+            data,
+            sigma_pos=None if data.sigma_pos is None else data.sigma_pos * scale,
+            sigma_rot=None if data.sigma_rot is None else data.sigma_rot * scale,
+        )
+    if isinstance(data, Observations):
+        parts = {k: replace(getattr(data, k), sigma=getattr(data, k).sigma * scale) for k in data.kinds}
+        return Observations(**parts, source=data.source)
+    raise KinchainError("`sigma_from_fit` needs Measurements or Observations")
+
+
+def _with_deflection(model: KinematicModel, nominal: KinematicModel, terms: Any) -> KinematicModel:
+    """The calibrated model carrying its joint terms as data (`HayatiRobot.inertials`,
+    ``compliance``, ``backlash``, ``gravity``): what a calibrated description writes and
+    `evaluate` and `compensate` use. The masses are the robot's, their centres expressed in the
+    frames {i} of the nominal table (the bodies the joints move); gravity is turned into the
+    model's base frame (the measurement frame after a registration)."""
+    from kinchain.kinematics.gravity import body_masses
+
+    chain = terms.chain
+    if chain.coupling is not None or chain.n_joints != model.dof:
+        raise KinchainError("joint compliance and backlash of a chain with mimic joints are not supported")
+    masses, centres = body_masses(chain)
+    F = nominal.fk_all(np.zeros(nominal.dof))  # frames {0} … {n}, tool, in the robot's frame
+    rows = np.zeros((model.dof, 4))
+    for i in range(model.dof):
+        Ti = F[i + 1]
+        rows[i, 0] = masses[i]
+        rows[i, 1:] = Ti[:3, :3].T @ (centres[i] - Ti[:3, 3])
+    c = np.zeros(model.dof)
+    b = np.zeros(model.dof)
+    for k, (j, kind) in enumerate(zip(terms.joints, terms.kinds, strict=True)):
+        (c if kind == "compliance" else b)[j] += terms.values[k]
+    R_ms = model.base[:3, :3] @ nominal.base[:3, :3].T
+    return model.replace(
+        inertials=rows,
+        compliance=c if "compliance" in terms.kinds else None,
+        backlash=b if "backlash" in terms.kinds else None,
+        gravity=R_ms @ np.asarray(terms.gravity, dtype=float),
+        torque_smoothing=terms.smoothing,
+    )

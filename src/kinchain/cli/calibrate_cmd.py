@@ -45,14 +45,41 @@ def register(sub: Any) -> None:
         choices=("registration", "offsets", "full", "auto"),
         default="full",
         help="what to estimate: base and tool only; plus the encoder offsets; every identifiable "
-        "parameter (default); or auto: the level and prior with the lowest cross-validated error",
+        "parameter (default, with the default prior and joint compliance: see --prior, --compliance); or "
+        "auto: the level and prior with the lowest cross-validated error",
     )
     p.add_argument(
         "--prior",
         metavar="SPEC",
-        help="Gaussian prior on the joint parameters (MAP): 'default' (manufacturing tolerances), "
-        "a factor of the defaults (e.g. 0.5), or GROUP=SIGMA,... with groups length (m), angle, "
-        "offset (rad), offset_prismatic (m) or parameter names (a3=0.002)",
+        help="Gaussian prior on the joint parameters (MAP): 'default' (manufacturing tolerances; the "
+        "default at the offsets and full levels), 'none' (plain least squares), a factor of the defaults "
+        "(e.g. 0.5), or GROUP=SIGMA,... with groups length (m), angle, offset (rad), offset_prismatic (m), "
+        "compliance (rad/Nm), backlash (rad) or parameter names (a3=0.002)",
+    )
+    p.add_argument(
+        "--compliance",
+        default="auto",
+        metavar="JOINTS",
+        help="joint compliance under gravity, q_eff = q + c_j tau_j(q) (tau from the robot's inertials): "
+        "'auto' (default: every revolute joint but the first, when the robot has inertials), 'none', or "
+        "joint names / numbers, comma separated",
+    )
+    p.add_argument(
+        "--backlash",
+        default="none",
+        metavar="JOINTS",
+        help="a joint-angle offset that follows the sign of the gravity torque (backlash): 'none' "
+        "(default), 'all' (every revolute joint but the first) or joint names / numbers",
+    )
+    p.add_argument(
+        "--payload",
+        metavar="MASS[,CX,CY,CZ]",
+        help="a payload for the gravity torques: kg, with its centre of mass in the tool frame (m)",
+    )
+    p.add_argument(
+        "--gravity",
+        metavar="GX,GY,GZ",
+        help="gravity in the robot's base frame (m/s², default 0,0,-9.81)",
     )
     p.add_argument(
         "--frame-from-points",
@@ -104,9 +131,10 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--holdout",
         type=float,
-        default=0.2,
+        default=0.0,
         metavar="FRACTION",
-        help="fraction of the poses held out for validation (default 0.2; 0 for none)",
+        help="fraction of the rows held out for validation (default 0: every row is fitted, and the report "
+        "gives the leave-one-out estimate of the held-out error)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
     p.add_argument(
@@ -276,6 +304,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
 
+    prior, compliance, backlash, sigma_from_fit = _default_model(args, nominal, fit, is_obs)
     common = dict(
         fixed=fixed,
         method=args.method,
@@ -286,6 +315,12 @@ def run(args: argparse.Namespace) -> int:
         sigma_rot=args.sigma_rot,
         register=not args.no_register,
         checks=not args.no_checks,
+        sigma_from_fit=bool(sigma_from_fit),
+        compliance=compliance,
+        backlash=backlash,
+        payload=_floats_opt(args.payload, "--payload", (1, 4)),
+        gravity=_floats_opt(args.gravity, "--gravity", (3,)),
+        gravity_model=_gravity_source(args),
     )
     if args.level == "auto":
         from kinchain.calibration.selection import select_model
@@ -300,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
         res = replace(res, cross_validation=sel)
     else:
         res = calibrate(
-            nominal, fit, level=args.level, prior=parse_prior(args.prior), holdout=holdout,
+            nominal, fit, level=args.level, prior=prior, holdout=holdout,
             callback=progress, **common,
         )
     if is_obs:
@@ -317,6 +352,9 @@ def run(args: argparse.Namespace) -> int:
         unused=getattr(data, "unused_columns", ()),
         units=getattr(data, "units", None),
     )
+    if res.loo_pos_rms is not None:
+        text += (f"expected error on rows not fitted (closed-form leave-one-out over the {data_rows(fit)} rows): "
+                 f"{res.loo_pos_rms * 1e3:.4f} mm RMS\n")
     if args.output and args.patch_urdf:
         text += _deploy.write_patched(args, res)
     elif args.output:
@@ -359,6 +397,75 @@ def run(args: argparse.Namespace) -> int:
         print(f"kinchain: the fit did NOT converge ({res.reason}); exit status {NOT_CONVERGED}", file=sys.stderr)
         return NOT_CONVERGED
     return 0
+
+
+def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: bool) -> tuple[Any, Any, Any, Any]:
+    """The prior, compliance and backlash the options ask for, with the defaults that
+    generalise (docs/calibration.md, "Beyond geometry"): the default prior at the offsets and
+    full levels, compliance on every revolute joint but the first when the robot has inertials;
+    and, where a prior is used and no noise is stated, the noise where the fit's own residual
+    matches it (`calibrate(sigma_from_fit=True)`). Returns (prior, compliance, backlash,
+    sigma_from_fit)."""
+
+    spec = args.prior
+    if spec is None:
+        prior: Any = None if args.level in ("registration", "auto") else "default"
+    elif spec.strip() == "none":
+        prior = None
+    else:
+        prior = parse_prior(spec)
+    chain = _gravity_source(args)
+    has_mass = chain is not None and getattr(chain, "inertials", None) is not None
+    comp: Any = args.compliance.strip()
+    if comp == "auto":
+        comp = True if has_mass and args.level in ("offsets", "full") else None
+    elif comp == "none":
+        comp = None
+    elif not has_mass:
+        raise KinchainError(
+            "--compliance needs the robot's inertials (a URDF with <inertial> elements, an MJCF model, or mass/com in "
+            f"a PoE description); {args.robot} has none"
+        )
+    back: Any = args.backlash.strip()
+    back = None if back == "none" else True if back == "all" else back
+    if back is not None and not has_mass:
+        raise KinchainError(f"--backlash needs the robot's inertials; {args.robot} has none")
+    if args.level == "auto" and (comp is not None or back is not None):
+        raise KinchainError("--level auto chooses among geometric models; give --compliance none (or a level)")
+    note = None
+    if prior is not None and args.sigma_pos is None and args.sigma_rot is None:
+        # no noise given: is it in the table? (σ columns; a pose table's σ columns are read)
+        note = not (_has_sigma_columns(args) or (not is_obs and fit.sigma_pos is not None))
+    return prior, comp, back, note
+
+
+def _has_sigma_columns(args: argparse.Namespace) -> bool:
+    head = _header(args.measurements)
+    cols = [c for c in head if c.startswith("sigma_pos")]
+    return bool(cols) or (args.columns is not None and "sigma_pos" in args.columns)
+
+
+def _gravity_source(args: argparse.Namespace) -> Any:
+    """The robot as a Chain with its inertials (None for a DH source without them)."""
+    from kinchain.kinematics.chain import Chain
+
+    if not hasattr(args, "_gravity_chain"):
+        got = load_robot_model(args)
+        args._gravity_chain = got if isinstance(got, Chain) else None
+    return args._gravity_chain
+
+
+def _floats_opt(text: str | None, flag: str, sizes: tuple[int, ...]) -> Any:
+    if text is None:
+        return None
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) not in sizes or not all(math.isfinite(x) for x in v):
+        want = " or ".join(str(n) for n in sizes)
+        raise KinchainError(f"{flag} expects {want} comma-separated numbers, got {text!r}")
+    return v[0] if len(v) == 1 else v
 
 
 def _obs_sigma(obs: Any) -> np.ndarray:

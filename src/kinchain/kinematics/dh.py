@@ -212,6 +212,7 @@ def dh_chain(
     joint_names: tuple[str, ...],
     limits: FloatArray | None,
     name: str,
+    inertials: FloatArray | None = None,
 ) -> Chain:
     """The exact PoE `Chain` of a DH-like table from the home poses (n + 2, 4, 4) of its frames
     {0}, {1}, …, {n} and the tool; shared by every DH-like model, so that all of them name their
@@ -235,6 +236,7 @@ def dh_chain(
         joint_types=joint_types,
         limits=limits,
         name=name,
+        inertials=inertials,
     )
 
 

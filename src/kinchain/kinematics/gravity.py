@@ -33,7 +33,7 @@ from kinchain.kinematics import autodiff
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
 
-__all__ = ["STANDARD_GRAVITY", "combine_masses", "gravity_torques"]
+__all__ = ["STANDARD_GRAVITY", "body_masses", "combine_masses", "gravity_torques"]
 
 #: The default gravity vector in the base frame (m/s²): -z, standard gravity rounded to 9.81.
 STANDARD_GRAVITY = (0.0, 0.0, -9.81)
@@ -130,6 +130,17 @@ def _bodies(chain: Chain) -> tuple[Chain, FloatArray]:
     masses.setflags(write=False)
     chain._cache["gravity"] = (bodies, masses)
     return bodies, masses
+
+
+def body_masses(chain: Chain) -> tuple[FloatArray, FloatArray]:
+    """The mass (kg) of the body each joint moves and its centre of mass at θ = 0 in {s} (m):
+    ``(masses (n,), centres (n, 3))``, over the chain's uncoupled joints (those of its screws).
+    These are what `gravity_torques` sums; a DH table of the same robot carries them per frame
+    (`kinchain.kinematics.HayatiRobot.inertials`)."""
+    if chain.inertials is None:
+        raise KinchainError(NO_INERTIALS.format(name=chain.name))
+    bodies, masses = _bodies(chain)
+    return np.array(masses), np.array(bodies.frame_homes[:-1, :3, 3])
 
 
 def _check_payload(payload: Any, batch: tuple[int, ...]) -> tuple[FloatArray, FloatArray] | None:

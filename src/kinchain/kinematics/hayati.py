@@ -32,7 +32,7 @@ __all__ = ["HayatiRobot"]
 
 #: The fields of a `HayatiRobot`, in order (a subclass adds its own after them).
 _FIELDS = ("a", "alpha", "beta", "d", "theta", "hayati", "joint_types", "joint_names", "limits",
-           "base", "tool", "name")
+           "base", "tool", "name", "inertials", "compliance", "backlash", "gravity", "torque_smoothing")
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +49,14 @@ class HayatiRobot:
         Rows that carry β (a ``beta`` column in a description); β of the other rows is 0.
     joint_types, joint_names, limits, base (T_s0), tool (T_nb), name
         As in `kinchain.DHRobot`.
+    inertials : ndarray (n, 4) or None
+        Row i: the mass (kg) and centre of mass (m, in frame {i}) of everything joint i moves
+        rigidly (its link and what hangs on it), for `gravity_torques`.
+    compliance, backlash : ndarray (n,) or None
+        Joint deflection beyond geometry (`kinchain.kinematics.deflection`): the joint value
+        the links follow is ``q + c τ(q) + b tanh(τ(q)/τ₀)`` (rad/N m, rad; revolute joints).
+    gravity : ndarray (3,)
+        Gravity in {s} (m/s²) for the torques; ``torque_smoothing`` is τ₀ (N m).
 
     Examples
     --------
@@ -72,6 +80,11 @@ class HayatiRobot:
     base: FloatArray = field(default_factory=lambda: np.eye(4))
     tool: FloatArray = field(default_factory=lambda: np.eye(4))
     name: str = "arm"
+    inertials: FloatArray | None = None
+    compliance: FloatArray | None = None
+    backlash: FloatArray | None = None
+    gravity: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    torque_smoothing: float = 0.5
 
     def __post_init__(self) -> None:
         n = None
@@ -105,6 +118,31 @@ class HayatiRobot:
             if T.shape != (4, 4):
                 raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
             object.__setattr__(self, key, readonly_array(T))
+        if self.inertials is not None:
+            rows = check_array(self.inertials, "inertials", (4,))
+            if rows.shape != (n, 4) or np.any(rows[:, 0] < 0):
+                raise KinchainError(
+                    f"expected `inertials` rows (mass >= 0, cx, cy, cz), shape ({n}, 4), got {rows.shape}"
+                )
+            object.__setattr__(self, "inertials", readonly_array(rows))
+        for key in ("compliance", "backlash"):
+            v = getattr(self, key)
+            if v is None:
+                continue
+            v = check_array(v, key, ())
+            if v.shape != (n,):
+                raise KinchainError(f"expected `{key}` with shape ({n},), got {v.shape}")
+            if np.any((v != 0) & (np.array(self.joint_types) != "revolute")):
+                raise KinchainError(f"`{key}` is for revolute joints; a prismatic joint has a non-zero value")
+            object.__setattr__(self, key, readonly_array(v))
+        if (self.compliance is not None or self.backlash is not None) and self.inertials is None:
+            raise KinchainError("joint compliance and backlash need the `inertials` for the gravity torques")
+        g = check_array(self.gravity, "gravity", ())
+        if g.shape != (3,):
+            raise KinchainError(f"expected `gravity` with shape (3,), got {g.shape}")
+        object.__setattr__(self, "gravity", readonly_array(g))
+        if not (np.isfinite(self.torque_smoothing) and self.torque_smoothing > 0):
+            raise KinchainError(f"expected `torque_smoothing` > 0 (N m), got {self.torque_smoothing}")
 
     def __repr__(self) -> str:
         kinds = "".join("R" if t == "revolute" else "P" for t in self.joint_types)
@@ -203,8 +241,35 @@ class HayatiRobot:
     def to_chain(self) -> Chain:
         """The exact PoE `Chain`: joint i moves about/along ẑ of frame {i}; its frames are those
         of `DHRobot.to_chain` (``frame0`` at ``T_s0``, ``frame1`` … ``frame<n>``, ``tool``)."""
+        rows = None
+        if self.inertials is not None:  # frame0, frame1 … frame<n>, tool
+            rows = np.concatenate([np.zeros((1, 4)), self.inertials, np.zeros((1, 4))])
         return dh_chain(self.fk_all(np.zeros(self.dof)), "modified", self.joint_types, self.joint_names,
-                        self.limits, self.name)
+                        self.limits, self.name, inertials=rows)
+
+    @property
+    def has_deflection(self) -> bool:
+        """Whether the table carries compliance or backlash (see `effective_q`)."""
+        return self.compliance is not None or self.backlash is not None
+
+    def gravity_torques(self, q: Any, payload: Any = None) -> FloatArray:
+        """Static gravity torques (..., n) of the `inertials` at q (see `kinchain.Chain.gravity_torques`)."""
+        if self.inertials is None:
+            raise KinchainError(f"{self.name!r} carries no inertials, which gravity torques need")
+        return self.to_chain().gravity_torques(q, gravity=self.gravity, payload=payload)
+
+    def effective_q(self, q: Any, payload: Any = None) -> FloatArray:
+        """The joint values the links follow: ``q + c τ(q) + b tanh(τ(q)/τ₀)`` (q itself without
+        compliance and backlash); τ at the encoder values q, with an optional payload."""
+        from kinchain.kinematics.deflection import deflection
+
+        q = np.asarray(q, dtype=float)
+        if not self.has_deflection:
+            return q
+        zero = np.zeros(self.dof)
+        c = zero if self.compliance is None else self.compliance
+        b = zero if self.backlash is None else self.backlash
+        return q + deflection(self.gravity_torques(q, payload), c, b, self.torque_smoothing)
 
     def to_robot(self) -> DHRobot | Chain:
         """A `DHRobot` when every β is 0, otherwise the exact PoE `Chain`."""
