@@ -274,3 +274,28 @@ def test_batch_not_utf8_is_one_line_and_no_output_file(tmp_path: Path, capsys: p
     assert code == 2
     assert err.strip().splitlines() == [f"kinchain: error: {src}: not UTF-8 text (invalid start byte)"]
     assert not out.exists() and list(tmp_path.iterdir()) == [src]
+
+
+@pytest.mark.parametrize("value", ["-1e-3", "-1E+0", "-.5", "-1.", "-5.6e-17", "-2"])
+def test_fk_negative_numbers_in_every_float_form_are_values(
+    capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    # argparse's own pattern took `-1e-3` for an option ("unrecognized arguments")
+    code, out, err = run(capsys, "fk", "ur5", "--q", "0", value, "0", "0", "0", "0", "--json")
+    assert code == 0, err
+    assert json.loads(out)["q"] == [0, float(value), 0, 0, 0, 0]
+
+
+def test_no_option_looks_like_a_negative_number() -> None:
+    # the wider pattern is only safe while no option of any command looks like a number
+    import argparse
+
+    from kinchain.cli import NEGATIVE_NUMBER, build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    options = [s for p in [parser, *sub.choices.values()] for a in p._actions for s in a.option_strings]
+    assert len(options) > 100
+    assert not [s for s in options if NEGATIVE_NUMBER.match(s)]
+    assert NEGATIVE_NUMBER.match("-5.6e-17") and not NEGATIVE_NUMBER.match("-x")
+    assert all(p._negative_number_matcher is NEGATIVE_NUMBER for p in sub.choices.values())

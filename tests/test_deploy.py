@@ -3,6 +3,8 @@ simulated true robot: the corrected commands bring the real pose onto the nomina
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -56,6 +58,78 @@ def test_errors():
         compensate("ur5", "panda", np.zeros(6))
     with pytest.raises(kinchain.KinchainError, match="joint limits"):
         compensate("ur5", "ur5", np.full(6, 10.0))
+
+
+def test_cli_ik_pose_pasted_from_fk_json_and_degrees(capsys):
+    # fk --json prints values like -6.6e-18, which argparse took for options
+    q = np.array([-np.pi / 2, 0.0, 0.0, -0.0698, 0.0, 0.0, 0.0])
+    assert main(["fk", "panda", "--q", *map(str, q), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    pose = [repr(v) for v in r["position"] + r["quaternion_wxyz"]]
+    assert pose[0].startswith("-") and "e-" in pose[0]  # x = -6.6e-18, as pasted by a user
+    q0 = [str(v) for v in np.rad2deg(q + [0.05, 0.05, 0.05, -0.05, 0.05, 0.05, 0.05])]
+    assert main(["ik", "panda", "--pose", *pose, "--q0", *q0, "--degrees", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["success"]
+    np.testing.assert_allclose(kinchain.load("panda").fk(got["q"]), r["T"], atol=1e-9)  # --json in rad
+    assert main(["ik", "panda", "--pose", *pose, "--q0", *q0, "--degrees"]) == 0
+    text = capsys.readouterr().out
+    assert "q [deg for revolute, m]" in text
+    shown = [float(f.split("=")[1]) for f in text.splitlines()[1].split(": ", 1)[1].split(", ")]
+    np.testing.assert_allclose(np.deg2rad(shown), got["q"], atol=1e-9)
+
+
+def test_cli_ik_degrees_in_the_output_file(tmp_path, capsys):
+    poses = tmp_path / "p.csv"
+    poses.write_text("x,y,z\n0.3,0.2,0.5\n0.4,-0.1,0.3\n")
+    rad, deg = tmp_path / "rad.csv", tmp_path / "deg.csv"
+    assert main(["ik", "ur5", "--poses-file", str(poses), "-o", str(rad)]) == 0
+    assert main(["ik", "ur5", "--poses-file", str(poses), "-o", str(deg), "--degrees"]) == 0
+    a, b = (np.loadtxt(f, delimiter=",", skiprows=1) for f in (rad, deg))
+    np.testing.assert_allclose(np.deg2rad(b[:, :6]), a[:, :6], atol=1e-12)
+    np.testing.assert_array_equal(b[:, 6:], a[:, 6:])
+
+
+def _twice_as_large(chain):
+    """The chain scaled by 2 (screw v parts and home translation): its poses are out of reach of
+    the original."""
+    home = chain.home.copy()
+    home[:3, 3] *= 2
+    return kinchain.Chain.from_poe(chain.screws * [1, 1, 1, 2, 2, 2], home, limits=chain.limits)
+
+
+def test_cli_ik_and_compensate_exit_3_when_not_reached(tmp_path, capsys):
+    # 3: the goal was not met, as `kinchain calibrate` that did not converge; output still given
+    assert main(["ik", "ur5", "--pose", "3", "0", "0", "--seeds", "2"]) == 3
+    out, err = capsys.readouterr()
+    assert "success: False" in out and "exit status 3" in err
+    assert main(["ik", "ur5", "--pose", "3", "0", "0", "--seeds", "2", "--json"]) == 3
+    assert '"success": false' in capsys.readouterr().out
+    poses = tmp_path / "p.csv"
+    poses.write_text("x,y,z\n0.3,0.2,0.5\n3,0,0\n")
+    qout = tmp_path / "q.csv"
+    assert main(["ik", "ur5", "--poses-file", str(poses), "-o", str(qout), "--seeds", "2"]) == 3
+    np.testing.assert_array_equal(np.loadtxt(qout, delimiter=",", skiprows=1)[:, 6], [1, 0])
+    assert "1 of 2 rows not reached" in capsys.readouterr().err
+    # compensate: commands planned on a model twice as large are out of the robot's reach
+    big = tmp_path / "big.toml"
+    save_description(_twice_as_large(kinchain.load("ur5")), big)
+    q = np.zeros((3, 6))
+    q[1, 1], q[2, 1] = -np.pi / 2, -0.3  # stretched out: twice as far as the UR5 reaches
+    cmd = tmp_path / "commands.csv"
+    np.savetxt(cmd, q, delimiter=",")
+    out_csv = tmp_path / "out.csv"
+    assert main(["compensate", "ur5", "--nominal", "ur5", str(cmd), "-o", str(out_csv)]) == 0
+    assert np.all(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 6] == 1)
+    capsys.readouterr()
+    assert main(["compensate", "ur5", "--nominal", str(big), str(cmd), "-o", str(out_csv), "--seeds", "1"]) == 3
+    assert np.all(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 6] == 0)
+    assert "3 of 3 rows not reached" in capsys.readouterr().err
+    far = tmp_path / "far.csv"
+    np.savetxt(far, np.array([[3.0, 0, 0], [0.3, 0.2, 0.5]]), delimiter=",")
+    assert main(["compensate", "ur5", str(far), "--poses", "-o", str(out_csv), "--seeds", "2"]) == 3
+    assert np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 6].tolist() == [0, 1]
+    assert "exit status 3" in capsys.readouterr().err
 
 
 def test_cli_compensate_and_ik(tmp_path, capsys):

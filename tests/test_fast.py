@@ -310,19 +310,38 @@ def test_used_chains_stay_picklable() -> None:
     np.testing.assert_array_equal(clone.jacobian(q[0]), ur5.jacobian(q[0]))
 
 
-def _fk_sum(n: int) -> float:
+#: Run in a fresh interpreter: the test process may hold JAX's or torch's threads (test_autodiff
+#: imports them), and forking a process with foreign threads is what JAX warns about ("os.fork()
+#: was called ... will likely lead to a deadlock"). The child checks kinchain's own pool only.
+_FORK_SCRIPT = """
+import multiprocessing, sys
+import numpy as np
+import kinchain
+from kinchain.kinematics import _fast
+
+def fk_sum(n):
     return float(kinchain.load("ur5").fk(np.full((n, 6), 0.25)).sum())
+
+n = 2 * _fast.PARALLEL_MIN
+expected = fk_sum(n)  # the parent's thread pool exists now
+with multiprocessing.get_context("fork").Pool(1) as pool:
+    got = pool.apply_async(fk_sum, (n,)).get(timeout=60)
+assert "jax" not in sys.modules and "torch" not in sys.modules
+print(repr(got), repr(expected))
+"""
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
 def test_threaded_batches_work_in_a_forked_child() -> None:
-    import multiprocessing
+    import subprocess
+    import sys
 
-    n = 2 * _fast.PARALLEL_MIN
-    expected = _fk_sum(n)  # the parent's thread pool exists now
-    with multiprocessing.get_context("fork").Pool(1) as pool:
-        got = pool.apply_async(_fk_sum, (n,)).get(timeout=60)
-    assert got == expected
+    run = subprocess.run([sys.executable, "-c", _FORK_SCRIPT], capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert run.returncode == 0, run.stderr
+    got, expected = run.stdout.split()
+    assert got == expected and float(got) > 0
+    assert "Warning" not in run.stderr, run.stderr
 
 
 def test_batched_calls_allocate_only_their_output() -> None:

@@ -164,3 +164,17 @@ def test_wrapping_at_half_turn_limits():
     r = c.ik(c.fk(q), q0=np.array([-3.0, -1.0, 1.2, -0.3, 0.5, 3.0]), seeds=1)
     assert r.success
     np.testing.assert_allclose(r.q, q, atol=1e-9)
+
+
+def test_numpy_backend_warns_about_nothing():
+    # the numpy reference (every install without the C extension) used the deprecated
+    # jacobian(q, "space") spelling and printed a FutureWarning per solve
+    import warnings
+
+    chain = kinchain.load("panda")
+    _, T = _targets(chain, 5, seed=9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = chain.ik(T, backend="numpy")
+        chain.ik(T[:, :3, 3], backend="numpy", frame=chain.frame_names[4])
+    assert r.success.all()

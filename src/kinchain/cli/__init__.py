@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import re
 import signal
 import sys
 import warnings
@@ -41,7 +42,20 @@ COMMAND_MODULES = (
 )
 
 
+#: A negative number in any form `float` reads: ``-1``, ``-.5``, ``-1.``, ``-1e-3``, ``-5.6E+17``.
+#: argparse's own pattern (``^-\d+$|^-\d*\.\d+$`` up to Python 3.12) misses the exponent
+#: forms, so ``--q 0 -1e-3`` (and a pose pasted from ``fk --json``) was taken for an option.
+NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$")
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # The attribute argparse consults to tell a negative number from an option (the same
+        # name from 3.8 to 3.13); no kinchain option looks like a number, so every such
+        # argument is a value.
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"kinchain: error: {message}\n")
 

@@ -22,6 +22,12 @@ if TYPE_CHECKING:
     from kinchain.urdf.model import UrdfRobot
 
 
+#: Exit status of a command whose numerical goal was not met: a calibration that did not
+#: converge (`kinchain calibrate`), a target or command that inverse kinematics did not reach
+#: within the tolerance (`kinchain ik`, `kinchain compensate`). 2 is bad input, 0 success.
+NOT_CONVERGED = 3
+
+
 def add_robot_argument(p: argparse.ArgumentParser) -> None:
     """ROBOT (built-in name or file) plus --base/--tip (URDF links or frames) and --xacro-arg."""
     p.add_argument("robot", metavar="ROBOT", help="built-in robot name (see `kinchain robots`), "
@@ -163,7 +169,13 @@ def revolute_mask(chain: Chain) -> np.ndarray:
 
 
 def to_radians(q: np.ndarray, chain: Chain) -> np.ndarray:
+    """q (..., dof) with revolute values in degrees -> in radians (prismatic ones unchanged)."""
     return np.where(revolute_mask(chain), np.deg2rad(q), q)
+
+
+def to_degrees(q: np.ndarray, chain: Chain) -> np.ndarray:
+    """q (..., dof) in radians -> revolute values in degrees (prismatic ones unchanged)."""
+    return np.where(revolute_mask(chain), np.rad2deg(q), q)
 
 
 def split_names(items: Iterable[str]) -> list[str]:

@@ -30,12 +30,13 @@ from kinchain._atomic import atomic_output
 from kinchain._table import MAX_LINE
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
+    NOT_CONVERGED,
     add_robot_argument,
     check_outputs,
     load_robot,
     parse_float,
     parse_q,
-    revolute_mask,
+    to_degrees,
     to_radians,
 )
 from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, Prepended, _chunks, _open_input, _Progress
@@ -59,7 +60,10 @@ def register(sub: Any) -> None:
         "ik",
         help="inverse kinematics: joint values for target poses or positions",
         description="Inverse kinematics (Levenberg-Marquardt with joint limits and random restarts; "
-        "see docs/deploy.md). Units: m and rad. Quaternions are (w, x, y, z).",
+        "see docs/deploy.md). Units: m and rad (deg for revolute joints with --degrees). "
+        "Quaternions are (w, x, y, z).",
+        epilog=f"Exit status: 0 when every target is reached within --tol, {NOT_CONVERGED} when one "
+        "is not (the best q found is still printed or written, with success 0), 2 for bad input.",
     )
     add_robot_argument(p)
     src = p.add_mutually_exclusive_group(required=True)
@@ -68,6 +72,9 @@ def register(sub: Any) -> None:
                      help="file with one target per row: x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z ('-' for stdin)")
     p.add_argument("--q0", nargs="+", metavar="Q", help="first seed (and null-space reference), one per joint")
     p.add_argument("--frame", help="place this named frame instead of the end-effector")
+    p.add_argument("--degrees", action="store_true",
+                   help="revolute joint values in degrees: --q0, the printed q and the q columns of "
+                   "--out (--json stays in rad, as fk's)")
     p.add_argument("--json", action="store_true", help="print one JSON object (--pose)")
     p.add_argument("-o", "--out", metavar="CSV", help="output file for --poses-file (default: stdout)")
     _add_solver_options(p, 10)
@@ -80,6 +87,8 @@ def register(sub: Any) -> None:
         "the pose that the NOMINAL model gives for the command (inverse kinematics seeded with the "
         "command, within the joint limits), with the residual per row. CALIBRATED and NOMINAL are "
         "built-in names, description files or URDFs.",
+        epilog=f"Exit status: 0 when every row is reached within --tol, {NOT_CONVERGED} when one is "
+        "not (the output is still written, those rows with success 0), 2 for bad input.",
     )
     c.add_argument("calibrated", metavar="CALIBRATED", help="the calibrated robot (description, URDF, name)")
     c.add_argument("commands", metavar="CSV",
@@ -205,7 +214,8 @@ def _report(what: str, n: int, failed: int, dt: float) -> None:
     print(f"kinchain: {n:,} {what} in {dt:.2f} s ({rate:,.0f} per second)", file=sys.stderr)
     if failed:
         print(f"kinchain: warning: {failed:,} of {n:,} rows not reached within the tolerance "
-              "(success 0 in the output; their q is the best found)", file=sys.stderr)
+              f"(success 0 in the output; their q is the best found); exit status {NOT_CONVERGED}",
+              file=sys.stderr)
 
 
 
@@ -237,7 +247,7 @@ def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: i
         if fh is not sys.stdin:
             fh.close()
     _report(what, counts[0], counts[1], time.perf_counter() - t0)
-    return 0
+    return NOT_CONVERGED if counts[1] else 0
 
 # ------------------------------------------------------------------------------ ik
 def run_ik(args: argparse.Namespace) -> int:
@@ -250,7 +260,7 @@ def run_ik(args: argparse.Namespace) -> int:
     chain = load_robot(args)
     if args.frame:
         chain.frame_index(args.frame)
-    q0 = None if args.q0 is None else parse_q(args.q0, chain, False)
+    q0 = None if args.q0 is None else parse_q(args.q0, chain, args.degrees)
     if q0 is not None:
         opts["q0"] = q0
     if args.frame:
@@ -279,13 +289,16 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
     if args.json:
         print(json.dumps(r, indent=2))
     else:
-        qs = ", ".join(f"{n}={v:.12g}" for n, v in zip(r["joint_names"], r["q"], strict=True))
+        shown = to_degrees(res.q, chain) if args.degrees else res.q
+        qs = ", ".join(f"{n}={v:.12g}" for n, v in zip(r["joint_names"], shown, strict=True))
         print(f"robot: {chain.name} ({chain.dof} DOF), frame: {r['frame']}")
-        print(f"q [rad, m]: {qs}")
+        print(f"q [{'deg for revolute, m' if args.degrees else 'rad, m'}]: {qs}")
         print(f"success: {r['success']}  residual: {r['position_error']:.3g} m, {r['rotation_error']:.3g} rad  "
               f"({r['iterations']} iterations, {r['seeds_used']} seeds)")
     if not res.success:
-        print("kinchain: warning: target not reached within the tolerance; q is the best found", file=sys.stderr)
+        print("kinchain: warning: target not reached within the tolerance; q is the best found; "
+              f"exit status {NOT_CONVERGED}", file=sys.stderr)
+        return NOT_CONVERGED
     return 0
 
 
@@ -294,7 +307,10 @@ def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> i
 
     def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         res = chain.ik(_targets(vals, path), **opts)
-        return _rows(res), res.success
+        data = _rows(res)
+        if args.degrees:
+            data[:, : chain.dof] = to_degrees(data[:, : chain.dof], chain)
+        return data, res.success
 
     header = [*chain.coordinate_names, "success", "position_error", "rotation_error"]
     return _solve_stream(args, path, header, chain.dof, "targets", lambda fh: _pose_chunks(fh, path), solve)
@@ -328,7 +344,7 @@ def run_compensate(args: argparse.Namespace) -> int:
             # the largest joint change: a jump to another IK branch stands out
             data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
         if args.degrees:
-            data[:, : cal.dof] = np.where(revolute_mask(cal), np.rad2deg(data[:, : cal.dof]), data[:, : cal.dof])
+            data[:, : cal.dof] = to_degrees(data[:, : cal.dof], cal)
         return data, res.success
 
     def chunks(fh: TextIO) -> Any:

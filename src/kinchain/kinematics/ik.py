@@ -209,7 +209,7 @@ class _Task:
 
     def jacobian(self, q: FloatArray, T: FloatArray) -> FloatArray:
         """Geometric Jacobian (B, m, dof) of the frame's point and orientation."""
-        Js = self.sub.jacobian(q[:, : self.cols], "space")
+        Js = self.sub.jacobian(q[:, : self.cols], kind="space")
         Jw = Js[:, :3, :]
         Jv = Js[:, 3:, :] + np.cross(np.swapaxes(Jw, 1, 2), T[:, None, :3, 3]).swapaxes(1, 2)
         J = Jv if self.position_only else np.concatenate([Jw, Jv], axis=1)
