@@ -67,7 +67,7 @@ def test_cli_ik_pose_pasted_from_fk_json_and_degrees(capsys):
     r = json.loads(capsys.readouterr().out)
     pose = [repr(v) for v in r["position"] + r["quaternion_wxyz"]]
     assert pose[0].startswith("-") and "e-" in pose[0]  # x = -6.6e-18, as pasted by a user
-    q0 = [str(v) for v in np.rad2deg(q + [0.05, 0.05, 0.05, -0.05, 0.05, 0.05, 0.05])]
+    q0 = [str(v) for v in np.rad2deg(q + np.array([0.05, 0.05, 0.05, -0.05, 0.05, 0.05, 0.05]))]
     assert main(["ik", "panda", "--pose", *pose, "--q0", *q0, "--degrees", "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
     assert got["success"]
