@@ -183,8 +183,8 @@ def test_batch_degrees_and_whitespace(tmp_path: Path, capsys: pytest.CaptureFixt
     ("content", "needle"),
     [
         ("0,0,0\n0,0\n0,0,0\n", "line 2: expected 3 values, got 2"),
-        ("0,0,0\n0,0,0\n0,abc,0\n", "line 3: not a number: 'abc'"),
-        ("0,0,0\nnan,0,0\n", "line 2: non-finite"),
+        ("0,0,0\n0,0,0\n0,abc,0\n", "line 3, column 2: not a number: 'abc'"),
+        ("0,0,0\nnan,0,0\n", "line 2, column 1: expected a finite number"),
         ("a,b,c\n0,0,0\n", "line 1 (header): no joint columns"),
         ("", "no configurations"),
     ],
@@ -207,7 +207,7 @@ def test_batch_bad_row_deep_in_large_file(tmp_path: Path, capsys: pytest.Capture
     (tmp_path / "q.csv").write_text("\n".join(rows) + "\n")
     code, _, err = run(capsys, "fk", "planar3r", "--q-file", str(tmp_path / "q.csv"), "--out", str(tmp_path / "o.csv"))
     assert code == 2
-    assert "line 123457: not a number" in err
+    assert "line 123457, column 2: empty field, expected a number" in err
     assert not (tmp_path / "o.csv").exists()
 
 

@@ -71,10 +71,10 @@ def test_fk_reads_every_dialect(tmp_path, capsys, how):
 @pytest.mark.parametrize(
     ("text", "needle"),
     [
-        ("q1,q2,q3\n0,0,1_0\n", "line 2: not a number: '1_0'"),
-        ("q1,q2,q3\n0,0,\uff11\n", "line 2: not a number"),
-        ("q1,q2,q3\n0,0,\u0661\n", "line 2: not a number"),
-        ("q1,q2,q3\n0,0,nan\n", "line 2: non-finite joint value"),
+        ("q1,q2,q3\n0,0,1_0\n", "line 2, column 3 ('q3'): not a number: '1_0'"),
+        ("q1,q2,q3\n0,0,\uff11\n", "line 2, column 3 ('q3'): not a number"),
+        ("q1,q2,q3\n0,0,\u0661\n", "line 2, column 3 ('q3'): not a number"),
+        ("q1,q2,q3\n0,0,nan\n", "line 2, column 3 ('q3'): expected a finite number, got 'nan'"),
         ("q1,q2,q3\n0,0,0\n0,0\n", "line 3: expected 3 values, got 2"),
         ("q1,q2\n0,0\n", "joint columns ['q1', 'q2'] do not match the robot's 3 joints"),
     ],
@@ -92,7 +92,7 @@ def test_fk_bad_row_late_in_a_large_file_prints_nothing(tmp_path, capsys):
     f = tmp_path / "q.csv"
     f.write_text("q1,q2,q3\n" + "0.1,0.2,0.3\n" * 40000 + "0,0,x\n")
     code, out, err = run(capsys, "fk", "planar3r", "--q-file", f)
-    assert code == 2 and "line 40002: not a number: 'x'" in err and out == ""
+    assert code == 2 and "line 40002, column 3 ('q3'): not a number: 'x'" in err and out == ""
 
 
 def test_fk_line_length_is_bounded(tmp_path, capsys):

@@ -6,7 +6,9 @@ ends, and the separators comma, semicolon, tab or runs of white space, detected 
 line; with a semicolon or tab separator a decimal comma (``1,5``) is read as ``1.5``. Lines
 starting with ``#`` and blank lines are skipped. Numbers are ASCII decimal floats
 (``-1.25e-3``): Python's ``float`` also takes ``1_0``, full-width and other Unicode digits,
-``nan`` and ``inf``, which no instrument writes; those are refused here.
+``nan`` and ``inf``, which no instrument writes; those are refused here, as is a number too
+large for a float (``1e309``, which ``float`` reads as infinity). `number_error` says why a
+field is refused, `cell` where it is: every reader reports a bad value with its line and column.
 
 Limits (untrusted input): a line longer than `MAX_LINE` characters is refused with its line
 number before it is held in memory in full, so ``/dev/zero`` or a single 2 GB line costs
@@ -27,8 +29,11 @@ from kinchain._validation import KinchainError
 __all__ = [
     "MAX_LINE",
     "TableError",
+    "cell",
     "detect_separator",
+    "is_number",
     "joint_columns",
+    "number_error",
     "numbered_lines",
     "open_table",
     "parse_float",
@@ -138,16 +143,48 @@ def split_fields(line: str, sep: str | None) -> list[str]:
         raise KinchainError(f"unreadable fields ({exc})") from None
 
 
+def is_number(text: str, sep: str | None = ",") -> bool:
+    """Whether `text` is written as a number `parse_float` reads (whatever its size): what
+    tells a data line from a header."""
+    return bool(_NUMBER.fullmatch(text) or (sep != "," and _DECIMAL_COMMA.fullmatch(text)))
+
+
 def parse_float(text: str, sep: str | None = ",") -> float:
     """A strict ASCII decimal number; a decimal comma where the separator is not a comma.
 
-    Raises ValueError for anything else (``1_0``, Unicode digits, ``nan``, ``inf``, empty).
+    Raises ValueError for anything else (``1_0``, Unicode digits, ``nan``, ``inf``, empty) and
+    for a number beyond the range of a float (``1e309``: `float` gives infinity);
+    `number_error` says which.
     """
     if _NUMBER.fullmatch(text):
-        return float(text)
-    if sep != "," and _DECIMAL_COMMA.fullmatch(text):
-        return float(text.replace(",", "."))
-    raise ValueError(text)
+        x = float(text)
+    elif sep != "," and _DECIMAL_COMMA.fullmatch(text):
+        x = float(text.replace(",", "."))
+    else:
+        raise ValueError(text)
+    if x - x != 0.0:  # inf (nan cannot come from the patterns): an overflow
+        raise ValueError(text)
+    return x
+
+
+def number_error(text: str, sep: str | None = ",") -> str:
+    """Why `parse_float` refuses the field `text` (quoted, cut to 40 characters), for a message
+    that names its line and column (`cell`)."""
+    shown = repr(text[:40]) + ("..." if len(text) > 40 else "")
+    if not text:
+        return "empty field, expected a number"
+    if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+        return f"expected a finite number, got {shown}"
+    if is_number(text, sep):
+        return f"{shown} is beyond the range of a float (about ±1.8e308): it overflows to infinity"
+    return f"not a number: {shown}"
+
+
+def cell(lineno: int, column: int, header: Sequence[str] | None = None) -> str:
+    """``"line 3, column 2"`` (`column` counted from 0, shown from 1), with the column's name
+    from `header` when there is one: ``"line 3, column 2 ('elbow')"``."""
+    name = f" ({header[column]!r})" if header is not None and column < len(header) else ""
+    return f"line {lineno}, column {column + 1}{name}"
 
 
 def joint_columns(

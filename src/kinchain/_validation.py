@@ -46,9 +46,26 @@ def safe_text(text: str, limit: int | None = MAX_MESSAGE_CHARS, *, keep_lines: b
     else:
         text = (_CONTROL_BUT_LINES if keep_lines else _CONTROL).sub(_escape, text)
     if limit is not None and len(text) > limit:
-        half = (limit - 40) // 2
-        text = f"{text[:half]} ...({len(text) - 2 * half} characters cut)... {text[-half:]}"
+        text = _cut(text, limit)
     return text
+
+
+_CUT = re.compile(r" \.\.\.\((\d+) characters cut\)\.\.\. ")
+
+
+def _cut(text: str, limit: int) -> str:
+    """`text` with its middle cut out to `limit` characters, the number of characters cut
+    said. A text already cut (a message with a prefix, e.g. ``"FILE: "`` or ``"kinchain:
+    error: "``, around one cut before) keeps its ends and adds up both cuts, so the count
+    stays the number of characters of the original that are missing."""
+    half = (limit - 40) // 2  # 40: room for the marker (25 characters and the count)
+    m = _CUT.search(text)
+    if m is None:
+        return f"{text[:half]} ...({len(text) - 2 * half} characters cut)... {text[-half:]}"
+    head, tail = text[: m.start()], text[m.end() :]
+    keep_head, keep_tail = min(len(head), half), min(len(tail), half)
+    cut = int(m.group(1)) + (len(head) - keep_head) + (len(tail) - keep_tail)
+    return f"{head[:keep_head]} ...({cut} characters cut)... {tail[len(tail) - keep_tail :]}"
 
 
 class KinchainError(ValueError):

@@ -198,14 +198,14 @@ def test_numpy_path_is_chunked_and_equals_the_loop(monkeypatch):
     q = np.random.default_rng(0).uniform(-3, 3, (5, 9, 6))
     kinchain.set_backend("numpy")
     try:
-        T, J, A = chain.fk(q), chain.jacobian(q, "body"), chain.fk_all(q)
+        T, J, A = chain.fk(q), chain.jacobian(q, kind="body"), chain.fk_all(q)
         Tf = chain.fk(q, frame=3)
     finally:
         kinchain.set_backend("auto")
     for i in range(5):
         for k in range(9):
             np.testing.assert_allclose(T[i, k], chain.fk(q[i, k], backend="numpy"), atol=1e-14)
-            np.testing.assert_allclose(J[i, k], chain.jacobian(q[i, k], "body", backend="numpy"), atol=1e-14)
+            np.testing.assert_allclose(J[i, k], chain.jacobian(q[i, k], kind="body", backend="numpy"), atol=1e-14)
             np.testing.assert_allclose(A[i, k], chain.fk_all(q[i, k], backend="numpy"), atol=1e-14)
             np.testing.assert_allclose(Tf[i, k], chain.fk(q[i, k], frame=3, backend="numpy"), atol=1e-14)
 

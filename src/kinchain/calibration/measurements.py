@@ -35,6 +35,7 @@ from kinchain._table import (
     SEPARATOR_NAMES,
     TableError,
     joint_columns,
+    number_error,
     open_table,
     parse_float,
     read_header,
@@ -618,10 +619,15 @@ def _configuration_rows(
         if len(fields) != len(header):
             errors.append((lineno, f"expected {len(header)} columns, got {len(fields)}"))
             continue
-        try:
-            out.append([parse_float(fields[c], sep) for c in idx])
-        except ValueError:
-            errors.append((lineno, "a joint value is not a number"))
+        vals = []
+        for c in idx:
+            try:
+                vals.append(parse_float(fields[c], sep))
+            except ValueError:
+                errors.append((lineno, f"column {c + 1} ({header[c]!r}): {number_error(fields[c], sep)}"))
+                break
+        else:
+            out.append(vals)
     if errors:
         raise _bad_rows(p, errors)
     if not out:

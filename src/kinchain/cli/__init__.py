@@ -164,11 +164,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _error(message: str) -> None:
-    print(f"kinchain: error: {safe_text(message)}", file=sys.stderr)
+    # the bound (MAX_MESSAGE_CHARS) holds for the whole line, prefix included
+    print(safe_text(f"kinchain: error: {message}"), file=sys.stderr)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"kinchain: warning: {safe_text(str(message))}", file=sys.stderr)
+    print(safe_text(f"kinchain: warning: {message}"), file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

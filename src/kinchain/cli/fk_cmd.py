@@ -25,7 +25,17 @@ from typing import IO, Any, TextIO
 import numpy as np
 
 from kinchain._atomic import atomic_output
-from kinchain._table import detect_separator, joint_columns, numbered_lines, open_table, parse_float, split_fields
+from kinchain._table import (
+    cell,
+    detect_separator,
+    is_number,
+    joint_columns,
+    number_error,
+    numbered_lines,
+    open_table,
+    parse_float,
+    split_fields,
+)
 from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import LENGTH_UNITS
 from kinchain.cli._common import (
@@ -197,18 +207,16 @@ def _open_input(path: str) -> TextIO:
 
 
 def _header_order(
-    fields: list[str], chain: Chain, path: str, lineno: int
+    fields: list[str], chain: Chain, path: str, lineno: int, sep: str | None
 ) -> tuple[list[int], int] | None:
-    """(column of each joint, number of columns) from a header line, or None if it is data.
+    """(column of each joint, number of columns) from a header line, or None if it is data
+    (every field written as a number, however large: ``1e309`` is a bad value, not a name).
 
     The header names the joints by the robot's names (any order) or ``q1..qn``; other columns
     (a measurement file's, a planner's) are allowed and not used.
     """
-    try:
-        [parse_float(f) for f in fields]
+    if all(is_number(f, sep) for f in fields):
         return None
-    except ValueError:
-        pass
     idx = joint_columns(fields, list(chain.coordinate_names), f"{path}: line {lineno} (header)")
     return idx, len(fields)
 
@@ -225,10 +233,12 @@ class Prepended:
         return self.head.pop(0) if self.head else self.fh.readline(limit)
 
 
-def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield (characters read so far, q array (rows, dof)) chunks; bad rows raise with their line."""
+def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Yield (characters read so far, q array (rows, dof), line number of each row) chunks; a
+    bad value raises with its line and column."""
     n = chain.dof
     order: list[int] | None = None
+    header: list[str] | None = None
     ncol = n
     sep: str | None = None
     first = True
@@ -241,9 +251,11 @@ def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]
             if first:
                 first = False
                 sep = detect_separator(s)
-                head = _header_order(split_fields(s, sep), chain, path, lineno)
+                fields = split_fields(s, sep)
+                head = _header_order(fields, chain, path, lineno, sep)
                 if head is not None:
                     order, ncol = head
+                    header = fields
                     continue
             numbered.append((lineno, s))
         if not numbered:
@@ -258,15 +270,21 @@ def _chunks(fh: Any, path: str, chain: Chain) -> Iterator[tuple[int, np.ndarray]
                     arr = np.array(tokens, dtype=np.float64).reshape(len(numbered), ncol)
                 except ValueError:
                     arr = None
+                # a number beyond the float range (1e309) reads as inf: the slow path names it
+                if arr is not None and not np.isfinite(arr).all():
+                    arr = None
         if arr is None:
-            arr = _slow_rows(numbered, ncol, sep, path)
+            arr = _slow_rows(numbered, ncol, sep, path, header)
         if order is not None:
             arr = arr[:, order]
-        yield consumed, np.ascontiguousarray(arr)
+        yield consumed, np.ascontiguousarray(arr), np.array([ln for ln, _ in numbered])
 
 
-def _slow_rows(numbered: list[tuple[int, str]], ncol: int, sep: str | None, path: str) -> np.ndarray:
-    """Row by row with the strict number reader: the values, or an error naming the line."""
+def _slow_rows(
+    numbered: list[tuple[int, str]], ncol: int, sep: str | None, path: str, header: list[str] | None
+) -> np.ndarray:
+    """Row by row with the strict number reader: the values, or an error naming the line and
+    the column (with its name from the header, if any)."""
     out = np.empty((len(numbered), ncol))
     for k, (ln, s) in enumerate(numbered):
         try:
@@ -279,9 +297,7 @@ def _slow_rows(numbered: list[tuple[int, str]], ncol: int, sep: str | None, path
             try:
                 out[k, c] = parse_float(f, sep)
             except ValueError:
-                what = "non-finite joint value (NaN or inf)" if f.lower().lstrip("+-") in ("nan", "inf", "infinity") \
-                    else f"not a number: {f[:40]!r}"
-                raise KinchainError(f"{path}: line {ln}: {what}") from None
+                raise KinchainError(f"{path}: {cell(ln, c, header)}: {number_error(f, sep)}") from None
     return out
 
 
@@ -358,7 +374,7 @@ def _stream(args: argparse.Namespace, fh: TextIO, path: str, chain: Chain, fk: A
     """Read q chunks from `fh`, write their poses to `out_fh`; return the number of rows."""
     rows = 0
     out_fh.write(",".join(OUT_COLUMNS[args.out_format]) + "\n")
-    for consumed, q in _chunks(fh, path, chain):
+    for consumed, q, _ in _chunks(fh, path, chain):
         if args.degrees or args.angle_unit == "deg":
             q = to_radians(q, chain)
         if args.length_unit != "m":

@@ -27,7 +27,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from kinchain._atomic import atomic_output
-from kinchain._table import MAX_LINE
+from kinchain._table import MAX_LINE, detect_separator, is_number, split_fields
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
     NOT_CONVERGED,
@@ -116,8 +116,14 @@ def _check_solver(args: argparse.Namespace) -> dict[str, Any]:
             "tol_rotation": args.tol, "max_iter": args.max_iter}
 
 
-def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
-    """Target poses (N, 4, 4) or positions (N, 3) from rows of 3, 7 or 12 numbers."""
+def _where(path: str, lines: np.ndarray | None, i: int) -> str:
+    """``"FILE: line N"`` of row `i` of a chunk read from a file, or the option (``--pose``)."""
+    return path if lines is None else f"{path}: line {int(lines[i])}"
+
+
+def _targets(values: np.ndarray, path: str = "--pose", lines: np.ndarray | None = None) -> np.ndarray:
+    """Target poses (N, 4, 4) or positions (N, 3) from rows of 3, 7 or 12 numbers; `lines`:
+    the file line of each row, for the error about a bad one."""
     k = values.shape[1]
     if k == 3:
         return values
@@ -126,7 +132,9 @@ def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
         bad = np.abs(qn - 1.0) > 1e-6
         if bad.any():
             i = int(np.argmax(bad))
-            raise KinchainError(f"{path}: row {i + 1}: expected a unit quaternion (w, x, y, z), got norm {qn[i]:.9g}")
+            raise KinchainError(
+                f"{_where(path, lines, i)}: expected a unit quaternion (qw, qx, qy, qz), got norm {qn[i]:.9g}"
+            )
         T = np.tile(np.eye(4), (values.shape[0], 1, 1))
         T[:, :3, :3] = coords.matrix_from_quat(values[:, 3:], normalize=True)
         T[:, :3, 3] = values[:, :3]
@@ -138,9 +146,31 @@ def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
 
     try:
         check_transform(T, "target")
-    except KinchainError as exc:
-        raise KinchainError(f"{path}: {exc}") from None
+    except KinchainError:
+        for i in range(T.shape[0]):  # the first bad row, for its line (only on this error path)
+            try:
+                check_transform(T[i], "target (r11..r33)", batch=False)
+            except KinchainError as exc:
+                raise KinchainError(f"{_where(path, lines, i)}: {exc}") from None
+        raise
     return T
+
+
+def _check_commands(q: np.ndarray, chain: Chain, path: str, lines: np.ndarray, degrees: bool) -> None:
+    """Refuse a command (rad, m) outside the joint limits of `chain`, naming its line and
+    joint, in the unit of the file (`degrees`: revolute values in degrees)."""
+    lim = chain.coordinate_limits
+    if lim is None:
+        return
+    out = (q < lim[:, 0]) | (q > lim[:, 1])
+    if out.any():
+        i, j = (int(k) for k in np.argwhere(out)[0])
+        show = (lambda v: to_degrees(v, chain)) if degrees else (lambda v: v)
+        lo, hi = show(lim[:, 0])[j], show(lim[:, 1])[j]
+        raise KinchainError(
+            f"{path}: line {int(lines[i])}: joint {chain.coordinate_names[j]!r} = {show(q[i])[j]:.9g} is "
+            f"outside the joint limits [{lo:.9g}, {hi:.9g}] of {chain.name}"
+        )
 
 
 class _Columns:
@@ -152,8 +182,9 @@ class _Columns:
         self.name = "the target file"
 
 
-def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
-    """Chunks of target rows; the number of columns (3, 7 or 12) from the first data line."""
+def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Chunks of target rows (as `fk_cmd._chunks`: with their line numbers); the number of
+    columns (3, 7 or 12) from the first data line."""
     head: list[str] = []
     width = None
     while line := fh.readline(MAX_LINE + 1):
@@ -163,11 +194,13 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
         s = line.strip()
         if not s or s.startswith("#"):
             continue
-        fields = [f for f in (s.split(",") if "," in s else s.split())]
-        width = len(fields)
+        sep = detect_separator(s)
         try:
-            [float(f) for f in fields]
-        except ValueError:  # a header: the next data line decides
+            fields = split_fields(s, sep)
+        except KinchainError as exc:
+            raise KinchainError(f"{path}: line {len(head)}: {exc}") from None
+        width = len(fields)
+        if not all(is_number(f, sep) for f in fields):  # a header (`_chunks` reads it again)
             width = None
             names = [f.strip() for f in fields]
             for k, cols in POSE_COLUMNS.items():
@@ -177,7 +210,7 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
                 raise KinchainError(
                     f"{path}: line {len(head)}: header {names} is none of "
                     + "; ".join(",".join(c) for c in POSE_COLUMNS.values())
-                ) from None
+                )
         break
     if width is None:
         raise KinchainError(f"{path}: no targets found")
@@ -191,8 +224,16 @@ def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
         with atomic_output(out_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
             out_fh.write(",".join(header) + "\n")
             return int(produce(out_fh))
-    sys.stdout.write(",".join(header) + "\n")
-    return int(produce(sys.stdout))
+    # as `fk --q-file`: nothing reaches stdout before the whole input is read and valid
+    import shutil
+    import tempfile
+
+    with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+        buf.write(",".join(header) + "\n")
+        n = int(produce(buf))
+        buf.seek(0)
+        shutil.copyfileobj(buf, sys.stdout)
+    return n
 
 
 def _rows(res: Any) -> np.ndarray:
@@ -221,17 +262,17 @@ def _report(what: str, n: int, failed: int, dt: float) -> None:
 
 def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: int, what: str,
                   chunks: Any, solve: Any) -> int:
-    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values)``) through
-    ``solve(values) -> (rows, success)`` to --out under `header`, with progress on a terminal
-    and the summary line; the input is closed, the output written whole or not at all."""
+    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values, lines)``) through
+    ``solve(values, lines) -> (rows, success)`` to --out under `header`, with progress on a
+    terminal and the summary line; the input is closed, the output written whole or not at all."""
     fh = _open_input(path)
     progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
     counts = [0, 0]
     t0 = time.perf_counter()
 
     def produce(out_fh: TextIO) -> int:
-        for _, vals in chunks(fh):
-            data, success = solve(vals)
+        for _, vals, lines in chunks(fh):
+            data, success = solve(vals, lines)
             out_fh.write(_format(data, dof))
             counts[0] += vals.shape[0]
             counts[1] += int((~success).sum())
@@ -305,8 +346,8 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
 def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> int:
     path = args.poses_file
 
-    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        res = chain.ik(_targets(vals, path), **opts)
+    def solve(vals: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = chain.ik(_targets(vals, path, lines), **opts)
         data = _rows(res)
         if args.degrees:
             data[:, : chain.dof] = to_degrees(data[:, : chain.dof], chain)
@@ -333,13 +374,14 @@ def run_compensate(args: argparse.Namespace) -> int:
         )
     path = args.commands
 
-    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def solve(vals: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if args.poses:
-            res = compensate(cal, targets=_targets(vals, path), **opts)
+            res = compensate(cal, targets=_targets(vals, path, lines), **opts)
             data = _rows(res)
         else:
             if args.degrees:
                 vals = to_radians(vals, cal)
+            _check_commands(vals, cal, path, lines, args.degrees)
             res = compensate(cal, nom, vals, **opts)
             # the largest joint change: a jump to another IK branch stands out
             data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)

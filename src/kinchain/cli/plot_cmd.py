@@ -194,7 +194,8 @@ def read_q_file(path: str, chain: Chain, degrees: bool) -> np.ndarray:
                 f"{path}: expected an array of shape (m, {chain.dof}), got {Q.shape}"
             )
         if not np.all(np.isfinite(Q)):
-            raise KinchainError(f"{path}: contains non-finite values")
+            i, j = (int(k) for k in np.argwhere(~np.isfinite(Q))[0])
+            raise KinchainError(f"{path}: row {i + 1}, column {j + 1}: expected a finite number, got {Q[i, j]}")
     else:
         rows = []
         try:
@@ -210,7 +211,7 @@ def read_q_file(path: str, chain: Chain, degrees: bool) -> np.ndarray:
                     f"{path}, line {lineno}: expected {chain.dof} joint values for "
                     f"{chain.name}, got {len(text)}"
                 )
-            rows.append([parse_float(t, f"{path}, line {lineno}") for t in text])
+            rows.append([parse_float(t, f"{path}: line {lineno}, column {k + 1}") for k, t in enumerate(text)])
         if not rows:
             raise KinchainError(f"{path}: no configurations found")
         Q = np.array(rows)
