@@ -278,3 +278,62 @@ def test_cartesian_arm_sections_are_slabs_of_its_box():
         size = xe[1] - xe[0]
         inside = (X > lo[0] - size) & (X < lo[1] + size) & (Y > hi[0] - size) & (Y < hi[1] + size)
         assert counts[~inside].sum() == 0 and counts.sum() > 0
+
+
+def test_section_titles_count_what_the_panels_show():
+    # the panels were labelled "(1,000,000 points)" / "(2,010,744 points)" for 100,000
+    # configurations: they show ten times more configurations, turned and redrawn by joint 1
+    ur5 = kinchain.load("ur5")
+    fig = plot_workspace(ur5, 2000, layout="both", seed=0)
+    n_sections = 2000 + 20000
+    assert "2,000 configurations in the cloud, 22,000 in the sections" in fig._suptitle.get_text()
+    for which in ("vertical", "horizontal"):
+        ax = fig.kinchain_sections[which]
+        assert "points" not in ax.get_xlabel()
+        assert f"{n_sections:,} configurations" in ax.get_title(), ax.get_title()
+    # the vertical section's points, recomputed from the same samples
+    Q = np.concatenate([sample_configurations(ur5, 2000, seed=0), sample_configurations(ur5, 20000, seed=1)])
+    s, _, _ = vertical_section(section_frame(ur5), Q, tip_positions(ur5, Q), azimuth=0.0)
+    assert f"({len(s):,} points: onto both sides" in fig.kinchain_sections["vertical"].get_title()
+    assert len(Q) < len(s) <= 2 * len(Q)
+    hz = fig.kinchain_sections["horizontal"].get_title()
+    in_slab, copies = (int(re.search(p, hz).group(1).replace(",", ""))
+                       for p in (r"([\d,]+) of [\d,]+ configurations in the slab", r"redrawn (\d+) times"))
+    assert f"({in_slab * copies:,} points)" in hz
+    # a cloud alone counts its own configurations only
+    cloud = plot_workspace(kinchain.load("ur5"), 500, layout="cloud", seed=0)
+    assert "workspace of 500 configurations" in cloud._suptitle.get_text()
+
+
+def _joint_label_strays(fig, chain, q):
+    """Joint labels whose box centre is nearer another joint's point (on screen) than their own:
+    (label, nearest other joint)."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    pts, _ = chain3d.joint_axes_at(chain, q)
+    out = []
+    boxes = chain3d.label_boxes(fig)
+    for ax in fig.axes:
+        if getattr(ax, "kinchain_drawing", None) is None:
+            continue
+        M = ax.get_proj()
+        disp = np.array([ax.transData.transform(proj3d.proj_transform(*p, M)[:2]) for p in pts])
+        for t, b in boxes:
+            if t.axes is not ax or not t.get_text().startswith("J"):
+                continue
+            own = [int(s[1:]) - 1 for s in t.get_text().split(",")]
+            dist = np.hypot(*(disp - [(b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2]).T)
+            # joints that project onto the label's own joint cannot be told apart: left out
+            others = [k for k in range(len(pts)) if k not in own and np.hypot(*(disp[k] - disp[own[0]])) > 8]
+            if others and dist[own].min() >= dist[others].min():
+                out.append((t.get_text(), f"J{others[int(np.argmin(dist[others]))] + 1}"))
+    return out
+
+
+@pytest.mark.parametrize(("name", "q", "frames", "view"), [*CASES, ("panda", None, "links", None)])
+def test_joint_labels_sit_at_their_own_joint(name, q, frames, view):
+    # Panda's J1 label sat by J3/J4 (0.2 L up its axis, beyond its arrow)
+    model = kinchain.load_model(name)
+    chain = model if isinstance(model, kinchain.Chain) else model.to_chain()
+    fig = chain3d.plot_chain(model, q, frames=frames, view=view)
+    assert _joint_label_strays(fig, chain, q) == []

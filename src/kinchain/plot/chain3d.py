@@ -7,7 +7,8 @@ What is drawn, in the style of `kinchain.plot.style`:
   before it, ``S_i(q) = [Ad_{e^[S_1]q_1 ⋯ e^[S_{i-1}]q_{i-1}}] S_i``), as an arrow in its
   positive direction; a revolute joint (purple) has a circular arrow around the axis in its
   positive (right-hand) sense, a prismatic joint (orange) a rectangular sleeve along it;
-  each labelled ``J1``, ``J2``, ... (coincident axes share one label, e.g. ``J4,J6``);
+  each labelled ``J1``, ``J2``, ... at its own point on the axis (joints at one point, or
+  whose points project onto one spot, share one label, e.g. Panda's ``J1,J2``);
 - frames as RGB triads (x red, y green, z blue): the chain's link frames (``frames="links"``),
   the DH frames {0}..{n} (``frames="dh"``, labelled), or only {s} and {b} (``frames="none"``);
   the base {s} and the end-effector {b} are always drawn and labelled;
@@ -504,7 +505,9 @@ def draw_chain(
     if joint_labels:
         for idx in groups.values():
             i = idx[0]
-            pos = pts[i] + 0.2 * L * dirs[i]
+            # anchored at the joint's own point (`place_labels` moves it off the symbols): at the
+            # arrow's tip, 0.2 L along the axis, Panda's J1 label landed by J3/J4 above it
+            pos = pts[i]
             if _in_box(pts[i], no_labels_in):
                 continue
             txt = ax.text(
@@ -584,6 +587,11 @@ def draw_chain(
     sym = [origins[k] + t * (origins[k + 1] - origins[k]) for k in range(len(origins) - 1)]
     length = 0.16 * L  # as in _draw_joint
     sym += [pts[i] + (-0.45 + 1.45 * t) * length * dirs[i] for i in range(chain.n_joints)]
+    ring = np.linspace(0.0, 1.5 * np.pi, 7)[:, None]  # the revolute rings, as in _draw_joint
+    for i in range(chain.n_joints):
+        if chain.joint_types[i] == "revolute":
+            e1, e2 = _perp_basis(dirs[i])
+            sym.append(pts[i] + 0.55 * length * dirs[i] + 0.032 * L * (np.cos(ring) * e1 + np.sin(ring) * e2))
     for _, T in [*drawn, ("", Ts[0]), ("", Ts[-1])]:
         sym += [T[:3, 3] + t[2:] * triad_len * T[:3, k] for k in range(3)]
     out.symbol_points = np.concatenate([origins, *sym]) if sym else origins
@@ -686,7 +694,10 @@ def place_labels(fig: Any, *, merge_px: float = 6.0, pad_px: float = 1.5) -> int
         frame = ax.get_window_extent(renderer)
         symbols = _projected(ax, drawing.symbol_points) if len(drawing.symbol_points) else np.zeros((0, 2))
         for k in order:
-            txt, anchor, _ = items[k]
+            txt, anchor, kind = items[k]
+            # the anchors of the other labels of its kind: a label nearer one of them than its
+            # own reads as theirs (Panda's J4 beside J3)
+            rivals = disp[[j for j in keep if j != k and items[j][2] == kind]]
             best, best_cost = None, np.inf
             for dx, dy in _OFFSETS:
                 txt.set_transform(offset_copy(ax.transData, fig=fig, x=dx, y=dy, units="points"))
@@ -696,11 +707,15 @@ def place_labels(fig: Any, *, merge_px: float = 6.0, pad_px: float = 1.5) -> int
                 outside = box.width * box.height - _area(box, frame)
                 covered = int(np.count_nonzero((symbols[:, 0] > box.x0) & (symbols[:, 0] < box.x1)
                                                & (symbols[:, 1] > box.y0) & (symbols[:, 1] < box.y1)))
-                # labels never on labels; then as few drawn symbols under them as near as can be
-                cost = 1e6 * (overlap + outside) + 4.0 * covered + 0.3 * np.hypot(dx, dy)
+                centre = np.array([(box.x0 + box.x1) / 2, (box.y0 + box.y1) / 2])
+                astray = bool(len(rivals)) and float(np.min(np.hypot(*(rivals - centre).T))) < float(
+                    np.hypot(*(disp[k] - centre)))
+                # labels never on labels; then nearer their own anchor than any other of their
+                # kind, over as few drawn symbols, as near as can be
+                cost = 1e6 * (overlap + outside) + 40.0 * astray + 4.0 * covered + 0.3 * np.hypot(dx, dy)
                 if cost < best_cost:
                     best, best_cost = (dx, dy, box), cost
-                if overlap == 0 and outside == 0 and covered == 0:
+                if overlap == 0 and outside == 0 and covered == 0 and not astray:
                     break
             assert best is not None
             dx, dy, box = best

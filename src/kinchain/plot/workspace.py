@@ -561,16 +561,20 @@ def plot_workspace(
             mesh = _draw_section(ax, S, H, V, metric, (-R, R, bottom, top), norm, cmap, "kinchain-section-vertical",
                                  axis_rings=frame.rotates)
             _vertical_decor(ax, chain, q, frame, azimuth, R, bottom, band, L, height)
-            how = ("every sample turned into the plane by joint 1" if frame.rotates
-                   else f"samples within ±{0.03 * L:.2g} m of the plane")
+            # what the panel shows: its configurations (ten times the cloud's, see above) and
+            # the points they give (turned onto both sides of the axis where joint 1 allows)
+            how = (f"{len(Qs):,} configurations turned into the plane by joint 1\n"
+                   f"({len(S):,} points: onto both sides of the axis, where joint 1 allows)"
+                   if frame.rotates
+                   else f"{len(S):,} of {len(Qs):,} configurations within ±{0.03 * L:.2g} m of the plane")
             ax.set_title(f"vertical section through {frame.axis_name} (azimuth {np.degrees(azimuth):.0f}°)\n{how}",
                          fontsize=style.FONT_SIZE)
-            ax.set_xlabel(f"distance from {frame.axis_name} in the section plane [m] ({len(S):,} points)")
+            ax.set_xlabel(f"distance from {frame.axis_name} in the section plane [m]")
             ax.set_ylabel("height above the floor [m]")
         else:
             thick = 0.02 * L if not planar else 1e-6 * L + 1e-12
-            in_slab = max(int(np.count_nonzero(np.abs(frame.coordinates(Ps)[0] - height) < thick)), 1)
-            copies = int(np.clip(np.ceil(min(50 * m, 2_000_000) / in_slab), 1, 512))
+            in_slab = int(np.count_nonzero(np.abs(frame.coordinates(Ps)[0] - height) < thick))
+            copies = int(np.clip(np.ceil(min(50 * m, 2_000_000) / max(in_slab, 1)), 1, 512))
             X, Y, V = horizontal_section(frame, Qs, Ps, Vs, height=height, thickness=thick,
                                          copies=copies, seed=seed)
             centre = None
@@ -581,14 +585,18 @@ def plot_workspace(
             mesh = _draw_section(ax, X, Y, V, metric, (-R, R, -R, R), norm, cmap, "kinchain-section-horizontal",
                                  centre=centre)
             _horizontal_decor(ax, chain, q, frame, L, azimuth if "vertical" in sections else None, R)
+            redrawn = frame.rotates and copies > 1 and in_slab > 0
+            how = (f"{in_slab:,} of {len(Qs):,} configurations in the slab"
+                   if not planar else f"{in_slab:,} configurations")
+            if redrawn:
+                how += f",\neach with joint 1 redrawn {copies} times ({len(X):,} points)"
             if planar:
-                ax.set_title("the plane of the arm", fontsize=style.FONT_SIZE)
+                ax.set_title(f"the plane of the arm\n{how}", fontsize=style.FONT_SIZE)
             else:
-                ax.set_title(f"horizontal section at {height:.3g} m above the floor (±{thick:.2g} m)\n"
-                             + ("joint 1 redrawn for the samples in the slab" if frame.rotates
-                                else "samples in the slab"), fontsize=style.FONT_SIZE)
+                ax.set_title(f"horizontal section at {height:.3g} m above the floor (±{thick:.2g} m)\n{how}",
+                             fontsize=style.FONT_SIZE)
             aligned = abs(float(frame.axis[2])) > 1 - 1e-9
-            ax.set_xlabel(("x" if aligned else "along e1") + f" [m] ({len(X):,} points)")
+            ax.set_xlabel(("x" if aligned else "along e1") + " [m]")
             ax.set_ylabel("y [m]" if aligned else "along e2 [m]")
         ax.tick_params(labelsize=style.FONT_SIZE - 1)
         sec_axes[which] = ax
@@ -607,7 +615,10 @@ def plot_workspace(
         shade = {"density": "shaded by the density of configurations", "reach": "reached cells",
                  "manipulability": "shaded by manipulability", "condition": "shaded by the inverse condition number",
                  "height": "shaded by height"}[metric]
-        title = f"{chain.name}: workspace of {m:,} configurations (uniform within the joint limits), {shade}"
+        counts = f"{m:,} configurations" if not sections else (
+            f"{m:,} configurations in the cloud, {len(Qs):,} in the sections" if with_cloud
+            else f"{len(Qs):,} configurations")
+        title = f"{chain.name}: workspace of {counts} (uniform within the joint limits), {shade}"
     fig.suptitle(title, fontsize=style.TITLE_SIZE, y=0.985)
     fig.kinchain_points = P
     fig.kinchain_sections = sec_axes
