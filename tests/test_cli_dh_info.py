@@ -151,3 +151,40 @@ def test_dh_output_does_not_overwrite_its_input_without_force(tmp_path, capsys):
     rc, _, _ = run(capsys, "dh", str(src), "-o", str(src), "--force")
     assert rc == 0
     assert kinchain.load_description(src).dof == 4
+
+
+def test_info_with_a_tip_puts_the_chain_first_and_summarises_the_tree(capsys):
+    # TIAGo's URDF printed its whole tree (78 links, 26 candidate chains: 135 lines) before the
+    # chain asked for
+    from kc_helpers import example_robots_dir
+
+    robots = example_robots_dir()
+    if robots is None:
+        pytest.skip("example-robot-data (test extra) missing")
+    urdf = str(robots / "tiago_description/robots/tiago.urdf")
+    rc, out, _ = run(capsys, "info", urdf, "--tip", "wrist_ft_tool_link", "--samples", "20")
+    assert rc == 0
+    lines = out.splitlines()
+    assert lines[0] == "robot: tiago (PRRRRRRR), 8 DOF"
+    assert "arm_7_joint" in out and "base_antenna_left_link" not in out
+    tree = [ln for ln in lines if ln.startswith("URDF tree:")]
+    assert len(tree) == 1 and lines[-1] == tree[0]
+    assert "78 links" in tree[0] and "26 candidate chains" in tree[0]
+    assert "this one base_footprint -> wrist_ft_tool_link" in tree[0] and "--tree" in tree[0]
+    assert len(lines) < 40
+    rc, full, _ = run(capsys, "info", urdf, "--tip", "wrist_ft_tool_link", "--samples", "20", "--tree")
+    assert rc == 0 and full.startswith(out.rsplit("\n", 2)[0])  # the same chain first
+    assert "base_antenna_left_link" in full and "candidate chains (base -> tip" in full
+    # without --tip: the tree, so that a tip can be chosen
+    rc, out, _ = run(capsys, "info", urdf)
+    assert rc == 0 and "several tips" in out and "base_antenna_left_link" in out
+
+
+def test_info_of_a_single_chain_urdf_shows_its_tree_after_the_chain(capsys, tmp_path):
+    path = tmp_path / "arm.urdf"
+    path.write_text('<robot name="arm"><link name="a"/><link name="b"/>'
+                    '<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>'
+                    '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+    rc, out, _ = run(capsys, "info", str(path), "--samples", "5")
+    assert rc == 0
+    assert out.index("joints (at q = 0):") < out.index("URDF tree:") < out.index("leaves: b")

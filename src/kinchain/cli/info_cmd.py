@@ -60,6 +60,12 @@ def register(sub: Any) -> None:
         "--json", action="store_true",
         help="print everything as one JSON object (full precision, SI units, null for ±inf)",
     )
+    p.add_argument(
+        "--tree", action="store_true",
+        help="URDF/MJCF: print the file's whole tree and candidate chains after the chain (with "
+        "--base/--tip only a summary line is printed; without them, and with several tips, the "
+        "tree is always printed)",
+    )
     p.set_defaults(func=run)
 
 
@@ -165,8 +171,6 @@ def run(args: argparse.Namespace) -> int:
         + (f" ({chain.n_joints} joints, mimic couplings)" if chain.coupling is not None else ""),
         _units_line(units),
     ]
-    if tree:
-        out += ["", f"{_kind(args)} tree:", tree]
     out += [
         "",
         "joints (at q = 0):",
@@ -178,6 +182,15 @@ def run(args: argparse.Namespace) -> int:
         "redundancy:",
         rep.summary(),
     ]
+    if tree and model is not None:
+        # the chain asked for comes first; the file's tree (78 links and 26 chains for TIAGo)
+        # only in full when asked for (--tree) or when no chain was chosen
+        if args.tree or (args.base is None and args.tip is None):
+            out += ["", f"{_kind(args)} tree:", tree]
+        else:
+            n = len(model.chains())
+            out += ["", f"{_kind(args)} tree: {tree.splitlines()[0]}; {n} candidate chain{'s' * (n != 1)}, "
+                    f"this one {chain.frame_names[0]} -> {chain.frame_names[-1]} (--tree prints them all)"]
     print("\n".join(out))
     return 0
 
