@@ -51,3 +51,62 @@ def test_readme_accuracy_example_runs_as_written(
     rows = [ln.split() for ln in out.splitlines() if re.fullmatch(r" *\d+ +30 .*", ln)]
     assert [r[0] for r in rows] == [str(k) for k in range(1, 11)]  # -n 10 poses, 30 times each
     assert "worst: AP_p" in out
+
+
+DOCS = Path(__file__).parents[1] / "docs"
+
+
+def _console_or_bash_lines(text: str, start: str) -> list[str]:
+    """Lines of ```bash / ```console blocks of `text` that start with `start` (a ``$ `` prompt
+    dropped)."""
+    blocks = re.findall(r"```(?:bash|console)\n(.*?)```", text, flags=re.S)
+    lines = [ln.removeprefix("$ ").strip() for b in blocks for ln in b.replace("\\\n", " ").splitlines()]
+    return [ln for ln in lines if ln.startswith(start)]
+
+
+def test_documented_tiago_urdf_location_exists() -> None:
+    # docs/calibration.md says where example-robot-data put TIAGo's URDF; its command must name
+    # an existing file (README's U=$(...) is the same command)
+    import subprocess
+    import sys
+
+    from kc_helpers import example_robots_dir
+
+    if example_robots_dir() is None:
+        pytest.skip("example-robot-data (test extra) missing")
+    (line,) = _console_or_bash_lines((DOCS / "calibration.md").read_text(encoding="utf-8"), "python -c")
+    readme = README.read_text(encoding="utf-8")
+    assert line.split(" ", 2)[2] in readme  # one command in both places
+    argv = shlex.split(line)
+    out = subprocess.run([sys.executable, *argv[1:]], capture_output=True, text=True, check=True).stdout
+    path = Path(out.strip())
+    assert path.name == "tiago.urdf" and path.is_file()
+
+
+def test_deploy_md_ik_commands_run_and_exit_as_documented(capsys: pytest.CaptureFixture[str]) -> None:
+    text = (DOCS / "deploy.md").read_text(encoding="utf-8")
+    (pose,) = _console_or_bash_lines(text, "kinchain ik ur5 --pose ")
+    assert main(shlex.split(pose, comments=True)[1:]) == 0
+    assert "success: True" in capsys.readouterr().out
+    assert "**3** when one is not" in text and "Not done yet" not in text and "issue 13" not in text
+
+
+def test_calibrated_model_with_beta_is_written_as_documented(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    # the docs said a calibrated model with β was written as an exact kind = "poe" description
+    import kinchain
+    from kinchain.calibration.model import KinematicModel
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "ur5", "-o", "m.csv", "-n", "40", "--sigma-pos", "1e-5", "--sigma-rot", "1e-5"]) == 0
+    assert main(["calibrate", "ur5", "m.csv", "-o", "cal.toml"]) == 0
+    capsys.readouterr()
+    text = (tmp_path / "cal.toml").read_text()
+    assert 'kind = "dh"' in text and "\nbeta = " in text and 'kind = "poe"' not in text
+    assert "a modified DH table with Hayati's beta column" in text.splitlines()[0]
+    model = kinchain.load_description("cal.toml", as_model=True)
+    assert isinstance(model, KinematicModel) and not model.is_plain_dh
+    for doc in ("calibration.md", "deploy.md"):
+        body = (DOCS / doc).read_text(encoding="utf-8")
+        assert "exact `kind = \"poe\"` description" not in body and "exact PoE\n  description" not in body
+    assert "a `kind = \"dh\"` modified DH table" in (DOCS / "calibration.md").read_text(encoding="utf-8")
