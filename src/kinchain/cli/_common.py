@@ -4,12 +4,13 @@ checks of output paths and writing of outputs (to a file, atomically, or to stdo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -277,3 +278,17 @@ def write_output(path: str, text: str) -> bool:
 
     write_atomic(path, text)
     return True
+
+
+@contextlib.contextmanager
+def stdout_when_done() -> Iterator[IO[str]]:
+    """A text buffer that is copied to stdout when the block ends without an error, so that
+    nothing reaches stdout before the whole input is read and valid (the rows are kept in memory
+    up to 64 MB, then in a temporary file)."""
+    import shutil
+    import tempfile
+
+    with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+        yield buf
+        buf.seek(0)
+        shutil.copyfileobj(buf, sys.stdout)

@@ -14,9 +14,7 @@ import itertools
 import math
 import os
 import re
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Iterator
@@ -46,6 +44,7 @@ from kinchain.cli._common import (
     load_robot_model,
     parse_q,
     revolute_mask,
+    stdout_when_done,
     to_radians,
 )
 from kinchain.kinematics.chain import Chain
@@ -353,12 +352,8 @@ def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
             with atomic_output(args.out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
                 rows = _stream(args, fh, path, chain, fk, out_fh, progress)
         else:
-            # Nothing reaches stdout before the whole input is read and valid: the poses are kept
-            # (in memory up to 64 MB, then in a temporary file) and copied out at the end.
-            with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+            with stdout_when_done() as buf:
                 rows = _stream(args, fh, path, chain, fk, buf, progress)
-                buf.seek(0)
-                shutil.copyfileobj(buf, sys.stdout)
     finally:
         progress.close()
         if fh is not sys.stdin:

@@ -36,6 +36,7 @@ from kinchain.cli._common import (
     load_robot,
     parse_float,
     parse_q,
+    stdout_when_done,
     to_degrees,
     to_radians,
 )
@@ -224,16 +225,9 @@ def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
         with atomic_output(out_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
             out_fh.write(",".join(header) + "\n")
             return int(produce(out_fh))
-    # as `fk --q-file`: nothing reaches stdout before the whole input is read and valid
-    import shutil
-    import tempfile
-
-    with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+    with stdout_when_done() as buf:  # as `fk --q-file`: nothing printed before the input is valid
         buf.write(",".join(header) + "\n")
-        n = int(produce(buf))
-        buf.seek(0)
-        shutil.copyfileobj(buf, sys.stdout)
-    return n
+        return int(produce(buf))
 
 
 def _rows(res: Any) -> np.ndarray:
