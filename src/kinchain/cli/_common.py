@@ -4,12 +4,13 @@ checks of output paths and writing of outputs (to a file, atomically, or to stdo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +21,12 @@ from kinchain.loader import DESCRIPTION_SUFFIXES, MJCF_SUFFIXES, URDF_SUFFIXES, 
 
 if TYPE_CHECKING:
     from kinchain.urdf.model import UrdfRobot
+
+
+#: Exit status of a command whose numerical goal was not met: a calibration that did not
+#: converge (`kinchain calibrate`), a target or command that inverse kinematics did not reach
+#: within the tolerance (`kinchain ik`, `kinchain compensate`). 2 is bad input, 0 success.
+NOT_CONVERGED = 3
 
 
 def add_robot_argument(p: argparse.ArgumentParser) -> None:
@@ -163,7 +170,13 @@ def revolute_mask(chain: Chain) -> np.ndarray:
 
 
 def to_radians(q: np.ndarray, chain: Chain) -> np.ndarray:
+    """q (..., dof) with revolute values in degrees -> in radians (prismatic ones unchanged)."""
     return np.where(revolute_mask(chain), np.deg2rad(q), q)
+
+
+def to_degrees(q: np.ndarray, chain: Chain) -> np.ndarray:
+    """q (..., dof) in radians -> revolute values in degrees (prismatic ones unchanged)."""
+    return np.where(revolute_mask(chain), np.rad2deg(q), q)
 
 
 def split_names(items: Iterable[str]) -> list[str]:
@@ -265,3 +278,17 @@ def write_output(path: str, text: str) -> bool:
 
     write_atomic(path, text)
     return True
+
+
+@contextlib.contextmanager
+def stdout_when_done() -> Iterator[IO[str]]:
+    """A text buffer that is copied to stdout when the block ends without an error, so that
+    nothing reaches stdout before the whole input is read and valid (the rows are kept in memory
+    up to 64 MB, then in a temporary file)."""
+    import shutil
+    import tempfile
+
+    with tempfile.SpooledTemporaryFile(max_size=64 << 20, mode="w+", encoding="utf-8", newline="") as buf:
+        yield buf
+        buf.seek(0)
+        shutil.copyfileobj(buf, sys.stdout)

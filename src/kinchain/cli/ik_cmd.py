@@ -27,15 +27,17 @@ from typing import Any, TextIO
 import numpy as np
 
 from kinchain._atomic import atomic_output
-from kinchain._table import MAX_LINE
+from kinchain._table import MAX_LINE, detect_separator, is_number, split_fields
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
+    NOT_CONVERGED,
     add_robot_argument,
     check_outputs,
     load_robot,
     parse_float,
     parse_q,
-    revolute_mask,
+    stdout_when_done,
+    to_degrees,
     to_radians,
 )
 from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, Prepended, _chunks, _open_input, _Progress
@@ -59,7 +61,10 @@ def register(sub: Any) -> None:
         "ik",
         help="inverse kinematics: joint values for target poses or positions",
         description="Inverse kinematics (Levenberg-Marquardt with joint limits and random restarts; "
-        "see docs/deploy.md). Units: m and rad. Quaternions are (w, x, y, z).",
+        "see docs/deploy.md). Units: m and rad (deg for revolute joints with --degrees). "
+        "Quaternions are (w, x, y, z).",
+        epilog=f"Exit status: 0 when every target is reached within --tol, {NOT_CONVERGED} when one "
+        "is not (the best q found is still printed or written, with success 0), 2 for bad input.",
     )
     add_robot_argument(p)
     src = p.add_mutually_exclusive_group(required=True)
@@ -68,6 +73,9 @@ def register(sub: Any) -> None:
                      help="file with one target per row: x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z ('-' for stdin)")
     p.add_argument("--q0", nargs="+", metavar="Q", help="first seed (and null-space reference), one per joint")
     p.add_argument("--frame", help="place this named frame instead of the end-effector")
+    p.add_argument("--degrees", action="store_true",
+                   help="revolute joint values in degrees: --q0, the printed q and the q columns of "
+                   "--out (--json stays in rad, as fk's)")
     p.add_argument("--json", action="store_true", help="print one JSON object (--pose)")
     p.add_argument("-o", "--out", metavar="CSV", help="output file for --poses-file (default: stdout)")
     _add_solver_options(p, 10)
@@ -80,6 +88,8 @@ def register(sub: Any) -> None:
         "the pose that the NOMINAL model gives for the command (inverse kinematics seeded with the "
         "command, within the joint limits), with the residual per row. CALIBRATED and NOMINAL are "
         "built-in names, description files or URDFs.",
+        epilog=f"Exit status: 0 when every row is reached within --tol, {NOT_CONVERGED} when one is "
+        "not (the output is still written, those rows with success 0), 2 for bad input.",
     )
     c.add_argument("calibrated", metavar="CALIBRATED", help="the calibrated robot (description, URDF, name)")
     c.add_argument("commands", metavar="CSV",
@@ -107,8 +117,14 @@ def _check_solver(args: argparse.Namespace) -> dict[str, Any]:
             "tol_rotation": args.tol, "max_iter": args.max_iter}
 
 
-def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
-    """Target poses (N, 4, 4) or positions (N, 3) from rows of 3, 7 or 12 numbers."""
+def _where(path: str, lines: np.ndarray | None, i: int) -> str:
+    """``"FILE: line N"`` of row `i` of a chunk read from a file, or the option (``--pose``)."""
+    return path if lines is None else f"{path}: line {int(lines[i])}"
+
+
+def _targets(values: np.ndarray, path: str = "--pose", lines: np.ndarray | None = None) -> np.ndarray:
+    """Target poses (N, 4, 4) or positions (N, 3) from rows of 3, 7 or 12 numbers; `lines`:
+    the file line of each row, for the error about a bad one."""
     k = values.shape[1]
     if k == 3:
         return values
@@ -117,7 +133,9 @@ def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
         bad = np.abs(qn - 1.0) > 1e-6
         if bad.any():
             i = int(np.argmax(bad))
-            raise KinchainError(f"{path}: row {i + 1}: expected a unit quaternion (w, x, y, z), got norm {qn[i]:.9g}")
+            raise KinchainError(
+                f"{_where(path, lines, i)}: expected a unit quaternion (qw, qx, qy, qz), got norm {qn[i]:.9g}"
+            )
         T = np.tile(np.eye(4), (values.shape[0], 1, 1))
         T[:, :3, :3] = coords.matrix_from_quat(values[:, 3:], normalize=True)
         T[:, :3, 3] = values[:, :3]
@@ -129,9 +147,31 @@ def _targets(values: np.ndarray, path: str = "--pose") -> np.ndarray:
 
     try:
         check_transform(T, "target")
-    except KinchainError as exc:
-        raise KinchainError(f"{path}: {exc}") from None
+    except KinchainError:
+        for i in range(T.shape[0]):  # the first bad row, for its line (only on this error path)
+            try:
+                check_transform(T[i], "target (r11..r33)", batch=False)
+            except KinchainError as exc:
+                raise KinchainError(f"{_where(path, lines, i)}: {exc}") from None
+        raise
     return T
+
+
+def _check_commands(q: np.ndarray, chain: Chain, path: str, lines: np.ndarray, degrees: bool) -> None:
+    """Refuse a command (rad, m) outside the joint limits of `chain`, naming its line and
+    joint, in the unit of the file (`degrees`: revolute values in degrees)."""
+    lim = chain.coordinate_limits
+    if lim is None:
+        return
+    out = (q < lim[:, 0]) | (q > lim[:, 1])
+    if out.any():
+        i, j = (int(k) for k in np.argwhere(out)[0])
+        show = (lambda v: to_degrees(v, chain)) if degrees else (lambda v: v)
+        lo, hi = show(lim[:, 0])[j], show(lim[:, 1])[j]
+        raise KinchainError(
+            f"{path}: line {int(lines[i])}: joint {chain.coordinate_names[j]!r} = {show(q[i])[j]:.9g} is "
+            f"outside the joint limits [{lo:.9g}, {hi:.9g}] of {chain.name}"
+        )
 
 
 class _Columns:
@@ -143,8 +183,9 @@ class _Columns:
         self.name = "the target file"
 
 
-def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
-    """Chunks of target rows; the number of columns (3, 7 or 12) from the first data line."""
+def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Chunks of target rows (as `fk_cmd._chunks`: with their line numbers); the number of
+    columns (3, 7 or 12) from the first data line."""
     head: list[str] = []
     width = None
     while line := fh.readline(MAX_LINE + 1):
@@ -154,11 +195,13 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
         s = line.strip()
         if not s or s.startswith("#"):
             continue
-        fields = [f for f in (s.split(",") if "," in s else s.split())]
-        width = len(fields)
+        sep = detect_separator(s)
         try:
-            [float(f) for f in fields]
-        except ValueError:  # a header: the next data line decides
+            fields = split_fields(s, sep)
+        except KinchainError as exc:
+            raise KinchainError(f"{path}: line {len(head)}: {exc}") from None
+        width = len(fields)
+        if not all(is_number(f, sep) for f in fields):  # a header (`_chunks` reads it again)
             width = None
             names = [f.strip() for f in fields]
             for k, cols in POSE_COLUMNS.items():
@@ -168,7 +211,7 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray]]:
                 raise KinchainError(
                     f"{path}: line {len(head)}: header {names} is none of "
                     + "; ".join(",".join(c) for c in POSE_COLUMNS.values())
-                ) from None
+                )
         break
     if width is None:
         raise KinchainError(f"{path}: no targets found")
@@ -182,8 +225,9 @@ def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
         with atomic_output(out_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
             out_fh.write(",".join(header) + "\n")
             return int(produce(out_fh))
-    sys.stdout.write(",".join(header) + "\n")
-    return int(produce(sys.stdout))
+    with stdout_when_done() as buf:  # as `fk --q-file`: nothing printed before the input is valid
+        buf.write(",".join(header) + "\n")
+        return int(produce(buf))
 
 
 def _rows(res: Any) -> np.ndarray:
@@ -205,23 +249,24 @@ def _report(what: str, n: int, failed: int, dt: float) -> None:
     print(f"kinchain: {n:,} {what} in {dt:.2f} s ({rate:,.0f} per second)", file=sys.stderr)
     if failed:
         print(f"kinchain: warning: {failed:,} of {n:,} rows not reached within the tolerance "
-              "(success 0 in the output; their q is the best found)", file=sys.stderr)
+              f"(success 0 in the output; their q is the best found); exit status {NOT_CONVERGED}",
+              file=sys.stderr)
 
 
 
 def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: int, what: str,
                   chunks: Any, solve: Any) -> int:
-    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values)``) through
-    ``solve(values) -> (rows, success)`` to --out under `header`, with progress on a terminal
-    and the summary line; the input is closed, the output written whole or not at all."""
+    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values, lines)``) through
+    ``solve(values, lines) -> (rows, success)`` to --out under `header`, with progress on a
+    terminal and the summary line; the input is closed, the output written whole or not at all."""
     fh = _open_input(path)
     progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
     counts = [0, 0]
     t0 = time.perf_counter()
 
     def produce(out_fh: TextIO) -> int:
-        for _, vals in chunks(fh):
-            data, success = solve(vals)
+        for _, vals, lines in chunks(fh):
+            data, success = solve(vals, lines)
             out_fh.write(_format(data, dof))
             counts[0] += vals.shape[0]
             counts[1] += int((~success).sum())
@@ -237,7 +282,7 @@ def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: i
         if fh is not sys.stdin:
             fh.close()
     _report(what, counts[0], counts[1], time.perf_counter() - t0)
-    return 0
+    return NOT_CONVERGED if counts[1] else 0
 
 # ------------------------------------------------------------------------------ ik
 def run_ik(args: argparse.Namespace) -> int:
@@ -250,7 +295,7 @@ def run_ik(args: argparse.Namespace) -> int:
     chain = load_robot(args)
     if args.frame:
         chain.frame_index(args.frame)
-    q0 = None if args.q0 is None else parse_q(args.q0, chain, False)
+    q0 = None if args.q0 is None else parse_q(args.q0, chain, args.degrees)
     if q0 is not None:
         opts["q0"] = q0
     if args.frame:
@@ -279,22 +324,28 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
     if args.json:
         print(json.dumps(r, indent=2))
     else:
-        qs = ", ".join(f"{n}={v:.12g}" for n, v in zip(r["joint_names"], r["q"], strict=True))
+        shown = to_degrees(res.q, chain) if args.degrees else res.q
+        qs = ", ".join(f"{n}={v:.12g}" for n, v in zip(r["joint_names"], shown, strict=True))
         print(f"robot: {chain.name} ({chain.dof} DOF), frame: {r['frame']}")
-        print(f"q [rad, m]: {qs}")
+        print(f"q [{'deg for revolute, m' if args.degrees else 'rad, m'}]: {qs}")
         print(f"success: {r['success']}  residual: {r['position_error']:.3g} m, {r['rotation_error']:.3g} rad  "
               f"({r['iterations']} iterations, {r['seeds_used']} seeds)")
     if not res.success:
-        print("kinchain: warning: target not reached within the tolerance; q is the best found", file=sys.stderr)
+        print("kinchain: warning: target not reached within the tolerance; q is the best found; "
+              f"exit status {NOT_CONVERGED}", file=sys.stderr)
+        return NOT_CONVERGED
     return 0
 
 
 def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> int:
     path = args.poses_file
 
-    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        res = chain.ik(_targets(vals, path), **opts)
-        return _rows(res), res.success
+    def solve(vals: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = chain.ik(_targets(vals, path, lines), **opts)
+        data = _rows(res)
+        if args.degrees:
+            data[:, : chain.dof] = to_degrees(data[:, : chain.dof], chain)
+        return data, res.success
 
     header = [*chain.coordinate_names, "success", "position_error", "rotation_error"]
     return _solve_stream(args, path, header, chain.dof, "targets", lambda fh: _pose_chunks(fh, path), solve)
@@ -317,18 +368,19 @@ def run_compensate(args: argparse.Namespace) -> int:
         )
     path = args.commands
 
-    def solve(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def solve(vals: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if args.poses:
-            res = compensate(cal, targets=_targets(vals, path), **opts)
+            res = compensate(cal, targets=_targets(vals, path, lines), **opts)
             data = _rows(res)
         else:
             if args.degrees:
                 vals = to_radians(vals, cal)
+            _check_commands(vals, cal, path, lines, args.degrees)
             res = compensate(cal, nom, vals, **opts)
             # the largest joint change: a jump to another IK branch stands out
             data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
         if args.degrees:
-            data[:, : cal.dof] = np.where(revolute_mask(cal), np.rad2deg(data[:, : cal.dof]), data[:, : cal.dof])
+            data[:, : cal.dof] = to_degrees(data[:, : cal.dof], cal)
         return data, res.success
 
     def chunks(fh: TextIO) -> Any:
