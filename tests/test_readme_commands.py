@@ -95,7 +95,7 @@ def test_calibrated_model_with_beta_is_written_as_documented(tmp_path: Path, mon
                                                              capsys: pytest.CaptureFixture[str]) -> None:
     # the docs said a calibrated model with β was written as an exact kind = "poe" description
     import kinchain
-    from kinchain.calibration.model import KinematicModel
+    from kinchain.kinematics import HayatiRobot
 
     monkeypatch.chdir(tmp_path)
     assert main(["simulate", "ur5", "-o", "m.csv", "-n", "40", "--sigma-pos", "1e-5", "--sigma-rot", "1e-5"]) == 0
@@ -105,7 +105,7 @@ def test_calibrated_model_with_beta_is_written_as_documented(tmp_path: Path, mon
     assert 'kind = "dh"' in text and "\nbeta = " in text and 'kind = "poe"' not in text
     assert "a modified DH table with Hayati's beta column" in text.splitlines()[0]
     model = kinchain.load_description("cal.toml", as_model=True)
-    assert isinstance(model, KinematicModel) and not model.is_plain_dh
+    assert isinstance(model, HayatiRobot) and not model.is_plain_dh
     for doc in ("calibration.md", "deploy.md"):
         body = (DOCS / doc).read_text(encoding="utf-8")
         assert "exact `kind = \"poe\"` description" not in body and "exact PoE\n  description" not in body

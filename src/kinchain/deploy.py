@@ -74,6 +74,7 @@ def compensate(
     tol_position: float = TOL_POSITION,
     tol_rotation: float = TOL_ROTATION,
     seeds: int = 4,
+    payload: Any = None,
     **ik_options: Any,
 ) -> Compensation:
     """Joint values with which the `calibrated` robot reaches what the `nominal` one promises.
@@ -92,6 +93,10 @@ def compensate(
         given, else as in `solve_ik`.
     tol_position, tol_rotation, seeds, **ik_options
         As in `kinchain.kinematics.ik.solve_ik` (m, rad).
+    payload : None, float or (4,)
+        The payload for a calibrated table with joint compliance or backlash (see
+        `kinchain.Chain.gravity_torques`): the commands then include the deflection, so that
+        ``q + c τ(q) + b tanh(τ(q)/τ₀)`` is where the links must be.
 
     Returns
     -------
@@ -140,11 +145,52 @@ def compensate(
             )
     res = solve_ik(cal, tgt, q0, tol_position=tol_position, tol_rotation=tol_rotation, seeds=seeds,
                    **ik_options)
+    q_out = res.q
+    table = _deflecting_table(calibrated)
+    if table is not None:
+        q_out = _undeflect(table, res.q, payload)
+    elif payload is not None:
+        raise KinchainError("`payload` applies to a calibrated table with joint compliance or backlash")
     return Compensation(
-        q=res.q,
+        q=q_out,
         target=tgt,
         success=res.success,
         position_error=res.position_error,
         rotation_error=res.rotation_error,
         ik=res,
     )
+
+
+def _deflecting_table(robot: Any) -> Any:
+    """The calibrated table with compliance or backlash that `robot` is or names, else None."""
+    from kinchain.kinematics.hayati import HayatiRobot
+
+    robot = getattr(robot, "model", robot)
+    if isinstance(robot, HayatiRobot):
+        return robot if robot.has_deflection else None
+    if isinstance(robot, str) or hasattr(robot, "__fspath__"):
+        import os
+
+        from kinchain.description import YAML_SUFFIXES, load_description
+
+        if os.fspath(robot).lower().endswith((".toml", *YAML_SUFFIXES)):
+            try:
+                table = load_description(robot, as_model=True)
+            except KinchainError:
+                return None
+            return table if isinstance(table, HayatiRobot) and table.has_deflection else None
+    return None
+
+
+def _undeflect(table: Any, q_links: FloatArray, payload: Any) -> FloatArray:
+    """The commands q with ``q + deflection(q) = q_links``: fixed-point iteration
+    ``q ← q_links − deflection(q)``, a contraction (the deflection changes with q by c ∂τ/∂q,
+    a few per cent), to 1e-13 rad."""
+    q = np.array(q_links, copy=True)
+    for _ in range(50):
+        new = q_links - (table.effective_q(q, payload) - q)
+        done = float(np.max(np.abs(new - q))) < 1e-13 if q.size else True
+        q = new
+        if done:
+            break
+    return q

@@ -278,7 +278,8 @@ def test_the_prior_helps_with_few_poses_and_costs_nothing_with_many():
 def test_evaluate_shows_the_predicted_error_beside_the_measured(cli, capsys, tmp_path, urdf):
     model, report = tmp_path / "cal.toml", tmp_path / "cal.json"
     code, _, err = run(cli, ["calibrate", urdf, "--tip", "wrist_ft_tool_link", TRAIN, "--columns", COLS, "--prior",
-                             "1.414", "--holdout", "0", "--sigma-pos", "1e-3", "-q", "-o", model, "--json", report],
+                             "1.414", "--level", "full", "--holdout", "0", "--sigma-pos", "1e-3", "-q", "-o", model,
+                             "--json", report],
                        capsys)
     assert code == 0, err
     code, out, err = run(cli, ["evaluate", model, VALID, "--columns", COLS, "--covariance", report, "--json", "-"],

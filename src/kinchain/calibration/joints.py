@@ -30,11 +30,10 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.kinematics.deflection import DEFAULT_TORQUE_SMOOTHING
 
-__all__ = ["DEFAULT_TORQUE_SMOOTHING", "JointTerms", "joint_terms"]
+__all__ = ["DEFAULT_TORQUE_SMOOTHING", "JointTerms", "dh_inertials", "joint_terms"]
 
-#: τ₀ of the smoothed sign of the backlash term (N m).
-DEFAULT_TORQUE_SMOOTHING = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,13 +88,15 @@ class JointTerms:
         return np.asarray(self.chain.gravity_torques(q, gravity=self.gravity, payload=self.payload), dtype=float)
 
     def features(self, q: FloatArray, torque: FloatArray | None = None) -> FloatArray:
-        """The feature of every term at configurations q (m, n): (m, K)."""
-        tau = self.torques(q, torque)[:, self.joints]
-        out = tau.copy()
-        for k, kind in enumerate(self.kinds):
-            if kind == "backlash":
-                out[:, k] = np.tanh(tau[:, k] / self.smoothing)
-        return out
+        """The feature of every term at configurations q (m, n): (m, K), the derivative of
+        `kinchain.kinematics.deflection.deflection` by the term's parameter (torques of `chain`)."""
+        return self.features_of(self.torques(q, torque))
+
+    def features_of(self, tau: FloatArray) -> FloatArray:
+        """The features (m, K) from joint torques (m, n)."""
+        t = np.asarray(tau, dtype=float)[:, self.joints]
+        back = np.array([k == "backlash" for k in self.kinds])
+        return np.where(back, np.tanh(t / self.smoothing), t)
 
     def deflection(
         self, q: FloatArray, values: FloatArray | None = None, torque: FloatArray | None = None
@@ -117,10 +118,10 @@ class JointTerms:
 
 
 def _joint_list(spec: Any, model: Any, what: str) -> list[int]:
-    """Joints (0-based) from True (every revolute joint but the first), names or 1-based numbers."""
+    """Joints (0-based) from True (every revolute joint), names or 1-based numbers."""
     n = model.dof
     if spec is True or spec == "auto":
-        return [i for i in range(1, n) if model.joint_types[i] == "revolute"]
+        return [i for i in range(n) if model.joint_types[i] == "revolute"]
     if isinstance(spec, str):
         spec = [s.strip() for s in spec.split(",") if s.strip()]
     out = []
@@ -152,8 +153,9 @@ def joint_terms(
     smoothing: float = DEFAULT_TORQUE_SMOOTHING,
 ) -> JointTerms | None:
     """The `JointTerms` for `model` (a `KinematicModel`): `compliance` and `backlash` are None,
-    True (every revolute joint but the first, whose torque under gravity along its axis does not
-    vary), or the joints by name or 1-based number; None when neither is asked for."""
+    True (every revolute joint; `calibrate` then leaves out those whose gravity torque does not
+    vary over the poses, such as a vertical first axis), or the joints by name or 1-based
+    number; None when neither is asked for."""
     if compliance in (None, False) and backlash in (None, False):
         return None
     cj = [] if compliance in (None, False) else _joint_list(compliance, model, "compliance")
@@ -173,3 +175,21 @@ def joint_terms(
     names = tuple([f"compliance{i + 1}" for i in cj] + [f"backlash{i + 1}" for i in bj])
     kinds = tuple(["compliance"] * len(cj) + ["backlash"] * len(bj))
     return JointTerms(names, np.array(cj + bj, dtype=int), kinds, chain, g, payload, float(smoothing))
+
+
+def dh_inertials(chain: Any, table: Any) -> FloatArray:
+    """The masses of `chain` (a Chain with inertials) per frame {i} of the DH `table` of the
+    same robot (a `KinematicModel` in the chain's frame): row i the mass the joint i moves
+    and its centre in {i} (as `kinchain.kinematics.HayatiRobot.inertials` holds them)."""
+    from kinchain.kinematics.gravity import body_masses
+
+    if chain.coupling is not None or chain.n_joints != table.dof:
+        raise KinchainError("joint compliance and backlash of a chain with mimic joints are not supported")
+    masses, centres = body_masses(chain)
+    F = table.fk_all(np.zeros(table.dof))  # frames {0} … {n}, tool, in the chain's frame
+    rows = np.zeros((table.dof, 4))
+    for i in range(table.dof):
+        Ti = F[i + 1]
+        rows[i, 0] = masses[i]
+        rows[i, 1:] = Ti[:3, :3].T @ (centres[i] - Ti[:3, 3])
+    return rows

@@ -23,12 +23,7 @@ def predicted_error_components(result: Any, q: Any) -> tuple[FloatArray, FloatAr
     """Predicted position RMS (m) and rotation RMS (rad, None for position data) per
     configuration; q is (..., n)."""
     est = [p["name"] for p in result.parameters if p["status"] == "estimated"]
-    # The model's own parameters: the marginal covariance of the estimate is the sub-block (the
-    # measurement types' unknowns, such as marker offsets, do not move the robot).
-    names = set(result.model.param_names())
-    keep = [k for k, n in enumerate(est) if n in names]
-    cov = None if result.covariance is None else np.asarray(result.covariance)[np.ix_(keep, keep)]
-    return predicted_from_covariance(result.model, [est[k] for k in keep], cov, q, result.identifiability.r)
+    return predicted_from_covariance(result.model, est, result.covariance, q, result.identifiability.r)
 
 
 def predicted_from_covariance(
@@ -43,10 +38,13 @@ def predicted_from_covariance(
     cov = None if cov is None else np.asarray(cov, dtype=float)
     if cov is None or cov.shape != (len(est), len(est)):
         raise KinchainError("this result has no covariance of its estimate")
-    missing = [n for n in est if n not in names]
-    if missing:
-        raise KinchainError(f"the covariance's parameters {missing[:5]} are not parameters of {model.name!r}")
-    idx = [names.index(n) for n in est]
+    # the model's own parameters: the marginal covariance is their sub-block (joint terms and
+    # the measurement types' unknowns do not move the geometry's columns)
+    keep = [k for k, n in enumerate(est) if n in names]
+    if not keep and est:
+        raise KinchainError(f"the covariance's parameters {est[:5]} are not parameters of {model.name!r}")
+    cov = cov[np.ix_(keep, keep)]
+    idx = [names.index(est[k]) for k in keep]
     if not np.all(np.isfinite(cov)):
         nan = np.full(shape, np.nan)
         return nan, None

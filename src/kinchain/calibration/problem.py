@@ -43,10 +43,14 @@ class Problem:
         self.term_cols = np.arange(self.N + len(extra), self.N + len(extra) + (len(self.terms) if self.terms else 0))
         self.names = self.model_names + extra + (list(self.terms.names) if self.terms else [])
         self.kinds = [b.kind for b in blocks]
-        self.features: list[Any] = []
         if self.terms is not None:
-            # each term's feature at every configuration of every block, once (nominal torques)
-            self.features = [self.terms.features(b.configurations(), getattr(b, "torque", None)) for b in blocks]
+            # the robot's masses per frame {i} of the table, and gravity as the base frame {s}
+            # of `model` (the robot's own) sees it: the torques then follow the model's geometry
+            # and the measurement frame it is registered in (see `features`)
+            from kinchain.calibration.joints import dh_inertials
+
+            self.dh_rows = dh_inertials(self.terms.chain, model)
+            self.g_robot = model.base[:3, :3].T @ np.asarray(self.terms.gravity, dtype=float)
             # the column of the joint's encoder offset: −∂e/∂q_j (θ_j revolute, d_j prismatic)
             self.offset_col = np.array([
                 self.model_names.index(f"theta{j + 1}" if model.joint_types[j] == "revolute" else f"d{j + 1}")
@@ -81,13 +85,42 @@ class Problem:
             out.append(states[-1] + delta[self.term_cols])
         return new, out
 
-    def deflections(self, states: list[Any]) -> list[Any]:
-        """Per block, what the joint terms add to each configuration (None without terms)."""
+    def features(self, model: KinematicModel) -> list[Any]:
+        """Per block, each joint term's feature (m, K) at its configurations: the gravity torque
+        τ_j (compliance) or ``tanh(τ_j/τ₀)`` (backlash), τ of the robot's masses on `model`'s own
+        geometry (the fitted one, so that the calibrated table reproduces it), gravity turned
+        with the model's base."""
+        assert self.terms is not None
+        table = model.replace(inertials=self.dh_rows, gravity=model.base[:3, :3] @ self.g_robot)
+        return [self.terms.features_of(table.gravity_torques(b.configurations(), self.terms.payload))
+                for b in self.blocks]
+
+    def feature_jacobians(self, model: KinematicModel, feats: list[Any], h: float = 1e-6) -> list[Any]:
+        """∂(feature)/∂ζ (m, K, N) per block by central differences over the model's joint
+        parameters: the torques move with the geometry (an offset turns the arm against
+        gravity), which the deflection's columns must see, or the fit stops short of an exact
+        solution. Base and tool do not change them (gravity turns with the base)."""
+        out = [np.empty((*f.shape, self.N)) for f in feats]
+        for j in range(12, self.N):
+            d = np.zeros(self.N)
+            d[j] = h
+            fp, fm = self.features(model.updated(d)), self.features(model.updated(-d))
+            for b in range(len(self.blocks)):
+                out[b][:, :, j] = (fp[b] - fm[b]) / (2 * h)
+        for b in range(len(self.blocks)):
+            out[b][:, :, :12] = 0.0
+        return out
+
+    def deflections(self, model: KinematicModel, states: list[Any], feats: list[Any] | None = None) -> list[Any]:
+        """Per block, what the joint terms (or a calibrated model's own compliance and backlash)
+        add to each configuration (None where nothing)."""
         if self.terms is None:
+            if getattr(model, "has_deflection", False):
+                return [model.effective_q(b.configurations()) - b.configurations() for b in self.blocks]
             return [None] * len(self.blocks)
         p = np.asarray(states[-1], dtype=float)
         out = []
-        for b, f in zip(self.blocks, self.features, strict=True):
+        for b, f in zip(self.blocks, feats if feats is not None else self.features(model), strict=True):
             dq = np.zeros_like(b.configurations())
             np.add.at(dq.T, self.terms.joints, (f * p).T)
             out.append(dq)
@@ -97,7 +130,9 @@ class Problem:
         es, ws, As, gs, evs = [], [], [], [], []
         g0 = 0
         n_all = len(self.names)
-        dqs = self.deflections(states)
+        feats = self.features(model) if self.terms is not None else None
+        dqs = self.deflections(model, states, feats)
+        dfeats = self.feature_jacobians(model, feats) if jacobian and feats is not None else None
         for k_b, (b, st, c) in enumerate(zip(self.blocks, states, self.cols, strict=False)):
             ev = b.evaluate(model, st, jacobian, dqs[k_b])
             es.append(ev.e)
@@ -117,9 +152,14 @@ class Problem:
                     # a term moves joint j by feature × p: its column is the feature of the row's
                     # configuration times the joint's offset column, summed over the row's
                     # configurations (two for a distance)
-                    f = self.features[k_b]
+                    assert feats is not None and dfeats is not None
+                    f, df = feats[k_b], dfeats[k_b]
+                    p = np.asarray(states[-1], dtype=float)
                     for conf, A_slot in ev.slots or [(ev.group, ev.A[:, : self.N])]:
-                        A[:, self.term_cols] += f[conf] * A_slot[:, self.offset_col]
+                        A_off = A_slot[:, self.offset_col]  # −∂e/∂q_j of each term's joint
+                        A[:, self.term_cols] += f[conf] * A_off
+                        # and the torques' own change with the geometry: Σ_k p_k ∂f_k/∂ζ
+                        A[:, : self.N] += np.einsum("mk,mkn->mn", A_off * p, df[conf])
                 As.append(A)
         group = np.concatenate(gs)
         return _Stack(

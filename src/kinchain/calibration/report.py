@@ -30,6 +30,10 @@ def _fmt_stats(label: str, s: ErrorStats | None) -> str:
 
 
 def _display(value: float, unit: str) -> tuple[float, str]:
+    if unit == "rad/Nm":
+        return value * 1e3, "mrad/Nm"
+    if unit == "1":
+        return value, ""
     return (value * 1e3, "mm") if unit == "m" else (value * _DEG, "deg")
 
 
@@ -166,6 +170,26 @@ def text_report(
         se, _ = _display(p["stderr"] if p["stderr"] is not None else float("nan"), p["unit"])
         L.append(f"  {p['name']:<10} {nom:14.6f} {est:14.6f} {ch:+12.6f} {se:11.3g}  {unit}")
     L.append("  (base.* and tool.* are corrections T ← T exp([ξ]) in the frame itself)")
+    defl = getattr(res, "deflections", None)
+    if defl:
+        terms = res.joint_terms
+        L.append("")
+        L.append(
+            "Joint terms beyond geometry: q_eff = q + c τ(q) + b tanh(τ/τ₀), τ the gravity torque of the robot's "
+            f"inertials (τ₀ = {terms.smoothing:g} N m)"
+        )
+        L.append(f"  {'term':<14} {'value':>12} {'± stderr':>10}  unit      largest deflection over the poses")
+        rows = {p["name"]: p for p in res.parameters}
+        for kk, nm in enumerate(terms.names):
+            row = rows[nm]
+            v, unit = _display(float(terms.values[kk]), row["unit"])
+            s_, _ = _display(row["stderr"] if row["stderr"] is not None else float("nan"), row["unit"])
+            d = defl[nm]
+            L.append(
+                f"  {nm:<14} {v:12.5g} {s_:10.3g}  {unit:<8}  {d['max_deflection'] * 1e3:.3g} mrad, "
+                f"{d['max_tool_displacement'] * 1e3:.3g} mm at the tool"
+            )
+
     extras = getattr(res, "extras", {})
     if extras:
         L.append("")

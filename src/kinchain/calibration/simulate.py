@@ -98,8 +98,10 @@ def simulate_measurements(
     position_only: bool = False,
     seed: int | None = 0,
     record_sigma: bool = True,
+    deflection: Any = None,
 ) -> Measurements:
-    """Measurements of `true_model` at joint values q (l, n) with Gaussian noise."""
+    """Measurements of `true_model` at joint values q (l, n) with Gaussian noise; the links at
+    ``q + deflection`` where given, else at the model's own `effective_q` (compliance, backlash)."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or q.shape[1] != true_model.dof:
         raise KinchainError(f"expected `q` with shape (l, {true_model.dof}), got {q.shape}")
@@ -108,7 +110,8 @@ def simulate_measurements(
             f"expected noise levels >= 0, got sigma_pos={sigma_pos}, sigma_rot={sigma_rot}"
         )
     rng = np.random.default_rng(None if seed is None else seed + 1)
-    T = true_model.fk(q)
+    q_links = true_model.effective_q(q) if deflection is None else q + np.asarray(deflection, dtype=float)
+    T = true_model.fk(q_links)
     p = T[:, :3, 3] + rng.normal(0.0, 1.0, (len(q), 3)) * sigma_pos
     R = _so3_exp(rng.normal(0.0, 1.0, (len(q), 3)) * sigma_rot) @ T[:, :3, :3]
     sp = np.full(len(q), sigma_pos) if record_sigma and sigma_pos > 0 else None
@@ -133,8 +136,17 @@ def simulate(
     deviation: Any = None,
     q: Any = None,
     seed: int | None = 0,
+    compliance: Any = None,
+    backlash: Any = None,
+    gravity_model: Any = None,
+    gravity: Any = None,
 ) -> Simulation:
     """Perturb `nominal` into a true robot and measure it at `n_poses` random configurations.
+
+    With `compliance` and/or `backlash` (n,) per joint (rad/N m, rad; 0 where none), the true
+    robot also deflects under gravity (`kinchain.kinematics.deflection`), with the torques of
+    `gravity_model` (default: `nominal` when it is a Chain with inertials), so that
+    `calibrate(compliance=..., backlash=...)` can be checked against known values.
 
     Examples
     --------
@@ -156,8 +168,25 @@ def simulate(
     )
     rng = np.random.default_rng(None if seed is None else seed + 2)
     qs = random_configurations(model, n_poses, rng) if q is None else np.asarray(q, dtype=float)
+    dq = None
+    if compliance is not None or backlash is not None:
+        from kinchain.calibration.joints import dh_inertials
+
+        chain = gravity_model if gravity_model is not None else nominal
+        if getattr(chain, "inertials", None) is None:
+            raise KinchainError("simulating compliance or backlash needs a robot with inertials (`gravity_model`)")
+        g = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=float)
+        c = np.zeros(model.dof) if compliance is None else np.asarray(compliance, dtype=float)
+        b = np.zeros(model.dof) if backlash is None else np.asarray(backlash, dtype=float)
+        # the true robot deflects under the torques of its own geometry (the nominal's masses,
+        # re-expressed in its frames), gravity in its base frame
+        true = true.replace(
+            inertials=dh_inertials(chain, model), compliance=None if compliance is None else c,
+            backlash=None if backlash is None else b, gravity=true.base[:3, :3] @ model.base[:3, :3].T @ g,
+        )
+        dq = true.effective_q(qs) - qs
     meas = simulate_measurements(
-        true, qs, sigma_pos=sigma_pos, sigma_rot=sigma_rot, position_only=position_only, seed=seed
+        true, qs, sigma_pos=sigma_pos, sigma_rot=sigma_rot, position_only=position_only, seed=seed, deflection=dq
     )
     return Simulation(nominal=model, true_model=true, measurements=meas, deviation=dev)
 

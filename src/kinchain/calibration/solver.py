@@ -621,8 +621,9 @@ def calibrate(
     compliance, backlash : None, True or joints
         Joint terms beyond geometry (`kinchain.calibration.joints`): a compliance c_j (rad/Nm)
         with ``q_eff = q + c_j τ_j(q)``, and a backlash b_j (rad) with ``+ b_j tanh(τ_j/τ₀)``,
-        τ the static gravity torques of the robot's inertials; True: every revolute joint but
-        the first; or joint names / 1-based numbers. Estimated at the offsets and full levels.
+        τ the static gravity torques of the robot's inertials; True: every revolute joint whose
+        torque varies over the poses; or joint names / 1-based numbers (one whose torque does
+        not vary is held, with the reason). Estimated at the offsets and full levels.
     payload : None, float or (4,)
         A payload in the tool frame for the gravity torques: a mass (kg) at the tool origin
         or ``(mass, cx, cy, cz)`` (see `kinchain.Chain.gravity_torques`).
@@ -703,6 +704,8 @@ def calibrate(
         check_joint_count(b.source, b.configurations().shape[1], nominal)
     if ho_blocks is not None and [b.kind for b in ho_blocks] != [b.kind for b in blocks]:
         raise KinchainError("expected `holdout` with the same measurement types as the fitting data")
+    if terms is not None:
+        terms, silent = _varying_terms(terms, blocks, auto=compliance is True or backlash is True)
     problem = Problem(nominal, blocks, terms)
     names = problem.names
     N = problem.N
@@ -714,6 +717,8 @@ def calibrate(
         if terms is not None:
             psig[problem.term_cols] = prior_sigmas(nominal, prior, names=list(terms.names))
     by_model = held_by_types(nominal, blocks, user_fixed)
+    if terms is not None:
+        by_model.update({nm: why for nm, why in silent.items() if nm not in user_fixed})
     if checks:
         # The unit and data checks on what measures the tool's position: the poses, or
         # marker 1 (a file in millimetres must not "converge" at kilometres).
@@ -993,7 +998,13 @@ def _unit_subset(problem: Problem, units: Any, model: KinematicModel, states: li
 
 
 def _is_angle(name: str) -> bool:
-    return name.split(".")[-1] in ("rx", "ry", "rz") or name.startswith(("alpha", "beta", "theta"))
+    return name.split(".")[-1] in ("rx", "ry", "rz") or name.startswith(("alpha", "beta", "theta", "backlash"))
+
+
+def _unit_of(name: str) -> str:
+    if name.startswith("compliance"):
+        return "rad/Nm"
+    return "rad" if _is_angle(name) else "1" if name == "distance.scale" else "m"
 
 
 def _effects(model: KinematicModel, q: FloatArray, names: list[str], change: dict[str, float]) -> dict[str, float]:
@@ -1050,7 +1061,7 @@ def _parameter_table(
                 "change": None if math.isnan(change) else change,
                 "stderr": None if se is None or not np.isfinite(se) else float(se),
                 "status": status.get(nm, "not identifiable"),
-                "unit": "rad" if _is_angle(nm) else "1" if nm == "distance.scale" else "m",
+                "unit": _unit_of(nm),
             }
         )
     return rows
@@ -1080,7 +1091,7 @@ def _deflection_summary(problem: Problem, model: KinematicModel, states: list[An
 
     assert problem.terms is not None
     q = problem.configurations()
-    feats = np.concatenate(problem.features)
+    feats = np.concatenate(problem.features(model))
     p = np.asarray(states[-1], dtype=float)
     Phi, _ = calibration_matrix(model, q, r=3)
     out = {}
@@ -1107,7 +1118,9 @@ def _sigma_from_fit(robot: Any, data: Any, holdout: Any, options: dict[str, Any]
         if res.sigma_hat is None or not np.isfinite(res.sigma_hat):
             break
         done = abs(res.sigma_hat - 1.0) < 0.01
-        scale *= res.sigma_hat
+        # data far better than stated (simulated, noise-free): a smaller σ changes nothing more
+        done = done or res.sigma_hat < 1e-3
+        scale *= max(res.sigma_hat, 1e-3)
         if done:
             break
     assert res is not None
@@ -1148,18 +1161,9 @@ def _with_deflection(model: KinematicModel, nominal: KinematicModel, terms: Any)
     `evaluate` and `compensate` use. The masses are the robot's, their centres expressed in the
     frames {i} of the nominal table (the bodies the joints move); gravity is turned into the
     model's base frame (the measurement frame after a registration)."""
-    from kinchain.kinematics.gravity import body_masses
+    from kinchain.calibration.joints import dh_inertials
 
-    chain = terms.chain
-    if chain.coupling is not None or chain.n_joints != model.dof:
-        raise KinchainError("joint compliance and backlash of a chain with mimic joints are not supported")
-    masses, centres = body_masses(chain)
-    F = nominal.fk_all(np.zeros(nominal.dof))  # frames {0} … {n}, tool, in the robot's frame
-    rows = np.zeros((model.dof, 4))
-    for i in range(model.dof):
-        Ti = F[i + 1]
-        rows[i, 0] = masses[i]
-        rows[i, 1:] = Ti[:3, :3].T @ (centres[i] - Ti[:3, 3])
+    rows = dh_inertials(terms.chain, nominal)
     c = np.zeros(model.dof)
     b = np.zeros(model.dof)
     for k, (j, kind) in enumerate(zip(terms.joints, terms.kinds, strict=True)):
@@ -1172,3 +1176,26 @@ def _with_deflection(model: KinematicModel, nominal: KinematicModel, terms: Any)
         gravity=R_ms @ np.asarray(terms.gravity, dtype=float),
         torque_smoothing=terms.smoothing,
     )
+
+
+def _varying_terms(terms: Any, blocks: list[Block], auto: bool) -> tuple[Any, dict[str, str]]:
+    """The joint terms whose torque varies over the configurations (the robot's own torques):
+    a joint about which gravity exerts no torque that changes from pose to pose (a vertical
+    first axis) cannot be told from its encoder offset. With `auto` (joints chosen by True)
+    those terms are left out; named ones are held with the reason."""
+    from kinchain.calibration.joints import JointTerms
+
+    q = np.concatenate([b.configurations() for b in blocks])
+    tau = terms.torques(q)
+    spread = np.ptp(tau, axis=0)
+    quiet = spread[terms.joints] <= 1e-6 * max(float(spread.max()), 1e-300)
+    if not quiet.any():
+        return terms, {}
+    if auto:
+        keep = ~quiet
+        return JointTerms(tuple(np.array(terms.names)[keep]), terms.joints[keep], tuple(np.array(terms.kinds)[keep]),
+                          terms.chain, terms.gravity, terms.payload, terms.smoothing), {}
+    return terms, {
+        nm: f"held (torque): the gravity torque on joint {j + 1} does not vary over these poses (a vertical axis?)"
+        for nm, j, qt in zip(terms.names, terms.joints, quiet, strict=True) if qt
+    }

@@ -16,6 +16,7 @@ from kinchain.calibration.measurements import parse_column_map
 from kinchain.calibration.solver import DEFAULT_SIGMA_POS
 from kinchain.cli import _deploy
 from kinchain.cli._common import (
+    NOT_CONVERGED,
     add_robot_argument,
     check_description_output,
     check_outputs,
@@ -43,10 +44,11 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--level",
         choices=("registration", "offsets", "full", "auto"),
-        default="full",
+        default=None,
         help="what to estimate: base and tool only; plus the encoder offsets; every identifiable "
-        "parameter (default, with the default prior and joint compliance: see --prior, --compliance); or "
-        "auto: the level and prior with the lowest cross-validated error",
+        "parameter; or auto: the level and prior with the lowest cross-validated error. Without --level: "
+        "the default model, which generalises best on real data (docs/calibration.md): full, with the "
+        "default prior and joint compliance where the robot has inertials",
     )
     p.add_argument(
         "--prior",
@@ -58,11 +60,10 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--compliance",
-        default="auto",
         metavar="JOINTS",
         help="joint compliance under gravity, q_eff = q + c_j tau_j(q) (tau from the robot's inertials): "
-        "'auto' (default: every revolute joint but the first, when the robot has inertials), 'none', or "
-        "joint names / numbers, comma separated",
+        "'all' (every revolute joint whose torque varies over the poses), 'none', or joint names / numbers, "
+        "comma separated; without --level the default is 'all' where the robot has inertials"
     )
     p.add_argument(
         "--backlash",
@@ -305,6 +306,8 @@ def run(args: argparse.Namespace) -> int:
         )
 
     prior, compliance, backlash, sigma_from_fit = _default_model(args, nominal, fit, is_obs)
+    if args.level is None:
+        args.level = "full"
     common = dict(
         fixed=fixed,
         method=args.method,
@@ -323,12 +326,19 @@ def run(args: argparse.Namespace) -> int:
         gravity_model=_gravity_source(args),
     )
     if args.level == "auto":
-        from kinchain.calibration.selection import select_model
+        import time
+
+        from kinchain.calibration.selection import DEFAULT_CANDIDATES, select_model
+
+        t0, done = time.monotonic(), [0]
 
         def cv_progress(row: dict[str, Any]) -> None:
+            done[0] += 1
             if not args.quiet:
-                print(f"kinchain: cross-validated {row['label']}: position RMS {row['cv_pos_rms'] * 1e3:.4f} mm",
-                      file=sys.stderr)
+                k, n = done[0], len(DEFAULT_CANDIDATES)
+                left = (time.monotonic() - t0) / k * (n - k)
+                print(f"kinchain: cross-validated {k} of {n}: {row['label']}: position RMS "
+                      f"{row['cv_pos_rms'] * 1e3:.4f} mm (about {left:.0f} s left)", file=sys.stderr)
 
         sel = select_model(nominal, fit, progress=cv_progress, **common)
         res = calibrate(nominal, fit, holdout=holdout, callback=progress, **{**common, **sel.choice})
@@ -407,18 +417,19 @@ def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: boo
     matches it (`calibrate(sigma_from_fit=True)`). Returns (prior, compliance, backlash,
     sigma_from_fit)."""
 
+    default = args.level is None  # the default model (docs/calibration.md, "Beyond geometry")
     spec = args.prior
     if spec is None:
-        prior: Any = None if args.level in ("registration", "auto") else "default"
+        prior: Any = "default" if default else None
     elif spec.strip() == "none":
         prior = None
     else:
         prior = parse_prior(spec)
     chain = _gravity_source(args)
     has_mass = chain is not None and getattr(chain, "inertials", None) is not None
-    comp: Any = args.compliance.strip()
-    if comp == "auto":
-        comp = True if has_mass and args.level in ("offsets", "full") else None
+    comp: Any = (args.compliance or ("all" if default and has_mass else "none")).strip()
+    if comp == "all":
+        comp = True
     elif comp == "none":
         comp = None
     elif not has_mass:
@@ -474,8 +485,6 @@ def _obs_sigma(obs: Any) -> np.ndarray:
     return np.concatenate(parts)
 
 
-#: Exit status of a calibration that did not converge (2 is bad input).
-NOT_CONVERGED = 3
 
 
 def _header(path: str) -> list[str]:
