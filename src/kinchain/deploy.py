@@ -53,11 +53,12 @@ def as_chain(robot: Any, what: str = "robot") -> Chain:
     """A `Chain` from anything `kinchain.load` accepts, a calibration `KinematicModel` or a
     `CalibrationResult` (its calibrated model)."""
     from kinchain.calibration.model import KinematicModel
+    from kinchain.kinematics.hayati import HayatiRobot
     from kinchain.loader import load
 
     if isinstance(getattr(robot, "model", None), KinematicModel):
         robot = robot.model
-    if isinstance(robot, KinematicModel):
+    if isinstance(robot, HayatiRobot):  # a calibrated table (a KinematicModel too)
         return robot.to_chain()
     try:
         return load(robot)

@@ -154,7 +154,15 @@ def test_default_command_on_the_real_four_marker_session(tmp_path, capsys):
                                  "--columns", "x=x1,y=y1,z=z1", "--json", "-")
     ev = json.loads(ev_text)
     # FIGAROH's full model on this session: 3.07 mm; geometry alone with the prior: 3.09 mm
-    assert ev["position"]["rms"] * 1e3 == pytest.approx(2.510, abs=0.02)
+    assert ev["position"]["rms"] * 1e3 == pytest.approx(2.496, abs=0.01)
+    # marker 1 alone, the same default
+    one = tmp_path / "one.toml"
+    code, text, err = run_cli(capsys, "calibrate", urdf, "--tip", "wrist_ft_tool_link",
+                              data / "training_2021-11-30.csv", "--columns", "x=x1,y=y1,z=z1", "-q", "-o", one)
+    assert code == 0, err
+    code, ev_text, err = run_cli(capsys, "evaluate", one, data / "validation_2021-11-26.csv",
+                                 "--columns", "x=x1,y=y1,z=z1", "--json", "-")
+    assert json.loads(ev_text)["position"]["rms"] * 1e3 == pytest.approx(2.630, abs=0.01)
 
 
 def test_compliance_needs_inertials(tmp_path):
@@ -164,3 +172,23 @@ def test_compliance_needs_inertials(tmp_path):
     obs = Observations(points=PointRows(q=sim.measurements.q, points=sim.measurements.position[:, None]))
     with pytest.raises(kinchain.KinchainError, match="inertials"):
         calibrate("puma560", obs, compliance=[2])
+
+
+def test_compensated_commands_include_the_deflection(ur5):
+    from kinchain.deploy import compensate
+
+    c, b = _terms_truth(ur5)
+    sim = _identifiable_truth(ur5, 60, 6, compliance=c, backlash=b)
+    res = calibrate(ur5, sim.measurements, compliance=[2, 3, 4], backlash=[3])
+    table = res.model
+    commands = np.random.default_rng(2).uniform(-1.5, 1.5, (5, ur5.dof))
+    out = compensate(table, ur5, commands)
+    assert out.success.all()
+    # the calibrated robot, deflecting under gravity at the corrected commands, reaches what the
+    # nominal model promises for the commands
+    T = table.fk(table.effective_q(out.q))
+    np.testing.assert_allclose(T, ur5.fk(commands), atol=1e-9)
+    # with a payload the commands change (the arm bends further)
+    heavy = compensate(table, ur5, commands, payload=2.0)
+    assert np.abs(heavy.q - out.q).max() > 1e-4
+    np.testing.assert_allclose(table.fk(table.effective_q(heavy.q, 2.0)), ur5.fk(commands), atol=1e-9)

@@ -70,9 +70,16 @@ DEFAULT_SIGMA_ROT = 1e-4
 def tool_points(model: KinematicModel, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Points ``T_sb(q) [u; 1]`` (m, 3), their calibration matrix ``∂p/∂ζ`` (m, 3, N) and the
     tool rotations (m, 3, 3); u is (m, 3) or (3,) in the tool frame."""
-    U, C, rot, Tb = _columns(model, q)
+    return _points_of(_columns(model, q), u)
+
+
+def _points_of(cols: tuple[FloatArray, FloatArray, FloatArray, FloatArray], u: FloatArray,
+               rows: Any = slice(None)) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """`tool_points` of the configurations `rows` from the parameter screws `cols` of
+    `kinchain.calibration.regressor._columns` (computed once for every marker of a row)."""
+    U, C, rot, Tb = (x[rows] if k != 2 else x for k, x in enumerate(cols))
     R, pb = Tb[:, :3, :3], Tb[:, :3, 3]
-    u = np.broadcast_to(np.asarray(u, dtype=float), (q.shape[0], 3))
+    u = np.broadcast_to(np.asarray(u, dtype=float), (pb.shape[0], 3))
     p = np.einsum("mij,mj->mi", R, u) + pb
     vel = np.where(rot[None, :, None], np.cross(U, p[:, None, :] - C), U)
     return p, np.swapaxes(vel, 1, 2), R
@@ -242,12 +249,18 @@ class PointBlock(Block):
         E = 3 * (pr.k - 1)
         es, As, ws, gs = [], [], [], []
         sq = np.zeros(len(pr.q))
+        cols = _columns(model, qa) if jacobian else None
+        T = None if jacobian else model.fk(qa)
         for k in range(pr.k):
             rows = np.flatnonzero(pr.seen[:, k])
             if rows.size == 0:
                 continue
             u = np.zeros(3) if k == 0 else state[k + 1]
-            p, Phi, R = tool_points(model, qa[rows], u)
+            if cols is not None:
+                p, Phi, R = _points_of(cols, u, rows)
+            else:
+                assert T is not None
+                p = T[rows, :3, :3] @ u + T[rows, :3, 3]
             e = pr.points[rows, k] - p
             es.append(e.reshape(-1))
             ws.append(np.repeat(1.0 / pr.sigma[rows, k], 3))

@@ -43,6 +43,13 @@ class Problem:
         self.term_cols = np.arange(self.N + len(extra), self.N + len(extra) + (len(self.terms) if self.terms else 0))
         self.names = self.model_names + extra + (list(self.terms.names) if self.terms else [])
         self.kinds = [b.kind for b in blocks]
+        #: the columns a solve estimates (None: all): only their columns of the torques' own
+        #: change are computed (`feature_jacobians`); the others are not used
+        self.active: Any = None
+        #: the torques' own change held fixed through a solve (`freeze`), or None: computed
+        self.frozen: Any = None
+        #: every σ times this (`calibrate(sigma_from_fit=True)`: the noise the residual shows)
+        self.noise_scale = 1.0
         if self.terms is not None:
             # the robot's masses per frame {i} of the table, and gravity as the base frame {s}
             # of `model` (the robot's own) sees it: the torques then follow the model's geometry
@@ -95,20 +102,33 @@ class Problem:
         return [self.terms.features_of(table.gravity_torques(b.configurations(), self.terms.payload))
                 for b in self.blocks]
 
+    def freeze(self, model: KinematicModel | None, states: list[Any] | None = None) -> None:
+        """Hold ∂(feature)/∂ζ at its value at `model` for the evaluations that follow (None:
+        compute it at every evaluation again). It changes by a fraction of a per cent over a
+        stage of the fit, so the solver keeps it through a stage and refreshes it at the second
+        look at the solution; computing it costs two torque evaluations per estimated column,
+        and nothing while every term is 0 (its contribution is the term's value times it)."""
+        self.frozen = None
+        if model is not None and self.terms is not None:
+            feats = self.features(model)
+            if states is not None and not np.any(states[-1]):
+                self.frozen = [np.zeros((*f.shape, self.N)) for f in feats]
+            else:
+                self.frozen = self.feature_jacobians(model, feats)
+
     def feature_jacobians(self, model: KinematicModel, feats: list[Any], h: float = 1e-6) -> list[Any]:
         """∂(feature)/∂ζ (m, K, N) per block by central differences over the model's joint
         parameters: the torques move with the geometry (an offset turns the arm against
         gravity), which the deflection's columns must see, or the fit stops short of an exact
         solution. Base and tool do not change them (gravity turns with the base)."""
-        out = [np.empty((*f.shape, self.N)) for f in feats]
-        for j in range(12, self.N):
+        out = [np.zeros((*f.shape, self.N)) for f in feats]
+        cols = range(12, self.N) if self.active is None else [j for j in self.active if 12 <= j < self.N]
+        for j in cols:
             d = np.zeros(self.N)
             d[j] = h
             fp, fm = self.features(model.updated(d)), self.features(model.updated(-d))
             for b in range(len(self.blocks)):
                 out[b][:, :, j] = (fp[b] - fm[b]) / (2 * h)
-        for b in range(len(self.blocks)):
-            out[b][:, :, :12] = 0.0
         return out
 
     def deflections(self, model: KinematicModel, states: list[Any], feats: list[Any] | None = None) -> list[Any]:
@@ -132,11 +152,13 @@ class Problem:
         n_all = len(self.names)
         feats = self.features(model) if self.terms is not None else None
         dqs = self.deflections(model, states, feats)
-        dfeats = self.feature_jacobians(model, feats) if jacobian and feats is not None else None
+        dfeats = None
+        if jacobian and feats is not None:
+            dfeats = self.frozen if self.frozen is not None else self.feature_jacobians(model, feats)
         for k_b, (b, st, c) in enumerate(zip(self.blocks, states, self.cols, strict=False)):
             ev = b.evaluate(model, st, jacobian, dqs[k_b])
             es.append(ev.e)
-            ws.append(ev.w)
+            ws.append(ev.w / self.noise_scale if self.noise_scale != 1.0 else ev.w)
             gs.append(ev.group + g0)
             g0 += b.n_units
             evs.append(ev)

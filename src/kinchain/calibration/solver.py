@@ -207,9 +207,14 @@ def _solve(
     """
     N = problem.N
     n_all = len(problem.names)
+    not_held = [j for j, nm in enumerate(problem.names) if nm not in fixed and nm not in by_model]
+    problem.active = not_held
+    if problem.frozen is None:  # kept through the re-solves of one stage (see Problem.freeze)
+        problem.freeze(model, states)
     stack = problem.evaluate(model, states)
     ident = _analyse(problem, model, stack, fixed, by_model, rank_tol)
     free = np.flatnonzero(ident.mask())
+    problem.active = free
     D = ident.scale[free]
     dims = stack.dims
     c = np.full(len(dims), float(f_scale)) if f_scale is not None else np.sqrt(_chi2_ppf(0.99, np.maximum(dims, 1)))
@@ -262,7 +267,7 @@ def _solve(
     def trial_cost(m: KinematicModel, sts: list[Any], w: FloatArray, full: FloatArray) -> tuple[float, Any]:
         """The cost after the step `full` under the unit weights w, and (model, states, stack)."""
         m_t, s_t = problem.updated(m, sts, full)
-        st_t = problem.evaluate(m_t, s_t)
+        st_t = problem.evaluate(m_t, s_t, jacobian=False)
         return data_cost(st_t, w) + prior_cost(m_t, s_t), (m_t, s_t, st_t)
 
     def pos_rot(st: _Stack) -> tuple[float, float | None]:
@@ -319,7 +324,8 @@ def _solve(
                 converged, reason = True, "no step reduces the cost further (damping above 1e10); at a minimum"
                 break
             old_cost = cost
-            model, states, stack = trial, s_t, st_t
+            model, states = trial, s_t
+            stack = problem.evaluate(model, states) if st_t.A is None else st_t
             cost_same_w = cost_t
             w = weights(stack)
             cost = data_cost(stack, w) + prior_cost(model, states)
@@ -344,11 +350,15 @@ def _solve(
         # the base with the sockets, a ballbar's scale against the arm's size) that exist
         # exactly only where they are met. Where the analysis here differs, solve again with
         # the parameters it keeps.
-        again = _analyse(problem, model, stack, ident.fixed_by_user, by_model, rank_tol)
+        problem.active = not_held
+        problem.freeze(model, states)
+        again = _analyse(problem, model, problem.evaluate(model, states), ident.fixed_by_user, by_model, rank_tol)
+        problem.active = free
         if set(again.identifiable) == set(final_ident.identifiable):
             break
         refined = final_ident = again
         free = np.flatnonzero(again.mask())
+        problem.active = free
         D = again.scale[free]
         converged = False
         reason = f"maximum number of iterations ({max_iter}) reached"
@@ -533,7 +543,7 @@ def calibrate(
     tol: float = 1e-12,
     xtol: float = 1e-10,
     ftol: float = 1e-12,
-    gtol: float = 1e-8,
+    gtol: float = 1e-6,
     sigma_pos: float | None = None,
     sigma_rot: float | None = None,
     hayati: Any = "auto",
@@ -550,6 +560,7 @@ def calibrate(
     gravity: Any = None,
     gravity_model: Any = None,
     sigma_from_fit: bool = False,
+    predict: bool = True,
 ) -> CalibrationResult:
     """Calibrate the kinematic parameters of `robot` from measurements of any type.
 
@@ -634,7 +645,7 @@ def calibrate(
         inertials, or the file or built-in robot `robot` names).
     sigma_from_fit : bool
         Where no noise is stated: scale the σ of the rows until the fit's own residual matches
-        them (σ ← σ σ̂, repeated until σ̂ is within 1 % of 1, at most 8 fits): the level of
+        them (σ ← σ σ̂, repeated until σ̂ is within 2 % of 1, at most 8 fits): the level of
         noise and unmodelled error the model leaves, to which a prior's strength is relative
         (an empirical-Bayes choice of the noise). ``warnings`` says what was used.
 
@@ -646,17 +657,6 @@ def calibrate(
     """
     from kinchain.calibration.priors import prior_sigmas
     from kinchain.calibration.sanity import check_measurements
-
-    if sigma_from_fit:
-        return _sigma_from_fit(
-            robot, measurements, holdout,
-            dict(level=level, register=register, fixed=fixed, prior=prior, method=method, loss=loss, f_scale=f_scale,
-                 max_iter=max_iter, tol=tol, xtol=xtol, ftol=ftol, gtol=gtol, sigma_pos=sigma_pos,
-                 sigma_rot=sigma_rot, hayati=hayati, hayati_threshold=hayati_threshold, rank_tol=rank_tol,
-                 position_only=position_only, checks=checks, select=select, callback=callback,
-                 compliance=compliance, backlash=backlash, payload=payload, gravity=gravity,
-                 gravity_model=gravity_model),
-        )
 
     if method not in ("lm", "gn"):
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
@@ -782,6 +782,7 @@ def calibrate(
                                                                   else set()),
             key=names.index,
         )
+        problem.freeze(None)  # each stage starts from its own geometry
         sol = _solve(
             problem, m_cur, states, fixed=held, prior=psig if stage != "registration" else None,
             prior_center=nom_vec, **common,
@@ -789,6 +790,20 @@ def calibrate(
         record(sol, stage)
         m_cur, states = sol.model, sol.states
     assert sol is not None
+    noise_note = None
+    if sigma_from_fit:
+        # The noise where the fit's own residual matches it: scale every σ by σ̂ and solve the
+        # last stage again from where it ended, until σ̂ is within 2 % of 1 (each re-solve
+        # takes a few iterations; the stages before only bring the fit there).
+        for _ in range(8):
+            if sol.sigma_hat is None or not np.isfinite(sol.sigma_hat):
+                break
+            if abs(sol.sigma_hat - 1.0) < 0.02 or sol.sigma_hat < 1e-3:
+                break
+            problem.noise_scale *= sol.sigma_hat
+            sol = _solve(problem, sol.model, sol.states, fixed=held, prior=psig, prior_center=nom_vec, **common)
+            record(sol, None)
+        noise_note = _noise_note(problem)
 
     def again(sol: _Solution, reset: list[str], held: list[str]) -> _Solution:
         """Reset `reset` to nominal and solve the last stage again from there, holding `held`."""
@@ -797,6 +812,7 @@ def calibrate(
         for nm in reset:
             j = names.index(nm)
             delta[j] = nom_vec[j] - vec[j]
+        problem.freeze(None)
         out = _solve(
             problem, sol.model.updated(delta), sol.states, fixed=held, prior=psig, prior_center=nom_vec, **common
         )
@@ -855,6 +871,7 @@ def calibrate(
                 )
             held = sorted(set(held) | {nm for _, nm, _, _ in drop}, key=names.index)
             sol = again(sol, [nm for _, nm, _, _ in drop], held)
+    problem.freeze(None)
     model = sol.model
     if terms is not None:
         model = _with_deflection(model, nominal, terms.with_values(sol.states[-1]))
@@ -911,6 +928,8 @@ def calibrate(
             f"{problem.n_units} poses give no more equations than parameters: σ̂ and standard errors "
             "are unavailable; measure more poses"
         )
+    if noise_note is not None:
+        warnings.append(noise_note)
     result = CalibrationResult(
         model=model,
         nominal=nominal,
@@ -949,10 +968,29 @@ def calibrate(
         states=sol.states,
         n_units=problem.n_units,
         loo_pos_rms=sol.loo,
+        noise_scale=problem.noise_scale,
     )
+    if not predict:
+        return result
     from kinchain.calibration.prediction import predicted_summary
 
     return replace(result, predicted=predicted_summary(result, problem.configurations()))
+
+
+def _noise_note(problem: Problem) -> str:
+    """What `sigma_from_fit` chose, for the warnings."""
+    f = problem.noise_scale
+    parts = []
+    for b in problem.blocks:
+        if isinstance(b, PoseBlock):
+            parts.append(f"σ_pos = {float(np.median(b.sp)) * f * 1e3:.4g} mm")
+            if b.r == 6:
+                parts.append(f"σ_rot = {float(np.median(b.sr)) * f:.4g} rad")
+        else:
+            sig = b.rows.sigma  # type: ignore[attr-defined]
+            parts.append(f"σ = {float(np.median(sig)) * f * 1e3:.4g} mm ({b.kind})")
+    return (f"no measurement noise stated: {', '.join(parts)}, where the fit's own residual matches it (σ̂ = 1); "
+            "the prior's strength is relative to it")
 
 
 def _sigma_warning(problem: Problem, stack: _Stack, stats: ErrorStats, sigma_hat: float) -> str:
@@ -1103,56 +1141,7 @@ def _deflection_summary(problem: Problem, model: KinematicModel, states: list[An
     return out
 
 
-def _sigma_from_fit(robot: Any, data: Any, holdout: Any, options: dict[str, Any]) -> CalibrationResult:
-    """`calibrate` with the rows' σ scaled until σ̂ ≈ 1 (see its `sigma_from_fit`)."""
-    sp = options.pop("sigma_pos")
-    sr = options.pop("sigma_rot")
-    sp = sp or DEFAULT_SIGMA_POS
-    sr = sr or DEFAULT_SIGMA_ROT
-    scale = 1.0
-    res = None
-    for _ in range(8):
-        d, h = _scaled(data, scale, sp, sr), None if holdout is None else _scaled(holdout, scale, sp, sr)
-        res = calibrate(robot, d, holdout=h, sigma_pos=sp * scale, sigma_rot=sr * scale, **options)
-        options["checks"] = False  # checked once
-        if res.sigma_hat is None or not np.isfinite(res.sigma_hat):
-            break
-        done = abs(res.sigma_hat - 1.0) < 0.01
-        # data far better than stated (simulated, noise-free): a smaller σ changes nothing more
-        done = done or res.sigma_hat < 1e-3
-        scale *= max(res.sigma_hat, 1e-3)
-        if done:
-            break
-    assert res is not None
-    what = (
-        f"σ_pos = {sp * scale * 1e3:.4g} mm" + (f", σ_rot = {sr * scale:.4g} rad" if isinstance(data, Measurements)
-                                                 and data.rotation is not None else "")
-        if isinstance(data, Measurements)
-        else f"σ = {float(np.median(_all_sigma(data))) * scale * 1e3:.4g} mm per coordinate"
-    )
-    note = (f"no measurement noise stated: {what}, where the fit's own residual matches it (σ̂ = 1); the prior's "
-            "strength is relative to it")
-    return replace(res, warnings=[*res.warnings, note], noise_scale=scale)
 
-
-def _all_sigma(obs: Observations) -> FloatArray:
-    parts = (obs.points, obs.distances, obs.planes, obs.fixed)
-    return np.concatenate([p.sigma.reshape(-1) for p in parts if p is not None])
-
-
-def _scaled(data: Any, scale: float, sp: float, sr: float) -> Any:
-    """`data` with every σ multiplied by `scale` (Measurements: their σ columns; the option σ
-    are scaled by the caller)."""
-    if isinstance(data, Measurements):
-        return replace(
-            data,
-            sigma_pos=None if data.sigma_pos is None else data.sigma_pos * scale,
-            sigma_rot=None if data.sigma_rot is None else data.sigma_rot * scale,
-        )
-    if isinstance(data, Observations):
-        parts = {k: replace(getattr(data, k), sigma=getattr(data, k).sigma * scale) for k in data.kinds}
-        return Observations(**parts, source=data.source)
-    raise KinchainError("`sigma_from_fit` needs Measurements or Observations")
 
 
 def _with_deflection(model: KinematicModel, nominal: KinematicModel, terms: Any) -> KinematicModel:

@@ -409,6 +409,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The factor of `kinchain.calibration.DEFAULT_PRIOR` of the default model, for one point per
+#: posture (see `_default_model`).
+DEFAULT_PRIOR_FACTOR = 2.0
+
+
 def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: bool) -> tuple[Any, Any, Any, Any]:
     """The prior, compliance and backlash the options ask for, with the defaults that
     generalise (docs/calibration.md, "Beyond geometry"): the default prior at the offsets and
@@ -420,7 +425,11 @@ def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: boo
     default = args.level is None  # the default model (docs/calibration.md, "Beyond geometry")
     spec = args.prior
     if spec is None:
-        prior: Any = "default" if default else None
+        # the default model's prior: the manufacturing-tolerance defaults × 2, per posture: the
+        # K markers of a posture share most of their error (the model's, not the camera's), so
+        # they weigh like √K points against the prior (docs/calibration.md, "Beyond geometry")
+        k = fit.points.k if is_obs and fit.points is not None else 1
+        prior: Any = round(DEFAULT_PRIOR_FACTOR / math.sqrt(k), 6) if default else None
     elif spec.strip() == "none":
         prior = None
     else:

@@ -102,6 +102,9 @@ def register(sub: Any) -> None:
     c.add_argument("-o", "--out", metavar="CSV", help="output file (default: stdout)")
     c.add_argument("--degrees", action="store_true",
                    help="revolute joint values in degrees, in the commands and in the output")
+    c.add_argument("--payload", metavar="MASS[,CX,CY,CZ]",
+                   help="payload (kg; centre in the tool frame, m) for a calibrated table with joint compliance: "
+                   "the corrected commands include the deflection under it")
     _add_solver_options(c, 4)
     c.set_defaults(func=run_compensate)
 
@@ -360,7 +363,17 @@ def run_compensate(args: argparse.Namespace) -> int:
     if not args.poses and args.nominal is None:
         raise KinchainError("--nominal NOMINAL is needed to compensate joint commands (or give --poses)")
     check_outputs({"--out": args.out}, [args.commands, args.calibrated, args.nominal])
-    cal = load(args.calibrated, base=args.base, tip=args.tip)
+    from kinchain.deploy import _deflecting_table
+
+    table = _deflecting_table(args.calibrated) if args.base is None and args.tip is None else None
+    cal = load(args.calibrated, base=args.base, tip=args.tip) if table is None else table.to_chain()
+    if args.payload is not None:
+        if table is None:
+            raise KinchainError("--payload applies to a calibrated table with joint compliance or backlash")
+        vals_p = [parse_float(x, "--payload") for x in args.payload.split(",")]
+        if len(vals_p) not in (1, 4):
+            raise KinchainError(f"--payload expects MASS or MASS,CX,CY,CZ, got {args.payload!r}")
+        opts["payload"] = vals_p[0] if len(vals_p) == 1 else vals_p
     nom = None if args.nominal is None else load(args.nominal, base=args.base, tip=args.tip)
     if nom is not None and nom.dof != cal.dof:
         raise KinchainError(
@@ -370,13 +383,13 @@ def run_compensate(args: argparse.Namespace) -> int:
 
     def solve(vals: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if args.poses:
-            res = compensate(cal, targets=_targets(vals, path, lines), **opts)
+            res = compensate(cal if table is None else table, targets=_targets(vals, path, lines), **opts)
             data = _rows(res)
         else:
             if args.degrees:
                 vals = to_radians(vals, cal)
             _check_commands(vals, cal, path, lines, args.degrees)
-            res = compensate(cal, nom, vals, **opts)
+            res = compensate(cal if table is None else table, nom, vals, **opts)
             # the largest joint change: a jump to another IK branch stands out
             data = np.concatenate([_rows(res), np.abs(res.q - vals).max(axis=1)[:, None]], axis=1)
         if args.degrees:
