@@ -3,11 +3,14 @@ kinematics (an independent route), limits, batching, seeds, null space, errors."
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 import kinchain
-from kinchain.kinematics.ik import seed_range, solve_ik
+from kinchain.kinematics.ik import _scrambled_halton, seed_range, solve_ik
 
 
 def _targets(chain, n, seed=1):
@@ -102,6 +105,37 @@ def test_deterministic():
     np.testing.assert_array_equal(a.q, b.q)
 
 
+def test_restart_sequence_is_a_scrambled_halton_sequence():
+    # Owen's digit scrambling keeps the van der Corput stratification of each coordinate: the
+    # first b^m points of the base-b coordinate lie one in each interval [j/b^m, (j+1)/b^m)
+    for random_state in (0, 1, 12345):
+        for d, base in ((0, 2), (1, 3), (2, 5), (5, 13)):
+            for m in (1, 2, 3) if base < 13 else (1, 2):
+                u = _scrambled_halton(d + 1, base**m, random_state)[:, d]
+                assert sorted(np.floor(u * base**m).astype(int)) == list(range(base**m))
+    a = _scrambled_halton(7, 50, 0)
+    assert a.shape == (50, 7) and np.all((a >= 0) & (a < 1))
+    np.testing.assert_array_equal(a, _scrambled_halton(7, 50, 0))  # deterministic
+    np.testing.assert_array_equal(a[:9], _scrambled_halton(7, 9, 0))  # a prefix of the sequence
+    assert not np.allclose(a, _scrambled_halton(7, 50, 1))  # the seed changes the scrambling
+    # scrambled, not the plain sequence (whose first point is 0 and second is (1/2, 1/3, 1/5, ...))
+    assert not np.allclose(a[1], [1 / 2, 1 / 3, 1 / 5, 1 / 7, 1 / 11, 1 / 13, 1 / 17])
+    # more coordinates than the built-in prime table: bases continue with the next primes
+    u = _scrambled_halton(30, 113, 0)[:, 29]  # the 30th prime is 113
+    assert sorted(np.floor(u * 113).astype(int)) == list(range(113))
+
+
+def test_restart_sequence_needs_no_scipy_stats_or_numpy_random():
+    # the first IK call in a process must not pay for importing scipy.stats (~1 s) or
+    # numpy.random (~15 ms); run in a fresh interpreter so earlier imports do not hide it
+    code = (
+        "import sys, kinchain; c = kinchain.load('ur5'); c.ik(c.fk([0.1, -1, 1.2, -0.3, 0.5, 0.2]));"
+        "print(sorted(m for m in sys.modules if m.startswith(('scipy.stats', 'numpy.random'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -110,6 +144,8 @@ def test_deterministic():
         ({"target": np.eye(4), "seeds": 0}, "seeds"),
         ({"target": np.eye(4), "tol_position": -1.0}, "tol_position"),
         ({"target": np.eye(4), "q0": np.full(6, 10.0)}, "within the joint limits"),
+        ({"target": np.eye(4), "random_state": -1}, "random_state"),
+        ({"target": np.eye(4), "random_state": 0.5}, "random_state"),
     ],
 )
 def test_bad_inputs(kwargs, match):

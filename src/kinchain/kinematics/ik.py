@@ -43,6 +43,7 @@ rounding.
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -110,15 +111,60 @@ def seed_range(chain: Chain) -> tuple[FloatArray, FloatArray]:
 
 def _restart_seeds(lo: FloatArray, hi: FloatArray, k: int, random_state: int | None) -> FloatArray:
     """k restart configurations (k, dof) in [lo, hi]: a scrambled Halton sequence (Owen-type
-    scrambling seeded by ``numpy.random.default_rng(random_state)``), which covers the joint
+    scrambling seeded by `random_state`, `_scrambled_halton`), which covers the joint
     space more evenly than independent uniform draws: with 10 seeds it reaches ~0.3 % more
     random targets of the UR5 and Panda (measured on 2000 targets, three seeds)."""
     if k <= 0:
         return np.zeros((0, lo.shape[0]))
-    from scipy.stats import qmc
+    return lo + (hi - lo) * _scrambled_halton(lo.shape[0], k, random_state)
 
-    u = qmc.Halton(d=lo.shape[0], scramble=True, seed=np.random.default_rng(random_state)).random(k)
-    return lo + (hi - lo) * u
+
+#: The first primes, the bases of the Halton coordinates (a chain has fewer coordinates).
+_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97)
+
+
+def _primes(d: int) -> list[int]:
+    """The first d primes."""
+    primes = list(_PRIMES[:d])
+    candidate = _PRIMES[-1]
+    while len(primes) < d:
+        candidate += 2
+        if all(candidate % p for p in primes if p * p <= candidate):
+            primes.append(candidate)
+    return primes
+
+
+def _scrambled_halton(d: int, k: int, random_state: int | None) -> FloatArray:
+    """The first k points (k, d) in [0, 1)^d of the Halton sequence with random digit
+    permutations (Owen 2017, "A randomized Halton algorithm in R", arXiv:1706.02808,
+    Algorithm 1).
+
+    Coordinate i is the radical inverse of the point's index in the i-th prime base b, the
+    digit at each position j (j = 1 .. ceil(54 / log2 b) - 1: every position that changes a
+    double) mapped through its own random permutation of 0 .. b-1. The leading zero digits are
+    permuted too, so that the first points are not crowded near 0 and the coordinates of
+    nearby bases are not correlated (the striping of the plain sequence).
+
+    The permutations are Fisher–Yates shuffles driven by ``random.Random(random_state).random()``,
+    whose sequence Python keeps the same across versions for a given seed (the stdlib's
+    reproducibility promise): no numpy.random (~15 ms to import) or scipy.stats (~1 s) on the
+    first IK call.
+    """
+    rng = random.Random(random_state)
+    index = np.arange(k, dtype=np.int64)
+    out = np.zeros((d, k))
+    for i, base in enumerate(_primes(d)):
+        scale = 1.0 / base
+        quotient = index
+        for _ in range(math.ceil(54 / math.log2(base)) - 1):
+            perm = list(range(base))
+            for m in range(base - 1, 0, -1):
+                j = int(rng.random() * (m + 1))
+                perm[m], perm[j] = perm[j], perm[m]
+            quotient, digit = np.divmod(quotient, base)
+            out[i] += np.asarray(perm)[digit] * scale
+            scale /= base
+    return out.T
 
 
 def _revolute(chain: Chain) -> np.ndarray:
@@ -550,6 +596,10 @@ def solve_ik(
     for nm, v in (("seeds", seeds), ("max_iter", max_iter), ("nullspace_iter", nullspace_iter)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if nm != "nullspace_iter" else 0):
             raise KinchainError(f"expected `{nm}` to be a positive integer, got {v!r}")
+    if random_state is not None and (
+        not isinstance(random_state, (int, np.integer)) or isinstance(random_state, bool) or random_state < 0
+    ):
+        raise KinchainError(f"expected `random_state` to be None or a non-negative integer, got {random_state!r}")
     arr = np.asarray(target) if not isinstance(target, np.ndarray) else target
     position_only = arr.ndim >= 1 and arr.shape[-1] == 3 and not (arr.ndim >= 2 and arr.shape[-2:] == (4, 4))
     if position_only:
