@@ -1,8 +1,8 @@
 """Minimum coordinates: Euler angles (24 sequences), URDF rpy, quaternions, rotation vectors.
 
 References independent of kinchain: products of elementary rotations written out here, and
-scipy's `Rotation` (which kinchain delegates to, so it is a cross-check of the wrapping:
-order, batching, sign conventions).
+scipy's `Rotation`, whose conventions kinchain follows in its own numpy code (order, batching,
+signs, the third angle at a gimbal lock).
 """
 
 from __future__ import annotations
@@ -108,6 +108,20 @@ def test_gimbal_lock_valid_flagged_never_nan(seq, side, delta):
             assert_close(out[:, 2], 0.0, atol=1e-9)
     if delta >= 1e-5:
         assert not locked.any()
+
+
+@pytest.mark.parametrize("seq", EULER_SEQUENCES)
+@pytest.mark.parametrize("side", [1, -1])
+def test_gimbal_lock_angles_equal_scipys(seq, side):
+    # at the singularity itself both put the whole turn into the first angle (third = 0)
+    first = np.linspace(-3.0, 3.0, 25)
+    a = np.column_stack([first, np.full(25, lock_angle(seq, side)), np.zeros(25)])
+    R = np.stack([euler_reference(x, seq) for x in a])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # scipy's "Gimbal lock detected"
+        ref = Rotation.from_matrix(R).as_euler(seq)
+    out = coords.euler_from_matrix(R, seq, return_gimbal_lock=True)[0]
+    assert_close(np.angle(np.exp(1j * (out - ref))), 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seq", ["ZYX", "xyz", "ZYZ"])

@@ -14,10 +14,12 @@ Conventions
   functions named ``..._xyzw`` use scipy's/ROS's scalar-last order.
 - Exponential coordinates are the rotation vector ``r = ω̂θ``, ``θ ∈ [0, π]``.
 
-Euler/quaternion conversions are delegated to `scipy.spatial.transform.Rotation`, which gets
-them right (including the gimbal-lock cases); kinchain adds batching over any leading
-dimensions, the checks at the boundary, and a flag instead of scipy's bare warning at
-a gimbal lock.
+The conversions are numpy code with the conventions of `scipy.spatial.transform.Rotation`
+(Euler angles from the quaternion by the formula of Bernardes & Viollet 2022, which scipy uses
+too, the third angle set to 0 at a gimbal lock), batched over any leading dimensions, checked
+at the boundary, with a flag instead of scipy's bare warning at a gimbal lock. They do not call
+scipy because importing scipy.spatial takes 0.2-0.6 s, longer than all of ``kinchain fk``;
+tests/test_coords.py checks them against scipy.
 """
 
 from __future__ import annotations
@@ -36,7 +38,6 @@ from kinchain._validation import (
     check_transform,
 )
 from kinchain.lie import so3
-from kinchain.lie.so3 import scipy_rotation
 
 __all__ = [
     "EULER_SEQUENCES",
@@ -101,10 +102,14 @@ def _euler_quat_formula(q: FloatArray, seq: str) -> FloatArray:
     if not proper:
         third = eps * third
         mid = mid - np.pi / 2
-    first = (first + np.pi) % (2 * np.pi) - np.pi
-    third = (third + np.pi) % (2 * np.pi) - np.pi
-    ang = np.stack([first, mid, third], axis=-1)
+    ang = _wrap(np.stack([first, mid, third], axis=-1))
     return ang if extrinsic else ang[..., ::-1]
+
+
+def _wrap(angles: FloatArray) -> FloatArray:
+    """Angles in [-2π, 2π] moved into [-π, π] by one turn, keeping ±π as they come (as scipy's
+    `as_euler` does: a yaw of exactly π stays π, where ``(a + π) % 2π - π`` would give -π)."""
+    return np.where(angles > np.pi, angles - 2 * np.pi, np.where(angles < -np.pi, angles + 2 * np.pi, angles))
 
 
 def _check_seq(seq: str) -> str:
@@ -114,14 +119,6 @@ def _check_seq(seq: str) -> str:
             f"'xyz' extrinsic), got {seq!r}"
         )
     return seq
-
-
-def _flat_rot(R: FloatArray) -> tuple[Any, tuple[int, ...]]:
-    batch = R.shape[:-2]
-    flat = R.reshape(-1, 3, 3)
-    if flat.shape[0] == 0:
-        return None, batch
-    return scipy_rotation().from_matrix(flat.astype(np.float64, copy=False)), batch
 
 
 @overload
@@ -139,8 +136,8 @@ def euler_from_matrix(
 
     Near a gimbal lock (middle angle within `GIMBAL_TOL` of ±π/2 for Tait-Bryan, of 0 or π
     for proper sequences) a valid solution is still returned: at the singularity itself the
-    third angle is set to zero as scipy does; just off it, where scipy's `as_euler` snaps to
-    the singularity and its angles miss the rotation by up to ~2e-7, the exact (if
+    third angle is set to zero as scipy does; just off it, where angles snapped to the
+    singularity (scipy's `as_euler`) miss the rotation by up to ~2e-7, the exact (if
     ill-conditioned) angles of the quaternion formula of Bernardes & Viollet (2022) are
     returned, so that ``matrix_from_euler(angles, seq)`` reproduces `R` to rounding error.
     With ``return_gimbal_lock=True`` a boolean array (...) flags those rotations; otherwise a
@@ -159,32 +156,38 @@ def euler_from_matrix(
     """
     seq = _check_seq(seq)
     R = check_rotation(R, "R")
-    rot, batch = _flat_rot(R)
-    if rot is None:
+    batch = R.shape[:-2]
+    flat = R.reshape(-1, 3, 3).astype(np.float64, copy=False)
+    if flat.shape[0] == 0:
         empty = np.zeros((*batch, 3), dtype=R.dtype)
         return (empty, np.zeros(batch, dtype=bool)) if return_gimbal_lock else empty
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Gimbal lock detected")
-        angles = rot.as_euler(seq)
+    angles = _euler_quat_formula(so3._quat_markley(flat), seq)
     mid = angles[:, 1]
     if seq.upper() in _TAIT_BRYAN:
         dist = np.abs(np.cos(mid))
     else:
         dist = np.abs(np.sin(mid))
     locked = dist < GIMBAL_TOL
-    near = dist < 1e3 * GIMBAL_TOL
-    if np.any(near):
-        # scipy snaps to the singularity within ~1e-7 (on its own measure); keep its answer
-        # only where it reproduces R (at the singularity itself), else take the exact formula.
-        idx = np.flatnonzero(near)
-        Rl = rot[idx]
-        target = Rl.as_matrix()
-        exact = _euler_quat_formula(np.roll(Rl.as_quat(), 1, axis=-1), seq)
-        err_scipy = np.abs(scipy_rotation().from_euler(seq, angles[idx]).as_matrix() - target)
-        err_exact = np.abs(scipy_rotation().from_euler(seq, exact).as_matrix() - target)
-        e_s, e_x = err_scipy.max(axis=(1, 2)), err_exact.max(axis=(1, 2))
-        use = (e_s > 1e-14) & (e_x < e_s)
-        angles[idx[use]] = exact[use]
+    if np.any(locked):
+        # At a lock only the first angle plus or minus the third is defined: move all of it
+        # into the first angle (third = 0, as scipy does) where that still reproduces R to
+        # rounding (at the singularity itself); just off it keep the exact, ill-conditioned
+        # split, which does (the snapped one misses R by up to the distance to the lock).
+        idx = np.flatnonzero(locked)
+        exact = angles[idx]
+        target = flat[idx]
+        err_exact = np.abs(_matrix_from_euler(exact, seq) - target).max(axis=(1, 2))
+        best, err_best = exact, np.full(idx.size, np.inf)
+        for sign in (1.0, -1.0):
+            snapped = exact.copy()
+            snapped[:, 0] = _wrap(exact[:, 0] + sign * exact[:, 2])
+            snapped[:, 2] = 0.0
+            err = np.abs(_matrix_from_euler(snapped, seq) - target).max(axis=(1, 2))
+            better = err < err_best
+            best = np.where(better[:, None], snapped, best)
+            err_best = np.where(better, err, err_best)
+        snap = (err_best <= 1e-14) | (err_best <= err_exact)
+        angles[idx[snap]] = best[snap]
     angles = angles.reshape(*batch, 3).astype(R.dtype, copy=False)
     locked = locked.reshape(batch)
     if return_gimbal_lock:
@@ -208,8 +211,30 @@ def matrix_from_euler(angles: ArrayLike, seq: str) -> FloatArray:
     flat = angles.reshape(-1, 3)
     if flat.shape[0] == 0:
         return np.zeros((*batch, 3, 3), dtype=angles.dtype)
-    R = scipy_rotation().from_euler(seq, flat.astype(np.float64, copy=False)).as_matrix()
+    R = _matrix_from_euler(flat.astype(np.float64, copy=False), seq)
     return R.reshape(*batch, 3, 3).astype(angles.dtype, copy=False)
+
+
+def _axis_rotation(axis: str, angle: FloatArray) -> FloatArray:
+    """Rotations (B, 3, 3) by `angle` (B,) about the coordinate axis 'x', 'y' or 'z'."""
+    i = "xyz".index(axis)
+    j, k = (i + 1) % 3, (i + 2) % 3
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros((angle.shape[0], 3, 3))
+    R[:, i, i] = 1.0
+    R[:, j, j], R[:, j, k] = c, -s
+    R[:, k, j], R[:, k, k] = s, c
+    return R
+
+
+def _matrix_from_euler(angles: FloatArray, seq: str) -> FloatArray:
+    """Rotations (B, 3, 3) of Euler angles (B, 3): intrinsic ``"ABC"`` is ``R_A(a) R_B(b)
+    R_C(c)`` (each turn about the axis as moved by the previous ones), extrinsic ``"abc"`` is
+    ``R_c(c) R_b(b) R_a(a)`` (each about the fixed axis)."""
+    mats = [_axis_rotation(ch, angles[:, n]) for n, ch in enumerate(seq.lower())]
+    if seq.isupper():
+        return mats[0] @ mats[1] @ mats[2]
+    return mats[2] @ mats[1] @ mats[0]
 
 
 def rpy_from_matrix(R: ArrayLike, *, return_gimbal_lock: bool = False) -> Any:

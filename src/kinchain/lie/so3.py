@@ -11,8 +11,6 @@ their Taylor series with `np.where`, so the same code runs on batches.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -147,24 +145,48 @@ def log(R: ArrayLike) -> FloatArray:
     return _log(R)
 
 
-def scipy_rotation() -> Any:
-    """`scipy.spatial.transform.Rotation`, imported on first use: importing scipy.spatial
-    costs ~0.2 s, which `import kinchain` and CLI calls that need no rotation conversion skip."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation
-
-
 def quat_from_matrix_wxyz(R: FloatArray) -> FloatArray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w ≥ 0`` of a batch of rotation matrices."""
+    """Unit quaternion ``(w, x, y, z)`` with ``w ≥ 0`` of a batch of rotation matrices
+    (`_quat_markley`, then the sign)."""
     batch = R.shape[:-2]
     flat = R.reshape(-1, 3, 3).astype(np.float64, copy=False)
     if flat.shape[0] == 0:
         return np.zeros((*batch, 4), dtype=R.dtype)
-    xyzw = scipy_rotation().from_matrix(flat).as_quat()
-    q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=-1)
+    q = _quat_markley(flat)
     q = np.where(q[:, :1] < 0, -q, q)
     return q.reshape(*batch, 4).astype(R.dtype, copy=False)
+
+
+def _quat_markley(R: FloatArray) -> FloatArray:
+    """Unit quaternions ``(w, x, y, z)`` (B, 4), either sign, of rotation matrices (B, 3, 3).
+
+    Markley's method (F. L. Markley, "Unit quaternion from rotation matrix", J. Guidance,
+    Control, and Dynamics 31(2), 2008): of the four unnormalised solutions, the one built on the
+    largest of ``R_00, R_11, R_22, tr R`` (the first of equal ones, as scipy picks), whose norm is
+    at least ~1, so that no entry comes from a small difference near θ = π or elsewhere. A matrix
+    off orthonormal by more than 1e-12 (inputs pass `check_rotation` at 1e-6) is first replaced
+    by its nearest rotation (`normalize`), as scipy's ``Rotation.from_matrix`` does;
+    tests/test_coords.py checks the results against scipy's. Pure numpy: importing
+    scipy.spatial takes 0.2-0.6 s, which ``kinchain fk`` and the first IK call must not pay.
+    """
+    off = np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max(axis=(-1, -2)) > 1e-12
+    if off.any():
+        R = R.copy()
+        R[off] = normalize(R[off])
+    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
+    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
+    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    # the solution built on R_00, R_11, R_22 or tr R, each in (w, x, y, z) order
+    cand = np.stack([
+        np.stack([r21 - r12, 1.0 - tr + 2.0 * r00, r10 + r01, r20 + r02], axis=-1),
+        np.stack([r02 - r20, r10 + r01, 1.0 - tr + 2.0 * r11, r21 + r12], axis=-1),
+        np.stack([r10 - r01, r20 + r02, r21 + r12, 1.0 - tr + 2.0 * r22], axis=-1),
+        np.stack([1.0 + tr, r21 - r12, r02 - r20, r10 - r01], axis=-1),
+    ], axis=1)  # fmt: skip
+    choice = np.argmax(np.stack([r00, r11, r22, tr], axis=-1), axis=-1)
+    q = cand[np.arange(R.shape[0]), choice]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def _log(R: FloatArray) -> FloatArray:
