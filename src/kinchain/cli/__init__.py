@@ -1,9 +1,12 @@
 """The ``kinchain`` command line. Only this package prints or reads argv.
 
-Each subcommand lives in its own module here with a ``register(subparsers)`` function that adds
-its parser and sets ``func`` to a callable ``(args) -> int``. Errors that kinchain raises on
-bad input (`KinchainError`, `OSError`) become one line on stderr and exit status 2; no
-traceback reaches the user.
+Each subcommand lives in a module here with a ``register(subparsers)`` function that adds its
+parser and sets ``func`` to a callable ``(args) -> int``. Only the module of the command that
+runs is imported (`COMMANDS` maps each command to its module): ``kinchain fk`` does not pay for
+the calibration, plotting or viewer code of the other commands. The listing of ``kinchain
+--help`` comes from `COMMANDS` without importing any command module. Errors that kinchain
+raises on bad input (`KinchainError`, `OSError`) become one line on stderr and exit status 2;
+no traceback reaches the user.
 """
 
 from __future__ import annotations
@@ -21,24 +24,33 @@ from typing import Any
 from kinchain import __version__
 from kinchain._validation import KinchainError, safe_text
 
-#: Modules of this package that register subcommands, in the order of ``kinchain --help``.
-COMMAND_MODULES = (
-    "robots_cmd",
-    "fk_cmd",
-    "info_cmd",
-    "dh_cmd",
-    "check_cmd",
-    "export_cmd",
-    "calibrate_cmd",
-    "simulate_cmd",
-    "plan_poses_cmd",
-    "accuracy_cmd",
-    "evaluate_cmd",
-    "plot_cmd",
-    "view_cmd",
-    "ik_cmd",
-    "patch_urdf_cmd",
+#: The subcommands in the order of ``kinchain --help``: name, the module of this package whose
+#: ``register`` adds it, and its line in the listing (the ``help`` that module gives it;
+#: tests/test_cli_startup.py checks that they agree).
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("robots", "robots_cmd", "list the built-in robots"),
+    ("fk", "fk_cmd", "forward kinematics: pose and minimum coordinates for joint values"),
+    ("info", "info_cmd", "joints, DOF, arm type, spherical wrist and redundancy of a robot"),
+    ("dh", "dh_cmd", "derive the DH table (with base/tool transforms and a self-check) of a robot"),
+    ("check", "check_cmd", "report every problem of a URDF/xacro file (exit 1 if there is an error)"),
+    ("export", "export_cmd", "write a robot (or the chain --base/--tip pick) as a URDF file"),
+    ("calibrate", "calibrate_cmd", "estimate DH parameters, encoder offsets, base and tool from measured poses"),
+    ("simulate", "simulate_cmd", "perturb ROBOT into a 'true' robot and write noisy measurements of it (CSV)"),
+    ("plan-poses", "plan_poses_cmd", "choose measurement configurations that maximise an observability index"),
+    ("accuracy", "accuracy_cmd", "pose accuracy and repeatability (ISO 9283 style) from repeated measurements"),
+    ("evaluate", "evaluate_cmd", "score a model (nominal or calibrated) on a measurement file"),
+    ("plot", "plot_cmd", "draw the chain, its joint axes and frames at a configuration (png/svg/pdf)"),
+    ("workspace", "plot_cmd", "draw the workspace: sections through and across the base axis, and the 3D cloud"),
+    ("view", "view_cmd", "interactive 3D view in the browser with a slider per joint (localhost only)"),
+    ("ik", "ik_cmd", "inverse kinematics: joint values for target poses or positions"),
+    ("compensate", "ik_cmd", "corrected joint commands: the calibrated robot reaches what the nominal model promises"),
+    ("patch-urdf", "patch_urdf_cmd",
+     "write a calibrated model into an existing URDF (only chain joint origins change)"),
 )
+
+#: Modules of this package that register subcommands (a test may narrow it to the modules a
+#: branch has; commands of the other modules are then left out).
+COMMAND_MODULES = tuple(dict.fromkeys(module for _, module, _ in COMMANDS))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,16 +58,43 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"kinchain: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``kinchain``: with the name of a `command`, that of the command (and of the
+    other commands its module registers), importing that module only; without one, that of
+    every command (each module imported)."""
+    parser, sub = _top_parser()
+    modules = COMMAND_MODULES if command is None else [_module_of(command)]
+    for mod in modules:
+        importlib.import_module(f"kinchain.cli.{mod}").register(sub)
+    return parser
+
+
+def _top_parser() -> tuple[argparse.ArgumentParser, Any]:
+    """The top-level parser and its (empty) subparsers action."""
     parser = _Parser(
         prog="kinchain",
         description="Forward kinematics, Jacobians and calibration of serial robot manipulators.",
     )
     parser.add_argument("--version", action="version", version=f"kinchain {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for mod in COMMAND_MODULES:
-        importlib.import_module(f"kinchain.cli.{mod}").register(sub)
+    return parser, parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+
+def _listing_parser() -> argparse.ArgumentParser:
+    """The parser of ``kinchain`` without a known command first (``--help``, ``--version``, no
+    argument, a misspelt command): every command listed with its line of `COMMANDS`, no
+    command module imported."""
+    parser, sub = _top_parser()
+    for name, module, text in COMMANDS:
+        if module in COMMAND_MODULES:
+            sub.add_parser(name, help=text, add_help=False)
     return parser
+
+
+def _module_of(command: str) -> str:
+    for name, module, _ in COMMANDS:
+        if name == command and module in COMMAND_MODULES:
+            return module
+    raise KinchainError(f"expected a kinchain command, got {command!r}")
 
 
 class _Terminated(BaseException):
@@ -104,8 +143,11 @@ class _SafeStream:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``kinchain`` script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    commands = {name for name, module, _ in COMMANDS if module in COMMAND_MODULES}
+    # a command is the first word: the top level's only options, -h and --version, exit
+    parser = build_parser(words[0]) if words and words[0] in commands else _listing_parser()
+    args = parser.parse_args(words)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2

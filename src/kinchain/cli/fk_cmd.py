@@ -27,7 +27,6 @@ import numpy as np
 from kinchain._atomic import atomic_output
 from kinchain._table import detect_separator, joint_columns, numbered_lines, open_table, parse_float, split_fields
 from kinchain._validation import KinchainError
-from kinchain.calibration.measurements import LENGTH_UNITS
 from kinchain.cli._common import (
     add_robot_argument,
     check_outputs,
@@ -38,6 +37,7 @@ from kinchain.cli._common import (
     revolute_mask,
     to_radians,
 )
+from kinchain.description import LENGTH_UNITS
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
 from kinchain.lie import coords
