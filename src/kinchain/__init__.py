@@ -7,9 +7,10 @@ a chain's screws are an ``(n, 6)`` array; quaternions are ``(w, x, y, z)`` unles
 
 Subpackages: `kinchain.kinematics`, `kinchain.lie` (with `kinchain.so3`, `kinchain.se3` and
 `kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.description`,
-`kinchain.robots`, and, imported on first use so that ``import kinchain`` stays fast,
-`kinchain.calibration`, `kinchain.urdf` and `kinchain.plot` (``kinchain.calibration.calibrate``
-works after a plain ``import kinchain``).
+`kinchain.loader`, `kinchain.robots`, and, imported on first use so that ``import kinchain``
+stays fast (PEP 562), `kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`,
+`kinchain.urdf`, `kinchain.plot` and `kinchain.cli` (``kinchain.mjcf.parse_mjcf`` works after a
+plain ``import kinchain``).
 """
 
 import importlib as _importlib
@@ -46,8 +47,9 @@ __version__ = "0.1.0"
 for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
     _sys.modules.setdefault(f"kinchain.{_name}", _module)
 
-#: Subpackages imported on first attribute access (they cost 0.1-0.6 s to import).
-_LAZY = ("calibration", "urdf", "plot")
+#: Public submodules imported on first attribute access (calibration, plot and urdf take
+#: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions).
+_LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "urdf")
 
 
 def __getattr__(name: str) -> _Any:
@@ -59,7 +61,8 @@ def __getattr__(name: str) -> _Any:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_LAZY])
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "JOINT_TYPES",

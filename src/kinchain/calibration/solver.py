@@ -24,7 +24,6 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from scipy.stats import chi2
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.identifiability import (
@@ -329,6 +328,8 @@ def _loss_weights(loss: str, u: FloatArray, c: float) -> FloatArray:
 
 def _robust_scale(d: FloatArray, r: int) -> float:
     """Scale s with ‖e_i‖/s ~ χ_r for Gaussian inliers: median(‖e_i‖)/√(χ²_r median)."""
+    from scipy.stats import chi2  # see _solve
+
     return float(np.median(d) / np.sqrt(chi2.ppf(0.5, r)))
 
 
@@ -358,6 +359,8 @@ def _solve(
     on `prior_center` (the values of `param_vector`; inf: none); it adds the rows
     ``(ζ_j − ζ0_j) / σ_j`` to the residual (a MAP estimate). Base and tool take no prior.
     """
+    from scipy.stats import chi2  # here, not at the top: scipy.stats takes ~1 s to import
+
     if method not in ("lm", "gn"):
         raise KinchainError(f"expected `method` to be 'lm' or 'gn', got {method!r}")
     if loss not in LOSSES:
