@@ -26,7 +26,7 @@ from kinchain._validation import KinchainError, safe_text
 
 #: The subcommands in the order of ``kinchain --help``: name, the module of this package whose
 #: ``register`` adds it, and its line in the listing (the ``help`` that module gives it;
-#: tests/test_cli_startup.py checks that they agree).
+#: tests/test_startup.py checks that they agree).
 COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("robots", "robots_cmd", "list the built-in robots"),
     ("fk", "fk_cmd", "forward kinematics: pose and minimum coordinates for joint values"),
