@@ -138,6 +138,19 @@ def test_every_public_submodule_is_reachable_from_import_kinchain():
         assert getattr(kinchain, name).__name__ == f"kinchain.{name}"
 
 
+def test_analysis_and_dh_derivation_are_imported_on_first_use():
+    out = _imported(
+        "import kinchain\n"
+        "out['before'] = sorted(m for m in sys.modules if m.endswith(('.analysis', '.derive')))\n"
+        "out['names'] = [f.__module__ for f in (kinchain.classify, kinchain.redundancy, kinchain.derive_dh,"
+        " kinchain.kinematics.modified_to_standard, kinchain.kinematics.standard_to_modified)]"
+    )
+    assert out["before"] == []
+    assert out["names"] == ["kinchain.kinematics.analysis"] * 2 + ["kinchain.kinematics.derive"] * 3
+
+
 def test_unknown_attribute_still_raises():
     with pytest.raises(AttributeError, match="no attribute 'mjfc'"):
         kinchain.mjfc  # noqa: B018
+    with pytest.raises(AttributeError, match="no attribute 'clasify'"):
+        kinchain.kinematics.clasify  # noqa: B018

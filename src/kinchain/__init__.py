@@ -15,6 +15,7 @@ plain ``import kinchain``).
 
 import importlib as _importlib
 import sys as _sys
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 from typing import Any as _Any
 
 from kinchain import robots as robots
@@ -24,21 +25,23 @@ from kinchain.description import save_description as save_description
 from kinchain.kinematics import JOINT_TYPES as JOINT_TYPES
 from kinchain.kinematics import Chain as Chain
 from kinchain.kinematics import DHRobot as DHRobot
-from kinchain.kinematics import classify as classify
-from kinchain.kinematics import derive_dh as derive_dh
 from kinchain.kinematics import fk_body as fk_body
 from kinchain.kinematics import fk_dh as fk_dh
 from kinchain.kinematics import fk_space as fk_space
 from kinchain.kinematics import get_backend as get_backend
 from kinchain.kinematics import jacobian_body as jacobian_body
 from kinchain.kinematics import jacobian_space as jacobian_space
-from kinchain.kinematics import redundancy as redundancy
 from kinchain.kinematics import set_backend as set_backend
 from kinchain.lie import coords as coords
 from kinchain.lie import se3 as se3
 from kinchain.lie import so3 as so3
 from kinchain.loader import load as load
 from kinchain.loader import load_model as load_model
+
+if _TYPE_CHECKING:
+    from kinchain.kinematics import classify as classify
+    from kinchain.kinematics import derive_dh as derive_dh
+    from kinchain.kinematics import redundancy as redundancy
 
 __version__ = "0.1.0"
 
@@ -51,17 +54,23 @@ for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
 #: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions).
 _LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "urdf")
 
+#: Functions of `kinchain.kinematics` that it imports on first use (see there).
+_LAZY_KINEMATICS = ("classify", "derive_dh", "redundancy")
+
 
 def __getattr__(name: str) -> _Any:
     if name in _LAZY:
-        module = _importlib.import_module(f"kinchain.{name}")
-        globals()[name] = module
-        return module
-    raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
+        value = _importlib.import_module(f"kinchain.{name}")
+    elif name in _LAZY_KINEMATICS:
+        value = getattr(_importlib.import_module("kinchain.kinematics"), name)
+    else:
+        raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+    return sorted({*globals(), *_LAZY, *_LAZY_KINEMATICS})
 
 
 __all__ = [
