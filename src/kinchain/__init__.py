@@ -7,13 +7,15 @@ a chain's screws are an ``(n, 6)`` array; quaternions are ``(w, x, y, z)`` unles
 
 Subpackages: `kinchain.kinematics`, `kinchain.lie` (with `kinchain.so3`, `kinchain.se3` and
 `kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.description`,
-`kinchain.robots`, and, imported on first use so that ``import kinchain`` stays fast,
-`kinchain.calibration`, `kinchain.urdf` and `kinchain.plot` (``kinchain.calibration.calibrate``
-works after a plain ``import kinchain``).
+`kinchain.loader`, `kinchain.robots`, and, imported on first use so that ``import kinchain``
+stays fast (PEP 562), `kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`,
+`kinchain.urdf`, `kinchain.plot` and `kinchain.cli` (``kinchain.mjcf.parse_mjcf`` works after a
+plain ``import kinchain``).
 """
 
 import importlib as _importlib
 import sys as _sys
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 from typing import Any as _Any
 
 from kinchain import robots as robots
@@ -23,8 +25,6 @@ from kinchain.description import save_description as save_description
 from kinchain.kinematics import JOINT_TYPES as JOINT_TYPES
 from kinchain.kinematics import Chain as Chain
 from kinchain.kinematics import DHRobot as DHRobot
-from kinchain.kinematics import classify as classify
-from kinchain.kinematics import derive_dh as derive_dh
 from kinchain.kinematics import fk_body as fk_body
 from kinchain.kinematics import fk_dh as fk_dh
 from kinchain.kinematics import fk_space as fk_space
@@ -32,13 +32,17 @@ from kinchain.kinematics import get_backend as get_backend
 from kinchain.kinematics import gravity_torques as gravity_torques
 from kinchain.kinematics import jacobian_body as jacobian_body
 from kinchain.kinematics import jacobian_space as jacobian_space
-from kinchain.kinematics import redundancy as redundancy
 from kinchain.kinematics import set_backend as set_backend
 from kinchain.lie import coords as coords
 from kinchain.lie import se3 as se3
 from kinchain.lie import so3 as so3
 from kinchain.loader import load as load
 from kinchain.loader import load_model as load_model
+
+if _TYPE_CHECKING:
+    from kinchain.kinematics import classify as classify
+    from kinchain.kinematics import derive_dh as derive_dh
+    from kinchain.kinematics import redundancy as redundancy
 
 __version__ = "0.1.0"
 
@@ -47,20 +51,28 @@ __version__ = "0.1.0"
 for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
     _sys.modules.setdefault(f"kinchain.{_name}", _module)
 
-#: Subpackages imported on first attribute access (they cost 0.1-0.6 s to import).
-_LAZY = ("calibration", "urdf", "plot")
+#: Public submodules imported on first attribute access (calibration, plot and urdf take
+#: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions).
+_LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "urdf")
+
+#: Functions of `kinchain.kinematics` that it imports on first use (see there).
+_LAZY_KINEMATICS = ("classify", "derive_dh", "redundancy")
 
 
 def __getattr__(name: str) -> _Any:
     if name in _LAZY:
-        module = _importlib.import_module(f"kinchain.{name}")
-        globals()[name] = module
-        return module
-    raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
+        value = _importlib.import_module(f"kinchain.{name}")
+    elif name in _LAZY_KINEMATICS:
+        value = getattr(_importlib.import_module("kinchain.kinematics"), name)
+    else:
+        raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_LAZY])
+    return sorted({*globals(), *_LAZY, *_LAZY_KINEMATICS})
+
 
 __all__ = [
     "JOINT_TYPES",

@@ -35,7 +35,6 @@ from kinchain._table import (
     split_fields,
 )
 from kinchain._validation import KinchainError
-from kinchain.calibration.measurements import LENGTH_UNITS
 from kinchain.cli._common import (
     add_robot_argument,
     check_outputs,
@@ -47,6 +46,7 @@ from kinchain.cli._common import (
     stdout_when_done,
     to_radians,
 )
+from kinchain.description import LENGTH_UNITS
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
 from kinchain.lie import coords
