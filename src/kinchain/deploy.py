@@ -21,7 +21,7 @@ from kinchain._validation import FloatArray, KinchainError, check_array, check_t
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.ik import TOL_POSITION, TOL_ROTATION, IKResult, solve_ik
 
-__all__ = ["Compensation", "as_chain", "compensate"]
+__all__ = ["Compensation", "as_chain", "compensate", "deflecting_table"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +147,7 @@ def compensate(
     res = solve_ik(cal, tgt, q0, tol_position=tol_position, tol_rotation=tol_rotation, seeds=seeds,
                    **ik_options)
     q_out = res.q
-    table = _deflecting_table(calibrated)
+    table = deflecting_table(calibrated)
     if table is not None:
         q_out = _undeflect(table, res.q, payload)
     elif payload is not None:
@@ -162,7 +162,7 @@ def compensate(
     )
 
 
-def _deflecting_table(robot: Any) -> Any:
+def deflecting_table(robot: Any) -> Any:
     """The calibrated table with compliance or backlash that `robot` is or names, else None."""
     from kinchain.kinematics.hayati import HayatiRobot
 

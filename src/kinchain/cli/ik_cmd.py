@@ -363,9 +363,9 @@ def run_compensate(args: argparse.Namespace) -> int:
     if not args.poses and args.nominal is None:
         raise KinchainError("--nominal NOMINAL is needed to compensate joint commands (or give --poses)")
     check_outputs({"--out": args.out}, [args.commands, args.calibrated, args.nominal])
-    from kinchain.deploy import _deflecting_table
+    from kinchain.deploy import deflecting_table
 
-    table = _deflecting_table(args.calibrated) if args.base is None and args.tip is None else None
+    table = deflecting_table(args.calibrated) if args.base is None and args.tip is None else None
     cal = load(args.calibrated, base=args.base, tip=args.tip) if table is None else table.to_chain()
     if args.payload is not None:
         if table is None:
