@@ -93,7 +93,7 @@ _DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits", "mas
 _DEFLECTION_FIELDS = ("mass", "com", "compliance", "backlash")
 _POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home", "mass", "com"}
 _TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit",
-        "gravity", "torque_smoothing"}
+        "gravity", "torque_smoothing", "markers"}
 
 #: Length units a description may state (``length_unit``) and their size in metres.
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
@@ -416,7 +416,8 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
     beta = np.array(
         [_number(j.get("beta", 0.0), _where(path, i, names[i], "beta")) * af for i, j in enumerate(joints)]
     )
-    deflect = any(k in j for j in joints for k in _DEFLECTION_FIELDS) or {"gravity", "torque_smoothing"} & set(data)
+    top_fields = {"gravity", "torque_smoothing", "markers"} & set(data)
+    deflect = any(k in j for j in joints for k in _DEFLECTION_FIELDS) or bool(top_fields)
     if any("beta" in j for j in joints) or deflect:
         # Hayati's β (a calibrated table): T = Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ)
         if conv != "modified":
@@ -471,6 +472,11 @@ def _deflection_fields(data: dict[str, Any], joints: list[dict[str, Any]], names
         out["gravity"] = _vector(data["gravity"], 3, _where(path, field="gravity"))
     if "torque_smoothing" in data:
         out["torque_smoothing"] = _number(data["torque_smoothing"], _where(path, field="torque_smoothing"))
+    if "markers" in data:
+        mk = data["markers"]
+        if not isinstance(mk, list) or not mk:
+            raise DescriptionError(f"{_where(path, field='markers')}: expected a list of [x, y, z] (markers 2..K)")
+        out["markers"] = np.array([_vector(m, 3, _where(path, field="markers")) for m in mk]) * lf
     if ("compliance" in out or "backlash" in out) and "inertials" not in out:
         raise DescriptionError(f"{path}: compliance and backlash need each joint's 'mass' (and 'com') for the torques")
     return out
@@ -690,6 +696,8 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
         if robot.inertials is not None:
             top += [("gravity", np.asarray(robot.gravity).tolist()),
                     ("torque_smoothing", float(robot.torque_smoothing))]
+        if robot.markers is not None:
+            top.append(("markers", np.asarray(robot.markers).tolist()))
     elif isinstance(robot, DHRobot):
         top += [("kind", "dh"), ("name", robot.name), ("convention", robot.convention)]
         if not np.array_equal(robot.base, np.eye(4)):
@@ -806,6 +814,8 @@ def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]]
             return [*x[:3], *(conv(y, lf) for y in x[3:])]
         if key == "com":
             return [conv(y, lf) for y in x]
+        if key == "markers":
+            return [[conv(y, lf) for y in row] for row in x]
         return v
 
     top, joints = doc

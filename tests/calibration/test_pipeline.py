@@ -213,3 +213,24 @@ def test_units_of_a_marker_table_column_by_column_and_for_the_file(tmp_path, cap
     # read as metres, the unit check stops it (no "convergence" at kilometres)
     code3, _, err3 = run_cli(capsys, "calibrate", robot, f, "-q")
     assert code3 == 2 and "--length-unit mm" in err3
+
+
+def test_the_written_model_keeps_every_marker_and_evaluate_scores_them(tmp_path, capsys):
+    robot, f = _marker_table(tmp_path)
+    out = tmp_path / "cal.toml"
+    code, _, err = run_cli(capsys, "calibrate", robot, f, "--level", "full", "-q", "-o", out)
+    assert code in (0, 3), err
+    assert "\nmarkers = [[" in out.read_text()
+    code, text, err = run_cli(capsys, "evaluate", out, f, "--json", "-")
+    assert code == 0, err
+    ev = json.loads(text)
+    # 40 rows, 4 markers each, all scored; noise 0.1 mm per coordinate
+    assert ev["n"] == 160 and any("4 marker(s) per row scored" in n for n in ev["notes"])
+    assert ev["position"]["rms"] < 3e-4
+    code, text, _ = run_cli(capsys, "evaluate", out, f, "--columns", "x=x1,y=y1,z=z1", "--json", "-")
+    assert json.loads(text)["position"]["rms"] < 3e-4
+    # frames fitted to the markers, as calibrate --frame-from-points does (the model's tool is
+    # marker 1, not that frame: only that the option is applied, with orientations scored)
+    code, text, err = run_cli(capsys, "evaluate", out, f, "--frame-from-points")
+    assert code == 0, err
+    assert "rotation" in text

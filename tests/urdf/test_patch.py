@@ -172,10 +172,13 @@ def test_calibrate_patch_round_trip(tmp_path, capsys):
     assert main(["simulate", str(path), *common, "-o", str(m), "-n", "60", "--sigma-pos", "0",
                  "--sigma-rot", "0"]) == 0
     out = tmp_path / "calibrated.urdf"
-    assert main(["calibrate", str(path), *common, str(m), "--patch-urdf", str(path), "-o", str(out), "-q"]) == 0
+    # the geometric model (a URDF patch holds geometry; the default model's compliance lives in
+    # the calibrated description)
+    assert main(["calibrate", str(path), *common, str(m), "--level", "full", "--patch-urdf", str(path), "-o",
+                 str(out), "-q"]) == 0
     assert out.exists()
     capsys.readouterr()
-    assert main(["calibrate", str(out), *common, str(m), "-q", "--holdout", "0", "--json", "-"]) == 0
+    assert main(["calibrate", str(out), *common, str(m), "--level", "full", "-q", "--holdout", "0", "--json", "-"]) == 0
     import json
 
     rep = json.loads(capsys.readouterr().out)
@@ -183,7 +186,7 @@ def test_calibrate_patch_round_trip(tmp_path, capsys):
     assert max(abs(c) for c in changes) < 1e-9
     # the standalone command gives the same file from the calibrated description
     desc = tmp_path / "cal.toml"
-    assert main(["calibrate", str(path), *common, str(m), "-o", str(desc), "-q"]) == 0
+    assert main(["calibrate", str(path), *common, str(m), "--level", "full", "-o", str(desc), "-q"]) == 0
     out2 = tmp_path / "again.urdf"
     assert main(["patch-urdf", str(path), str(desc), *common, "-o", str(out2)]) == 0
     a, b = _load_text(out.read_text(), "base_link", "ee_link"), _load_text(out2.read_text(), "base_link", "ee_link")

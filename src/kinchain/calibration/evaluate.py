@@ -161,12 +161,15 @@ def evaluate(
         The estimated parameters and their covariance (``kinchain calibrate --json``'s
         ``covariance``) for the predicted error of a model given as a file.
     """
+    from kinchain.calibration.observations import Observations
     from kinchain.calibration.solver import CalibrationResult
 
     result = model if isinstance(model, CalibrationResult) else None
     km: KinematicModel = result.model if result is not None else as_model(model)
+    if isinstance(meas, Observations):
+        return _evaluate_markers(km, meas, register)
     if not isinstance(meas, Measurements):
-        raise KinchainError(f"expected `meas` to be Measurements, got {type(meas).__name__}")
+        raise KinchainError(f"expected `meas` to be Measurements or Observations, got {type(meas).__name__}")
     if register not in REGISTER_CHOICES:
         raise KinchainError(f"expected `register` to be None, 'base' or 'base+tool', got {register!r}")
     check_joint_count(meas.source, meas.q.shape[1], km)
@@ -206,4 +209,43 @@ def evaluate(
         base=np.array(km.base),
         predicted=pred,
         notes=notes,
+    )
+
+
+def _evaluate_markers(km: KinematicModel, obs: Any, register: str | None) -> Evaluation:
+    """Every seen marker of marker rows: marker 1 at the tool origin, markers 2..K where the
+    model's `markers` put them (a table calibrated from such rows carries them); one error per
+    (row, marker), in the rows' order, marker by marker."""
+    pr = obs.points
+    if pr is None or obs.kinds != ["points"]:
+        raise KinchainError(f"{obs.source}: evaluate scores marker rows (x1, y1, z1, ...), not {', '.join(obs.kinds)}")
+    known = 1 + (0 if km.markers is None else len(km.markers))
+    notes: list[str] = []
+    k_use = min(pr.k, known)
+    if pr.k > known:
+        notes.append(
+            f"the model carries {known - 1} marker offsets; markers {known + 1}..{pr.k} of the file are not scored "
+            "(a model calibrated from these markers carries them)"
+        )
+    parts, lines = [], []
+    for k in range(k_use):
+        rows = np.flatnonzero(pr.seen[:, k])
+        if rows.size == 0:
+            continue
+        tool = np.array(km.tool, copy=True)
+        if k > 0:
+            assert km.markers is not None
+            tool[:3, 3] = tool[:3, :3] @ km.markers[k - 1] + tool[:3, 3]
+        mk = km.replace(tool=tool)
+        ev = evaluate(mk, Measurements(q=pr.q[rows], position=pr.points[rows, k], lines=pr.lines[rows],
+                                       source=obs.source), register=register)
+        parts.append(ev.position_error)
+        lines.append(ev.lines)
+        notes += [n for n in ev.notes if n not in notes]
+    dp = np.concatenate(parts)
+    notes.append(f"{k_use} marker(s) per row scored: {len(dp)} points")
+    return Evaluation(
+        position_error=dp, rotation_error=None, position=_stats(np.linalg.norm(dp, axis=1)),
+        position_axis_rms=np.sqrt(np.mean(dp * dp, axis=0)), rotation=None, lines=np.concatenate(lines),
+        source=obs.source, registered=register, base=np.array(km.base), predicted=None, notes=notes,
     )

@@ -798,9 +798,11 @@ def calibrate(
         for _ in range(8):
             if sol.sigma_hat is None or not np.isfinite(sol.sigma_hat):
                 break
-            if abs(sol.sigma_hat - 1.0) < 0.02 or sol.sigma_hat < 1e-3:
+            if abs(sol.sigma_hat - 1.0) < 0.02:
                 break
-            problem.noise_scale *= sol.sigma_hat
+            # (noise-free data: σ̂ stays far below 1 until σ reaches the rounding level; the
+            # prior then weighs nothing, as it should)
+            problem.noise_scale *= max(sol.sigma_hat, 1e-6)
             sol = _solve(problem, sol.model, sol.states, fixed=held, prior=psig, prior_center=nom_vec, **common)
             record(sol, None)
         noise_note = _noise_note(problem)
@@ -875,6 +877,10 @@ def calibrate(
     model = sol.model
     if terms is not None:
         model = _with_deflection(model, nominal, terms.with_values(sol.states[-1]))
+    for b, st in zip(blocks, sol.states, strict=False):
+        if isinstance(b, PointBlock) and b.rows.k > 1:
+            # the marker body's other points, so that the table scores every marker of a session
+            model = model.replace(markers=np.array([st[k] for k in sorted(st)]))
     # The parameter table against the nominal as given (the stages each start elsewhere).
     status = status_of(sol)
     lvl_held = set(level_fixed(nominal, level)) - set(user_fixed)

@@ -36,6 +36,11 @@ def register(sub: Any) -> None:
         metavar="REPORT_JSON",
         help="the `kinchain calibrate --json` report of MODEL: shows the error its covariance predicts",
     )
+    p.add_argument(
+        "--frame-from-points",
+        action="store_true",
+        help="with 3 or more markers per row: fit a frame to them and score full poses (as calibrate does)",
+    )
     p.add_argument("--rows", action="store_true", help="print the error of every row")
     p.add_argument("--json", metavar="PATH", help="write the scores and per-row errors as JSON ('-': stdout)")
     p.add_argument("--plot", metavar="PNG", help="draw the per-row errors (needs matplotlib)")
@@ -52,11 +57,11 @@ def run(args: argparse.Namespace) -> int:
 
         check_output_path(args.plot)
     model = _model(args)
-    meas = read_measurement_file(args, args.measurements, model)
+    meas = _read(args, model)
     cov = _covariance(args.covariance) if args.covariance else None
     ev = evaluate(model, meas, register=args.register, covariance=cov)
     text = ev.summary()
-    if meas.unused_columns:
+    if getattr(meas, "unused_columns", ()):
         text += f"  columns not used: {', '.join(meas.unused_columns)}\n"
     if args.rows:
         text += "  line  |dp| [mm]    dx [mm]    dy [mm]    dz [mm]\n"
@@ -72,6 +77,27 @@ def run(args: argparse.Namespace) -> int:
             return 0
     sys.stdout.write(text)
     return 0
+
+
+def _read(args: argparse.Namespace, model: Any) -> Any:
+    """The table as `calibrate` reads it: marker rows (every marker; frames with
+    --frame-from-points) or one pose or point per row."""
+    from kinchain._validation import KinchainError
+    from kinchain.calibration.measurements import parse_column_map
+    from kinchain.calibration.observations import frames_from_points, is_observation_table, read_observations
+    from kinchain.cli.calibrate_cmd import _header
+
+    if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
+        obs = read_observations(args.measurements, model, columns=args.columns, length_unit=args.length_unit,
+                                angle_unit=args.angle_unit)
+        if not args.frame_from_points:
+            return obs
+        if obs.points is None or obs.kinds != ["points"]:
+            raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
+        return frames_from_points(obs.points)
+    if args.frame_from_points:
+        raise KinchainError("--frame-from-points needs several markers per row (x1, y1, z1, x2, ...)")
+    return read_measurement_file(args, args.measurements, model)
 
 
 def _model(args: argparse.Namespace) -> Any:

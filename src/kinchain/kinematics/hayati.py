@@ -25,14 +25,14 @@ import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError, check_array, check_transform, readonly_array
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
-from kinchain.kinematics.derive import standard_to_modified
 from kinchain.kinematics.dh import DHRobot, compose, compose_all, dh_chain
 
 __all__ = ["HayatiRobot"]
 
 #: The fields of a `HayatiRobot`, in order (a subclass adds its own after them).
 _FIELDS = ("a", "alpha", "beta", "d", "theta", "hayati", "joint_types", "joint_names", "limits",
-           "base", "tool", "name", "inertials", "compliance", "backlash", "gravity", "torque_smoothing")
+           "base", "tool", "name", "inertials", "compliance", "backlash", "gravity", "torque_smoothing",
+           "markers")
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +57,9 @@ class HayatiRobot:
         the links follow is ``q + c τ(q) + b tanh(τ(q)/τ₀)`` (rad/N m, rad; revolute joints).
     gravity : ndarray (3,)
         Gravity in {s} (m/s²) for the torques; ``torque_smoothing`` is τ₀ (N m).
+    markers : ndarray (K - 1, 3) or None
+        Markers 2..K of a calibration's marker body in the tool frame {b} (m; marker 1 is the
+        tool origin), so that a calibrated table scores every marker of a session.
 
     Examples
     --------
@@ -85,6 +88,7 @@ class HayatiRobot:
     backlash: FloatArray | None = None
     gravity: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     torque_smoothing: float = 0.5
+    markers: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n = None
@@ -141,6 +145,11 @@ class HayatiRobot:
         if g.shape != (3,):
             raise KinchainError(f"expected `gravity` with shape (3,), got {g.shape}")
         object.__setattr__(self, "gravity", readonly_array(g))
+        if self.markers is not None:
+            mk = check_array(self.markers, "markers", (3,))
+            if mk.ndim != 2:
+                raise KinchainError(f"expected `markers` with shape (K - 1, 3), got {mk.shape}")
+            object.__setattr__(self, "markers", readonly_array(mk))
         if not (np.isfinite(self.torque_smoothing) and self.torque_smoothing > 0):
             raise KinchainError(f"expected `torque_smoothing` > 0 (N m), got {self.torque_smoothing}")
 
@@ -158,6 +167,8 @@ class HayatiRobot:
         if not isinstance(robot, DHRobot):
             raise KinchainError(f"expected `robot` to be a DHRobot, got {type(robot).__name__}")
         if robot.convention != "modified":
+            from kinchain.kinematics.derive import standard_to_modified  # (imported on first use)
+
             robot = standard_to_modified(robot)
         n = robot.dof
         if isinstance(hayati, (bool, np.bool_)):
