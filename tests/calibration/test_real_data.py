@@ -169,7 +169,8 @@ EXPORTS = [
     ("semicolon, decimal comma", dict(sep=";", decimal_comma=True), []),
     ("tab", dict(sep="\t"), []),
     ("white space", dict(sep=" "), []),
-    ("mm and degrees", dict(mm=True, deg=True), ["--length-unit", "mm", "--angle-unit", "deg"]),
+    ("mm and degrees", dict(mm=True, deg=True), ["--length-unit", "mm", "--joint-length-unit", "mm", "--angle-unit",
+                                                 "deg"]),
 ]
 
 

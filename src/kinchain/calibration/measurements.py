@@ -261,6 +261,7 @@ def read_measurements(
     columns: str | Mapping[str, str] | None = None,
     length_unit: str = "m",
     angle_unit: str = "rad",
+    joint_length_unit: str = "m",
 ) -> Measurements:
     """Read a measurement table (schema in the module docstring and docs/calibration.md).
 
@@ -278,9 +279,12 @@ def read_measurements(
         (see `parse_column_map`). Columns that nothing uses are listed in
         ``Measurements.unused_columns`` and otherwise ignored.
     length_unit : {"m", "mm", "cm", "in"}
-        Unit of positions, ``sigma_pos`` and prismatic joint values in the file.
+        Unit of the measured positions and ``sigma_pos`` in the file.
     angle_unit : {"rad", "deg"}
         Unit of revolute joint values and ``sigma_rot`` in the file.
+    joint_length_unit : {"m", "mm", "cm", "in"}
+        Unit of prismatic joint values (default m: ROS joint states are SI whatever unit the
+        tracker exports in).
 
     Raises `MeasurementError` naming the file and the line of every bad row.
     """
@@ -291,7 +295,7 @@ def read_measurements(
         with _as_measurement_error():
             return _parse(
                 table_lines(fh, p), p, robot=robot, n_joints=n_joints, columns=columns,
-                length_unit=length_unit, angle_unit=angle_unit,
+                length_unit=length_unit, angle_unit=angle_unit, joint_length_unit=joint_length_unit,
             )
     finally:
         fh.close()
@@ -366,7 +370,10 @@ def _parse(
     columns: str | Mapping[str, str] | None = None,
     length_unit: str = "m",
     angle_unit: str = "rad",
+    joint_length_unit: str = "m",
 ) -> Measurements:
+    if joint_length_unit not in LENGTH_UNITS:
+        raise KinchainError(f"expected `joint_length_unit` in {', '.join(LENGTH_UNITS)}, got {joint_length_unit!r}")
     if length_unit not in LENGTH_UNITS:
         raise KinchainError(f"expected `length_unit` in {', '.join(LENGTH_UNITS)}, got {length_unit!r}")
     if angle_unit not in ANGLE_UNITS:
@@ -418,8 +425,10 @@ def _parse(
     units: dict[str, str] = {}
 
     def unit_of(role: str, unit: str | None) -> tuple[float, str]:
+        joint_length = False
         if role in jnames:
             kind = "length" if jtypes[jnames.index(role)] == "prismatic" else "angle"
+            joint_length = kind == "length"
         elif role in LENGTH_ROLES:
             kind = "length"
         elif role in ANGLE_ROLES:
@@ -428,7 +437,7 @@ def _parse(
             if unit is not None:
                 raise MeasurementError(f"{where}: {role} has no unit (got :{unit})")
             return 1.0, "1"
-        u = unit or (length_unit if kind == "length" else angle_unit)
+        u = unit or (joint_length_unit if joint_length else length_unit if kind == "length" else angle_unit)
         table = LENGTH_UNITS if kind == "length" else ANGLE_UNITS
         if u not in table:
             raise MeasurementError(f"{where}: {role} is a {kind}; {u!r} is not a {kind} unit")

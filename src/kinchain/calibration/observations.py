@@ -270,6 +270,7 @@ def read_observations(
     planes: Mapping[str, tuple[Any, float]] | None = None,
     sigma: float = 1e-4,
     unknown_scale: bool = False,
+    joint_length_unit: str = "m",
 ) -> Observations:
     """Read a table of observations of every type (docs/calibration.md, "More ways to measure").
 
@@ -279,7 +280,8 @@ def read_observations(
     ``pair`` and ``distance`` for distance rows (the two rows of a pair are its two
     configurations); ``plane`` (an id) for plane contacts; ``group`` (an id) for fixed-point
     rows. `planes` gives known planes ``id -> (n, c)`` (``nᵀ p = c`` in the measurement frame,
-    file units); the others are estimated. Units and the column map as `read_measurements`.
+    file units); the others are estimated. Units (`joint_length_unit` for prismatic joints) and
+    the column map as `read_measurements`.
     """
     from kinchain._table import open_table, parse_float, read_header, split_fields, table_lines
     from kinchain.calibration.measurements import (
@@ -290,9 +292,9 @@ def read_observations(
         parse_column_map,
     )
 
-    if length_unit not in LENGTH_UNITS or angle_unit not in ANGLE_UNITS:
-        raise KinchainError(f"unknown unit {length_unit!r} or {angle_unit!r}")
-    lf, af = LENGTH_UNITS[length_unit], ANGLE_UNITS[angle_unit]
+    if length_unit not in LENGTH_UNITS or angle_unit not in ANGLE_UNITS or joint_length_unit not in LENGTH_UNITS:
+        raise KinchainError(f"unknown unit {length_unit!r}, {angle_unit!r} or {joint_length_unit!r}")
+    lf, af, jlf = LENGTH_UNITS[length_unit], ANGLE_UNITS[angle_unit], LENGTH_UNITS[joint_length_unit]
     mapping = parse_column_map(columns)
     with _as_measurement_error():
         fh = open_table(path)
@@ -338,7 +340,7 @@ def read_observations(
                 return unit_of.get(role, lf)
 
             jscale = np.array(
-                [unit_of.get(n, lf if t == "prismatic" else af) for n, t in zip(jn, robot.joint_types, strict=True)]
+                [unit_of.get(n, jlf if t == "prismatic" else af) for n, t in zip(jn, robot.joint_types, strict=True)]
             )
             if "x" in col and "x1" not in col:
                 for c in "xyz":

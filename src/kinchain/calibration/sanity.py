@@ -70,14 +70,23 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
                     q_si[:, i] *= 1e-3
                     ratio = _spread_ratio(model, q_si, meas.position)
                     hint = (
-                        "millimetres? --length-unit mm (Python: length_unit='mm'): the positions look like "
-                        "millimetres too"
+                        "millimetres? --length-unit mm --joint-length-unit mm (Python: length_unit='mm', "
+                        "joint_length_unit='mm'): the positions look like millimetres too"
                         if ratio is not None and 500 < ratio < 2000
-                        else f"these look like millimetres: give the column its unit, e.g. --columns {name}={name}:mm"
+                        else "these look like millimetres: --joint-length-unit mm (or give the column its unit, "
+                        f"--columns {name}={name}:mm)"
                     )
                 raise KinchainError(
                     f"{src}: prismatic joint {name!r} takes values in [{v.min():.4g}, {v.max():.4g}] m, far "
                     f"outside its limits [{lo:.4g}, {hi:.4g}] m: {hint}"
+                )
+            moved = float(np.ptp(v))
+            if 0 < moved <= 2e-3 * span and np.max(np.abs(v)) <= 2e-3 * max(abs(lo), abs(hi), span):
+                # e.g. a torso's 0-0.35 m read as millimetres: 0-0.35 mm, inside the limits
+                raise KinchainError(
+                    f"{src}: prismatic joint {name!r} moves over {moved:.3g} m, a thousandth of its range "
+                    f"[{lo:.4g}, {hi:.4g}] m: metres read as millimetres? Joint values have their own unit, "
+                    "--joint-length-unit (default m; Python: joint_length_unit=)"
                 )
     # 2. The spread of the measured points against the spread the model predicts.
     if meas.n_poses >= 3:

@@ -201,9 +201,9 @@ def _solve(
     own unknowns take no prior.
 
     Converged means a stationary point: the residual below `tol`, the scaled step below
-    `xtol`, the relative cost decrease below `ftol`, or the gradient's largest cosine with a
-    column, ``max_j |J_jᵀ b| / (‖J_j‖ ‖b‖)``, below `gtol` (MINPACK's gtol test); or no
-    damping makes a step that lowers the cost. `max_iter` is a safety net.
+    `xtol`, the relative cost decrease below `ftol`, or the decrease a full Gauss-Newton step
+    still promises below `gtol` (χ² units, and relative to the cost: the gradient at the noise
+    level); or no damping makes a step that lowers the cost. `max_iter` is a safety net.
     """
     N = problem.N
     n_all = len(problem.names)
@@ -287,12 +287,16 @@ def _solve(
         return J, b
 
     def stationary(J: FloatArray, b: FloatArray) -> bool:
-        nb = float(np.linalg.norm(b))
-        if nb == 0.0 or J.shape[1] == 0:
+        """The gradient at the noise level: the cost decrease that a full Gauss-Newton step
+        still promises, ``½ ‖J J⁺ b‖²`` (in units of the weighted χ², i.e. of the stated σ²),
+        is below `gtol` and below `gtol` times the cost: the parameters are then within about
+        √(2 gtol) standard errors of the stationary point. (Noise-free data never meet the
+        relative part before the residual tolerance.)"""
+        if J.shape[1] == 0 or not np.any(b):
             return True
-        nj = np.linalg.norm(J, axis=0)
-        cos = np.abs(J.T @ b) / np.where(nj > 0, nj * nb, 1.0)
-        return bool(np.max(cos) <= gtol)
+        gain = 0.5 * float(np.sum((J @ damped_steps(J, b)(0.0)) ** 2))
+        cost_now = 0.5 * float(b @ b)
+        return gain <= gtol and gain <= gtol * cost_now
 
     w = weights(stack)
     cost = data_cost(stack, w) + prior_cost(model, states)
@@ -310,7 +314,8 @@ def _solve(
         while not converged and it < max_iter:
             J, b = system(model, states, stack, w)
             if stationary(J, b):
-                converged, reason = True, f"gradient below tolerance {gtol:g} (a stationary point)"
+                converged = True
+                reason = f"a Gauss-Newton step would lower the cost by less than {gtol:g} (a stationary point)"
                 break
             it += 1
             accepted, step, lam, cost_t, (trial, s_t, st_t) = damping_search(
@@ -543,7 +548,7 @@ def calibrate(
     tol: float = 1e-12,
     xtol: float = 1e-10,
     ftol: float = 1e-12,
-    gtol: float = 1e-6,
+    gtol: float = 1e-8,
     sigma_pos: float | None = None,
     sigma_rot: float | None = None,
     hayati: Any = "auto",

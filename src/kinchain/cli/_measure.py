@@ -22,7 +22,13 @@ def add_measurement_options(p: argparse.ArgumentParser) -> None:
         "--length-unit",
         choices=tuple(LENGTH_UNITS),
         default="m",
-        help="unit of positions, sigma_pos and prismatic joint values in the file (default m)",
+        help="unit of the measured positions and sigma_pos in the file (default m)",
+    )
+    g.add_argument(
+        "--joint-length-unit",
+        choices=tuple(LENGTH_UNITS),
+        default="m",
+        help="unit of prismatic joint values in the file (default m, as ROS joint states are)",
     )
     g.add_argument(
         "--angle-unit",
@@ -40,4 +46,5 @@ def read_measurement_file(args: argparse.Namespace, path: str, robot: Any) -> Me
         columns=args.columns,
         length_unit=args.length_unit,
         angle_unit=args.angle_unit,
+        joint_length_unit=args.joint_length_unit,
     )

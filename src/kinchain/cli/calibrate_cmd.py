@@ -248,7 +248,8 @@ def run(args: argparse.Namespace) -> int:
     if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
         data = read_observations(
             args.measurements, nominal, columns=args.columns, length_unit=args.length_unit,
-            angle_unit=args.angle_unit, planes=_planes(args.plane), sigma=args.sigma_pos or DEFAULT_SIGMA_POS,
+            angle_unit=args.angle_unit, joint_length_unit=args.joint_length_unit, planes=_planes(args.plane),
+            sigma=args.sigma_pos or DEFAULT_SIGMA_POS,
             unknown_scale=args.unknown_scale,
         )
         if args.frame_from_points:

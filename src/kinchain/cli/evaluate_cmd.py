@@ -89,7 +89,7 @@ def _read(args: argparse.Namespace, model: Any) -> Any:
 
     if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
         obs = read_observations(args.measurements, model, columns=args.columns, length_unit=args.length_unit,
-                                angle_unit=args.angle_unit)
+                                angle_unit=args.angle_unit, joint_length_unit=args.joint_length_unit)
         if not args.frame_from_points:
             return obs
         if obs.points is None or obs.kinds != ["points"]:
