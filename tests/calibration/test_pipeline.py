@@ -234,3 +234,17 @@ def test_the_written_model_keeps_every_marker_and_evaluate_scores_them(tmp_path,
     code, text, err = run_cli(capsys, "evaluate", out, f, "--frame-from-points")
     assert code == 0, err
     assert "rotation" in text
+
+
+def test_evaluate_says_when_the_frame_or_the_units_look_wrong():
+    from kinchain.calibration import evaluate
+
+    sim = simulate(generic_6r(), 30, seed=2)
+    m = sim.measurements
+    G = se3.exp(np.array([0.0, 0.0, 2.0, 0.4, 0.0, 0.0]))
+    far = Measurements(q=m.q, position=m.position @ G[:3, :3].T + G[:3, 3])
+    ev = evaluate(sim.nominal, far)
+    assert any("--register" in n for n in ev.notes)
+    assert not any("--register" in n for n in evaluate(sim.nominal, far, register="base").notes)
+    with pytest.raises(Exception, match="--length-unit mm"):
+        evaluate(sim.nominal, Measurements(q=m.q, position=m.position * 1000.0))

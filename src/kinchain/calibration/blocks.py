@@ -150,6 +150,29 @@ class Block:
         """The block of units `idx` (indices)."""
         raise NotImplementedError
 
+    def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
+        """What of this block measures the tool's own position (the registration and the unit
+        checks use it): the poses, or marker 1 of marker rows; None for the other types."""
+        return None
+
+
+class _RowsBlock(Block):
+    """A block over one observation type's rows (`kinchain.calibration.observations`), one
+    configuration per row and one unit per row."""
+
+    rows: Any
+
+    @property
+    def n_units(self) -> int:
+        return len(self.rows.q)
+
+    @property
+    def lines(self) -> FloatArray:
+        return np.asarray(self.rows.lines)
+
+    def configurations(self) -> FloatArray:
+        return self.rows.q
+
 
 class PoseBlock(Block):
     """Full tool poses (r = 6) or tool positions (r = 3) of `Measurements`, one unit per pose,
@@ -205,8 +228,11 @@ class PoseBlock(Block):
     def subset(self, idx: Any) -> PoseBlock:
         return PoseBlock(self.meas.subset(np.asarray(idx, dtype=int)), self.sigma_pos, self.sigma_rot)
 
+    def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
+        return self.meas if self.meas.n_poses >= min_rows else None
 
-class PointBlock(Block):
+
+class PointBlock(_RowsBlock):
     """Rows that each see K tool points (markers); marker 1 is the tool origin, markers 2..K
     carry their own offsets in the tool frame (``marker<k>.x/y/z``). One unit per row."""
 
@@ -293,19 +319,15 @@ class PointBlock(Block):
             out.append(np.linalg.norm(self.rows.points[seen, k] - p, axis=1))
         return np.concatenate(out)
 
-    @property
-    def n_units(self) -> int:
-        return len(self.rows.q)
-
-    @property
-    def lines(self) -> FloatArray:
-        return np.asarray(self.rows.lines)
-
-    def configurations(self) -> FloatArray:
-        return self.rows.q
 
     def subset(self, idx: Any) -> PointBlock:
         return PointBlock(_rows_subset(self.rows, idx), self.source)
+
+    def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
+        rows = np.flatnonzero(self.rows.seen[:, 0])
+        if rows.size < min_rows:
+            return None
+        return Measurements(q=self.rows.q[rows], position=self.rows.points[rows, 0], source=self.source)
 
 
 class DistanceBlock(Block):
@@ -380,7 +402,7 @@ def _tangent(n: FloatArray) -> tuple[FloatArray, FloatArray]:
     return t1, np.cross(n, t1)
 
 
-class PlaneBlock(Block):
+class PlaneBlock(_RowsBlock):
     """Tool points on planes ``nᵀ p = c``: known planes as given, unknown ones with three
     unknowns each (``plane<ID>.a``/``.b`` tilt the unit normal in its tangent plane, ``.c`` is
     the offset). One unit per contact."""
@@ -456,22 +478,12 @@ class PlaneBlock(Block):
                     A[i, col[pid] : col[pid] + 3] = [t1 @ p[i], t2 @ p[i], -1.0]
         return BlockEval(e=e, w=1.0 / pl.sigma, A=A, group=np.arange(len(p)), pos=np.abs(e))
 
-    @property
-    def n_units(self) -> int:
-        return len(self.rows.q)
-
-    @property
-    def lines(self) -> FloatArray:
-        return np.asarray(self.rows.lines)
-
-    def configurations(self) -> FloatArray:
-        return self.rows.q
 
     def subset(self, idx: Any) -> PlaneBlock:
         return PlaneBlock(_rows_subset(self.rows, idx), self.source)
 
 
-class FixedBlock(Block):
+class FixedBlock(_RowsBlock):
     """Tool points that coincide, within each group g, with one unknown point ``P_g``
     (``point<G>.x/y/z``: a ball in a socket). One unit per row."""
 
@@ -523,16 +535,6 @@ class FixedBlock(Block):
             pos=np.linalg.norm(e, axis=1),
         )
 
-    @property
-    def n_units(self) -> int:
-        return len(self.rows.q)
-
-    @property
-    def lines(self) -> FloatArray:
-        return np.asarray(self.rows.lines)
-
-    def configurations(self) -> FloatArray:
-        return self.rows.q
 
     def subset(self, idx: Any) -> FixedBlock:
         sub = FixedBlock(_rows_subset(self.rows, idx), self.source)

@@ -174,6 +174,10 @@ def evaluate(
         raise KinchainError(f"expected `register` to be None, 'base' or 'base+tool', got {register!r}")
     check_joint_count(meas.source, meas.q.shape[1], km)
     notes: list[str] = []
+    # the unit checks of calibrate: a file in millimetres or degrees stops with the option to use
+    from kinchain.calibration.sanity import check_measurements
+
+    check_measurements(km, meas, n_params=0, duplicates=False)
     if register is not None:
         from kinchain.calibration.registration import register as reg_frames
 
@@ -183,6 +187,11 @@ def evaluate(
     if km.has_deflection:
         notes.append("joint compliance/backlash of the model applied (gravity torques of its inertials)")
     dp = meas.position - T[:, :3, 3]
+    if register is None and float(np.sqrt(np.mean(np.sum(dp * dp, axis=1)))) > 0.05:
+        notes.append(
+            "errors of more than 50 mm: is the model's base the robot's pose in this file's measurement frame? "
+            "A nominal model is not: --register (Python: register='base') estimates the frame first"
+        )
     er = None
     rot = None
     if meas.rotation is not None:

@@ -31,7 +31,9 @@ def _spread_ratio(model: KinematicModel, q: np.ndarray, p: np.ndarray) -> float 
     return s_meas / s_nom if s_nom > 1e-6 and s_meas > 0 else None
 
 
-def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: int, level: str = "full") -> None:
+def check_measurements(
+    model: KinematicModel, meas: Measurements, *, n_params: int, level: str = "full", duplicates: bool = True
+) -> None:
     """Raise `KinchainError` (one line) on a likely unit or data mistake in `meas`."""
     src = meas.source
     q = meas.q
@@ -111,7 +113,8 @@ def check_measurements(model: KinematicModel, meas: Measurements, *, n_params: i
             f"{level} level: measure at least {need} poses (several times that for a useful fit), "
             "or choose a lower --level"
         )
-    check_duplicates(meas)
+    if duplicates:
+        check_duplicates(meas)
 
 
 def check_duplicates(meas: Measurements) -> None:

@@ -506,13 +506,7 @@ def _registration(nominal: KinematicModel, blocks: list[Block], user_fixed: list
     from kinchain.calibration.registration import register_planes
 
     for b in blocks:
-        meas = None
-        if isinstance(b, PoseBlock):
-            meas = b.meas
-        elif isinstance(b, PointBlock):
-            rows = np.flatnonzero(b.rows.seen[:, 0])
-            if rows.size >= 3:
-                meas = Measurements(q=b.rows.q[rows], position=b.rows.points[rows, 0], source=b.source)
+        meas = b.tool_measurements(3)
         if meas is not None:
             # A frame the user holds (any of its components) keeps its nominal value.
             tool_comps = ("tool.x", "tool.y", "tool.z") if meas.r == 3 else tuple(f"tool.{c}" for c in FRAME_PARAMS)
@@ -728,13 +722,7 @@ def calibrate(
         # The unit and data checks on what measures the tool's position: the poses, or
         # marker 1 (a file in millimetres must not "converge" at kilometres).
         for b in blocks:
-            meas = None
-            if isinstance(b, PoseBlock):
-                meas = b.meas
-            elif isinstance(b, PointBlock):
-                rows = np.flatnonzero(b.rows.seen[:, 0])
-                if rows.size >= 2:
-                    meas = Measurements(q=b.rows.q[rows], position=b.rows.points[rows, 0], source=b.source)
+            meas = b.tool_measurements(2)
             if meas is not None:
                 n_gen = generic_count(nominal, meas.r, user_fixed + level_fixed(nominal, level))
                 # the equation count of a pose table here, of observations over all their types

@@ -48,5 +48,16 @@ def write_patched(args: argparse.Namespace, calibrated: Any, output: str | None 
     model = getattr(calibrated, "model", calibrated)
     out = output if output is not None else args.output
     text = patch_urdf(args.patch_urdf, model, base=args.base, tip=args.tip)
+    note = ""
+    if getattr(model, "has_deflection", False):
+        # a URDF holds geometry: the joint compliance and backlash stay in the description
+        comment = (
+            "<!-- kinchain: this patch holds the calibrated geometry only. The calibration also estimated joint "
+            "compliance/backlash (q_eff = q + c tau(q) + b tanh(tau/tau0)), which a URDF cannot hold: they are "
+            "in the calibrated description (calibrate -o CAL.toml), which kinchain evaluate and compensate use. -->"
+        )
+        head, sep, rest = text.partition("?>")
+        text = f"{head}{sep}\n{comment}{rest}" if sep else f"{comment}\n{text}"
+        note = " (joint compliance is not in a URDF: it is in the calibrated description)"
     write_output(out, text)
-    return f"calibrated URDF written to {out} (joint origins of {args.patch_urdf} patched)\n"
+    return f"calibrated URDF written to {out} (joint origins of {args.patch_urdf} patched){note}\n"
