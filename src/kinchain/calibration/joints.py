@@ -79,35 +79,18 @@ class JointTerms:
     def __len__(self) -> int:
         return len(self.names)
 
-    def torques(self, q: FloatArray, torque: FloatArray | None = None) -> FloatArray:
-        """τ (m, n) at configurations q (m, n): `torque` where measured, else the gravity model."""
-        if torque is not None:
-            return np.asarray(torque, dtype=float)
+    def torques(self, q: FloatArray) -> FloatArray:
+        """τ (m, n) of the robot's own geometry (`chain`) at configurations q (m, n)."""
         if self.chain is None:
-            raise KinchainError("joint compliance and backlash need joint torques: a robot with inertials or torques")
+            raise KinchainError("joint compliance and backlash need the gravity torques of a robot with inertials")
         return np.asarray(self.chain.gravity_torques(q, gravity=self.gravity, payload=self.payload), dtype=float)
 
-    def features(self, q: FloatArray, torque: FloatArray | None = None) -> FloatArray:
-        """The feature of every term at configurations q (m, n): (m, K), the derivative of
-        `kinchain.kinematics.deflection.deflection` by the term's parameter (torques of `chain`)."""
-        return self.features_of(self.torques(q, torque))
-
     def features_of(self, tau: FloatArray) -> FloatArray:
-        """The features (m, K) from joint torques (m, n)."""
+        """The feature (m, K) of every term from joint torques (m, n): the derivative of
+        `kinchain.kinematics.deflection.deflection` by the term's parameter."""
         t = np.asarray(tau, dtype=float)[:, self.joints]
         back = np.array([k == "backlash" for k in self.kinds])
         return np.where(back, np.tanh(t / self.smoothing), t)
-
-    def deflection(
-        self, q: FloatArray, values: FloatArray | None = None, torque: FloatArray | None = None
-    ) -> FloatArray:
-        """``Σ_k p_k f_k(q)`` per joint (m, n): what the terms add to the encoder reading."""
-        q = np.asarray(q, dtype=float)
-        p = self.values if values is None else np.asarray(values, dtype=float)
-        dq = np.zeros_like(q)
-        if len(self):
-            np.add.at(dq.T, self.joints, (self.features(q, torque) * p).T)
-        return dq
 
     def with_values(self, values: FloatArray) -> JointTerms:
         return JointTerms(self.names, self.joints, self.kinds, self.chain, self.gravity, self.payload,

@@ -416,13 +416,12 @@ DEFAULT_PRIOR_FACTOR = 2.0
 
 
 def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: bool) -> tuple[Any, Any, Any, Any]:
-    """The prior, compliance and backlash the options ask for, with the defaults that
-    generalise (docs/calibration.md, "Beyond geometry"): the default prior at the offsets and
-    full levels, compliance on every revolute joint but the first when the robot has inertials;
-    and, where a prior is used and no noise is stated, the noise where the fit's own residual
-    matches it (`calibrate(sigma_from_fit=True)`). Returns (prior, compliance, backlash,
-    sigma_from_fit)."""
-
+    """The prior, compliance and backlash the options ask for. Without --level, the default
+    model (docs/calibration.md, "Beyond geometry"): the full level, the default prior × 2/√K
+    (K markers per posture), compliance on every revolute joint whose gravity torque varies
+    when the robot has inertials. Where a prior is used and no noise is stated, the noise is
+    where the fit's own residual matches it (`calibrate(sigma_from_fit=True)`). Returns
+    (prior, compliance, backlash, sigma_from_fit)."""
     default = args.level is None  # the default model (docs/calibration.md, "Beyond geometry")
     spec = args.prior
     if spec is None:
@@ -453,11 +452,11 @@ def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: boo
         raise KinchainError(f"--backlash needs the robot's inertials; {args.robot} has none")
     if args.level == "auto" and (comp is not None or back is not None):
         raise KinchainError("--level auto chooses among geometric models; give --compliance none (or a level)")
-    note = None
+    from_fit = False
     if prior is not None and args.sigma_pos is None and args.sigma_rot is None:
         # no noise given: is it in the table? (σ columns; a pose table's σ columns are read)
-        note = not (_has_sigma_columns(args) or (not is_obs and fit.sigma_pos is not None))
-    return prior, comp, back, note
+        from_fit = not (_has_sigma_columns(args) or (not is_obs and fit.sigma_pos is not None))
+    return prior, comp, back, from_fit
 
 
 def _has_sigma_columns(args: argparse.Namespace) -> bool:
