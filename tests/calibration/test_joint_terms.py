@@ -192,3 +192,48 @@ def test_compensated_commands_include_the_deflection(ur5):
     heavy = compensate(table, ur5, commands, payload=2.0)
     assert np.abs(heavy.q - out.q).max() > 1e-4
     np.testing.assert_allclose(table.fk(table.effective_q(heavy.q, 2.0)), ur5.fk(commands), atol=1e-9)
+
+
+def test_a_payload_column_per_row_enters_the_torques(ur5, tmp_path):
+    from kinchain.calibration import Measurements, read_measurements, write_measurements
+
+    c, _ = _terms_truth(ur5)
+    sim = _identifiable_truth(ur5, 60, 7, compliance=c)
+    true, m = sim.true_model, sim.measurements
+    payload = np.random.default_rng(3).uniform(0.0, 3.0, m.n_poses)  # kg, a different load per row
+    T = true.fk(true.effective_q(m.q, payload))
+    data = Measurements(q=m.q, position=T[:, :3, 3], rotation=T[:, :3, :3], payload=payload)
+    res = calibrate(ur5, data, compliance=[2, 3, 4])
+    est = dict(zip(res.joint_terms.names, res.joint_terms.values, strict=True))
+    for j in (1, 2, 3):
+        assert est[f"compliance{j + 1}"] == pytest.approx(c[j], abs=1e-10)
+    # without the column the same data cannot be fitted (the load changes the deflection)
+    bare = calibrate(ur5, Measurements(q=m.q, position=T[:, :3, 3], rotation=T[:, :3, :3]), compliance=[2, 3, 4])
+    assert bare.fit_after.pos_rms > 1e3 * max(res.fit_after.pos_rms, 1e-12)
+    # a `payload` column of a file is read as that
+    path = tmp_path / "m.csv"
+    write_measurements(path, data)
+    lines = path.read_text().splitlines()
+    head = next(i for i, t in enumerate(lines) if t and not t.startswith("#"))
+    rows = iter(payload.tolist())
+    lines = [*lines[:head], lines[head] + ",payload",
+             *(f"{t},{next(rows)!r}" if t and not t.startswith("#") else t for t in lines[head + 1:])]
+    path.write_text("\n".join(lines) + "\n")
+    back = read_measurements(path, ur5)
+    np.testing.assert_array_equal(back.payload, payload)
+
+
+def test_marker_rows_read_a_payload_column(tmp_path):
+    from kinchain.calibration import read_observations
+
+    robot = kinchain.robots.puma560()
+    lines = [",".join([*robot.joint_names, "x1", "y1", "z1", "x2", "y2", "z2", "payload"])]
+    for i in range(4):
+        lines.append(",".join(["0.1"] * 6 + ["0.5", "0.1", "0.2", "0.6", "0.1", "0.2", f"{i * 0.5}"]))
+    f = tmp_path / "markers.csv"
+    f.write_text("\n".join(lines) + "\n")
+    obs = read_observations(f, robot)
+    np.testing.assert_array_equal(obs.points.payload, [0.0, 0.5, 1.0, 1.5])
+    from kinchain.calibration.blocks import blocks_of, data_subset
+
+    np.testing.assert_array_equal(blocks_of(data_subset(obs, [1, 3]))[0].payload(), [0.5, 1.5])

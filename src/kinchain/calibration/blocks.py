@@ -155,6 +155,11 @@ class Block:
         checks use it): the poses, or marker 1 of marker rows; None for the other types."""
         return None
 
+    def payload(self) -> FloatArray | None:
+        """The payload mass (kg) of each configuration, where the rows give one (a ``payload``
+        column), for the gravity torques of the joint terms; None: the calibration's own."""
+        return None
+
 
 class _RowsBlock(Block):
     """A block over one observation type's rows (`kinchain.calibration.observations`), one
@@ -230,6 +235,9 @@ class PoseBlock(Block):
 
     def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
         return self.meas if self.meas.n_poses >= min_rows else None
+
+    def payload(self) -> FloatArray | None:
+        return None if self.meas.payload is None else np.asarray(self.meas.payload)
 
 
 class PointBlock(_RowsBlock):
@@ -322,6 +330,9 @@ class PointBlock(_RowsBlock):
 
     def subset(self, idx: Any) -> PointBlock:
         return PointBlock(_rows_subset(self.rows, idx), self.source)
+
+    def payload(self) -> FloatArray | None:
+        return None if self.rows.payload is None else np.asarray(self.rows.payload)
 
     def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
         rows = np.flatnonzero(self.rows.seen[:, 0])
@@ -546,7 +557,8 @@ def _rows_subset(part: Any, idx: Any) -> Any:
     """The rows `idx` of one observation type."""
     idx = np.asarray(idx, dtype=int)
     if isinstance(part, PointRows):
-        return replace(part, q=part.q[idx], points=part.points[idx], sigma=part.sigma[idx], lines=part.lines[idx])
+        return replace(part, q=part.q[idx], points=part.points[idx], sigma=part.sigma[idx], lines=part.lines[idx],
+                       payload=None if part.payload is None else part.payload[idx])
     if isinstance(part, DistanceRows):
         return replace(part, q_a=part.q_a[idx], q_b=part.q_b[idx], distance=part.distance[idx],
                        sigma=part.sigma[idx], lines=part.lines[idx])

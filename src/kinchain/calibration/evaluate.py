@@ -183,7 +183,7 @@ def evaluate(
 
         km = reg_frames(km, meas, base=True, tool=register == "base+tool").model
     # a calibrated table with compliance or backlash: the links follow the deflected joints
-    T = km.fk(km.effective_q(meas.q))
+    T = km.fk(km.effective_q(meas.q, meas.payload))
     if km.has_deflection:
         notes.append("joint compliance/backlash of the model applied (gravity torques of its inertials)")
     dp = meas.position - T[:, :3, 3]
@@ -247,6 +247,7 @@ def _evaluate_markers(km: KinematicModel, obs: Any, register: str | None) -> Eva
             tool[:3, 3] = tool[:3, :3] @ km.markers[k - 1] + tool[:3, 3]
         mk = km.replace(tool=tool)
         ev = evaluate(mk, Measurements(q=pr.q[rows], position=pr.points[rows, k], lines=pr.lines[rows],
+                                       payload=None if pr.payload is None else pr.payload[rows],
                                        source=obs.source), register=register)
         parts.append(ev.position_error)
         lines.append(ev.lines)

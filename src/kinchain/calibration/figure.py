@@ -95,6 +95,8 @@ def plot_report(
         )
     ax.set_xlabel("index")
     ax.set_ylabel("singular value (scaled Φ̄)")
+    ax.yaxis.set_major_formatter(_plain_formatter())
+    ax.yaxis.set_minor_formatter(_plain_formatter(minor=True))
     model_txt = f"level {res.level}" + (", with a prior" if res.prior else "")
     fig.suptitle(f"kinchain calibration of {res.nominal.name} ({model_txt})", fontsize=style.TITLE_SIZE)
     fig.tight_layout()

@@ -87,6 +87,9 @@ class Measurements:
     lines : ndarray (l,) of int
         The source line of each row (1-based; row numbers when built in memory).
     source : str
+    payload : ndarray (l,) or None
+        The payload mass (kg, at the tool origin) of each row, for the gravity torques of joint
+        compliance (a ``payload`` column).
     unused_columns : tuple of str
         Columns of the file that nothing was read from (listed in reports).
     units : dict
@@ -105,6 +108,7 @@ class Measurements:
     cmd_rotation: FloatArray | None = None
     lines: Any = None
     source: str = "<memory>"
+    payload: Any = None
     unused_columns: tuple[str, ...] = ()
     units: dict[str, str] = field(default_factory=dict)
     separator: str = ""
@@ -133,6 +137,11 @@ class Measurements:
                 object.__setattr__(self, key, v)
         lines = np.arange(1, l + 1) if self.lines is None else np.asarray(self.lines, dtype=int)
         object.__setattr__(self, "lines", lines)
+        if self.payload is not None:
+            pl = np.broadcast_to(check_array(self.payload, "payload", ()), (l,)).astype(float)
+            if np.any(pl < 0):
+                raise KinchainError(f"expected `payload` masses >= 0 kg, got {pl[pl < 0][0]}")
+            object.__setattr__(self, "payload", pl)
 
     def __repr__(self) -> str:
         kind = "full poses" if self.rotation is not None else "positions"
@@ -176,6 +185,7 @@ class Measurements:
             cmd_rotation=pick(self.cmd_rotation),
             lines=self.lines[idx],
             source=self.source,
+            payload=pick(self.payload),
             unused_columns=self.unused_columns,
             units=self.units,
             separator=self.separator,
@@ -191,6 +201,7 @@ class Measurements:
             cmd_position=self.cmd_position,
             lines=self.lines,
             source=self.source,
+            payload=self.payload,
             unused_columns=self.unused_columns,
             units=self.units,
             separator=self.separator,
@@ -205,7 +216,7 @@ ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: Measured quantities (roles) a column can be mapped to, besides the joints.
 LENGTH_ROLES = ("x", "y", "z", "sigma_pos", *CMD_POS)
 ANGLE_ROLES = ("sigma_rot",)
-UNITLESS_ROLES = (*QUAT_COLS, *ROT_COLS, *CMD_QUAT)
+UNITLESS_ROLES = (*QUAT_COLS, *ROT_COLS, *CMD_QUAT, "payload")
 ROLES = (*LENGTH_ROLES, *ANGLE_ROLES, *UNITLESS_ROLES, "pose_id")
 #: Most data rows a measurement file may have (a calibration uses tens to thousands).
 MAX_ROWS = 1_000_000
@@ -553,6 +564,7 @@ def _parse(
         cmd_rotation=cmd_rot,
         lines=lines_arr,
         source=source,
+        payload=vals_arr[:, pos_of["payload"]] if "payload" in used else None,
         unused_columns=unused,
         units=units,
         separator=SEPARATOR_NAMES[sep],

@@ -76,12 +76,16 @@ class PointRows:
     sigma : ndarray (l, K)
         σ of each coordinate of each point (m).
     lines : ndarray (l,)
+    payload : ndarray (l,) or None
+        The payload mass (kg, at the tool origin) of each row (a ``payload`` column), for the
+        gravity torques of joint compliance.
     """
 
     q: FloatArray
     points: FloatArray
     sigma: Any = None
     lines: Any = None
+    payload: Any = None
 
     def __post_init__(self) -> None:
         q = _q(self.q, "q")
@@ -99,6 +103,11 @@ class PointRows:
         object.__setattr__(self, "points", P)
         object.__setattr__(self, "sigma", _sigma(self.sigma, P.shape[:2], "sigma", 1e-4))
         object.__setattr__(self, "lines", np.arange(1, len(q) + 1) if self.lines is None else np.asarray(self.lines))
+        if self.payload is not None:
+            pl = np.broadcast_to(np.asarray(self.payload, dtype=float), (len(q),)).astype(float)
+            if not np.all(np.isfinite(pl) & (pl >= 0)):
+                raise KinchainError("expected `payload` masses >= 0 kg")
+            object.__setattr__(self, "payload", pl)
 
     @property
     def k(self) -> int:
@@ -380,9 +389,11 @@ def read_observations(
             if rows["point"]:
                 if K == 0:
                     raise MeasurementError(f"{where}: point rows but no marker columns x1, y1, z1 …")
-                q, P, S, ln = [], [], [], []
+                q, P, S, ln, pay = [], [], [], [], []
                 for lineno, f in rows["point"]:
                     q.append(joints(f, lineno))
+                    if "payload" in col:
+                        pay.append(num(f, col["payload"], lineno, "payload (kg)"))
                     pts, sg = [], []
                     for k in range(1, K + 1):
                         vals = [f[col[f"{c}{k}"]] for c in "xyz"]
@@ -402,7 +413,7 @@ def read_observations(
                     ln.append(lineno)
                 if not errors:
                     parts["points"] = PointRows(q=np.array(q) * jscale, points=np.array(P), sigma=np.array(S),
-                                                lines=np.array(ln))
+                                                lines=np.array(ln), payload=np.array(pay) if pay else None)
             if rows["distance"]:
                 for need in ("pair", "distance"):
                     if need not in col:

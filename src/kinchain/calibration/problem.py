@@ -99,8 +99,13 @@ class Problem:
         with the model's base."""
         assert self.terms is not None
         table = model.replace(inertials=self.dh_rows, gravity=model.base[:3, :3] @ self.g_robot)
-        return [self.terms.features_of(table.gravity_torques(b.configurations(), self.terms.payload))
-                for b in self.blocks]
+        out = []
+        for b in self.blocks:
+            rows = b.payload()  # a payload column (kg at the tool origin), else the option's
+            out.append(self.terms.features_of(
+                table.gravity_torques(b.configurations(), self.terms.payload if rows is None else rows)
+            ))
+        return out
 
     def freeze(self, model: KinematicModel | None, states: list[Any] | None = None) -> None:
         """Hold ∂(feature)/∂ζ at its value at `model` for the evaluations that follow (None:
