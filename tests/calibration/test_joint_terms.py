@@ -237,3 +237,18 @@ def test_marker_rows_read_a_payload_column(tmp_path):
     from kinchain.calibration.blocks import blocks_of, data_subset
 
     np.testing.assert_array_equal(blocks_of(data_subset(obs, [1, 3]))[0].payload(), [0.5, 1.5])
+
+
+def test_compliance_is_a_cross_validated_candidate(ur5):
+    from kinchain.calibration import select_model
+
+    c, _ = _terms_truth(ur5)
+    sim = _identifiable_truth(ur5, 40, 8, compliance=c)
+    cands = [{"level": "full", "prior": 1.0}, {"level": "full", "prior": 1.0, "compliance": True},
+             {"level": "full", "prior": 1.0, "compliance": True, "backlash": True}]
+    sel = select_model(ur5, sim.measurements, candidates=cands, k=4, repeats=1, gravity_model=ur5,
+                       sigma_pos=1e-4, sigma_rot=1e-4)
+    labels = [row["label"] for row in sel.table]
+    assert labels == ["full, prior x1", "full, prior x1, compliance", "full, prior x1, compliance, backlash"]
+    assert sel.choice.get("compliance") is True  # the data deflect: compliance predicts them
+    assert sel.table[1]["cv_pos_rms"] < 0.1 * sel.table[0]["cv_pos_rms"]

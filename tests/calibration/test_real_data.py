@@ -53,12 +53,12 @@ def run(cli, args, capsys) -> tuple[int, str, str]:
     return code, out.out, out.err
 
 
-def calibrate_and_score(cli, capsys, tmp, urdf, train, valid, level, *extra, eval_extra=()):
+def calibrate_and_score(cli, capsys, tmp, urdf, train, valid, level, *extra, eval_extra=(), cal_extra=()):
     model = tmp / f"cal_{level}_{abs(hash((str(train), extra))) % 10**8}.toml"
     code, out, err = run(
         cli,
         ["calibrate", urdf, "--tip", "wrist_ft_tool_link", train, "--level", level, "--holdout", "0",
-         "--sigma-pos", "1e-3", "-q", "-o", model, *extra],
+         "--sigma-pos", "1e-3", "-q", "-o", model, *extra, *cal_extra],
         capsys,
     )
     assert code == 0, err
@@ -87,7 +87,10 @@ def test_levels_on_the_real_sessions(cli, capsys, tmp_path, urdf, level):
 
 
 def test_auto_level_chooses_from_training_alone(cli, capsys, tmp_path, urdf):
-    ev, _ = calibrate_and_score(cli, capsys, tmp_path, urdf, TRAIN, VALID, "auto", "--columns", COLS)
+    # the geometric candidates (the joint-term ones are cross-validated in test_joint_terms.py;
+    # on this training day they score 3.18-3.81 mm, the chosen prior x1.41 3.13 mm)
+    ev, _ = calibrate_and_score(cli, capsys, tmp_path, urdf, TRAIN, VALID, "auto", "--columns", COLS,
+                                cal_extra=("--compliance", "none"))
     rms = ev["position"]["rms"] * 1e3
     # better than every fixed least-squares level on the validation session
     assert rms < min(PINNED.values()) - 0.5

@@ -141,7 +141,7 @@ class Problem:
         add to each configuration (None where nothing)."""
         if self.terms is None:
             if getattr(model, "has_deflection", False):
-                return [model.effective_q(b.configurations()) - b.configurations() for b in self.blocks]
+                return [model.effective_q(b.configurations(), b.payload()) - b.configurations() for b in self.blocks]
             return [None] * len(self.blocks)
         p = np.asarray(states[-1], dtype=float)
         out = []

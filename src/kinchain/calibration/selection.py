@@ -20,7 +20,7 @@ from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel, as_model
 
-__all__ = ["DEFAULT_CANDIDATES", "Selection", "cross_validate", "select_model"]
+__all__ = ["DEFAULT_CANDIDATES", "JOINT_TERM_CANDIDATES", "Selection", "cross_validate", "select_model"]
 
 #: Candidates tried by ``level="auto"`` (keywords of `calibrate`): the three levels by least
 #: squares, the full model with parameter selection (t < 2), and the full model with the
@@ -33,6 +33,13 @@ DEFAULT_CANDIDATES: tuple[dict[str, Any], ...] = (
     *({"level": "full", "prior": round(2.0 ** (k / 2), 3)} for k in range(-2, 5)),
 )
 
+#: Candidates added where the robot has inertials (`kinchain.calibration.joints`): joint
+#: compliance with the prior at three strengths, and compliance with backlash.
+JOINT_TERM_CANDIDATES: tuple[dict[str, Any], ...] = (
+    *({"level": "full", "prior": f, "compliance": True} for f in (1.0, 2.0, 4.0)),
+    {"level": "full", "prior": 2.0, "compliance": True, "backlash": True},
+)
+
 
 def _label(c: dict[str, Any]) -> str:
     out = c["level"]
@@ -41,6 +48,10 @@ def _label(c: dict[str, Any]) -> str:
         out += f", prior x{pr:g}" if isinstance(pr, (int, float)) else f", prior {pr}"
     if c.get("select") is not None:
         out += f", select t<{c['select']:g}"
+    if c.get("compliance") not in (None, False):
+        out += ", compliance"
+    if c.get("backlash") not in (None, False):
+        out += ", backlash"
     return out
 
 
@@ -130,9 +141,11 @@ def cross_validate(
             left = left.position_only()
         blocks = blocks_of(left, options.get("sigma_pos"), options.get("sigma_rot"))
         states = states_for(res, blocks)
-        for b, st in zip(blocks, states, strict=True):
+        for b, st in zip(blocks, states, strict=False):  # (states ends with the joint terms')
             if isinstance(b, PointBlock):
-                sq_p.append(b.marker_errors(res.model, st) ** 2)
+                q = b.configurations()
+                dq = res.model.effective_q(q, b.payload()) - q if res.model.has_deflection else None
+                sq_p.append(b.marker_errors(res.model, st, dq) ** 2)
                 continue
             ev = Problem(nominal, [b]).evaluate(res.model, [st], jacobian=False).evals[0]
             sq_p.append(ev.pos**2)
@@ -190,7 +203,8 @@ def select_model(
 
     nominal = as_model(robot) if not isinstance(robot, KinematicModel) else robot
     options = {
-        key: v for key, v in options.items() if key not in ("level", "prior", "select", "holdout", "callback")
+        key: v for key, v in options.items()
+        if key not in ("level", "prior", "select", "holdout", "callback", "compliance", "backlash", "sigma_from_fit")
     }
     k = min(int(k), data_rows(meas))
     if k < 3:
@@ -245,6 +259,8 @@ def choose(
     best = min(table, key=lambda row: row["cv_pos_rms"])
     if not np.isfinite(best["cv_pos_rms"]):
         raise KinchainError(f"{source}: no candidate model could be cross-validated: {'; '.join(notes)}")
-    choice = {key: best[key] for key in ("level", "prior", "select") if best.get(key) is not None}
+    choice = {
+        key: best[key] for key in ("level", "prior", "select", "compliance", "backlash") if best.get(key) is not None
+    }
     choice.setdefault("level", "full")
     return Selection(table=table, choice=choice, k=k, repeats=repeats, notes=notes)

@@ -329,20 +329,23 @@ def run(args: argparse.Namespace) -> int:
     if args.level == "auto":
         import time
 
-        from kinchain.calibration.selection import DEFAULT_CANDIDATES, select_model
+        from kinchain.calibration.selection import DEFAULT_CANDIDATES, JOINT_TERM_CANDIDATES, select_model
 
+        candidates = DEFAULT_CANDIDATES + (JOINT_TERM_CANDIDATES if compliance is not None else ())
         t0, done = time.monotonic(), [0]
 
         def cv_progress(row: dict[str, Any]) -> None:
             done[0] += 1
             if not args.quiet:
-                k, n = done[0], len(DEFAULT_CANDIDATES)
+                k, n = done[0], len(candidates)
                 left = (time.monotonic() - t0) / k * (n - k)
                 print(f"kinchain: cross-validated {k} of {n}: {row['label']}: position RMS "
                       f"{row['cv_pos_rms'] * 1e3:.4f} mm (about {left:.0f} s left)", file=sys.stderr)
 
-        sel = select_model(nominal, fit, progress=cv_progress, **common)
-        res = calibrate(nominal, fit, holdout=holdout, callback=progress, **{**common, **sel.choice})
+        sel = select_model(nominal, fit, progress=cv_progress, candidates=candidates, **common)
+        # the chosen candidate says whether compliance and backlash are in the model
+        final = {**common, "compliance": None, "backlash": None, **sel.choice}
+        res = calibrate(nominal, fit, holdout=holdout, callback=progress, **final)
         res = replace(res, cross_validation=sel)
     else:
         res = calibrate(
@@ -450,8 +453,11 @@ def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: boo
     back = None if back == "none" else True if back == "all" else back
     if back is not None and not has_mass:
         raise KinchainError(f"--backlash needs the robot's inertials; {args.robot} has none")
-    if args.level == "auto" and (comp is not None or back is not None):
-        raise KinchainError("--level auto chooses among geometric models; give --compliance none (or a level)")
+    if args.level == "auto":
+        if back is not None or comp not in (None, True):
+            raise KinchainError("--level auto chooses whether to model compliance and backlash; give neither option")
+        # the joint-term candidates join the choice where the robot has the masses for them
+        comp = True if has_mass and args.compliance != "none" else None
     from_fit = False
     if prior is not None and args.sigma_pos is None and args.sigma_rot is None:
         # no noise given: is it in the table? (σ columns; a pose table's σ columns are read)
