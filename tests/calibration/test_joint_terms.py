@@ -252,3 +252,36 @@ def test_compliance_is_a_cross_validated_candidate(ur5):
     assert labels == ["full, prior x1", "full, prior x1, compliance", "full, prior x1, compliance, backlash"]
     assert sel.choice.get("compliance") is True  # the data deflect: compliance predicts them
     assert sel.table[1]["cv_pos_rms"] < 0.1 * sel.table[0]["cv_pos_rms"]
+
+
+def test_measured_torques_replace_the_gravity_model(ur5, tmp_path):
+    from kinchain.calibration import Measurements, read_measurements, write_measurements
+    from kinchain.kinematics.deflection import deflection
+
+    c, _ = _terms_truth(ur5)
+    sim = _identifiable_truth(ur5, 60, 9, compliance=c)
+    true, m = sim.true_model, sim.measurements
+    # motor torques: gravity plus what the model does not know (a held cable, friction)
+    tau = true.gravity_torques(m.q) + np.random.default_rng(4).normal(0.0, 5.0, m.q.shape)
+    T = true.fk(m.q + deflection(tau, true.compliance, np.zeros(ur5.dof)))
+    data = Measurements(q=m.q, position=T[:, :3, 3], rotation=T[:, :3, :3], torque=tau)
+    res = calibrate(ur5, data, compliance=[2, 3, 4])
+    est = dict(zip(res.joint_terms.names, res.joint_terms.values, strict=True))
+    for j in (1, 2, 3):
+        assert est[f"compliance{j + 1}"] == pytest.approx(c[j], abs=1e-10)
+    # evaluate on the same rows uses them too
+    from kinchain.calibration import evaluate
+
+    assert evaluate(res.model, data).position["rms"] < 1e-9
+    # tau_<joint> columns of a file are read as measured torques
+    path = tmp_path / "m.csv"
+    write_measurements(path, data)
+    lines = path.read_text().splitlines()
+    head = next(i for i, t in enumerate(lines) if t and not t.startswith("#"))
+    rows = iter(tau.tolist())
+    extra = ",".join(f"tau_{j}" for j in ur5.joint_names)
+    lines = [*lines[:head], f"{lines[head]},{extra}",
+             *(f"{t}," + ",".join(repr(x) for x in next(rows)) if t and not t.startswith("#") else t
+               for t in lines[head + 1:])]
+    path.write_text("\n".join(lines) + "\n")
+    np.testing.assert_array_equal(read_measurements(path, ur5).torque, tau)

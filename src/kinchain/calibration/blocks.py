@@ -160,6 +160,11 @@ class Block:
         column), for the gravity torques of the joint terms; None: the calibration's own."""
         return None
 
+    def torque(self) -> FloatArray | None:
+        """Measured joint torques (m, n) of the configurations, where the rows give them
+        (``tau_<joint>`` columns): the joint terms use them in place of the gravity model."""
+        return None
+
 
 class _RowsBlock(Block):
     """A block over one observation type's rows (`kinchain.calibration.observations`), one
@@ -238,6 +243,9 @@ class PoseBlock(Block):
 
     def payload(self) -> FloatArray | None:
         return None if self.meas.payload is None else np.asarray(self.meas.payload)
+
+    def torque(self) -> FloatArray | None:
+        return None if self.meas.torque is None else np.asarray(self.meas.torque)
 
 
 class PointBlock(_RowsBlock):

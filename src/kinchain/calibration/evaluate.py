@@ -183,7 +183,7 @@ def evaluate(
 
         km = reg_frames(km, meas, base=True, tool=register == "base+tool").model
     # a calibrated table with compliance or backlash: the links follow the deflected joints
-    T = km.fk(km.effective_q(meas.q, meas.payload))
+    T = km.fk(km.effective_q(meas.q, meas.payload, meas.torque))
     if km.has_deflection:
         notes.append("joint compliance/backlash of the model applied (gravity torques of its inertials)")
     dp = meas.position - T[:, :3, 3]

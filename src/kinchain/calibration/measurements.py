@@ -90,6 +90,9 @@ class Measurements:
     payload : ndarray (l,) or None
         The payload mass (kg, at the tool origin) of each row, for the gravity torques of joint
         compliance (a ``payload`` column).
+    torque : ndarray (l, n) or None
+        Measured joint torques (N m, N; columns ``tau_<joint>`` for every joint), which joint
+        compliance and backlash then use in place of the gravity model.
     unused_columns : tuple of str
         Columns of the file that nothing was read from (listed in reports).
     units : dict
@@ -109,6 +112,7 @@ class Measurements:
     lines: Any = None
     source: str = "<memory>"
     payload: Any = None
+    torque: Any = None
     unused_columns: tuple[str, ...] = ()
     units: dict[str, str] = field(default_factory=dict)
     separator: str = ""
@@ -137,6 +141,11 @@ class Measurements:
                 object.__setattr__(self, key, v)
         lines = np.arange(1, l + 1) if self.lines is None else np.asarray(self.lines, dtype=int)
         object.__setattr__(self, "lines", lines)
+        if self.torque is not None:
+            tq = check_array(self.torque, "torque", (q.shape[1],))
+            if tq.shape != q.shape:
+                raise KinchainError(f"expected `torque` with shape {q.shape}, got {tq.shape}")
+            object.__setattr__(self, "torque", tq)
         if self.payload is not None:
             pl = np.broadcast_to(check_array(self.payload, "payload", ()), (l,)).astype(float)
             if np.any(pl < 0):
@@ -186,6 +195,7 @@ class Measurements:
             lines=self.lines[idx],
             source=self.source,
             payload=pick(self.payload),
+            torque=pick(self.torque),
             unused_columns=self.unused_columns,
             units=self.units,
             separator=self.separator,
@@ -202,6 +212,7 @@ class Measurements:
             lines=self.lines,
             source=self.source,
             payload=self.payload,
+            torque=self.torque,
             unused_columns=self.unused_columns,
             units=self.units,
             separator=self.separator,
@@ -427,6 +438,14 @@ def _parse(
     for role in ROLES:
         if role not in used and role in header and header.index(role) not in mapped_cols:
             used[role] = (header.index(role), None)
+    # measured joint torques: tau_<joint> for every joint, or none
+    tau_cols = [f"tau_{j}" for j in jnames]
+    have = [c for c in tau_cols if c in header]
+    if have and len(have) != len(tau_cols):
+        missing = [c for c in tau_cols if c not in header]
+        raise MeasurementError(f"{where}: measured torques need a column for every joint; missing {missing}")
+    for tc in have:
+        used[tc] = (header.index(tc), None)
     _check_roles(used, where)
     taken = {c for c, _ in used.values()}
     unused = tuple(h for i, h in enumerate(header) if i not in taken)
@@ -565,6 +584,7 @@ def _parse(
         lines=lines_arr,
         source=source,
         payload=vals_arr[:, pos_of["payload"]] if "payload" in used else None,
+        torque=take(tau_cols) if have else None,
         unused_columns=unused,
         units=units,
         separator=SEPARATOR_NAMES[sep],

@@ -101,6 +101,10 @@ class Problem:
         table = model.replace(inertials=self.dh_rows, gravity=model.base[:3, :3] @ self.g_robot)
         out = []
         for b in self.blocks:
+            measured = b.torque()  # measured torques (constant: no change with the geometry)
+            if measured is not None:
+                out.append(self.terms.features_of(measured))
+                continue
             rows = b.payload()  # a payload column (kg at the tool origin), else the option's
             out.append(self.terms.features_of(
                 table.gravity_torques(b.configurations(), self.terms.payload if rows is None else rows)
@@ -141,7 +145,8 @@ class Problem:
         add to each configuration (None where nothing)."""
         if self.terms is None:
             if getattr(model, "has_deflection", False):
-                return [model.effective_q(b.configurations(), b.payload()) - b.configurations() for b in self.blocks]
+                return [model.effective_q(b.configurations(), b.payload(), b.torque()) - b.configurations()
+                        for b in self.blocks]
             return [None] * len(self.blocks)
         p = np.asarray(states[-1], dtype=float)
         out = []

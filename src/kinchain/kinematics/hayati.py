@@ -269,9 +269,10 @@ class HayatiRobot:
             raise KinchainError(f"{self.name!r} carries no inertials, which gravity torques need")
         return self.to_chain().gravity_torques(q, gravity=self.gravity, payload=payload)
 
-    def effective_q(self, q: Any, payload: Any = None) -> FloatArray:
+    def effective_q(self, q: Any, payload: Any = None, torque: Any = None) -> FloatArray:
         """The joint values the links follow: ``q + c τ(q) + b tanh(τ(q)/τ₀)`` (q itself without
-        compliance and backlash); τ at the encoder values q, with an optional payload."""
+        compliance and backlash); τ the gravity torques at the encoder values q, with an
+        optional payload, or the measured joint torques `torque` (..., n) where given."""
         from kinchain.kinematics.deflection import deflection
 
         q = np.asarray(q, dtype=float)
@@ -280,7 +281,8 @@ class HayatiRobot:
         zero = np.zeros(self.dof)
         c = zero if self.compliance is None else self.compliance
         b = zero if self.backlash is None else self.backlash
-        return q + deflection(self.gravity_torques(q, payload), c, b, self.torque_smoothing)
+        tau = self.gravity_torques(q, payload) if torque is None else np.asarray(torque, dtype=float)
+        return q + deflection(tau, c, b, self.torque_smoothing)
 
     def to_robot(self) -> DHRobot | Chain:
         """A `DHRobot` when every β is 0, otherwise the exact PoE `Chain`."""
