@@ -28,6 +28,8 @@ class Problem:
 
     def __init__(self, model: KinematicModel, blocks: list[Block], terms: JointTerms | None = None):
         self.blocks = blocks
+        #: the model the problem was built on (the nominal: the masses' frames, gravity)
+        self.nominal = model
         self.model_names = model.param_names()
         self.N = len(self.model_names)
         extra: list[str] = []

@@ -1031,7 +1031,7 @@ def _unit_subset(problem: Problem, units: Any, model: KinematicModel, states: li
         start += b.n_units
     if problem.terms is not None:
         sub_states.append(states[-1])
-    return Problem(model, subs, problem.terms).evaluate(model, sub_states, jacobian=False)
+    return Problem(problem.nominal, subs, problem.terms).evaluate(model, sub_states, jacobian=False)
 
 
 def _is_angle(name: str) -> bool:

@@ -306,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
 
+    default_model = args.level is None
     prior, compliance, backlash, sigma_from_fit = _default_model(args, nominal, fit, is_obs)
     if args.level is None:
         args.level = "full"
@@ -357,6 +358,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         sp = float(np.median(fit.sigma_pos)) if fit.sigma_pos is not None else (args.sigma_pos or DEFAULT_SIGMA_POS)
         sr = float(np.median(fit.sigma_rot)) if fit.sigma_rot is not None else (args.sigma_rot or DEFAULT_SIGMA_ROT)
+    # the noise the fit used (σ × the scale where no noise was stated and the residual set it)
+    sp = sp * res.noise_scale
+    sr = None if sr is None else sr * res.noise_scale
     text = text_report(
         res,
         source=args.measurements,
@@ -366,6 +370,13 @@ def run(args: argparse.Namespace) -> int:
         unused=getattr(data, "unused_columns", ()),
         units=getattr(data, "units", None),
     )
+    if default_model:
+        terms = "" if res.joint_terms is None else f", joint compliance on {', '.join(res.joint_terms.names)}"
+        text += (
+            f"\nmodel: the default (no --level): the full geometry with the default prior x{prior:g}{terms}; "
+            "of every model tried on real sessions it predicted another day best (docs/calibration.md, "
+            "\"Beyond geometry\"); --level chooses another\n"
+        )
     if res.loo_pos_rms is not None:
         text += (f"expected error on rows not fitted (closed-form leave-one-out over the {data_rows(fit)} rows): "
                  f"{res.loo_pos_rms * 1e3:.4f} mm RMS\n")
