@@ -248,3 +248,14 @@ def test_evaluate_says_when_the_frame_or_the_units_look_wrong():
     assert not any("--register" in n for n in evaluate(sim.nominal, far, register="base").notes)
     with pytest.raises(Exception, match="--length-unit mm"):
         evaluate(sim.nominal, Measurements(q=m.q, position=m.position * 1000.0))
+
+
+def test_marker_tables_name_a_missing_joint_column(tmp_path):
+    from kinchain.calibration import read_observations
+
+    robot = simulate(generic_6r(), 1, seed=1).nominal
+    names = list(robot.joint_names)
+    f = tmp_path / "m.csv"
+    f.write_text(",".join([*names[:-1], "x1", "y1", "z1", "x2", "y2", "z2"]) + "\n" + ",".join(["0"] * 11) + "\n")
+    with pytest.raises(Exception, match=rf"missing joint column\(s\) \['{names[-1]}'\]"):
+        read_observations(f, robot)

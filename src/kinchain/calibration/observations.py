@@ -323,6 +323,13 @@ def read_observations(
             qnames = [f"q{k}" for k in range(1, len(names) + 1)]
             jn = names if all(n in col for n in names) else qnames if all(n in col for n in qnames) else None
             if jn is None:
+                # the pose reader's message: which joint columns are missing, or a close name
+                from kinchain._table import TableError, joint_columns
+
+                try:
+                    joint_columns(list(col), names, where)
+                except TableError as exc:
+                    raise MeasurementError(str(exc)) from None
                 raise MeasurementError(f"{where}: no joint columns; expected q1..q{len(names)} or {', '.join(names)}")
             jcols = [col[n] for n in jn]
             # A column's own unit (`columns` ROLE=COLUMN:UNIT) wins over the file's units, as in
