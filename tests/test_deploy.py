@@ -182,3 +182,29 @@ def test_cli_errors(argv, match, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert match in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_compensate_pairs_a_calibrated_table_with_its_urdf(tmp_path, capsys):
+    """A calibrated description (its own frames) and the URDF nominal with its own --nominal-tip."""
+    from kc_helpers import example_robots_dir
+
+    d = example_robots_dir()
+    if d is None:
+        pytest.skip("example-robot-data missing")
+    urdf = d / "ur_description/urdf/ur5_robot.urdf"
+    nominal = kinchain.load(urdf, base="base_link", tip="ee_link")
+    true, _ = perturb(nominal, length_dev=2e-4, angle_dev=1e-3, offset_dev=1e-3, seed=4)  # (small: every row reachable)
+    cal = tmp_path / "cal.toml"
+    save_description(true, cal)
+    q = random_configurations(as_model(nominal), 5, np.random.default_rng(1), margin=0.1)
+    cmds = tmp_path / "cmds.csv"
+    cmds.write_text(",".join(nominal.joint_names) + "\n" + "\n".join(",".join(repr(float(v)) for v in r) for r in q)
+                    + "\n")
+    out = tmp_path / "corr.csv"
+    code = main(["compensate", str(cal), str(cmds), "--nominal", str(urdf), "--nominal-base", "base_link",
+                 "--nominal-tip", "ee_link", "-o", str(out)])
+    assert code == 0, capsys.readouterr().err
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    T = as_model(kinchain.load_description(cal, as_model=True)).fk(rows[:, : nominal.dof])
+    np.testing.assert_allclose(T, nominal.fk(q), atol=1e-8)
+    assert main(["compensate", str(cal), str(cmds), "--nominal-tip", "ee_link"]) == 2

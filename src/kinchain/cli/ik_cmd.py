@@ -97,8 +97,12 @@ def register(sub: Any) -> None:
     c.add_argument("--nominal", metavar="NOMINAL", help="the model the commands were planned with")
     c.add_argument("--poses", action="store_true",
                    help="CSV holds target poses (x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z) instead of commands")
-    c.add_argument("--base", help="base link of CALIBRATED and NOMINAL (URDF)")
-    c.add_argument("--tip", help="tip link of CALIBRATED and NOMINAL (URDF)")
+    c.add_argument("--base", help="base link of CALIBRATED and NOMINAL (URDF; --nominal-base for NOMINAL alone)")
+    c.add_argument("--tip", help="tip link of CALIBRATED and NOMINAL (URDF; --nominal-tip for NOMINAL alone)")
+    c.add_argument("--nominal-base", metavar="LINK",
+                   help="base link of NOMINAL when it differs from CALIBRATED's (a calibrated description "
+                   "paired with its URDF)")
+    c.add_argument("--nominal-tip", metavar="LINK", help="tip link of NOMINAL when it differs from CALIBRATED's")
     c.add_argument("-o", "--out", metavar="CSV", help="output file (default: stdout)")
     c.add_argument("--degrees", action="store_true",
                    help="revolute joint values in degrees, in the commands and in the output")
@@ -374,7 +378,11 @@ def run_compensate(args: argparse.Namespace) -> int:
         if len(vals_p) not in (1, 4):
             raise KinchainError(f"--payload expects MASS or MASS,CX,CY,CZ, got {args.payload!r}")
         opts["payload"] = vals_p[0] if len(vals_p) == 1 else vals_p
-    nom = None if args.nominal is None else load(args.nominal, base=args.base, tip=args.tip)
+    nb = args.nominal_base if args.nominal_base is not None else args.base
+    nt = args.nominal_tip if args.nominal_tip is not None else args.tip
+    if args.nominal is None and (args.nominal_base or args.nominal_tip):
+        raise KinchainError("--nominal-base/--nominal-tip go with --nominal")
+    nom = None if args.nominal is None else load(args.nominal, base=nb, tip=nt)
     if nom is not None and nom.dof != cal.dof:
         raise KinchainError(
             f"{args.nominal}: has {nom.dof} joint coordinates, {args.calibrated} has {cal.dof}"
