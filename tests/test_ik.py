@@ -164,3 +164,13 @@ def test_wrapping_at_half_turn_limits():
     r = c.ik(c.fk(q), q0=np.array([-3.0, -1.0, 1.2, -0.3, 0.5, 3.0]), seeds=1)
     assert r.success
     np.testing.assert_allclose(r.q, q, atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [lambda: kinchain.load_model("puma560"), lambda: "ur5", lambda: None,
+                                 lambda: kinchain.Chain])
+def test_a_chain_is_required(bad):
+    # kinematics.ik checks the Chain by its interface (it sits below kinematics.chain)
+    with pytest.raises(kinchain.KinchainError, match="expected `chain` to be a Chain"):
+        solve_ik(bad(), np.eye(4))
+    with pytest.raises(kinchain.KinchainError, match="expected `chain` to be a Chain"):
+        seed_range(bad())
