@@ -214,3 +214,13 @@ def test_numpy_backend_warns_about_nothing():
         r = chain.ik(T, backend="numpy")
         chain.ik(T[:, :3, 3], backend="numpy", frame=chain.frame_names[4])
     assert r.success.all()
+
+
+@pytest.mark.parametrize("bad", [lambda: kinchain.load_model("puma560"), lambda: "ur5", lambda: None,
+                                 lambda: kinchain.Chain])
+def test_a_chain_is_required(bad):
+    # kinematics.ik checks the Chain by its interface (it sits below kinematics.chain)
+    with pytest.raises(kinchain.KinchainError, match="expected `chain` to be a Chain"):
+        solve_ik(bad(), np.eye(4))
+    with pytest.raises(kinchain.KinchainError, match="expected `chain` to be a Chain"):
+        seed_range(bad())
