@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.calibration.identifiability import whitening
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel
 from kinchain.calibration.observations import (
@@ -199,13 +200,6 @@ class PoseBlock(Block):
         self.sr = meas.sigma_rot if meas.sigma_rot is not None else np.full(l, sigma_rot or DEFAULT_SIGMA_ROT)
         self._T = meas.poses
 
-    def whitening(self) -> FloatArray:
-        """Per-pose, per-component factors 1/σ, (l, r)."""
-        sp = 1.0 / self.sp
-        if self.r == 3:
-            return np.repeat(sp[:, None], 3, axis=1)
-        return np.concatenate([np.repeat(1.0 / self.sr[:, None], 3, axis=1), np.repeat(sp[:, None], 3, axis=1)], axis=1)
-
     def evaluate(self, model: KinematicModel, state: Any = None, jacobian: bool = True, dq: Any = None) -> BlockEval:
         m = self.meas
         q = m.q if dq is None else m.q + dq
@@ -217,7 +211,7 @@ class PoseBlock(Block):
             A = Phi.reshape(-1, Phi.shape[-1])
         return BlockEval(
             e=e.reshape(-1),
-            w=self.whitening().reshape(-1),
+            w=whitening(self.r, self.sp, self.sr).reshape(-1),
             A=A,
             group=np.repeat(np.arange(m.n_poses), self.r),
             pos=np.linalg.norm(e[:, -3:], axis=1),

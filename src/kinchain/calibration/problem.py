@@ -205,7 +205,7 @@ class Problem:
         """`ErrorStats` over every unit (position error norms; rotations where all are poses)."""
         pos = np.concatenate([ev.pos for ev in stack.evals])
         rots = [ev.rot for ev in stack.evals]
-        return error_stats_of(pos, None if any(r is None for r in rots) else np.concatenate(rots))  # type: ignore[arg-type]
+        return ErrorStats.of(pos, None if any(r is None for r in rots) else np.concatenate(rots))  # type: ignore[arg-type]
 
     def errors_by_kind(self, stack: _Stack) -> dict[str, float]:
         return {b.kind: float(np.sqrt(np.mean(ev.pos**2))) for b, ev in zip(self.blocks, stack.evals, strict=True)}
@@ -224,15 +224,6 @@ class _Stack:
         """‖whitened residual‖ of each unit."""
         ew = self.e * self.w
         return np.sqrt(np.bincount(self.group, weights=ew * ew, minlength=len(self.dims)))
-
-
-def error_stats_of(dp: FloatArray, dr: FloatArray | None) -> ErrorStats:
-    def s(x: FloatArray) -> tuple[float, float, float]:
-        return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
-
-    if dr is None:
-        return ErrorStats(len(dp), *s(dp))
-    return ErrorStats(len(dp), *s(dp), *s(dr))
 
 
 def states_for(res: Any, blocks: list[Block]) -> list[Any]:

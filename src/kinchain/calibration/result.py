@@ -32,6 +32,15 @@ class ErrorStats:
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
+    @classmethod
+    def of(cls, dp: FloatArray, dr: FloatArray | None = None) -> ErrorStats:
+        """The statistics of position error norms `dp` (m) and rotation errors `dr` (rad)."""
+
+        def s(x: FloatArray) -> tuple[float, float, float]:
+            return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
+
+        return cls(len(dp), *s(dp)) if dr is None else cls(len(dp), *s(dp), *s(dr))
+
 
 def pose_errors(model: KinematicModel, meas: Measurements) -> tuple[FloatArray, FloatArray | None]:
     """Per-pose position error norms (m) and rotation error angles (rad, None for r = 3)."""
@@ -45,14 +54,7 @@ def pose_errors(model: KinematicModel, meas: Measurements) -> tuple[FloatArray, 
 
 def error_stats(model: KinematicModel, meas: Measurements) -> ErrorStats:
     """`ErrorStats` of `model` against `meas`."""
-    dp, dr = pose_errors(model, meas)
-
-    def s(x: FloatArray) -> tuple[float, float, float]:
-        return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
-
-    if dr is None:
-        return ErrorStats(len(dp), *s(dp))
-    return ErrorStats(len(dp), *s(dp), *s(dr))
+    return ErrorStats.of(*pose_errors(model, meas))
 
 
 @dataclass(frozen=True)
