@@ -7,7 +7,7 @@ import pytest
 from calib_robots import ur_like
 
 from kinchain.calibration import MeasurementError, read_measurements, simulate, write_measurements
-from kinchain.calibration.measurements import parse_measurements, read_configurations
+from kinchain.calibration.tables import parse_measurements, read_configurations
 
 HEAD = "q1,q2,x,y,z,qw,qx,qy,qz\n"
 
@@ -108,7 +108,7 @@ def test_read_configurations(tmp_path):
 
 
 def test_unreadable_files_name_the_file(tmp_path):
-    from kinchain.calibration.measurements import read_measurements
+    from kinchain.calibration.tables import read_measurements
 
     bad = tmp_path / "latin1.csv"
     bad.write_bytes(b"q1,q2\n0.1,\xe90.2\n")

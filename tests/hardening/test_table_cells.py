@@ -13,7 +13,7 @@ import pytest
 from kinchain import KinchainError
 from kinchain._table import cell, is_number, number_error, parse_float
 from kinchain._validation import MAX_MESSAGE_CHARS, safe_text
-from kinchain.calibration.measurements import read_configurations, read_measurements
+from kinchain.calibration.tables import read_configurations, read_measurements
 from kinchain.cli import main
 from kinchain.cli.fk_cmd import CHUNK_ROWS
 

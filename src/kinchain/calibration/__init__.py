@@ -23,7 +23,6 @@ from kinchain.calibration.identifiability import (
 from kinchain.calibration.measurements import (
     MeasurementError,
     Measurements,
-    read_measurements,
     write_measurements,
 )
 from kinchain.calibration.model import KinematicModel, as_model
@@ -34,7 +33,6 @@ from kinchain.calibration.observations import (
     PlaneRows,
     PointRows,
     frames_from_points,
-    read_observations,
 )
 from kinchain.calibration.planning import PosePlan, plan_observations, plan_poses
 from kinchain.calibration.prediction import predicted_error
@@ -46,6 +44,13 @@ from kinchain.calibration.result import CalibrationResult, ErrorStats, GeneralRe
 from kinchain.calibration.selection import Selection, cross_validate, select_model
 from kinchain.calibration.simulate import Simulation, perturb, random_configurations, simulate
 from kinchain.calibration.solver import LEVELS, calibrate
+from kinchain.calibration.tables import (
+    parse_table,
+    read_configurations,
+    read_measurements,
+    read_observations,
+    read_table,
+)
 
 __all__ = [
     "DEFAULT_PRIOR",
@@ -86,6 +91,7 @@ __all__ = [
     "frames_from_points",
     "identifiability",
     "observability_indices",
+    "parse_table",
     "perturb",
     "plan_observations",
     "plan_poses",
@@ -93,8 +99,10 @@ __all__ = [
     "pose_errors",
     "predicted_error",
     "random_configurations",
+    "read_configurations",
     "read_measurements",
     "read_observations",
+    "read_table",
     "register",
     "select_model",
     "simulate",

@@ -28,8 +28,6 @@ the tool rather than at the tool origin):
 
 from __future__ import annotations
 
-import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,8 +43,6 @@ __all__ = [
     "PlaneRows",
     "PointRows",
     "frames_from_points",
-    "is_observation_table",
-    "read_observations",
 ]
 
 
@@ -210,6 +206,11 @@ class Observations:
     planes: PlaneRows | None = None
     fixed: FixedPointRows | None = None
     source: str = "<memory>"
+    #: Columns of the file that nothing was read from, the unit each column was read in, and
+    #: the separator found (as `Measurements` has them; set by the table reader).
+    unused_columns: tuple[str, ...] = ()
+    units: dict[str, str] = field(default_factory=dict)
+    separator: str = ""
 
     def __post_init__(self) -> None:
         parts = [p for p in (self.points, self.distances, self.planes, self.fixed) if p is not None]
@@ -250,224 +251,6 @@ class Observations:
         if self.fixed is not None:
             n += 3 * len(self.fixed.group)
         return n
-
-
-# ------------------------------------------------------------------------------ reading
-_MARKER = re.compile(r"^([xyz])([0-9]+)$")
-_MARKER_SIGMA = re.compile(r"^sigma_pos([0-9]+)$")
-TYPES = ("point", "distance", "plane", "fixed")
-
-
-def is_observation_table(header: list[str], mapping: Mapping[str, Any]) -> bool:
-    """True when a table needs `read_observations`: a ``type`` column, or several markers
-    (``x1..`` and ``x2..``) and no single ``x, y, z`` (given or mapped)."""
-    if "type" in header or "type" in mapping:
-        return True
-    if any(r in mapping for r in ("x", "y", "z")) or all(c in header for c in ("x", "y", "z")):
-        return False
-    ks = {int(m.group(2)) for h in [*header, *mapping] if (m := _MARKER.match(h))}
-    return len(ks) >= 2
-
-
-def read_observations(
-    path: str,
-    robot: Any,
-    *,
-    columns: str | Mapping[str, str] | None = None,
-    length_unit: str = "m",
-    angle_unit: str = "rad",
-    planes: Mapping[str, tuple[Any, float]] | None = None,
-    sigma: float = 1e-4,
-    unknown_scale: bool = False,
-    joint_length_unit: str = "m",
-) -> Observations:
-    """Read a table of observations of every type (docs/calibration.md, "More ways to measure").
-
-    Columns: the joints (names or ``q1..qn``); ``type`` (``point``, the default, ``distance``,
-    ``plane``, ``fixed``); marker points ``x1, y1, z1 … xK, yK, zK`` (or ``x, y, z`` for one)
-    with optional ``sigma_pos`` or ``sigma_pos1 …``, an empty field for a marker not seen;
-    ``pair`` and ``distance`` for distance rows (the two rows of a pair are its two
-    configurations); ``plane`` (an id) for plane contacts; ``group`` (an id) for fixed-point
-    rows. `planes` gives known planes ``id -> (n, c)`` (``nᵀ p = c`` in the measurement frame,
-    file units); the others are estimated. Units (`joint_length_unit` for prismatic joints) and
-    the column map as `read_measurements`.
-    """
-    from kinchain._table import open_table, parse_float, read_header, split_fields, table_lines
-    from kinchain.calibration.measurements import (
-        ANGLE_UNITS,
-        LENGTH_UNITS,
-        MeasurementError,
-        _as_measurement_error,
-        parse_column_map,
-    )
-
-    if length_unit not in LENGTH_UNITS or angle_unit not in ANGLE_UNITS or joint_length_unit not in LENGTH_UNITS:
-        raise KinchainError(f"unknown unit {length_unit!r}, {angle_unit!r} or {joint_length_unit!r}")
-    lf, af, jlf = LENGTH_UNITS[length_unit], ANGLE_UNITS[angle_unit], LENGTH_UNITS[joint_length_unit]
-    mapping = parse_column_map(columns)
-    with _as_measurement_error():
-        fh = open_table(path)
-        try:
-            lines = table_lines(fh, path)
-            hl, sep, header = read_header(lines, path, "no header line")
-            where = f"{path}: line {hl} (header)"
-            col: dict[str, int] = {}
-            for role, (c, _u) in mapping.items():
-                if c not in header:
-                    raise MeasurementError(f"{where}: `columns` names column {c!r}, which is not in the file")
-                col[role] = header.index(c)
-            for i, h in enumerate(header):
-                if i not in col.values():
-                    col.setdefault(h, i)
-            names = list(robot.joint_names)
-            qnames = [f"q{k}" for k in range(1, len(names) + 1)]
-            jn = names if all(n in col for n in names) else qnames if all(n in col for n in qnames) else None
-            if jn is None:
-                # the pose reader's message: which joint columns are missing, or a close name
-                from kinchain._table import TableError, joint_columns
-
-                try:
-                    joint_columns(list(col), names, where)
-                except TableError as exc:
-                    raise MeasurementError(str(exc)) from None
-                raise MeasurementError(f"{where}: no joint columns; expected q1..q{len(names)} or {', '.join(names)}")
-            jcols = [col[n] for n in jn]
-            # A column's own unit (`columns` ROLE=COLUMN:UNIT) wins over the file's units, as in
-            # `read_measurements`.
-            unit_of: dict[str, float] = {}
-            for role, (_c, u) in mapping.items():
-                if u is None:
-                    continue
-                length_role = role in jn and robot.joint_types[jn.index(role)] == "prismatic"
-                length_role = length_role or bool(_MARKER.match(role) or _MARKER_SIGMA.match(role)) or role in (
-                    "x", "y", "z", "sigma_pos", "distance",
-                )
-                table = LENGTH_UNITS if length_role else ANGLE_UNITS if role in jn else None
-                if table is None:
-                    raise MeasurementError(f"{where}: {role} has no unit (got :{u})")
-                if u not in table:
-                    kind = "length" if table is LENGTH_UNITS else "angle"
-                    raise MeasurementError(f"{where}: {role} is a {kind}; {u!r} is not a {kind} unit")
-                unit_of[role] = table[u]
-                if role in ("x", "y", "z", "sigma_pos"):
-                    unit_of[role + "1"] = table[u]  # a single marker is read as marker 1
-
-            def lf_(role: str) -> float:
-                return unit_of.get(role, lf)
-
-            jscale = np.array(
-                [unit_of.get(n, jlf if t == "prismatic" else af) for n, t in zip(jn, robot.joint_types, strict=True)]
-            )
-            if "x" in col and "x1" not in col:
-                for c in "xyz":
-                    col[f"{c}1"] = col[c]
-                if "sigma_pos" in col:
-                    col["sigma_pos1"] = col["sigma_pos"]
-            K = max([int(m.group(2)) for r in col if (m := _MARKER.match(r))], default=0)
-            for k in range(1, K + 1):
-                miss = [f"{c}{k}" for c in "xyz" if f"{c}{k}" not in col]
-                if miss:
-                    raise MeasurementError(f"{where}: marker {k} lacks column(s) {miss}")
-            rows: dict[str, list[tuple[int, list[str]]]] = {t: [] for t in TYPES}
-            errors: list[tuple[int, str]] = []
-            for lineno, text in lines:
-                f = split_fields(text, sep)
-                if len(f) != len(header):
-                    errors.append((lineno, f"expected {len(header)} columns, got {len(f)}"))
-                    continue
-                t = f[col["type"]].strip().lower() if "type" in col else "point"
-                t = t or "point"
-                if t not in TYPES:
-                    errors.append((lineno, f"type {t!r}: expected one of {', '.join(TYPES)}"))
-                    continue
-                rows[t].append((lineno, f))
-
-            def num(f: list[str], c: int, lineno: int, what: str) -> float:
-                try:
-                    return parse_float(f[c], sep)
-                except ValueError:
-                    errors.append((lineno, f"column {header[c]!r} ({what}): not a number: {f[c][:40]!r}"))
-                    return math.nan
-
-            def joints(f: list[str], lineno: int) -> list[float]:
-                return [num(f, c, lineno, "joint") for c in jcols]
-
-            parts: dict[str, Any] = {}
-            if rows["point"]:
-                if K == 0:
-                    raise MeasurementError(f"{where}: point rows but no marker columns x1, y1, z1 …")
-                q, P, S, ln, pay = [], [], [], [], []
-                for lineno, f in rows["point"]:
-                    q.append(joints(f, lineno))
-                    if "payload" in col:
-                        pay.append(num(f, col["payload"], lineno, "payload (kg)"))
-                    pts, sg = [], []
-                    for k in range(1, K + 1):
-                        vals = [f[col[f"{c}{k}"]] for c in "xyz"]
-                        if all(v == "" for v in vals):
-                            pts.append([math.nan] * 3)
-                        else:
-                            pts.append(
-                                [num(f, col[f"{c}{k}"], lineno, f"marker {k}") * lf_(f"{c}{k}") for c in "xyz"]
-                            )
-                        sk = col.get(f"sigma_pos{k}")
-                        if sk is not None and f[sk] != "":
-                            sg.append(num(f, sk, lineno, "sigma") * lf_(f"sigma_pos{k}"))
-                        else:
-                            sg.append(sigma)
-                    P.append(pts)
-                    S.append(sg)
-                    ln.append(lineno)
-                if not errors:
-                    parts["points"] = PointRows(q=np.array(q) * jscale, points=np.array(P), sigma=np.array(S),
-                                                lines=np.array(ln), payload=np.array(pay) if pay else None)
-            if rows["distance"]:
-                for need in ("pair", "distance"):
-                    if need not in col:
-                        raise MeasurementError(f"{where}: distance rows need a {need!r} column")
-                pairs: dict[str, list[tuple[int, list[str]]]] = {}
-                for lineno, f in rows["distance"]:
-                    pairs.setdefault(f[col["pair"]], []).append((lineno, f))
-                qa, qb, d, ln = [], [], [], []
-                for pid, members in pairs.items():
-                    if len(members) != 2:
-                        errors.append((members[0][0], f"pair {pid!r} has {len(members)} rows, expected 2"))
-                        continue
-                    (la, fa), (lb, fb) = members
-                    qa.append(joints(fa, la))
-                    qb.append(joints(fb, lb))
-                    d.append(num(fa if fa[col["distance"]] else fb, col["distance"], la, "distance") * lf_("distance"))
-                    ln.append(la)
-                if not errors:
-                    parts["distances"] = DistanceRows(q_a=np.array(qa) * jscale, q_b=np.array(qb) * jscale,
-                                                      distance=np.array(d), sigma=sigma, unknown_scale=unknown_scale,
-                                                      lines=np.array(ln))
-            if rows["plane"]:
-                if "plane" not in col:
-                    raise MeasurementError(f"{where}: plane rows need a 'plane' column (the plane's id)")
-                q = [joints(f, ln_) for ln_, f in rows["plane"]]
-                ids = [f[col["plane"]] for _, f in rows["plane"]]
-                known = {k: (n, float(c) * lf) for k, (n, c) in dict(planes or {}).items()}
-                if not errors:
-                    parts["planes"] = PlaneRows(q=np.array(q) * jscale, plane=tuple(ids), sigma=sigma, known=known,
-                                                lines=np.array([ln_ for ln_, _ in rows["plane"]]))
-            if rows["fixed"]:
-                if "group" not in col:
-                    raise MeasurementError(f"{where}: fixed rows need a 'group' column (the socket's id)")
-                q = [joints(f, ln_) for ln_, f in rows["fixed"]]
-                ids = [f[col["group"]] for _, f in rows["fixed"]]
-                if not errors:
-                    parts["fixed"] = FixedPointRows(q=np.array(q) * jscale, group=tuple(ids), sigma=sigma,
-                                                    lines=np.array([ln_ for ln_, _ in rows["fixed"]]))
-            if errors:
-                from kinchain.calibration.measurements import _bad_rows
-
-                raise _bad_rows(path, errors)
-            if not parts:
-                raise MeasurementError(f"{path}: no data rows after the header (line {hl})")
-        finally:
-            fh.close()
-    return Observations(**parts, source=path)
 
 
 def frames_from_points(rows: PointRows) -> Any:

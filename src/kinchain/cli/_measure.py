@@ -6,7 +6,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from kinchain.calibration.measurements import ANGLE_UNITS, LENGTH_UNITS, Measurements, read_measurements
+from kinchain.calibration.measurements import ANGLE_UNITS, LENGTH_UNITS, Measurements
+from kinchain.calibration.observations import Observations
+from kinchain.calibration.tables import read_measurements, read_table
 
 
 def add_measurement_options(p: argparse.ArgumentParser) -> None:
@@ -16,13 +18,14 @@ def add_measurement_options(p: argparse.ArgumentParser) -> None:
         metavar="MAP",
         help="which column holds which quantity, e.g. 'x=x1,y=y1,z=z1,sigma_pos=marker_std_mm:mm' "
         "(ROLE=COLUMN[:UNIT]; roles: x y z qw qx qy qz R11..R33 sigma_pos sigma_rot pose_id, "
+        "markers x1 y1 z1 .. sigma_pos1 .., type pair distance plane group, "
         "or a joint name / q1..qn); other columns are listed and ignored",
     )
     g.add_argument(
         "--length-unit",
         choices=tuple(LENGTH_UNITS),
         default="m",
-        help="unit of the measured positions and sigma_pos in the file (default m)",
+        help="unit of the measured positions, markers, distances and sigma_pos in the file (default m)",
     )
     g.add_argument(
         "--joint-length-unit",
@@ -38,8 +41,23 @@ def add_measurement_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def read_table_file(args: argparse.Namespace, path: str, robot: Any, **options: Any) -> Measurements | Observations:
+    """The table of `path` (poses or observations, `kinchain.calibration.read_table`), read
+    with the options of `add_measurement_options` (and `options` for observation rows)."""
+    return read_table(
+        path,
+        robot,
+        columns=args.columns,
+        length_unit=args.length_unit,
+        angle_unit=args.angle_unit,
+        joint_length_unit=args.joint_length_unit,
+        **options,
+    )
+
+
 def read_measurement_file(args: argparse.Namespace, path: str, robot: Any) -> Measurements:
-    """The measurements of `path`, read with the options of `add_measurement_options`."""
+    """The poses of `path` (a command that reads pose tables only), with the options of
+    `add_measurement_options`."""
     return read_measurements(
         path,
         robot,

@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import KinchainError
-from kinchain.calibration.measurements import parse_column_map
 from kinchain.calibration.solver import DEFAULT_SIGMA_POS
 from kinchain.cli import _deploy
 from kinchain.cli._common import (
@@ -26,7 +25,7 @@ from kinchain.cli._common import (
     split_names,
     write_output,
 )
-from kinchain.cli._measure import add_measurement_options, read_measurement_file
+from kinchain.cli._measure import add_measurement_options, read_table_file
 
 
 def register(sub: Any) -> None:
@@ -203,12 +202,7 @@ def run(args: argparse.Namespace) -> int:
     from kinchain.calibration import calibrate
     from kinchain.calibration.blocks import data_rows, data_subset
     from kinchain.calibration.model import as_model
-    from kinchain.calibration.observations import (
-        Observations,
-        frames_from_points,
-        is_observation_table,
-        read_observations,
-    )
+    from kinchain.calibration.observations import Observations, frames_from_points
     from kinchain.calibration.report import report_dict, text_report
     from kinchain.calibration.solver import DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
@@ -242,31 +236,34 @@ def run(args: argparse.Namespace) -> int:
     nominal = as_model(
         load_robot_model(args), hayati=hayati, threshold=math.radians(args.hayati_threshold)
     )
-    # One reader per table layout, then one pipeline: every option below applies to every
+    # One reader for every table, then one pipeline: every option below applies to every
     # measurement type, or is refused here with the reason.
-    data: Any
-    if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
-        data = read_observations(
-            args.measurements, nominal, columns=args.columns, length_unit=args.length_unit,
-            angle_unit=args.angle_unit, joint_length_unit=args.joint_length_unit, planes=_planes(args.plane),
-            sigma=args.sigma_pos or DEFAULT_SIGMA_POS,
-            unknown_scale=args.unknown_scale,
-        )
-        if args.frame_from_points:
-            if data.points is None or data.kinds != ["points"]:
-                raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
-            data = frames_from_points(data.points)
-    else:
-        for flag, given in (("--frame-from-points", args.frame_from_points), ("--plane", bool(args.plane)),
-                            ("--unknown-scale", args.unknown_scale)):
-            if given:
-                why = {
-                    "--frame-from-points": "several markers per row (x1, y1, z1, x2, ...)",
-                    "--plane": "plane rows (a `type` column with `plane` rows)",
-                    "--unknown-scale": "distance rows (a `type` column with `distance` rows)",
-                }[flag]
-                raise KinchainError(f"{flag} needs {why}; {args.measurements} has one tool pose or point per row")
-        data = read_measurement_file(args, args.measurements, nominal)
+    data: Any = read_table_file(
+        args, args.measurements, nominal, planes=_planes(args.plane),
+        sigma=args.sigma_pos or DEFAULT_SIGMA_POS, unknown_scale=args.unknown_scale,
+    )
+    needs = {
+        "--frame-from-points": ("points", "several markers per row (x1, y1, z1, x2, ...)"),
+        "--plane": ("planes", "plane rows (a `type` column with `plane` rows)"),
+        "--unknown-scale": ("distances", "distance rows (a `type` column with `distance` rows)"),
+    }
+    for flag, given in (("--frame-from-points", args.frame_from_points), ("--plane", bool(args.plane)),
+                        ("--unknown-scale", args.unknown_scale)):
+        kind, why = needs[flag]
+        if given and (not isinstance(data, Observations) or getattr(data, kind) is None):
+            has = ", ".join(data.kinds) if isinstance(data, Observations) else "one tool pose or point per row"
+            raise KinchainError(f"{flag} needs {why}; {args.measurements} has {has}")
+    if args.plane and isinstance(data, Observations) and data.planes is not None:
+        absent = sorted(set(_planes(args.plane)) - set(data.planes.ids))
+        if absent:
+            raise KinchainError(
+                f"--plane gives plane(s) {absent}, which no row of {args.measurements} touches "
+                f"(its planes: {', '.join(data.planes.ids)})"
+            )
+    if args.frame_from_points:
+        if data.kinds != ["points"]:
+            raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
+        data = frames_from_points(data.points)
     is_obs = isinstance(data, Observations)
     if is_obs:
         if args.position_only:
@@ -472,14 +469,15 @@ def _default_model(args: argparse.Namespace, nominal: Any, fit: Any, is_obs: boo
     from_fit = False
     if prior is not None and args.sigma_pos is None and args.sigma_rot is None:
         # no noise given: is it in the table? (σ columns; a pose table's σ columns are read)
-        from_fit = not (_has_sigma_columns(args) or (not is_obs and fit.sigma_pos is not None))
+        from_fit = not (_has_sigma_columns(fit) or (not is_obs and fit.sigma_pos is not None))
     return prior, comp, back, from_fit
 
 
-def _has_sigma_columns(args: argparse.Namespace) -> bool:
-    head = _header(args.measurements)
-    cols = [c for c in head if c.startswith("sigma_pos")]
-    return bool(cols) or (args.columns is not None and "sigma_pos" in args.columns)
+def _has_sigma_columns(data: Any) -> bool:
+    """Whether the table gave σ's of its own (a sigma_pos / sigma_posK column, mapped or not)."""
+    # `units` maps each column read to "[unit]" (read under its own name) or "role [unit]"
+    roles = [c if u.startswith("[") else u.split(" [")[0] for c, u in data.units.items()]
+    return any(r.startswith("sigma_pos") for r in roles)
 
 
 def _gravity_source(args: argparse.Namespace) -> Any:
@@ -511,18 +509,6 @@ def _obs_sigma(obs: Any) -> np.ndarray:
     return np.concatenate(parts)
 
 
-
-
-def _header(path: str) -> list[str]:
-    """The header fields of a table (for choosing its reader)."""
-    from kinchain._table import detect_separator, open_table, split_fields, table_lines
-
-    fh = open_table(path)
-    try:
-        first = next(table_lines(fh, path), None)
-    finally:
-        fh.close()
-    return [] if first is None else split_fields(first[1], detect_separator(first[1]))
 
 
 def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:

@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from kinchain.cli._common import add_robot_argument, check_outputs, dumps_json, load_robot_model, write_output
-from kinchain.cli._measure import add_measurement_options, read_measurement_file
+from kinchain.cli._measure import add_measurement_options, read_table_file
 
 
 def register(sub: Any) -> None:
@@ -83,21 +83,14 @@ def _read(args: argparse.Namespace, model: Any) -> Any:
     """The table as `calibrate` reads it: marker rows (every marker; frames with
     --frame-from-points) or one pose or point per row."""
     from kinchain._validation import KinchainError
-    from kinchain.calibration.measurements import parse_column_map
-    from kinchain.calibration.observations import frames_from_points, is_observation_table, read_observations
-    from kinchain.cli.calibrate_cmd import _header
+    from kinchain.calibration.observations import Observations, frames_from_points
 
-    if is_observation_table(_header(args.measurements), parse_column_map(args.columns)):
-        obs = read_observations(args.measurements, model, columns=args.columns, length_unit=args.length_unit,
-                                angle_unit=args.angle_unit, joint_length_unit=args.joint_length_unit)
-        if not args.frame_from_points:
-            return obs
-        if obs.points is None or obs.kinds != ["points"]:
-            raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
-        return frames_from_points(obs.points)
-    if args.frame_from_points:
-        raise KinchainError("--frame-from-points needs several markers per row (x1, y1, z1, x2, ...)")
-    return read_measurement_file(args, args.measurements, model)
+    data = read_table_file(args, args.measurements, model)
+    if not args.frame_from_points:
+        return data
+    if not isinstance(data, Observations) or data.points is None or data.kinds != ["points"]:
+        raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
+    return frames_from_points(data.points)
 
 
 def _model(args: argparse.Namespace) -> Any:

@@ -54,9 +54,9 @@ def run(args: argparse.Namespace) -> int:
     import csv
     import sys
 
-    from kinchain.calibration.measurements import read_configurations
     from kinchain.calibration.model import as_model
     from kinchain.calibration.planning import plan_poses
+    from kinchain.calibration.tables import read_configurations
 
     check_outputs({"-o": args.output}, [args.robot, args.candidates_file])
     model = as_model(load_robot_model(args))

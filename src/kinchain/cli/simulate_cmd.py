@@ -70,13 +70,10 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinchain.calibration.measurements import (
-        Measurements,
-        read_configurations,
-        write_measurements,
-    )
+    from kinchain.calibration.measurements import Measurements, write_measurements
     from kinchain.calibration.model import as_model
     from kinchain.calibration.simulate import perturb, random_configurations, simulate_measurements
+    from kinchain.calibration.tables import read_configurations
     from kinchain.description import description_format, dumps_description, write_atomic
 
     check_outputs(
