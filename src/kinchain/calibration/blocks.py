@@ -49,6 +49,7 @@ from kinchain.calibration.observations import (
     PointRows,
 )
 from kinchain.calibration.regressor import _columns, calibration_matrix, pose_error
+from kinchain.lie.so3 import _exp as _so3_exp
 
 __all__ = [
     "Block",
@@ -59,8 +60,10 @@ __all__ = [
     "PointBlock",
     "PoseBlock",
     "blocks_of",
+    "data_of",
     "data_rows",
     "data_subset",
+    "joint_parameters",
     "tool_points",
 ]
 
@@ -109,6 +112,11 @@ class Block:
     #: residual components per unit where that is fixed (6 poses, 3 points); 0 where it varies
     r = 3
     source = "<memory>"
+    #: Whether the block measures a length against a known scale (a tool position in a
+    #: frame, a known distance, known planes without a common point). Where no block does,
+    #: the arm's size is unobservable: scaling every length (and the blocks' unknown points
+    #: and offsets) scales the residuals with it, and a noisy fit shrinks the arm without end.
+    length_reference = True
 
     def extra_names(self) -> list[str]:
         return []
@@ -165,6 +173,18 @@ class Block:
         """Measured joint torques (m, n) of the configurations, where the rows give them
         (``tau_<joint>`` columns): the joint terms use them in place of the gravity model."""
         return None
+
+    def simulated(
+        self, model: KinematicModel, state: Any, rng: np.random.Generator, sigma_pos: float = 0.0,
+        sigma_rot: float = 0.0, dq: Any = None,
+    ) -> tuple[Block, Any]:
+        """This block's data as `model` (with the block's unknowns `state`, e.g. the true marker
+        offsets) measures it, with Gaussian noise of σ `sigma_pos` (m) on every measured length
+        and `sigma_rot` (rad) on every rotation vector; the configurations moved by `dq` as in
+        `evaluate`. The σ's the rows state are kept. Returns the new block and, per unit,
+        whether its data could be made (a contact reached). `kinchain.calibration.simulate`
+        runs this over the blocks of any data."""
+        raise NotImplementedError
 
 
 class _RowsBlock(Block):
@@ -231,6 +251,19 @@ class PoseBlock(Block):
 
     def subset(self, idx: Any) -> PoseBlock:
         return PoseBlock(self.meas.subset(np.asarray(idx, dtype=int)), self.sigma_pos, self.sigma_rot)
+
+    def simulated(
+        self, model: KinematicModel, state: Any, rng: np.random.Generator, sigma_pos: float = 0.0,
+        sigma_rot: float = 0.0, dq: Any = None,
+    ) -> tuple[PoseBlock, FloatArray]:
+        m = self.meas
+        T = model.fk(m.q if dq is None else m.q + dq)
+        l = m.n_poses
+        # the position noise first, then the rotation's (R_meas = exp([n]) R), as drawn always
+        p = T[:, :3, 3] + rng.normal(0.0, 1.0, (l, 3)) * sigma_pos
+        R = _so3_exp(rng.normal(0.0, 1.0, (l, 3)) * sigma_rot) @ T[:, :3, :3]
+        meas = replace(m, position=p, rotation=None if m.rotation is None else R)
+        return PoseBlock(meas, self.sigma_pos, self.sigma_rot), np.ones(l, dtype=bool)
 
     def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
         return self.meas if self.meas.n_poses >= min_rows else None
@@ -333,6 +366,18 @@ class PointBlock(_RowsBlock):
     def subset(self, idx: Any) -> PointBlock:
         return PointBlock(_rows_subset(self.rows, idx), self.source)
 
+    def simulated(
+        self, model: KinematicModel, state: dict[int, FloatArray], rng: np.random.Generator,
+        sigma_pos: float = 0.0, sigma_rot: float = 0.0, dq: Any = None,
+    ) -> tuple[PointBlock, FloatArray]:
+        pr = self.rows
+        T = model.fk(pr.q if dq is None else pr.q + dq)
+        U = np.array([np.zeros(3) if k == 0 else state[k + 1] for k in range(pr.k)])
+        P = np.einsum("lij,kj->lki", T[:, :3, :3], U) + T[:, None, :3, 3]
+        P = P + rng.normal(0.0, 1.0, P.shape) * sigma_pos
+        P[~pr.seen] = np.nan  # a marker the template does not see stays unseen
+        return PointBlock(replace(pr, points=P), self.source), np.ones(len(pr.q), dtype=bool)
+
     def payload(self) -> FloatArray | None:
         return None if self.rows.payload is None else np.asarray(self.rows.payload)
 
@@ -353,6 +398,7 @@ class DistanceBlock(Block):
     def __init__(self, rows: DistanceRows, source: str = "<memory>"):
         self.rows = rows
         self.source = source
+        self.length_reference = not rows.unknown_scale
 
     def extra_names(self) -> list[str]:
         return ["distance.scale"] if self.rows.unknown_scale else []
@@ -404,6 +450,69 @@ class DistanceBlock(Block):
     def subset(self, idx: Any) -> DistanceBlock:
         return DistanceBlock(_rows_subset(self.rows, idx), self.source)
 
+    def simulated(
+        self, model: KinematicModel, state: float, rng: np.random.Generator, sigma_pos: float = 0.0,
+        sigma_rot: float = 0.0, dq: Any = None,
+    ) -> tuple[DistanceBlock, FloatArray]:
+        dr = self.rows
+        m = len(dr.distance)
+        qa, qb = (dr.q_a, dr.q_b) if dq is None else (dr.q_a + dq[:m], dr.q_b + dq[m:])
+        L = np.linalg.norm(model.fk(qa)[:, :3, 3] - model.fk(qb)[:, :3, 3], axis=1)
+        # e = s d − L: the bar of scale s reads d = (L + ε) / s
+        d = (L + rng.normal(0.0, 1.0, L.shape) * sigma_pos) / float(state)
+        return DistanceBlock(replace(dr, distance=d), self.source), np.ones(m, dtype=bool)
+
+
+def joint_parameters(model: KinematicModel) -> list[int]:
+    """Indices (in `param_names`) of the parameters that move like the joints: θ of a revolute
+    joint, d of a prismatic one (their columns of A are the joint's tool velocity)."""
+    names = model.param_names()
+    return [
+        names.index(f"theta{i + 1}" if t == "revolute" else f"d{i + 1}") for i, t in enumerate(model.joint_types)
+    ]
+
+
+class _ContactBlock(_RowsBlock):
+    """Rows whose configuration is what is measured: the robot is moved until its tool point
+    touches (a plane, a socket), so the data of a row is its joint values."""
+
+    def __init__(self, rows: Any, source: str = "<memory>") -> None:
+        self.rows = rows
+        self.source = source
+
+    def with_configurations(self, q: FloatArray) -> _ContactBlock:
+        return type(self)(replace(self.rows, q=q), self.source)
+
+    def simulated(
+        self, model: KinematicModel, state: Any, rng: np.random.Generator, sigma_pos: float = 0.0,
+        sigma_rot: float = 0.0, dq: Any = None, iters: int = 100,
+    ) -> tuple[Block, Any]:
+        """Each row's configuration moved (damped least squares on the joints, from the rows'
+        own as the start) until its residual is the drawn noise: a contact measured with error
+        ε ~ N(0, sigma_pos²) per residual. `dq`: None (the model's own joint terms, at every
+        step) or fixed deflections."""
+        cols = joint_parameters(model)
+        r = self.r
+        blk: _ContactBlock = self
+        ev = blk.evaluate(model, state, jacobian=False)
+        eps = (rng.normal(0.0, 1.0, ev.e.shape) * sigma_pos).reshape(-1, r)
+        res = np.full(len(eps), np.inf)
+        for _ in range(iters):
+            q = blk.rows.q
+            d = model.effective_q(q, self.payload(), self.torque()) - q if dq is None else dq
+            ev = blk.evaluate(model, state, jacobian=True, dq=d)
+            assert ev.A is not None
+            # e(q + δ) ≈ e − J δ with J = A's joint columns (A = −∂e/∂ζ, θ_i moves as q_i)
+            rr = ev.e.reshape(-1, r) - eps
+            res = np.linalg.norm(rr, axis=1)
+            if np.all(res < 1e-13):
+                break
+            J = ev.A[:, cols].reshape(-1, r, len(cols))
+            JJt = J @ np.swapaxes(J, 1, 2) + 1e-9 * np.eye(r)
+            step = np.einsum("mni,mi->mn", np.swapaxes(J, 1, 2), np.linalg.solve(JJt, rr[..., None])[..., 0])
+            blk = blk.with_configurations(q + step)
+        return blk, res < 1e-10
+
 
 _Planes = dict[str, tuple[FloatArray, float]]
 
@@ -415,7 +524,7 @@ def _tangent(n: FloatArray) -> tuple[FloatArray, FloatArray]:
     return t1, np.cross(n, t1)
 
 
-class PlaneBlock(_RowsBlock):
+class PlaneBlock(_ContactBlock):
     """Tool points on planes ``nᵀ p = c``: known planes as given, unknown ones with three
     unknowns each (``plane<ID>.a``/``.b`` tilt the unit normal in its tangent plane, ``.c`` is
     the offset). One unit per contact."""
@@ -427,6 +536,14 @@ class PlaneBlock(_RowsBlock):
         self.rows = rows
         self.source = source
         self.unknown = [pid for pid in rows.ids if pid not in rows.known]
+        # a scaling about a point common to every known plane leaves them all in place
+        known = [rows.known[pid] for pid in rows.ids if pid in rows.known]
+        self.length_reference = False
+        if known:
+            Nk = np.array([n for n, _ in known])
+            ck = np.array([c for _, c in known])
+            p0 = np.linalg.lstsq(Nk, ck, rcond=None)[0]
+            self.length_reference = bool(np.abs(Nk @ p0 - ck).max() > 1e-9)
 
     def extra_names(self) -> list[str]:
         return [f"plane{pid}.{c}" for pid in self.unknown for c in "abc"]
@@ -496,11 +613,13 @@ class PlaneBlock(_RowsBlock):
         return PlaneBlock(_rows_subset(self.rows, idx), self.source)
 
 
-class FixedBlock(_RowsBlock):
+class FixedBlock(_ContactBlock):
     """Tool points that coincide, within each group g, with one unknown point ``P_g``
     (``point<G>.x/y/z``: a ball in a socket). One unit per row."""
 
     kind = "fixed"
+
+    length_reference = False  # the points are unknowns: they scale with the arm
 
     def __init__(self, rows: FixedPointRows, source: str = "<memory>"):
         self.rows = rows
@@ -588,6 +707,21 @@ def blocks_of(data: Any, sigma_pos: float | None = None, sigma_rot: float | None
     )
 
 
+def data_of(blocks: list[Block], like: Any = None) -> Any:
+    """The data of `blocks` again: `Measurements` of one pose block, else `Observations` (with
+    the source and reading details of `like`, where given)."""
+    if len(blocks) == 1 and isinstance(blocks[0], PoseBlock):
+        return blocks[0].meas
+    kinds = {k: b for b in blocks for k, cls in _BLOCK_OF.items() if type(b) is cls}
+    if len(kinds) != len(blocks):
+        raise KinchainError("expected one pose block, or observation blocks of different types")
+    rows: dict[str, Any] = {k: b.rows for k, b in kinds.items()}  # type: ignore[attr-defined]
+    if isinstance(like, Observations):
+        return Observations(**rows, source=like.source, unused_columns=like.unused_columns, units=like.units,
+                            separator=like.separator)
+    return Observations(**rows)
+
+
 def data_rows(data: Any) -> int:
     """The number of rows (units) of `Measurements` or `Observations` for held-out splits."""
     if isinstance(data, Measurements):
@@ -611,4 +745,5 @@ def data_subset(data: Any, idx: Any) -> Any:
         start += n
     if not parts:
         raise KinchainError(f"{data.source}: no rows selected")
-    return Observations(**parts, source=data.source)
+    return Observations(**parts, source=data.source, unused_columns=data.unused_columns, units=data.units,
+                        separator=data.separator)

@@ -12,17 +12,26 @@ component ``N(0, sigma_pos²)``; the orientation ``R_meas = exp([n]) R_true`` wi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from kinchain._validation import FloatArray, KinchainError
+from kinchain.calibration.blocks import blocks_of, data_of
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel, as_model
-from kinchain.lie.so3 import _exp as _so3_exp
 
-__all__ = ["Simulation", "perturb", "random_configurations", "simulate", "simulate_measurements"]
+__all__ = [
+    "Simulation",
+    "perturb",
+    "random_configurations",
+    "simulate",
+    "simulate_data",
+    "simulate_measurements",
+    "simulate_observations",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,6 +98,57 @@ def perturb(
     return model.updated(dev), dev
 
 
+def simulate_data(
+    true_model: Any,
+    data: Any,
+    *,
+    states: Mapping[str, Any] | None = None,
+    sigma_pos: float = 0.0,
+    sigma_rot: float = 0.0,
+    seed: int | None = 0,
+    deflection: Any = None,
+) -> Any:
+    """Data of any type (`Measurements`, `Observations`) as `true_model` measures it: the
+    template `data` gives the configurations (the start for contacts), the ids and the stated
+    σ's; every residual block (`kinchain.calibration.blocks`) fills in its measurement with
+    Gaussian noise (`sigma_pos` m on lengths and contacts, `sigma_rot` rad on rotations).
+
+    `states` gives the blocks' own true unknowns by block kind (``{"points": {2: u_2, …},
+    "distances": s, "planes": {}, "fixed": {"s1": P}}``; planes known to the template are
+    its planes); the links follow `true_model.effective_q` (its compliance, backlash), or
+    ``q + deflection`` of a pose table where `deflection` is given. Contacts that cannot be
+    reached raise; `simulate_observations` picks the reachable ones."""
+    model = as_model(true_model)
+    rng = np.random.default_rng(seed)
+    blocks, oks = _simulate_blocks(model, blocks_of(data), rng, states, sigma_pos, sigma_rot, deflection)
+    for b, ok in zip(blocks, oks, strict=True):
+        if not np.all(ok):
+            raise KinchainError(f"{b.kind}: {int(np.sum(~np.asarray(ok)))} of {len(ok)} contacts cannot be reached")
+    return data_of(blocks, like=data)
+
+
+def _simulate_blocks(
+    model: KinematicModel, blocks: list[Any], rng: np.random.Generator, states: Mapping[str, Any] | None,
+    sigma_pos: float, sigma_rot: float, deflection: Any = None,
+) -> tuple[list[Any], list[Any]]:
+    if sigma_pos < 0 or sigma_rot < 0:
+        raise KinchainError(f"expected noise levels >= 0, got sigma_pos={sigma_pos}, sigma_rot={sigma_rot}")
+    out, oks = [], []
+    for b in blocks:
+        state = dict(states or {}).get(b.kind) if b.kind in (states or {}) else b.initial_state(model)
+        if deflection is not None:
+            dq = np.asarray(deflection, dtype=float)
+        elif b.kind in ("planes", "fixed"):
+            dq = None  # the contact solve follows the model's joint terms at every step
+        else:
+            cfg = b.configurations()
+            dq = model.effective_q(cfg, b.payload(), b.torque()) - cfg if model.has_deflection else None
+        nb, ok = b.simulated(model, state, rng, sigma_pos, sigma_rot, dq=dq)
+        out.append(nb)
+        oks.append(ok)
+    return out, oks
+
+
 def simulate_measurements(
     true_model: KinematicModel,
     q: Any,
@@ -100,27 +160,20 @@ def simulate_measurements(
     record_sigma: bool = True,
     deflection: Any = None,
 ) -> Measurements:
-    """Measurements of `true_model` at joint values q (l, n) with Gaussian noise; the links at
-    ``q + deflection`` where given, else at the model's own `effective_q` (compliance, backlash)."""
+    """Measurements of `true_model` at joint values q (l, n) with Gaussian noise (`simulate_data`
+    of a pose table); the links at ``q + deflection`` where given, else at the model's own
+    `effective_q` (compliance, backlash). With `record_sigma` the noise levels are the rows'
+    stated σ's."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or q.shape[1] != true_model.dof:
         raise KinchainError(f"expected `q` with shape (l, {true_model.dof}), got {q.shape}")
-    if sigma_pos < 0 or sigma_rot < 0:
-        raise KinchainError(
-            f"expected noise levels >= 0, got sigma_pos={sigma_pos}, sigma_rot={sigma_rot}"
-        )
-    rng = np.random.default_rng(None if seed is None else seed + 1)
-    q_links = true_model.effective_q(q) if deflection is None else q + np.asarray(deflection, dtype=float)
-    T = true_model.fk(q_links)
-    p = T[:, :3, 3] + rng.normal(0.0, 1.0, (len(q), 3)) * sigma_pos
-    R = _so3_exp(rng.normal(0.0, 1.0, (len(q), 3)) * sigma_rot) @ T[:, :3, :3]
-    sp = np.full(len(q), sigma_pos) if record_sigma and sigma_pos > 0 else None
-    sr = (
-        np.full(len(q), sigma_rot) if record_sigma and sigma_rot > 0 and not position_only else None
-    )
-    return Measurements(
-        q=q, position=p, rotation=None if position_only else R, sigma_pos=sp, sigma_rot=sr
-    )
+    l = len(q)
+    sp = np.full(l, sigma_pos) if record_sigma and sigma_pos > 0 else None
+    sr = np.full(l, sigma_rot) if record_sigma and sigma_rot > 0 and not position_only else None
+    R = None if position_only else np.tile(np.eye(3), (l, 1, 1))
+    template = Measurements(q=q, position=np.zeros((l, 3)), rotation=R, sigma_pos=sp, sigma_rot=sr)
+    return simulate_data(true_model, template, sigma_pos=sigma_pos, sigma_rot=sigma_rot,
+                         seed=None if seed is None else seed + 1, deflection=deflection)
 
 
 def simulate(
@@ -191,42 +244,6 @@ def simulate(
     return Simulation(nominal=model, true_model=true, measurements=meas, deviation=dev)
 
 
-def _joint_columns(model: KinematicModel) -> list[int]:
-    """Indices (in `param_names`) of the parameters that move like the joints: θ of a revolute
-    joint, d of a prismatic one (their Φ columns are the joint's tool velocity)."""
-    names = model.param_names()
-    return [
-        names.index(f"theta{i + 1}" if t == "revolute" else f"d{i + 1}") for i, t in enumerate(model.joint_types)
-    ]
-
-
-def reach_points(
-    model: KinematicModel, q0: FloatArray, target: FloatArray, *, select: Any = None, iters: int = 100
-) -> tuple[FloatArray, FloatArray]:
-    """Joint values near `q0` (m, n) whose tool point reaches `target`: (m, 3) points, or with
-    `select` (m, 3) unit normals the planes ``selectᵀ p = target`` (target (m,)). Damped least
-    squares on the joints; returns q and the remaining error (m)."""
-    from kinchain.calibration.blocks import tool_points
-
-    cols = _joint_columns(model)
-    q = np.array(q0, dtype=float, copy=True)
-    err = np.full(len(q), np.inf)
-    for _ in range(iters):
-        p, Phi, _ = tool_points(model, q, np.zeros(3))
-        J = Phi[:, :, cols]  # (m, 3, n): ∂p/∂q
-        if select is None:
-            r = target - p
-        else:
-            r = (target - np.einsum("mi,mi->m", select, p))[:, None]
-            J = np.einsum("mi,min->mn", select, J)[:, None, :]
-        err = np.linalg.norm(r, axis=1)
-        if np.all(err < 1e-13):
-            break
-        JJt = J @ np.swapaxes(J, 1, 2) + 1e-9 * np.eye(J.shape[1])
-        q += np.einsum("mni,mi->mn", np.swapaxes(J, 1, 2), np.linalg.solve(JJt, r[..., None])[..., 0])
-    return q, err
-
-
 def simulate_observations(
     true_model: Any,
     *,
@@ -270,51 +287,54 @@ def simulate_observations(
     model = as_model(true_model)
     rng = np.random.default_rng(seed)
     noise = float(sigma)
-    parts: dict[str, Any] = {}
     sig = max(noise, 1e-6)
+    # the templates: configurations drawn (3 starts per contact wanted), ids, σ's
+    parts: dict[str, Any] = {}
+    states: dict[str, Any] = {}
     if points:
         U = np.zeros((1, 3)) if markers is None else np.asarray(markers, dtype=float)
         if U.ndim != 2 or U.shape[1] != 3 or np.any(U[0] != 0):
             raise KinchainError("expected `markers` (K, 3) with marker 1 at the tool origin [0, 0, 0]")
         q = random_configurations(model, points, rng, margin=0.05)
-        T = model.fk(q)
-        P = np.einsum("lij,kj->lki", T[:, :3, :3], U) + T[:, None, :3, 3]
-        parts["points"] = PointRows(q=q, points=P + rng.normal(0, 1, P.shape) * noise, sigma=sig)
+        parts["points"] = PointRows(q=q, points=np.zeros((len(q), len(U), 3)), sigma=sig)
+        states["points"] = {k + 1: U[k] for k in range(1, len(U))}
     if distances:
         qa = random_configurations(model, distances, rng, margin=0.05)
         qb = random_configurations(model, distances, rng, margin=0.05)
-        L = np.linalg.norm(model.fk(qa)[:, :3, 3] - model.fk(qb)[:, :3, 3], axis=1)
         s = 1.0 if unknown_scale is None else float(unknown_scale)
-        parts["distances"] = DistanceRows(
-            q_a=qa, q_b=qb, distance=(L + rng.normal(0, 1, L.shape) * noise) / s, sigma=sig / s,
-            unknown_scale=unknown_scale is not None,
-        )
+        parts["distances"] = DistanceRows(q_a=qa, q_b=qb, distance=np.ones(len(qa)), sigma=sig / s,
+                                          unknown_scale=unknown_scale is not None)
+        states["distances"] = s
+    want: dict[str, tuple[str, int]] = {}
     if planes:
-        qs, ids = [], []
-        for pid, (n, c) in dict(planes).items():
-            # the plane nᵀ p = c, as `PlaneRows.known` takes it (n need not be unit)
-            n_norm = float(np.linalg.norm(n))
-            n = np.asarray(n, dtype=float) / n_norm
-            q0 = random_configurations(model, plane_contacts * 3, rng, margin=0.1)
-            q, err = reach_points(model, q0, np.full(len(q0), float(c) / n_norm), select=np.tile(n, (len(q0), 1)))
-            ok = np.flatnonzero(err < 1e-10)[:plane_contacts]
-            if len(ok) < plane_contacts:
-                raise KinchainError(f"plane {pid!r}: only {len(ok)} of {plane_contacts} contacts reachable")
-            qs.append(q[ok])
-            ids += [str(pid)] * len(ok)
-        qq = np.concatenate(qs)
-        parts["planes"] = PlaneRows(q=qq, plane=tuple(ids), sigma=sig)
+        ids = [str(pid) for pid in dict(planes) for _ in range(plane_contacts * 3)]
+        parts["planes"] = PlaneRows(q=random_configurations(model, len(ids), rng, margin=0.1), plane=tuple(ids),
+                                    sigma=sig, known=dict(planes))
+        states["planes"] = {}
+        want["planes"] = ("plane", plane_contacts)
     if fixed_points:
-        qs, ids = [], []
-        for g, P in dict(fixed_points).items():
-            q0 = random_configurations(model, fixed_contacts * 3, rng, margin=0.1)
-            q, err = reach_points(model, q0, np.tile(np.asarray(P, dtype=float), (len(q0), 1)))
-            ok = np.flatnonzero(err < 1e-10)[:fixed_contacts]
-            if len(ok) < fixed_contacts:
-                raise KinchainError(f"fixed point {g!r}: only {len(ok)} of {fixed_contacts} configurations reachable")
-            qs.append(q[ok])
-            ids += [str(g)] * len(ok)
-        parts["fixed"] = FixedPointRows(q=np.concatenate(qs), group=tuple(ids), sigma=sig)
+        ids = [str(g) for g in dict(fixed_points) for _ in range(fixed_contacts * 3)]
+        parts["fixed"] = FixedPointRows(q=random_configurations(model, len(ids), rng, margin=0.1), group=tuple(ids),
+                                        sigma=sig)
+        states["fixed"] = {str(g): np.asarray(P, dtype=float) for g, P in dict(fixed_points).items()}
+        want["fixed"] = ("fixed point", fixed_contacts)
     if not parts:
         raise KinchainError("simulate_observations: ask for at least one kind of observation")
-    return Observations(**parts, source="<simulated>")
+    blocks, oks = _simulate_blocks(model, blocks_of(Observations(**parts)), rng, states, noise, 0.0)
+    out: dict[str, Any] = {}
+    for b, ok in zip(blocks, oks, strict=True):
+        rows = b.rows
+        if b.kind in want:
+            what, n = want[b.kind]
+            ids_of = rows.plane if b.kind == "planes" else rows.group
+            keep: list[int] = []
+            for pid in dict.fromkeys(ids_of):
+                mine = [i for i, x in enumerate(ids_of) if x == pid and ok[i]][:n]
+                if len(mine) < n:
+                    raise KinchainError(f"{what} {pid!r}: only {len(mine)} of {n} contacts reachable")
+                keep += mine
+            rows = b.subset(np.array(keep)).rows
+            if b.kind == "planes":
+                rows = replace(rows, known={})  # the planes are the calibration's to find (or to give)
+        out[b.kind] = rows
+    return Observations(**out, source="<simulated>")

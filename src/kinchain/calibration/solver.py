@@ -495,6 +495,24 @@ def held_by_types(model: KinematicModel, blocks: list[Block], fixed: list[str]) 
     if kinds == {"distances"}:
         for c in FRAME_PARAMS:
             held.setdefault(f"base.{c}", "held (distances): distances between tool points do not see the base")
+    if not any(b.length_reference for b in blocks):
+        # No length reference: the arm's size is a gauge (Zhuang & Roth, "Camera-aided robot
+        # calibration", 1996, ch. on point constraints: one length must be given). Hold the
+        # longest of its lengths, which carries the scale with the least relative error.
+        # (not row 1's a, d or the last row's d: the base and tool corrections absorb them)
+        lengths = [
+            (abs(float(getattr(model, col)[i])), f"{col}{i + 1}")
+            for col in ("a", "d")
+            for i in range(1, model.dof)
+            if not (col == "d" and (model.joint_types[i] == "prismatic" or i == model.dof - 1))
+        ]
+        free = [(v, nm) for v, nm in lengths if nm not in held and nm not in fixed and v > 0]
+        if free:
+            v, nm = max(free)
+            held.setdefault(
+                nm, f"held (scale): no measurement has a length reference (fixed points, unknown planes, distances "
+                f"of unknown scale), so the arm's size is unobservable; its longest length ({v:.4g} m) keeps the scale",
+            )
     return {k: v for k, v in held.items() if k not in fixed}
 
 
