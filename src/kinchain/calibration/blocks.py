@@ -511,6 +511,10 @@ class _ContactBlock(_RowsBlock):
             JJt = J @ np.swapaxes(J, 1, 2) + 1e-9 * np.eye(r)
             step = np.einsum("mni,mi->mn", np.swapaxes(J, 1, 2), np.linalg.solve(JJt, rr[..., None])[..., 0])
             blk = blk.with_configurations(q + step)
+        # revolute joints back into [-π, π) (the same pose; the solve may have wound them up)
+        rev = np.array([t == "revolute" for t in model.joint_types])
+        q = blk.rows.q
+        blk = blk.with_configurations(np.where(rev, (q + np.pi) % (2 * np.pi) - np.pi, q))
         return blk, res < 1e-10
 
 
@@ -614,17 +618,19 @@ class PlaneBlock(_ContactBlock):
 
 
 class FixedBlock(_ContactBlock):
-    """Tool points that coincide, within each group g, with one unknown point ``P_g``
-    (``point<G>.x/y/z``: a ball in a socket). One unit per row."""
+    """Tool points that coincide, within each group g, with one point ``P_g``: unknown ones
+    with three unknowns each (``point<G>.x/y/z``: a ball in a socket), known ones (measured in
+    the measurement frame) as given. One unit per row."""
 
     kind = "fixed"
-
-    length_reference = False  # the points are unknowns: they scale with the arm
 
     def __init__(self, rows: FixedPointRows, source: str = "<memory>"):
         self.rows = rows
         self.source = source
-        self.ids = rows.ids
+        self.ids = [g for g in rows.ids if g not in rows.known]
+        # two known points apart fix the scale; otherwise the points scale with the arm
+        P = np.array([rows.known[g] for g in rows.ids if g in rows.known]).reshape(-1, 3)
+        self.length_reference = bool(len(P) >= 2 and np.ptp(P, axis=0).max() > 1e-6)
 
     def extra_names(self) -> list[str]:
         return [f"point{g}.{c}" for g in self.ids for c in "xyz"]
@@ -644,15 +650,19 @@ class FixedBlock(_ContactBlock):
     def extra_values(self, state: dict[str, FloatArray]) -> FloatArray:
         return np.concatenate([state[g] for g in self.ids]) if self.ids else np.zeros(0)
 
+    def point(self, state: dict[str, FloatArray], g: str) -> FloatArray:
+        if g in self.rows.known:
+            return np.asarray(self.rows.known[g])
+        if g not in state:
+            raise KinchainError(f"{self.source}: fixed point {g!r} was not estimated by the fit")
+        return state[g]
+
     def evaluate(
         self, model: KinematicModel, state: dict[str, FloatArray], jacobian: bool = True, dq: Any = None
     ) -> BlockEval:
         fx = self.rows
         p, Phi, _ = tool_points(model, fx.q if dq is None else fx.q + dq, np.zeros(3))
-        missing = sorted(set(fx.group) - set(state))
-        if missing:
-            raise KinchainError(f"{self.source}: fixed point(s) {missing} were not estimated by the fit")
-        e = np.stack([state[g] for g in fx.group]) - p
+        e = np.stack([self.point(state, g) for g in fx.group]) - p
         A = None
         if jacobian:
             N = Phi.shape[2]
@@ -660,13 +670,24 @@ class FixedBlock(_ContactBlock):
             A[:, :, :N] = Phi
             col = {g: N + 3 * k for k, g in enumerate(self.ids)}
             for i, g in enumerate(fx.group):
-                A[i, :, col[g] : col[g] + 3] = -np.eye(3)
+                if g in col:
+                    A[i, :, col[g] : col[g] + 3] = -np.eye(3)
             A = A.reshape(-1, A.shape[-1])
         return BlockEval(
             e=e.reshape(-1), w=np.repeat(1.0 / fx.sigma, 3), A=A, group=np.repeat(np.arange(len(p)), 3),
             pos=np.linalg.norm(e, axis=1),
         )
 
+    def tool_measurements(self, min_rows: int = 1) -> Measurements | None:
+        """The contacts of known points: the tool point measured there (for the registration,
+        which needs three known points not on a line)."""
+        known = self.rows.known
+        on = [i for i, g in enumerate(self.rows.group) if g in known]
+        P = np.array([known[g] for g in known])
+        if len(on) < min_rows or len(P) < 3 or np.linalg.matrix_rank(P - P.mean(axis=0), tol=1e-6) < 2:
+            return None
+        return Measurements(q=self.rows.q[on], position=np.array([known[self.rows.group[i]] for i in on]),
+                            lines=self.rows.lines[on], source=self.source)
 
     def subset(self, idx: Any) -> FixedBlock:
         sub = FixedBlock(_rows_subset(self.rows, idx), self.source)

@@ -175,20 +175,30 @@ class PlaneRows:
 
 @dataclass(frozen=True, eq=False)
 class FixedPointRows:
-    """Configurations whose tool point coincides, within each group, with one unknown point."""
+    """Configurations whose tool point coincides, within each group, with one point: unknown
+    (estimated), or `known` ``id -> (3,)`` in the measurement frame (a socket whose place the
+    tracker measured once), which ties the robot to the measurement frame as marker points do."""
 
     q: FloatArray
     group: tuple[str, ...]
     sigma: Any = None
     lines: Any = None
+    known: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         q = _q(self.q, "q")
         ids = tuple(str(g) for g in self.group)
         if len(ids) != q.shape[0]:
             raise KinchainError(f"expected {q.shape[0]} group ids, got {len(ids)}")
+        known = {}
+        for key, P in dict(self.known).items():
+            P = np.asarray(P, dtype=float).reshape(-1)
+            if P.shape != (3,) or not np.isfinite(P).all():
+                raise KinchainError(f"fixed point {key!r}: expected 3 finite coordinates, got {P.tolist()}")
+            known[str(key)] = P
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "group", ids)
+        object.__setattr__(self, "known", known)
         object.__setattr__(self, "sigma", _sigma(self.sigma, (q.shape[0],), "sigma", 1e-4))
         object.__setattr__(self, "lines", np.arange(1, len(q) + 1) if self.lines is None else np.asarray(self.lines))
 

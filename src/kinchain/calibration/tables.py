@@ -155,6 +155,7 @@ def read_table(
     angle_unit: str = "rad",
     joint_length_unit: str = "m",
     planes: Mapping[str, tuple[Any, float]] | None = None,
+    fixed_points: Mapping[str, Any] | None = None,
     sigma: float = 1e-4,
     unknown_scale: bool = False,
 ) -> Measurements | Observations:
@@ -182,6 +183,9 @@ def read_table(
     planes : dict, optional
         Known planes ``id -> (n, c)`` (``nᵀ p = c`` in the measurement frame, `length_unit`)
         of an observation table's plane rows; the others are estimated.
+    fixed_points : dict, optional
+        Known fixed points ``id -> (x, y, z)`` (the measurement frame, `length_unit`) of the
+        fixed rows' groups (a socket the tracker measured); the others are estimated.
     sigma : float
         σ (m) of an observation row without its own (``sigma_pos``, ``sigma_posK``).
     unknown_scale : bool
@@ -197,7 +201,7 @@ def read_table(
             return _parse(
                 table_lines(fh, p), p, robot=robot, n_joints=n_joints, columns=columns,
                 length_unit=length_unit, angle_unit=angle_unit, joint_length_unit=joint_length_unit,
-                planes=planes, sigma=sigma, unknown_scale=unknown_scale,
+                planes=planes, fixed_points=fixed_points, sigma=sigma, unknown_scale=unknown_scale,
             )
     finally:
         fh.close()
@@ -320,6 +324,7 @@ def _parse(
     angle_unit: str = "rad",
     joint_length_unit: str = "m",
     planes: Mapping[str, tuple[Any, float]] | None = None,
+    fixed_points: Mapping[str, Any] | None = None,
     sigma: float = 1e-4,
     unknown_scale: bool = False,
 ) -> Measurements | Observations:
@@ -439,7 +444,8 @@ def _parse(
         raise MeasurementError(f"{source}: no data rows after the header (line {header_line})")
     extra = {"unused_columns": unused, "units": units, "separator": SEPARATOR_NAMES[sep]}
     if observation:
-        return _observations(rows, cells, jnames, source, header_line, where, planes=planes, sigma=sigma,
+        return _observations(rows, cells, jnames, source, header_line, where, planes=planes,
+                             fixed_points=fixed_points, sigma=sigma,
                              unknown_scale=unknown_scale, length_factor=LENGTH_UNITS[length_unit], **extra)
     return _poses(rows, cells, jnames, tau_cols if have_tau else None, source, **extra)
 
@@ -597,7 +603,8 @@ def _poses(
 # ------------------------------------------------------------------------------ observation tables
 def _observations(
     rows: list[tuple[int, list[str]]], cells: _Cells, jnames: list[str], source: str, header_line: int,
-    where: str, *, planes: Mapping[str, tuple[Any, float]] | None, sigma: float, unknown_scale: bool,
+    where: str, *, planes: Mapping[str, tuple[Any, float]] | None, fixed_points: Mapping[str, Any] | None,
+    sigma: float, unknown_scale: bool,
     length_factor: float, **extra: Any,
 ) -> Observations:
     used, errors = cells.used, cells.errors
@@ -702,7 +709,9 @@ def _observations(
             parts["planes"] = PlaneRows(q=np.array(q), plane=tuple(ids), sigma=np.array(sd), known=known,
                                         lines=np.array(ln))
         else:
-            parts["fixed"] = FixedPointRows(q=np.array(q), group=tuple(ids), sigma=np.array(sd), lines=np.array(ln))
+            known_p = {k: np.asarray(P, dtype=float) * length_factor for k, P in dict(fixed_points or {}).items()}
+            parts["fixed"] = FixedPointRows(q=np.array(q), group=tuple(ids), sigma=np.array(sd), lines=np.array(ln),
+                                            known=known_p)
     if errors:
         raise _bad_rows(source, errors)
     if not parts:

@@ -95,6 +95,14 @@ def register(sub: Any) -> None:
         "planes not given are estimated",
     )
     p.add_argument(
+        "--fixed-point",
+        action="append",
+        default=[],
+        metavar="ID=X,Y,Z",
+        help="a known fixed point (socket) of the fixed rows' group ID (measurement frame, file length unit); "
+        "repeatable; points not given are estimated (three known points give the closed-form start)",
+    )
+    p.add_argument(
         "--unknown-scale",
         action="store_true",
         help="the distances of distance rows have an unknown scale (a ballbar of unknown length)",
@@ -239,26 +247,28 @@ def run(args: argparse.Namespace) -> int:
     # One reader for every table, then one pipeline: every option below applies to every
     # measurement type, or is refused here with the reason.
     data: Any = read_table_file(
-        args, args.measurements, nominal, planes=_planes(args.plane),
+        args, args.measurements, nominal, planes=_planes(args.plane), fixed_points=_fixed_points(args.fixed_point),
         sigma=args.sigma_pos or DEFAULT_SIGMA_POS, unknown_scale=args.unknown_scale,
     )
     needs = {
         "--frame-from-points": ("points", "several markers per row (x1, y1, z1, x2, ...)"),
         "--plane": ("planes", "plane rows (a `type` column with `plane` rows)"),
+        "--fixed-point": ("fixed", "fixed-point rows (a `type` column with `fixed` rows)"),
         "--unknown-scale": ("distances", "distance rows (a `type` column with `distance` rows)"),
     }
     for flag, given in (("--frame-from-points", args.frame_from_points), ("--plane", bool(args.plane)),
-                        ("--unknown-scale", args.unknown_scale)):
+                        ("--fixed-point", bool(args.fixed_point)), ("--unknown-scale", args.unknown_scale)):
         kind, why = needs[flag]
         if given and (not isinstance(data, Observations) or getattr(data, kind) is None):
             has = ", ".join(data.kinds) if isinstance(data, Observations) else "one tool pose or point per row"
             raise KinchainError(f"{flag} needs {why}; {args.measurements} has {has}")
-    if args.plane and isinstance(data, Observations) and data.planes is not None:
-        absent = sorted(set(_planes(args.plane)) - set(data.planes.ids))
-        if absent:
+    for flag, given, part in (("--plane", _planes(args.plane), "planes"),
+                              ("--fixed-point", _fixed_points(args.fixed_point), "fixed")):
+        rows = getattr(data, part, None) if isinstance(data, Observations) else None
+        absent = sorted(set(given) - set(rows.ids)) if rows is not None else []
+        if absent and rows is not None:
             raise KinchainError(
-                f"--plane gives plane(s) {absent}, which no row of {args.measurements} touches "
-                f"(its planes: {', '.join(data.planes.ids)})"
+                f"{flag} gives {absent}, which no row of {args.measurements} touches (its ids: {', '.join(rows.ids)})"
             )
     if args.frame_from_points:
         if data.kinds != ["points"]:
@@ -523,6 +533,21 @@ def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
         if not pid or len(v) != 4:
             raise KinchainError(f"--plane expects ID=nx,ny,nz,c, got {spec!r}")
         out[pid.strip()] = (v[:3], v[3])
+    return out
+
+
+def _fixed_points(specs: list[str]) -> dict[str, list[float]]:
+    """--fixed-point ID=x,y,z (file length unit) as `read_table` takes them."""
+    out: dict[str, list[float]] = {}
+    for spec in specs:
+        pid, _, vals = spec.partition("=")
+        try:
+            v = [float(x) for x in vals.split(",")]
+        except ValueError:
+            v = []
+        if not pid.strip() or len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise KinchainError(f"--fixed-point expects ID=X,Y,Z (three finite numbers), got {spec!r}")
+        out[pid.strip()] = v
     return out
 
 
