@@ -8,7 +8,9 @@ For each commanded pose c, measured n ≥ 2 times (rows sharing a ``pose_id``):
 - orientation accuracy ``AP_r = angle(R_cᵀ R̄)`` with R̄ the chordal mean rotation (the
   rotation nearest to the mean of the matrices), repeatability ``RP_r = r̄ + 3 S_r`` with
   ``r_j = angle(R̄ᵀ R_j)``. ISO 9283 states orientation per axis (a, b, c); the angle of the
-  rotation error is the frame-independent summary used here.
+  rotation error is the frame-independent summary used here; the per-axis values of the
+  standard (APx .. APc, RPa .. RPc) come with each pose, from `kinchain.calibration.iso9283`,
+  which holds the formulas (this module adds the angle summary only).
 
 m and rad.
 """
@@ -53,60 +55,33 @@ def accuracy_repeatability(meas: Measurements, model: Any = None) -> AccuracyRep
 
     `meas` needs ``pose_id``; the commanded pose is the file's ``cmd_*`` columns, or else the
     forward kinematics of `model` (a `KinematicModel`, `DHRobot` or `Chain`) at the rows' joint
-    values (which must then agree within a pose id).
+    values (which must then agree within a pose id). Each pose's record also carries ISO 9283's
+    per-axis ``APx``, ``APy``, ``APz`` (and ``APa``.. ``RPc`` with orientation) of
+    `kinchain.calibration.iso9283.pose_characteristics`, which computes AP_p and RP_l.
     """
-    if not isinstance(meas, Measurements):
-        raise KinchainError(f"expected `meas` to be Measurements, got {type(meas).__name__}")
-    if meas.pose_id is None:
-        raise KinchainError(
-            f"{meas.source}: accuracy/repeatability needs a `pose_id` column that groups "
-            "repeated measurements of one commanded pose"
-        )
-    if meas.cmd_position is not None and model is not None:
-        raise KinchainError(
-            f"{meas.source}: the file gives the commanded poses (cmd_* columns), so a robot model "
-            "would not be used: leave out the model (--robot), or drop the cmd_* columns to take the "
-            "commanded poses from its FK"
-        )
-    if meas.cmd_position is None and model is None:
-        raise KinchainError(
-            f"{meas.source}: no commanded pose: give cmd_x, cmd_y, cmd_z (and cmd_qw..cmd_qz) "
-            "columns or a robot model whose FK at q is the commanded pose"
-        )
+    from kinchain.calibration.iso9283 import commanded_poses, pose_characteristics
+
+    cmd = commanded_poses(meas, model)
     ids = np.asarray(meas.pose_id, dtype=object)
-    order = list(dict.fromkeys(meas.pose_id))
     out = []
-    for pid in order:
+    for pid, (pc, Rc) in cmd.items():
         rows = np.flatnonzero(ids == pid)
         if rows.size < 2:
             raise KinchainError(
                 f"{meas.source}: pose_id {pid!r} (line {meas.lines[rows[0]]}) has one "
                 "measurement; repeatability needs at least 2"
             )
-        if meas.cmd_position is not None:
-            pc = meas.cmd_position[rows[0]]
-            Rc = meas.cmd_rotation[rows[0]] if meas.cmd_rotation is not None else None
-        else:
-            qs = meas.q[rows]
-            if np.abs(qs - qs[0]).max() > 1e-9:
-                raise KinchainError(
-                    f"{meas.source}: pose_id {pid!r}: the rows' joint values differ "
-                    f"(lines {meas.lines[rows].tolist()}); one commanded pose needs one q"
-                )
-            Tc = np.asarray(model.fk(qs[0]))
-            pc, Rc = Tc[:3, 3], Tc[:3, :3]
-        p = meas.position[rows]
-        pbar = p.mean(axis=0)
-        lj = np.linalg.norm(p - pbar, axis=1)
+        R = meas.rotation[rows] if meas.rotation is not None and Rc is not None else None
+        iso = pose_characteristics(meas.position[rows], pc, R, Rc, intervals=False)
         rec: dict[str, Any] = {
             "pose_id": str(pid),
             "n": int(rows.size),
-            "AP_p": float(np.linalg.norm(pbar - pc)),
-            "RP_l": float(lj.mean() + 3.0 * lj.std(ddof=1)),
-            "mean_position": pbar.tolist(),
+            "AP_p": iso["AP"],
+            "RP_l": iso["RP"],
+            "mean_position": iso["mean_position"],
+            **{k: iso[k] for k in ("APx", "APy", "APz", "APa", "APb", "APc", "RPa", "RPb", "RPc") if k in iso},
         }
-        if meas.rotation is not None and Rc is not None:
-            R = meas.rotation[rows]
+        if R is not None:
             Rbar = _mean_rotation(R)
             rj = _angle(Rbar.T[None] @ R)
             rec["AP_r"] = float(_angle(Rc.T @ Rbar))
