@@ -10,7 +10,7 @@ import numpy as np
 
 from kinchain.calibration.result import CalibrationResult
 
-__all__ = ["plot_report"]
+__all__ = ["plot_evaluation", "plot_report"]
 
 _DEG = 180.0 / math.pi
 
@@ -99,6 +99,28 @@ def plot_report(
     ax.yaxis.set_minor_formatter(_plain_formatter(minor=True))
     model_txt = f"level {res.level}" + (", with a prior" if res.prior else "")
     fig.suptitle(f"kinchain calibration of {res.nominal.name} ({model_txt})", fontsize=style.TITLE_SIZE)
+    fig.tight_layout()
+    style.save_figure(fig, target)
+
+
+def plot_evaluation(ev: Any, path: str) -> None:
+    """The figure of `kinchain evaluate --plot`: the position error per row (and the model
+    error the covariance predicts, where given), to a .png/.svg/.pdf file."""
+    from kinchain.plot import style
+
+    target = style.check_output_path(path)
+    fig, ax = style.new_figure("2d", size=(8.0, 3.6), dpi=110.0)
+    ax = style.apply(ax)
+    x = np.arange(ev.n)
+    norms = np.linalg.norm(ev.position_error, axis=1) * 1e3
+    ax.plot(x, norms, "o", ms=3, color=style.SERIES_COLORS[0], label="measured error")
+    if ev.predicted is not None:
+        ax.plot(x, ev.predicted * 1e3, "_", ms=8, color=style.SERIES_COLORS[1], label="predicted model error (RMS)")
+    ax.axhline(ev.position["rms"] * 1e3, color="grey", ls="--", lw=0.8, label=f"RMS {ev.position['rms'] * 1e3:.3g} mm")
+    ax.set_xlabel("row")
+    ax.set_ylabel("position error [mm]")
+    ax.legend(fontsize=style.FONT_SIZE - 2)
+    ax.set_title(f"kinchain evaluate: {ev.source}", fontsize=style.TITLE_SIZE)
     fig.tight_layout()
     style.save_figure(fig, target)
 

@@ -78,6 +78,9 @@ __all__ = [
 #: Columns of a test-run file besides those of a measurement file: the approach direction
 #: (a label), the cycle (an integer) and the time stamp (s).
 DIRECTION_COL, CYCLE_COL, TIME_COL = "direction", "cycle", "time"
+#: The direction label of the pose test's visits (the cycle P1, P5, P4, P3, P2), as `kinchain
+#: iso9283 plan` writes it: AP and RP use these visits; vAP the other directions.
+POSE_TEST_DIRECTION = "cycle"
 AXES = ("x", "y", "z")
 ANGLES = ("a", "b", "c")
 #: Lowest n for the bootstrap intervals of AP_P and RP_l.
@@ -578,9 +581,10 @@ def iso9283_report(
 
     Notes
     -----
-    AP and RP of a pose use the visits from its first approach direction (the pose test's;
-    `kinchain iso9283 plan` writes those rows first); the visits of every direction feed vAP,
-    where a pose has two or more.
+    AP and RP of a pose use the visits of the pose test (direction label ``cycle``, as `kinchain
+    iso9283 plan` writes it), else those of the pose's first direction in the file; vAP uses
+    the directions other than ``cycle`` (all of them where fewer than two others), where a pose
+    has two or more.
     """
     if isinstance(data, Measurements):
         data = Iso9283Data(data)
@@ -598,6 +602,9 @@ def iso9283_report(
     for pid, (pc, Rc) in cmd.items():
         rows = np.flatnonzero(ids == pid)
         labels = list(dict.fromkeys(dirs[rows]))
+        if POSE_TEST_DIRECTION in labels:  # the pose test's visits first
+            labels.remove(POSE_TEST_DIRECTION)
+            labels.insert(0, POSE_TEST_DIRECTION)
         main = rows[dirs[rows] == labels[0]]
         if main.size < 2:
             raise KinchainError(
@@ -613,7 +620,11 @@ def iso9283_report(
         if "note" in rec:
             notes.append(f"{pid}: {rec['note']}")
         poses.append(rec)
-        if len(labels) >= 2:
+        vlabels = [h for h in labels if h != POSE_TEST_DIRECTION]
+        if len(vlabels) < 2:
+            vlabels = labels
+        if len(vlabels) >= 2:
+            labels = vlabels
             posd = {str(h): meas.position[rows[dirs[rows] == h]] for h in labels}
             angd = None
             if abc_all is not None and Rc is not None and "APa" in rec:

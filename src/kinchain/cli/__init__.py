@@ -39,6 +39,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("simulate", "simulate_cmd", "perturb ROBOT into a 'true' robot and write noisy measurements of it (CSV)"),
     ("plan-poses", "plan_poses_cmd", "choose measurement configurations that maximise an observability index"),
     ("accuracy", "accuracy_cmd", "pose accuracy and repeatability (ISO 9283 style) from repeated measurements"),
+    ("iso9283", "iso9283_cmd",
+     "ISO 9283 performance tests: plan the cube and test poses, report AP, RP, vAP, AD, RD, drift"),
     ("evaluate", "evaluate_cmd", "score a model (nominal or calibrated) on a measurement file"),
     ("plot", "plot_cmd", "draw the chain, its joint axes and frames at a configuration (png/svg/pdf)"),
     ("workspace", "plot_cmd", "draw the workspace: sections through and across the base axis, and the 3D cloud"),

@@ -69,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
             d = ev.position_error[k] * 1e3
             text += f"  {int(ev.lines[k]):4d} {float((d @ d) ** 0.5):10.4f} {d[0]:10.4f} {d[1]:10.4f} {d[2]:10.4f}\n"
     if args.plot:
-        _plot(ev, args.plot)
+        from kinchain.calibration.figure import plot_evaluation
+
+        plot_evaluation(ev, args.plot)
         text += f"figure written to {args.plot}\n"
     if args.json:
         payload = dumps_json(_clean(ev.to_dict()), "the scores", indent=2)
@@ -135,25 +137,3 @@ def _covariance(path: str) -> tuple[list[str], Any, int]:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise KinchainError(f"{path}: not a `kinchain calibrate --json` report with a covariance ({exc})") from None
     return names, arr, r
-
-
-def _plot(ev: Any, path: str) -> None:
-    import numpy as np
-
-    from kinchain.plot import style
-
-    target = style.check_output_path(path)
-    fig, ax = style.new_figure("2d", size=(8.0, 3.6), dpi=110.0)
-    ax = style.apply(ax)
-    x = np.arange(ev.n)
-    norms = np.linalg.norm(ev.position_error, axis=1) * 1e3
-    ax.plot(x, norms, "o", ms=3, color=style.SERIES_COLORS[0], label="measured error")
-    if ev.predicted is not None:
-        ax.plot(x, ev.predicted * 1e3, "_", ms=8, color=style.SERIES_COLORS[1], label="predicted model error (RMS)")
-    ax.axhline(ev.position["rms"] * 1e3, color="grey", ls="--", lw=0.8, label=f"RMS {ev.position['rms'] * 1e3:.3g} mm")
-    ax.set_xlabel("row")
-    ax.set_ylabel("position error [mm]")
-    ax.legend(fontsize=style.FONT_SIZE - 2)
-    ax.set_title(f"kinchain evaluate: {ev.source}", fontsize=style.TITLE_SIZE)
-    fig.tight_layout()
-    style.save_figure(fig, target)
