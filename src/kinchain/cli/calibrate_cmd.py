@@ -129,6 +129,7 @@ def register(sub: Any) -> None:
         help="draw residuals before/after and singular values "
         "(needs matplotlib: pip install 'kinchain[plot]')",
     )
+    p.add_argument("--html", metavar="PATH", help="write a self-contained HTML report (tables; figures with matplotlib)")
     p.add_argument(
         "--holdout",
         type=float,
@@ -222,7 +223,8 @@ def run(args: argparse.Namespace) -> int:
             what="a description file for the calibrated model",
         )
     check_outputs(
-        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report},
+        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report,
+         "--html": args.html},
         [args.robot, args.measurements],
         args.force,
     )
@@ -401,6 +403,11 @@ def run(args: argparse.Namespace) -> int:
 
         plot_report(res, fit, args.plot, holdout, sigma=(sp, sr))
         text += f"figure written to {args.plot}\n"
+    if args.html:
+        from kinchain.calibration.html_report import calibration_html
+
+        write_output(args.html, calibration_html(res, fit, holdout, source=args.measurements, text=text, sigma=(sp, sr)))
+        text += f"HTML report written to {args.html}\n"
     if args.json:
         payload = dumps_json(
             report_dict(

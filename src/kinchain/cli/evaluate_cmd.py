@@ -44,6 +44,7 @@ def register(sub: Any) -> None:
     p.add_argument("--rows", action="store_true", help="print the error of every row")
     p.add_argument("--json", metavar="PATH", help="write the scores and per-row errors as JSON ('-': stdout)")
     p.add_argument("--plot", metavar="PNG", help="draw the per-row errors (needs matplotlib)")
+    p.add_argument("--html", metavar="PATH", help="write a self-contained HTML report")
     p.set_defaults(func=run)
 
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from kinchain._jsonout import json_ready as _clean
     from kinchain.calibration.evaluate import evaluate
 
-    check_outputs({"--json": args.json, "--plot": args.plot}, [args.robot, args.measurements, args.covariance])
+    check_outputs({"--json": args.json, "--plot": args.plot, "--html": args.html}, [args.robot, args.measurements, args.covariance])
     if args.plot:
         from kinchain.plot.style import check_output_path
 
@@ -73,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
 
         plot_evaluation(ev, args.plot)
         text += f"figure written to {args.plot}\n"
+    if args.html:
+        from kinchain.calibration.html_report import evaluation_html
+
+        write_output(args.html, evaluation_html(ev, text=text, robot=getattr(model, "name", None)))
+        text += f"HTML report written to {args.html}\n"
     if args.json:
         payload = dumps_json(_clean(ev.to_dict()), "the scores", indent=2)
         if not write_output(args.json, payload + "\n"):
