@@ -46,8 +46,8 @@ _CSS = """
 body { margin: 0 auto; max-width: 72rem; padding: 1rem; font: 15px/1.45 system-ui, -apple-system,
   "Segoe UI", Roboto, Helvetica, Arial, sans-serif; color: var(--fg); background: #fff; }
 h1 { font-size: 1.5rem; margin: 0.2rem 0 0.6rem; overflow-wrap: anywhere; }
-h2 { font-size: 1.2rem; margin: 1.6rem 0 0.5rem; border-bottom: 1px solid var(--line); }
-h3 { font-size: 1.05rem; margin: 1rem 0 0.4rem; }
+h2 { font-size: 1.2rem; margin: 1.6rem 0 0.5rem; border-bottom: 1px solid var(--line); overflow-wrap: anywhere; }
+h3 { font-size: 1.05rem; margin: 1rem 0 0.4rem; overflow-wrap: anywhere; }
 p, li { overflow-wrap: anywhere; }
 .muted { color: var(--muted); }
 .scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; margin: 0.4rem 0 0.8rem; }
@@ -427,6 +427,7 @@ def iso9283_html(
                         "AP and RP over time", "AP and RP of consecutive groups of visits")
         if robot is not None and robot_q:
             page.h2("The robot in the test poses", id="robot")
+            page.p(f"{getattr(robot, 'name', 'robot')}: joints {', '.join(map(str, getattr(robot, 'joint_names', ())))}")
             page.figure(figure_png(_robot_figure(robot, robot_q, cube,
                                                  {p["pose_id"]: p["cmd_position"] for p in dicts[-1][1]["poses"]})), "the robot in its test poses",
                         "First pose drawn in full, the others faded, the commanded positions marked; the ISO cube and "
