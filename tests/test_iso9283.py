@@ -58,11 +58,11 @@ def iso_angle_stats(A, Ac):
 def iso_distance(P1, P2, C1, C2):
     """7.3: D_j = |P_1j − P_2j|, AD = D̄ − D_c, RD = 3 S_D; per axis D_xj = |x_1j − x_2j|."""
     n = len(P1)
-    D = [math.dist(a, b) for a, b in zip(P1, P2)]
+    D = [math.dist(a, b) for a, b in zip(P1, P2, strict=True)]
     Dbar = sum(D) / n
     out = {"AD": Dbar - math.dist(C1, C2), "RD": 3 * math.sqrt(sum((d - Dbar) ** 2 for d in D) / (n - 1))}
     for k, ax in enumerate("xyz"):
-        Dk = [abs(a[k] - b[k]) for a, b in zip(P1, P2)]
+        Dk = [abs(a[k] - b[k]) for a, b in zip(P1, P2, strict=True)]
         m = sum(Dk) / n
         out[f"AD{ax}"] = m - abs(C1[k] - C2[k])
         out[f"RD{ax}"] = 3 * math.sqrt(sum((d - m) ** 2 for d in Dk) / (n - 1))
@@ -145,8 +145,8 @@ def test_distance_accuracy_and_repeatability():
     rng = np.random.default_rng(4)
     n = 30
     c1, c2 = np.array([0.3, 0.1, 0.2]), np.array([0.5, 0.35, 0.45])
-    P1 = c1 + [1e-4, 0, 0] + rng.normal(0, 3e-5, (n, 3))
-    P2 = c2 + [-1e-4, 2e-4, 0] + rng.normal(0, 3e-5, (n, 3))
+    P1 = c1 + np.array([1e-4, 0, 0]) + rng.normal(0, 3e-5, (n, 3))
+    P2 = c2 + np.array([-1e-4, 2e-4, 0]) + rng.normal(0, 3e-5, (n, 3))
     out = distance_characteristics(P1, P2, c1, c2)
     want = iso_distance(P1.tolist(), P2.tolist(), c1.tolist(), c2.tolist())
     for k, v in want.items():
@@ -197,7 +197,7 @@ def test_repeatability_ignores_a_shift_and_accuracy_follows_it(shift, n, seed):
 def test_confidence_intervals_hold_the_estimates():
     rng = np.random.default_rng(6)
     pc = np.zeros(3)
-    P = pc + [2e-4, 0, 0] + rng.normal(0, 3e-5, (30, 3))
+    P = pc + np.array([2e-4, 0, 0]) + rng.normal(0, 3e-5, (30, 3))
     out = pose_characteristics(P, pc)
     ci = out["ci"]
     for k in ("APx", "APy", "APz", "AP", "RP"):
@@ -224,7 +224,7 @@ def _simulated_run(robot="puma560", cycles=10, seed=0, offset=(4e-4, -2e-4, 1e-4
     rng = np.random.default_rng(seed)
     out = []
     for k, r in enumerate(rows):
-        d = dict(zip(header, r))
+        d = dict(zip(header, r, strict=True))
         p = np.array([d["cmd_x"], d["cmd_y"], d["cmd_z"]]) + offset + rng.normal(0, noise, 3)
         if d["direction"] == "+x":
             p[0] += vap_shift
@@ -255,7 +255,7 @@ def test_report_of_a_simulated_run_against_the_written_out_formulas(tmp_path):
     for p in rep.poses:
         vis = [r for r in rows if r["pose_id"] == p["pose_id"] and r["direction"] == "cycle"]
         P = [[r["x"], r["y"], r["z"]] for r in vis]
-        ap, apk, rp = iso_ap_rp(P, [vis[0]["cmd_x"], vis[0]["cmd_y"], vis[0]["cmd_z"]])
+        ap, _, rp = iso_ap_rp(P, [vis[0]["cmd_x"], vis[0]["cmd_y"], vis[0]["cmd_z"]])
         assert p["n"] == 10
         assert p["AP"] == pytest.approx(ap, rel=1e-9)
         assert p["RP"] == pytest.approx(rp, rel=1e-9)
@@ -314,7 +314,7 @@ def test_the_accuracy_command_uses_the_same_numbers():
     rng = np.random.default_rng(8)
     n = 20
     pc = np.array([0.3, 0.2, 0.1])
-    P = pc + [1e-4, 0, 0] + rng.normal(0, 2e-5, (n, 3))
+    P = pc + np.array([1e-4, 0, 0]) + rng.normal(0, 2e-5, (n, 3))
     m = Measurements(q=np.zeros((n, 0)), position=P, pose_id=("A",) * n, cmd_position=np.tile(pc, (n, 1)))
     acc = accuracy_repeatability(m).poses[0]
     iso = iso9283_report(Iso9283Data(m)).poses[0]
@@ -396,7 +396,8 @@ def test_command_rows_cycle_and_directions():
 
 def test_cli_plan_then_report(tmp_path, capsys):
     cmd = tmp_path / "cmd.csv"
-    assert main(["iso9283", "plan", "puma560", "--cycles", "10", "-o", str(cmd), "--json", str(tmp_path / "plan.json")]) == 0
+    argv = ["iso9283", "plan", "puma560", "--cycles", "10", "-o", str(cmd), "--json", str(tmp_path / "plan.json")]
+    assert main(argv) == 0
     out = capsys.readouterr().out
     assert "test plane C1-C2-C7-C8" in out and "reached within the joint limits" in out
     plan = json.loads((tmp_path / "plan.json").read_text())

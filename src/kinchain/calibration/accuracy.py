@@ -81,7 +81,7 @@ def accuracy_repeatability(meas: Measurements, model: Any = None) -> AccuracyRep
             "mean_position": iso["mean_position"],
             **{k: iso[k] for k in ("APx", "APy", "APz", "APa", "APb", "APc", "RPa", "RPb", "RPc") if k in iso},
         }
-        if R is not None:
+        if R is not None and Rc is not None:
             Rbar = _mean_rotation(R)
             rj = _angle(Rbar.T[None] @ R)
             rec["AP_r"] = float(_angle(Rc.T @ Rbar))

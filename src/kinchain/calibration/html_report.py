@@ -63,7 +63,8 @@ pre { background: #f7f7f7; border: 1px solid var(--line); padding: 0.6rem; overf
   font-size: 0.8rem; white-space: pre; }
 .cols { display: grid; grid-template-columns: repeat(auto-fit, minmax(min(100%, 30rem), 1fr)); gap: 1rem; }
 dl.prov { display: grid; grid-template-columns: max-content 1fr; gap: 0.2rem 1rem; }
-dl.prov dt { font-weight: 600; } dl.prov dd { margin: 0; overflow-wrap: anywhere; font-family: ui-monospace, monospace; }
+dl.prov dt { font-weight: 600; }
+dl.prov dd { margin: 0; overflow-wrap: anywhere; font-family: ui-monospace, monospace; }
 @media (max-width: 40rem) { body { padding: 0.6rem; font-size: 14px; } th, td { padding: 0.2rem 0.35rem; } }
 @media print { .scroll { overflow: visible; } }
 """
@@ -403,7 +404,8 @@ def iso9283_html(
             if key in a or key in b:
                 rows.append([text_cell(f"{key.replace('_max', '')} (worst pose) [{unit}]"),
                              _num(b.get(key), scale), _num(a.get(key), scale)])
-        page.table(["characteristic", "before", "after"], rows, caption="worst pose of each session", id="compare-table")
+        page.table(["characteristic", "before", "after"], rows, caption="worst pose of each session",
+                   id="compare-table")
     figs_ok = _have_matplotlib()
     page.raw('<div class="cols">' if before is not None else "<div>")
     for (lab, rd), (_, _, dat, pv) in zip(dicts, sessions, strict=True):
@@ -427,9 +429,10 @@ def iso9283_html(
                         "AP and RP over time", "AP and RP of consecutive groups of visits")
         if robot is not None and robot_q:
             page.h2("The robot in the test poses", id="robot")
-            page.p(f"{getattr(robot, 'name', 'robot')}: joints {', '.join(map(str, getattr(robot, 'joint_names', ())))}")
-            page.figure(figure_png(_robot_figure(robot, robot_q, cube,
-                                                 {p["pose_id"]: p["cmd_position"] for p in dicts[-1][1]["poses"]})), "the robot in its test poses",
+            joints = ", ".join(map(str, getattr(robot, "joint_names", ())))
+            page.p(f"{getattr(robot, 'name', 'robot')}: joints {joints}")
+            marks = {p["pose_id"]: p["cmd_position"] for p in dicts[-1][1]["poses"]}
+            page.figure(figure_png(_robot_figure(robot, robot_q, cube, marks)), "the robot in its test poses",
                         "First pose drawn in full, the others faded, the commanded positions marked; the ISO cube and "
                         "its test plane C1-C2-C7-C8" if cube is not None else
                         "First pose drawn in full, the others faded, the commanded positions marked")

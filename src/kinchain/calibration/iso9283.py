@@ -57,11 +57,11 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import KinchainError
-from kinchain.calibration.measurements import Measurements, MeasurementError, read_measurements
+from kinchain.calibration.measurements import MeasurementError, Measurements, read_measurements
 
 __all__ = [
-    "DIRECTION_COL",
     "CYCLE_COL",
+    "DIRECTION_COL",
     "TIME_COL",
     "Iso9283Data",
     "Iso9283Report",
@@ -341,8 +341,8 @@ def multidirectional_variation(
     }
     if angles is not None:
         am = {h: np.asarray(v, dtype=float).mean(axis=0) for h, v in angles.items()}
-        for k, ang in enumerate(ANGLES):
-            out[f"vAP{ang}"] = float(max(abs(am[h][k] - am[g][k]) for h, g in itertools.combinations(am, 2)))
+        for i, ang in enumerate(ANGLES):
+            out[f"vAP{ang}"] = float(max(abs(am[h][i] - am[g][i]) for h, g in itertools.combinations(am, 2)))
     return out
 
 
@@ -613,7 +613,7 @@ def iso9283_report(
                 + "; repeatability needs at least 2"
             )
         main_rows[pid] = main
-        R = meas.rotation[main] if have_rot and Rc is not None else None
+        R = meas.rotation[main] if meas.rotation is not None and Rc is not None else None
         rec = {"pose_id": pid, "direction": str(labels[0]),
                **pose_characteristics(meas.position[main], pc, R, Rc, intervals=intervals)}
         rec["lines"] = meas.lines[main].tolist()

@@ -329,16 +329,18 @@ def plan_iso9283(
             # candidates: the mean of the cloud and random samples away from its outer shell
             r = np.linalg.norm(P - P.mean(axis=0), axis=1)
             inner = P[r < np.percentile(r, 70)]
-            cands = [P.mean(axis=0)] + list(inner[rng.choice(len(inner), min(candidates, len(inner)), replace=False)])
-        orients: list[np.ndarray | None]
+            pick = rng.choice(len(inner), min(candidates, len(inner)), replace=False)
+            cands = [P.mean(axis=0), *inner[pick]]
         scored = []
         for c in cands:
-            orients = [R_given] if R_given is not None else (_candidate_orientations(chain, c, q0) if six else [None])
+            orients: list[np.ndarray | None] = (
+                [R_given] if R_given is not None else list(_candidate_orientations(chain, c, q0)) if six else [None]
+            )
             for R in orients:
                 s = _largest_side(chain, c, R, fraction, extent, q0, steps=6, grid=False, axis=axis)
                 scored.append((s, c, R))
         scored.sort(key=lambda t: -t[0])
-        best = (0.0, None, None)
+        best: tuple[float, np.ndarray | None, np.ndarray | None] = (0.0, None, None)
         for s0, c, R in scored[:4]:
             if s0 <= 0:
                 continue
@@ -357,7 +359,8 @@ def plan_iso9283(
         R_use = R_given if R_given is not None else None
         if R_use is None and six:
             opts = _candidate_orientations(chain, c_use, q0)
-            R_use = next((R for R in opts if _feasible(chain, c_use, side, R, fraction, approach_distance, q0)), opts[0])
+            fits = [R for R in opts if _feasible(chain, c_use, side, R, fraction, approach_distance, q0)]
+            R_use = fits[0] if fits else opts[0]
     assert side is not None and c_use is not None
     side = float(side)
     d_app = approach_distance if approach_distance is not None else side / 10
@@ -397,7 +400,8 @@ def plan_iso9283(
                        "limit_margin": _margin(chain, np.asarray(r.q))})
     rc = chain.ik(corners, q0, seeds=10)
     for k in range(8):
-        checks.append({"what": f"C{k + 1}", "success": bool(rc.success[k]), "position_error": float(rc.position_error[k]),
+        checks.append({"what": f"C{k + 1}", "success": bool(rc.success[k]),
+                       "position_error": float(rc.position_error[k]),
                        "rotation_error": 0.0, "limit_margin": _margin(chain, np.asarray(rc.q[k]))})
     for ch in checks:
         if not math.isfinite(ch["limit_margin"]):

@@ -129,7 +129,7 @@ def register(sub: Any) -> None:
         help="draw residuals before/after and singular values "
         "(needs matplotlib: pip install 'kinchain[plot]')",
     )
-    p.add_argument("--html", metavar="PATH", help="write a self-contained HTML report (tables; figures with matplotlib)")
+    p.add_argument("--html", metavar="PATH", help="write a self-contained HTML report (figures need matplotlib)")
     p.add_argument(
         "--holdout",
         type=float,
@@ -406,7 +406,8 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         from kinchain.calibration.html_report import calibration_html
 
-        write_output(args.html, calibration_html(res, fit, holdout, source=args.measurements, text=text, sigma=(sp, sr)))
+        page = calibration_html(res, fit, holdout, source=args.measurements, text=text, sigma=(sp, sr))
+        write_output(args.html, page)
         text += f"HTML report written to {args.html}\n"
     if args.json:
         payload = dumps_json(

@@ -52,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from kinchain._jsonout import json_ready as _clean
     from kinchain.calibration.evaluate import evaluate
 
-    check_outputs({"--json": args.json, "--plot": args.plot, "--html": args.html}, [args.robot, args.measurements, args.covariance])
+    check_outputs({"--json": args.json, "--plot": args.plot, "--html": args.html},
+                  [args.robot, args.measurements, args.covariance])
     if args.plot:
         from kinchain.plot.style import check_output_path
 

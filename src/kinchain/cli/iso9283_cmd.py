@@ -120,7 +120,8 @@ def run_plan(args: argparse.Namespace) -> int:
     if args.output:
         header, rows = command_rows(plan)
         comment = [f"# ISO 9283 command file for {plan.robot} by kinchain iso9283 plan",
-                   f"# cube centre {plan.center.tolist()} m, side {plan.side!r} m; joints q1..q{len(plan.joint_names)}: "
+                   f"# cube centre {plan.center.tolist()} m, side {plan.side!r} m; "
+                   f"joints q1..q{len(plan.joint_names)}: "
                    f"{', '.join(plan.joint_names)}",
                    "# one row per visit: move to via_* then to cmd_* (joint form: via_q*, q*), measure; "
                    "add the measured x, y, z (qw, qx, qy, qz) and time to get the test run"]
