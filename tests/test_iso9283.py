@@ -9,6 +9,8 @@ mean, a linear drift, offsets per approach direction) and on random ones.
 from __future__ import annotations
 
 import csv
+import dataclasses
+import functools
 import json
 import math
 
@@ -216,10 +218,15 @@ def test_pose_characteristics_refuse_bad_input():
 # ------------------------------------------------------------ a simulated test run
 
 
+@functools.lru_cache(maxsize=4)
+def _plan(robot):
+    return plan_iso9283(kinchain.load(robot))
+
+
 def _simulated_run(robot="puma560", cycles=10, seed=0, offset=(4e-4, -2e-4, 1e-4), noise=2e-5, vap_shift=5e-5,
                    drift=0.0):
     """A plan's command rows with attained poses: offset + noise, direction +x shifted, drift in x."""
-    plan = plan_iso9283(kinchain.load(robot), cycles=cycles)
+    plan = dataclasses.replace(_plan(robot), cycles=cycles)
     header, rows = command_rows(plan)
     rng = np.random.default_rng(seed)
     out = []
@@ -382,7 +389,7 @@ def test_plan_of_a_given_cube_and_one_out_of_reach():
 
 
 def test_command_rows_cycle_and_directions():
-    plan = plan_iso9283(kinchain.load("puma560"), cycles=4)
+    plan = dataclasses.replace(_plan("puma560"), cycles=4)
     header, rows = command_rows(plan)
     pose = [r for r in rows if r[1] == "pose"]
     assert [r[3] for r in pose[:5]] == ["P1", "P5", "P4", "P3", "P2"]  # the standard's cycle
@@ -414,5 +421,11 @@ def test_cli_plan_then_report(tmp_path, capsys):
     api = iso9283_report(read_iso9283(tmp_path / "run.csv")).to_dict()
     assert rep["poses"][0]["AP"] == api["poses"][0]["AP"]
     assert rep["provenance"]["sha256"] and rep["standard"] == "ISO 9283:1998"
+    # without cmd_* columns the commanded poses are --robot's FK at the rows' joint values
+    _write(tmp_path / "runq.csv", [{k: v for k, v in r.items() if not k.startswith("cmd_")} for r in rows])
+    assert main(["iso9283", "report", str(tmp_path / "runq.csv"), "--robot", "puma560", "--json",
+                 str(tmp_path / "repq.json")]) == 0
+    repq = json.loads((tmp_path / "repq.json").read_text())
+    assert [p["AP"] for p in repq["poses"]] == pytest.approx([p["AP"] for p in rep["poses"]], rel=1e-6)
     assert main(["iso9283", "report", str(tmp_path / "run.csv"), "--pairs", "P1:nope"]) == 2
     assert "nope" in capsys.readouterr().err

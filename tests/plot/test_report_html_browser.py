@@ -26,7 +26,7 @@ if not os.path.exists(CHROMIUM):
     pytest.skip("Chromium is not installed (run .ci/install-browser)", allow_module_level=True)
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-from test_iso9283 import _simulated_run, _write  # noqa: E402
+from test_iso9283 import _plan, _simulated_run, _write  # noqa: E402
 
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
          "--disable-component-update", "--disable-sync"]
@@ -106,8 +106,10 @@ def test_iso9283_report_in_the_browser(tmp_path, browser, capsys):
     robot = _hostile_robot(tmp_path)
     run = tmp_path / "run<b>x&amp;.csv"
     _write(run, _hostile_run(tmp_path))
-    html, js = tmp_path / "rep.html", tmp_path / "rep.json"
-    assert main(["iso9283", "report", str(run), "--robot", str(robot), "--html", str(html), "--json", str(js)]) == 0
+    html, js, plan = tmp_path / "rep.html", tmp_path / "rep.json", tmp_path / "plan.json"
+    plan.write_text(json.dumps(_plan("puma560").to_dict()))
+    assert main(["iso9283", "report", str(run), "--robot", str(robot), "--plan", str(plan), "--html", str(html),
+                 "--json", str(js)]) == 0
     capsys.readouterr()
     rep = json.loads(js.read_text())
     assert rep["provenance"]["robot"] == HOSTILE

@@ -229,13 +229,39 @@ def _largest_side(chain: Chain, center: np.ndarray, R: np.ndarray | None, fracti
 
 
 def _candidate_orientations(chain: Chain, center: np.ndarray, q0: Any) -> list[np.ndarray]:
-    """Tool z down (the usual test orientation of an industrial arm) and the orientation IK
-    reaches at the centre from the middle of the joint ranges."""
+    """Tool z down (the usual test orientation of an industrial arm), the tool's orientation at
+    the middle of the joint ranges, and the orientation IK reaches at the centre from there."""
+    from kinchain.plot.workspace import sampling_ranges
+
     out = [np.diag([1.0, -1.0, -1.0])]
+    mid = sampling_ranges(chain).mean(axis=1)
+    out.append(np.asarray(chain.fk(mid))[:3, :3])
     r = chain.ik(center, q0)
     if bool(r.success):
         out.append(np.asarray(chain.fk(r.q))[:3, :3])
     return out
+
+
+def _refine(chain: Chain, best: tuple[float, Any, Any], fraction: float, hi: float, q0: Any, axis: Any,
+            rounds: int = 2) -> tuple[float, Any, Any]:
+    """Move the centre along the base axes while the largest side grows (pattern search, the
+    step halved each round)."""
+    s, c, R = best
+    step = s / 4
+    for _ in range(rounds):
+        moved = True
+        while moved:
+            moved = False
+            for k in range(3):
+                for sign in (1.0, -1.0):
+                    c2 = c.copy()
+                    c2[k] += sign * step
+                    s2 = _largest_side(chain, c2, R, fraction, min(hi, 1.5 * s + 2 * step), q0, steps=6, grid=True,
+                                       axis=axis)
+                    if s2 > s * 1.01:
+                        s, c, moved = s2, c2, True
+        step /= 2
+    return s, c, R
 
 
 def _near(chain: Chain, target: np.ndarray, q_ref: np.ndarray) -> Any:
@@ -347,6 +373,8 @@ def plan_iso9283(
             s = _largest_side(chain, c, R, fraction, min(extent, 2.0 * s0), q0, steps=10, grid=True, axis=axis)
             if s > best[0]:
                 best = (s, c, R)
+        if best[1] is not None and best[0] > 0:
+            best = _refine(chain, best, fraction, extent, q0, axis)
         if best[1] is None or best[0] <= 0:
             raise KinchainError(
                 f"{chain.name}: found no cube whose test poses and points it reaches within its joint limits "

@@ -63,6 +63,8 @@ def register(sub: Any) -> None:
     rp.add_argument("--before", metavar="CSV", help="a second session (e.g. before calibration), shown beside")
     rp.add_argument("--robot", help="a robot: drawn in its test poses; its FK gives the commanded poses "
                     "where the file has no cmd_* columns")
+    rp.add_argument("--plan", metavar="PLAN_JSON",
+                    help="the `iso9283 plan --json` file: its cube is drawn with --robot")
     rp.add_argument("--pairs", metavar="A:B[,C:D]", help="pose pairs for AD and RD (default P2:P4)")
     rp.add_argument("--drift-block", type=int, default=10, help="visits per group for the drift (default 10)")
     rp.add_argument("--json", metavar="PATH", help="write the characteristics as JSON ('-' for stdout)")
@@ -149,18 +151,40 @@ def _pairs(text: str | None) -> list[tuple[str, str]] | None:
     return out
 
 
-def _read(args: argparse.Namespace, path: str) -> Any:
+def _read(args: argparse.Namespace, path: str, robot: Any = None) -> Any:
     from kinchain.calibration.iso9283 import read_iso9283
 
-    return read_iso9283(path, columns=args.columns, length_unit=args.length_unit, angle_unit=args.angle_unit,
-                        joint_length_unit=args.joint_length_unit)
+    return read_iso9283(path, robot=robot, columns=args.columns, length_unit=args.length_unit,
+                        angle_unit=args.angle_unit, joint_length_unit=args.joint_length_unit)
+
+
+def _cube(path: str) -> tuple[Any, float]:
+    """(centre, side) of the cube of a `kinchain iso9283 plan --json` file."""
+    import json
+
+    import numpy as np
+
+    from kinchain._validation import KinchainError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            cube = json.loads(fh.read(16 << 20))["cube"]
+        c, s = np.array(cube["center"], dtype=float), float(cube["side"])
+    except FileNotFoundError:
+        raise KinchainError(f"{path}: no such file") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise KinchainError(f"{path}: not a `kinchain iso9283 plan --json` file ({exc})") from None
+    if c.shape != (3,) or not np.all(np.isfinite(c)) or not (math.isfinite(s) and s > 0):
+        raise KinchainError(f"{path}: the cube needs a centre of 3 numbers and a side > 0")
+    return c, s
 
 
 def run_report(args: argparse.Namespace) -> int:
     from kinchain.calibration.html_report import iso9283_html, provenance
     from kinchain.calibration.iso9283 import iso9283_report
 
-    check_outputs({"--json": args.json, "--html": args.html}, [args.measurements, args.before, args.robot])
+    check_outputs({"--json": args.json, "--html": args.html}, [args.measurements, args.before, args.robot, args.plan])
+    cube = _cube(args.plan) if args.plan else None
     robot = None
     if args.robot:
         from kinchain.loader import load
@@ -172,9 +196,11 @@ def run_report(args: argparse.Namespace) -> int:
         data = _read(args, path)
         fk_model = None
         if data.meas.cmd_position is None and robot is not None:
+            # the commanded poses are the robot's FK at the rows' joint values (named as its joints)
             from kinchain.calibration.model import as_model
 
             fk_model = as_model(robot)
+            data = _read(args, path, fk_model)
         rep = iso9283_report(data, fk_model, pairs=pairs, drift_block=args.drift_block)
         return rep, data, provenance(path, robot=None if robot is None else robot.name)
 
@@ -192,7 +218,7 @@ def run_report(args: argparse.Namespace) -> int:
             qs = _robot_q(robot, data, rep)
         command = "kinchain " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
         prov["command"] = command
-        page = iso9283_html(rep, data, prov, before=before, robot=robot, robot_q=qs, text=text)
+        page = iso9283_html(rep, data, prov, before=before, robot=robot, robot_q=qs, cube=cube, text=text)
         write_output(args.html, page)
         text += f"HTML report written to {args.html}\n"
     if args.json:
