@@ -1,7 +1,8 @@
 """Kinematic calibration: estimate DH parameters, Hayati β, encoder offsets, base and tool
 transforms from measured poses (Gauss-Newton / Levenberg-Marquardt on the analytic kinematic
 calibration matrix), with identifiability analysis, pose planning, simulation and ISO 9283
-style accuracy/repeatability. See ``docs/calibration.md``.
+style accuracy/repeatability, and ISO 9283 performance tests (``docs/iso9283.md``). See
+``docs/calibration.md``.
 """
 
 from kinchain.calibration.accuracy import AccuracyReport, accuracy_repeatability
@@ -20,6 +21,8 @@ from kinchain.calibration.identifiability import (
     identifiability,
     observability_indices,
 )
+from kinchain.calibration.iso9283 import Iso9283Data, Iso9283Report, iso9283_report, read_iso9283
+from kinchain.calibration.iso9283_plan import Iso9283Plan, plan_iso9283
 from kinchain.calibration.measurements import (
     MeasurementError,
     Measurements,
@@ -61,6 +64,9 @@ __all__ = [
     "FixedPointRows",
     "GeneralResult",
     "Identifiability",
+    "Iso9283Data",
+    "Iso9283Plan",
+    "Iso9283Report",
     "KinematicModel",
     "MeasurementError",
     "Measurements",
@@ -85,14 +91,17 @@ __all__ = [
     "evaluate",
     "frames_from_points",
     "identifiability",
+    "iso9283_report",
     "observability_indices",
     "perturb",
+    "plan_iso9283",
     "plan_observations",
     "plan_poses",
     "pose_error",
     "pose_errors",
     "predicted_error",
     "random_configurations",
+    "read_iso9283",
     "read_measurements",
     "read_observations",
     "register",
