@@ -498,7 +498,8 @@ def calibration_html(
     page.h2("Identifiability", id="identifiability")
     idf = d.get("identifiability") or {}
     scalars = [(k, v) for k, v in idf.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    page.table(["quantity", "value"], [[text_cell(k), _num(v, 1.0, 0 if isinstance(v, int) else 6)] for k, v in scalars],
+    page.table(["quantity", "value"],
+               [[text_cell(k), _num(v, 1.0, 0 if isinstance(v, int) else 6)] for k, v in scalars],
                caption="at the nominal model and the fitting rows", id="identifiability-table")
     for k, v in idf.items():
         if isinstance(v, list) and v and all(isinstance(x, str) for x in v):
