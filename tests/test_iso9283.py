@@ -175,6 +175,9 @@ def test_drift_of_a_linear_drift():
     d2 = drift_characteristics(P[perm], pc, (np.arange(n) * 60.0)[perm], block=10)
     assert d2["dAP"] == pytest.approx(d["dAP"], rel=1e-9)
     assert drift_characteristics(P[:10], pc, np.arange(10), block=10) is None
+    # a last group shorter than half a block joins the one before
+    assert [g["n"] for g in drift_characteristics(P[:23], pc, np.arange(23), block=10)["groups"]] == [10, 13]
+    assert [g["n"] for g in drift_characteristics(P[:25], pc, np.arange(25), block=10)["groups"]] == [10, 10, 5]
     with pytest.raises(KinchainError, match="block"):
         drift_characteristics(P, pc, np.arange(n), block=1)
 

@@ -400,8 +400,8 @@ def distance_characteristics(
 def drift_characteristics(p: Any, pc: Any, t: Any, block: int = 10) -> dict[str, Any] | None:
     """Drift of pose accuracy and repeatability (7.2.5) of one pose: the visits in the order
     of `t` in consecutive groups of `block`; ``dAP = |AP_{t=1} − AP_{t=T}|``, ``dRP =
-    |RP_{t=1} − RP_{t=T}|``. None when fewer than two groups of ≥ 2 visits (a last short
-    group with one visit is merged into the one before).
+    |RP_{t=1} − RP_{t=T}|``. None when fewer than two groups (a last group shorter than half a
+    block is merged into the one before).
 
     Returns
     -------
@@ -417,7 +417,7 @@ def drift_characteristics(p: Any, pc: Any, t: Any, block: int = 10) -> dict[str,
     order = np.argsort(t, kind="stable")
     starts = list(range(0, len(order), block))
     chunks = [order[s : s + block] for s in starts]
-    if chunks and len(chunks[-1]) < 2 and len(chunks) > 1:
+    if len(chunks) > 1 and len(chunks[-1]) < max(2, block // 2):
         chunks[-2] = np.concatenate([chunks[-2], chunks[-1]])
         chunks.pop()
     if len(chunks) < 2:
