@@ -27,8 +27,13 @@ The largest cube (when none is given) is searched over candidate centres drawn f
 workspace (tip positions of configurations sampled within the joint limits): for each, the
 side is bisected for the largest one at which every check passes — the five test poses
 (position and orientation), the approach points and a 3 × 3 × 3 grid of points of the cube
-(positions) are reached by `Chain.ik` within the joint limits. Kinematics only: collisions,
-the floor and the robot's own body are not checked.
+(positions) are reached by `Chain.ik` within the joint limits, and the cube does not hold the
+axis of a revolute joint 1 (where the arm's shoulder is singular and its body stands; the
+standard's cube lies in the part of the workspace the robot uses); the best centres are then
+moved along the base axes while the cube grows. P1 takes the IK solution farthest from the
+joint limits, P2–P5 and the approach points the solutions of its branch (seeded there); a
+commanded pose within `MIN_MARGIN` of a joint's range of its limit shrinks a searched cube by
+5 % (up to 7 times). Kinematics only: collisions, the floor and cables are not checked.
 """
 
 from __future__ import annotations
@@ -54,6 +59,9 @@ VAP_POSES = ("P1", "P2", "P4")
 #: P2..P5: (corner, opposite corner of its diagonal), 0-based corner indices.
 _DIAG = {"P2": (0, 6), "P3": (1, 7), "P4": (6, 0), "P5": (7, 1)}
 _IK_SEEDS = 6
+#: Commanded poses closer than this fraction of a joint's range to its limit shrink a searched
+#: cube (by 5 %, up to 7 times), else are listed in the plan's notes.
+MIN_MARGIN = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,6 +272,34 @@ def _refine(chain: Chain, best: tuple[float, Any, Any], fraction: float, hi: flo
     return s, c, R
 
 
+def _relative_margin(chain: Chain, q: np.ndarray) -> float:
+    """Smallest distance of q to a joint limit as a fraction of that joint's range."""
+    lim = chain.coordinate_limits
+    if lim is None:
+        return math.inf
+    span = lim[:, 1] - lim[:, 0]
+    ok = np.isfinite(span) & (span > 0)
+    if not np.any(ok):
+        return math.inf
+    return float(np.min(np.minimum(q - lim[:, 0], lim[:, 1] - q)[ok] / span[ok]))
+
+
+def _roomiest(chain: Chain, target: np.ndarray, seed: int, tries: int = 8) -> np.ndarray | None:
+    """Of the IK solutions from the default seed and `tries` random ones, the one farthest
+    (relative to the ranges) from the joint limits; None when none reaches `target`."""
+    from kinchain.plot.workspace import sample_configurations
+
+    seeds: list[Any] = [None, *sample_configurations(chain, tries, seed=seed + 1)]
+    best, best_m = None, -math.inf
+    for s in seeds:
+        r = chain.ik(target, s, seeds=4)
+        if bool(r.success):
+            m = _relative_margin(chain, np.asarray(r.q))
+            if m > best_m:
+                best, best_m = np.asarray(r.q), m
+    return best
+
+
 def _near(chain: Chain, target: np.ndarray, q_ref: np.ndarray) -> Any:
     """IK seeded at q_ref (a solution near the pose's), else from the default seeds."""
     r = chain.ik(target, q_ref, seeds=10)
@@ -391,47 +427,18 @@ def plan_iso9283(
             R_use = fits[0] if fits else opts[0]
     assert side is not None and c_use is not None
     side = float(side)
-    d_app = approach_distance if approach_distance is not None else side / 10
-    corners, pts = _layout(c_use, side, fraction)
-    checks: list[dict[str, Any]] = []
-    poses: dict[str, np.ndarray] = {}
-    qs: dict[str, np.ndarray] = {}
-    targets = np.array(list(pts.values()))
-    if R_use is not None:
-        T = np.tile(np.eye(4), (5, 1, 1))
-        T[:, :3, :3] = R_use
-        T[:, :3, 3] = targets
-        res = chain.ik(T, q0, seeds=10)
-    else:
-        res = chain.ik(targets, q0, seeds=10)
-    for k, pid in enumerate(pts):
-        qk = np.asarray(res.q[k])
-        qs[pid] = qk
-        poses[pid] = np.asarray(chain.fk(qk)) if R_use is None else T[k]
-        if R_use is None:
-            poses[pid] = poses[pid].copy()
-            poses[pid][:3, 3] = targets[k]
-        checks.append({"what": pid, "success": bool(res.success[k]), "position_error": float(res.position_error[k]),
-                       "rotation_error": float(res.rotation_error[k]), "limit_margin": _margin(chain, qk)})
-    approaches = []
-    starts = _approach_starts(pts, c_use, d_app)
-    for pid, lab, start in starts:
-        if R_use is not None:
-            Ts = poses[pid].copy()
-            Ts[:3, 3] = start
-            r = _near(chain, Ts, qs[pid])
-        else:
-            r = _near(chain, start, qs[pid])
-        approaches.append({"pose_id": pid, "direction": lab, "start": start, "q_start": np.asarray(r.q)})
-        checks.append({"what": f"{pid} approach {lab}", "success": bool(r.success),
-                       "position_error": float(r.position_error), "rotation_error": float(r.rotation_error),
-                       "limit_margin": _margin(chain, np.asarray(r.q))})
-    rc = chain.ik(corners, q0, seeds=10)
-    for k in range(8):
-        checks.append({"what": f"C{k + 1}", "success": bool(rc.success[k]),
-                       "position_error": float(rc.position_error[k]),
-                       "rotation_error": 0.0, "limit_margin": _margin(chain, np.asarray(rc.q[k]))})
+    for _ in range(8 if searched else 1):
+        corners, poses, qs, approaches, checks = _solve_layout(chain, c_use, side, R_use, fraction,
+                                                               approach_distance, q0, seed)
+        tight = [c for c in checks if c["margin"] < MIN_MARGIN and not c["what"].startswith("C")]
+        if not tight or not searched:
+            break
+        side *= 0.95  # a commanded pose at a joint limit: shrink the searched cube a little
+    if tight:
+        notes.append("within " + f"{MIN_MARGIN:.0%} of a joint's range of its limit: "
+                     + ", ".join(c["what"] for c in tight))
     for ch in checks:
+        del ch["margin"]
         if not math.isfinite(ch["limit_margin"]):
             ch["limit_margin"] = None
     if R_use is None:
@@ -443,6 +450,54 @@ def plan_iso9283(
         fraction=float(fraction), cycles=int(cycles), orientation="free" if R_use is None else "fixed",
         searched=searched, notes=notes,
     )
+
+
+def _solve_layout(chain: Chain, c_use: np.ndarray, side: float, R_use: np.ndarray | None, fraction: float,
+                  approach_distance: float | None, q0: Any, seed: int) -> tuple[Any, ...]:
+    """The corners, poses, joint solutions, approaches and IK checks of one cube."""
+    d_app = approach_distance if approach_distance is not None else side / 10
+    corners, pts = _layout(c_use, side, fraction)
+    checks: list[dict[str, Any]] = []
+    poses: dict[str, np.ndarray] = {}
+    qs: dict[str, np.ndarray] = {}
+
+    def check(what: str, r: Any, k: Any = ()) -> None:
+        q = np.asarray(r.q[k])
+        checks.append({"what": what, "success": bool(r.success[k]), "position_error": float(r.position_error[k]),
+                       "rotation_error": float(r.rotation_error[k]), "limit_margin": _margin(chain, q),
+                       "margin": _relative_margin(chain, q)})
+
+    targets = np.array(list(pts.values()))
+    T = np.tile(np.eye(4), (5, 1, 1))
+    T[:, :3, :3] = np.eye(3) if R_use is None else R_use
+    T[:, :3, 3] = targets
+    goal = T if R_use is not None else targets
+    # P1 with the solution farthest from the joint limits, the others in its branch (seeded there)
+    q1 = _roomiest(chain, goal[0], seed)
+    res = chain.ik(goal, q1, seeds=10)
+    for k, pid in enumerate(pts):
+        qk = np.asarray(res.q[k])
+        qs[pid] = qk
+        if R_use is None:  # the orientation the solution reaches, at the exact position
+            poses[pid] = np.asarray(chain.fk(qk)).copy()
+            poses[pid][:3, 3] = targets[k]
+        else:
+            poses[pid] = T[k]
+        check(pid, res, k)
+    approaches = []
+    for pid, lab, start in _approach_starts(pts, c_use, d_app):
+        if R_use is not None:
+            Ts = poses[pid].copy()
+            Ts[:3, 3] = start
+            r = _near(chain, Ts, qs[pid])
+        else:
+            r = _near(chain, start, qs[pid])
+        approaches.append({"pose_id": pid, "direction": lab, "start": start, "q_start": np.asarray(r.q)})
+        check(f"{pid} approach {lab}", r)
+    rc = chain.ik(corners, q0, seeds=10)
+    for k in range(8):
+        check(f"C{k + 1}", rc, k)
+    return corners, poses, qs, approaches, checks
 
 
 def command_rows(plan: Iso9283Plan) -> tuple[list[str], list[list[Any]]]:
