@@ -31,7 +31,7 @@ from kinchain.calibration.iso9283 import (
     pose_characteristics,
     read_iso9283,
 )
-from kinchain.calibration.iso9283_plan import CORNER_SIGNS, command_rows, plan_iso9283
+from kinchain.calibration.iso9283_plan import CORNER_SIGNS, MIN_MARGIN, command_rows, plan_iso9283
 from kinchain.cli import main
 from kinchain.lie.coords import matrix_from_euler
 
@@ -360,6 +360,8 @@ def _check_layout(plan, chain):
             assert np.allclose(Tq[:3, :3], T[:3, :3], atol=1e-6)
         if lim is not None:
             assert np.all(q >= lim[:, 0] - 1e-12) and np.all(q <= lim[:, 1] + 1e-12)
+            room = np.min(np.minimum(q - lim[:, 0], lim[:, 1] - q) / (lim[:, 1] - lim[:, 0]))
+            assert room >= MIN_MARGIN or any(pid in n for n in plan.notes)
     for a in plan.approaches:
         assert a["pose_id"] in ("P1", "P2", "P4")
         move = plan.poses[a["pose_id"]][:3, 3] - a["start"]
