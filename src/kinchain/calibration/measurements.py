@@ -9,7 +9,8 @@
   position / rotation component (the file-wide defaults apply where absent);
 - ``pose_id``, optional: rows with the same id are repeated measurements of one commanded
   pose (for accuracy and repeatability); ``cmd_x, cmd_y, cmd_z`` and ``cmd_qw … cmd_qz``,
-  optional: the commanded pose.
+  optional: the commanded pose; ``direction`` (text), ``cycle`` (an integer) and ``time``
+  (s), optional: how and when a commanded pose was visited (ISO 9283 test runs).
 
 Lines starting with ``#`` are comments; blank lines are ignored. Any other problem (wrong
 column count, a field that is not a finite number, a non-unit quaternion, an unknown column)
@@ -94,6 +95,10 @@ class Measurements:
     sigma_pos: FloatArray | None = None
     sigma_rot: FloatArray | None = None
     pose_id: tuple[str, ...] | None = None
+    #: ISO 9283 test runs: the approach direction (text), cycle number and time (s) of each visit
+    direction: tuple[str, ...] | None = None
+    cycle: Any = None
+    time: Any = None
     cmd_position: FloatArray | None = None
     cmd_rotation: FloatArray | None = None
     lines: Any = None
@@ -170,6 +175,7 @@ class Measurements:
             return None if v is None else np.asarray(v)[idx]
 
         pid = None if self.pose_id is None else tuple(np.asarray(self.pose_id, dtype=object)[idx])
+        way = None if self.direction is None else tuple(np.asarray(self.direction, dtype=object)[idx])
         return Measurements(
             q=self.q[idx],
             position=self.position[idx],
@@ -177,6 +183,9 @@ class Measurements:
             sigma_pos=pick(self.sigma_pos),
             sigma_rot=pick(self.sigma_rot),
             pose_id=pid,
+            direction=way,
+            cycle=pick(self.cycle),
+            time=pick(self.time),
             cmd_position=pick(self.cmd_position),
             cmd_rotation=pick(self.cmd_rotation),
             lines=self.lines[idx],
@@ -195,6 +204,9 @@ class Measurements:
             position=self.position,
             sigma_pos=self.sigma_pos,
             pose_id=self.pose_id,
+            direction=self.direction,
+            cycle=self.cycle,
+            time=self.time,
             cmd_position=self.cmd_position,
             lines=self.lines,
             source=self.source,
@@ -213,7 +225,7 @@ ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 LENGTH_ROLES = ("x", "y", "z", "sigma_pos", *CMD_POS)
 ANGLE_ROLES = ("sigma_rot",)
 UNITLESS_ROLES = (*QUAT_COLS, *ROT_COLS, *CMD_QUAT, "payload")
-ROLES = (*LENGTH_ROLES, *ANGLE_ROLES, *UNITLESS_ROLES, "pose_id")
+ROLES = (*LENGTH_ROLES, *ANGLE_ROLES, *UNITLESS_ROLES, "pose_id", "direction", "cycle", "time")
 #: Most data rows a measurement file may have (a calibration uses tens to thousands).
 MAX_ROWS = 1_000_000
 

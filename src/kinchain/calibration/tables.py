@@ -91,9 +91,9 @@ OBSERVATION_TYPES = ("point", "distance", "plane", "fixed")
 #: Columns that only an observation table has (any of them makes one).
 OBSERVATION_ROLES = ("type", "pair", "distance", "plane", "group")
 #: Columns read as text, not numbers.
-TEXT_ROLES = ("pose_id", "type", "pair", "plane", "group")
+TEXT_ROLES = ("pose_id", "direction", "type", "pair", "plane", "group")
 #: Quantities of a pose table that an observation table cannot carry.
-POSE_ONLY_ROLES = (*QUAT_COLS, *ROT_COLS, "sigma_rot", "pose_id", *CMD_POS, *CMD_QUAT)
+POSE_ONLY_ROLES = (*QUAT_COLS, *ROT_COLS, "sigma_rot", "pose_id", "direction", "cycle", "time", *CMD_POS, *CMD_QUAT)
 
 
 def _is_quantity(role: str) -> bool:
@@ -532,7 +532,7 @@ def _poses(
 ) -> Measurements:
     used = cells.used
     numeric = [r for r in used if r not in TEXT_ROLES]
-    vals, line_nos, pose_ids = [], [], []
+    vals, line_nos, pose_ids, ways = [], [], [], []
     for lineno, fields in rows:
         before = len(cells.errors)
         v = cells.numbers(fields, numeric, lineno)
@@ -543,6 +543,8 @@ def _poses(
         line_nos.append(lineno)
         if "pose_id" in used:
             pose_ids.append(cells.text(fields, "pose_id"))
+        if "direction" in used:
+            ways.append(cells.text(fields, "direction"))
     errors = cells.errors
     vals_arr = np.array(vals, dtype=float).reshape(len(vals), len(numeric))
     pos_of = {role: k for k, role in enumerate(numeric)}
@@ -568,6 +570,11 @@ def _poses(
             errors.append((int(lines_arr[kk]),
                            f"R11..R33 is not a rotation matrix (|RᵀR − I| = {err[kk]:.3g}, det = {det[kk]:.6g})"))
         rotation = normalize(np.where((det > 0)[:, None, None], R, np.eye(3)))
+    if "cycle" in used:
+        cyc = vals_arr[:, pos_of["cycle"]]
+        for kk in np.flatnonzero(cyc != np.round(cyc)):
+            errors.append((int(lines_arr[kk]), f"column {cells.header[used['cycle'][0]]!r}: expected an integer cycle "
+                           f"number, got {cyc[kk]:g}"))
     for key in ("sigma_pos", "sigma_rot"):
         if key in used:
             sv = vals_arr[:, pos_of[key]]
@@ -590,6 +597,9 @@ def _poses(
         sigma_pos=vals_arr[:, pos_of["sigma_pos"]] if "sigma_pos" in used else None,
         sigma_rot=vals_arr[:, pos_of["sigma_rot"]] if "sigma_rot" in used else None,
         pose_id=tuple(pose_ids) if "pose_id" in used else None,
+        direction=tuple(ways) if "direction" in used else None,
+        cycle=vals_arr[:, pos_of["cycle"]].astype(int) if "cycle" in used else None,
+        time=vals_arr[:, pos_of["time"]] if "time" in used else None,
         cmd_position=take(CMD_POS) if all(c in used for c in CMD_POS) else None,
         cmd_rotation=cmd_rot,
         lines=lines_arr,

@@ -136,6 +136,7 @@ def register(sub: Any) -> None:
         help="draw residuals before/after and singular values "
         "(needs matplotlib: pip install 'kinchain[plot]')",
     )
+    p.add_argument("--html", metavar="PATH", help="write a self-contained HTML report (figures need matplotlib)")
     p.add_argument(
         "--holdout",
         type=float,
@@ -224,7 +225,8 @@ def run(args: argparse.Namespace) -> int:
             what="a description file for the calibrated model",
         )
     check_outputs(
-        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report},
+        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report,
+         "--html": args.html},
         [args.robot, args.measurements],
         args.force,
     )
@@ -408,6 +410,12 @@ def run(args: argparse.Namespace) -> int:
 
         plot_report(res, fit, args.plot, holdout, sigma=(sp, sr))
         text += f"figure written to {args.plot}\n"
+    if args.html:
+        from kinchain.calibration.html_report import calibration_html
+
+        page = calibration_html(res, fit, holdout, source=args.measurements, text=text, sigma=(sp, sr))
+        write_output(args.html, page)
+        text += f"HTML report written to {args.html}\n"
     if args.json:
         payload = dumps_json(
             report_dict(
