@@ -368,3 +368,25 @@ def test_fixed_point_option_gives_known_points(tables, capsys):
     assert code == 2 and "--fixed-point gives ['nope']" in err
     code, _, err = run_cli(capsys, "calibrate", robot, f, "--fixed-point", "s1=0,0", "-q")
     assert code == 2 and "ID=X,Y,Z" in err
+
+
+def test_evaluate_numbers_rows_by_their_file_line_everywhere(tables, capsys, tmp_path, monkeypatch):
+    """--rows, the JSON and the --plot axis all count rows by their line in the file (as
+    calibrate names outliers), not from 0."""
+    pytest.importorskip("matplotlib")
+    from kinchain.plot import style
+
+    robot, files = tables
+    f = files["poses"][0]
+    drawn = {}
+    real = style.save_figure
+    monkeypatch.setattr(style, "save_figure", lambda fig, target: (drawn.setdefault("fig", fig), real(fig, target)))
+    code, out, err = run_cli(capsys, "evaluate", robot, f, "--rows", "--plot", tmp_path / "e.png",
+                             "--json", tmp_path / "e.json")
+    assert code == 0, err
+    lines = [r["line"] for r in json.loads((tmp_path / "e.json").read_text())["rows"]]
+    assert lines[0] == 2 and lines == list(range(2, 2 + len(lines)))  # the header is line 1
+    printed = [int(t.split()[0]) for t in out.splitlines() if t.strip() and t.split()[0].isdigit()]
+    assert printed == lines
+    x = drawn["fig"].axes[0].lines[0].get_xdata()
+    assert list(map(int, x)) == lines

@@ -111,13 +111,14 @@ def plot_evaluation(ev: Any, path: str) -> None:
     target = style.check_output_path(path)
     fig, ax = style.new_figure("2d", size=(8.0, 3.6), dpi=110.0)
     ax = style.apply(ax)
-    x = np.arange(ev.n)
+    # rows by their line in the file, as `evaluate --rows`, the JSON and calibrate's outliers
+    x = np.asarray(ev.lines, dtype=int)
     norms = np.linalg.norm(ev.position_error, axis=1) * 1e3
     ax.plot(x, norms, "o", ms=3, color=style.SERIES_COLORS[0], label="measured error")
     if ev.predicted is not None:
         ax.plot(x, ev.predicted * 1e3, "_", ms=8, color=style.SERIES_COLORS[1], label="predicted model error (RMS)")
     ax.axhline(ev.position["rms"] * 1e3, color="grey", ls="--", lw=0.8, label=f"RMS {ev.position['rms'] * 1e3:.3g} mm")
-    ax.set_xlabel("row")
+    ax.set_xlabel("line in the file")
     ax.set_ylabel("position error [mm]")
     ax.legend(fontsize=style.FONT_SIZE - 2)
     ax.set_title(f"kinchain evaluate: {ev.source}", fontsize=style.TITLE_SIZE)
