@@ -21,7 +21,7 @@ from kinchain._validation import FloatArray, KinchainError, check_array, check_t
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.ik import TOL_POSITION, TOL_ROTATION, IKResult, solve_ik
 
-__all__ = ["Compensation", "as_chain", "compensate", "deflecting_table"]
+__all__ = ["Compensation", "as_chain", "compensate", "deflecting_table", "robot_frame_table"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,19 +51,64 @@ class Compensation:
 
 def as_chain(robot: Any, what: str = "robot") -> Chain:
     """A `Chain` from anything `kinchain.load` accepts, a calibration `KinematicModel` or a
-    `CalibrationResult` (its calibrated model)."""
+    `CalibrationResult` (its calibrated model in the robot's frame: `CalibrationResult.robot_model`,
+    the measurement frame and marker split off)."""
     from kinchain.calibration.model import KinematicModel
     from kinchain.kinematics.hayati import HayatiRobot
     from kinchain.loader import load
 
     if isinstance(getattr(robot, "model", None), KinematicModel):
-        robot = robot.model
+        robot = robot.robot_model() if hasattr(robot, "robot_model") else robot.model
     if isinstance(robot, HayatiRobot):  # a calibrated table (a KinematicModel too)
         return robot.to_chain()
     try:
         return load(robot)
     except KinchainError as exc:
         raise KinchainError(f"{what}: {exc}") from None
+
+
+def robot_frame_table(calibrated: Any, *, root_measured: bool = False, tip_measured: bool = False) -> Any:
+    """The calibrated table (`HayatiRobot`) in the robot's own frame, or None for a robot that
+    is not a calibrated table (a `Chain`, URDF, built-in name: those are taken as they are).
+
+    - a `CalibrationResult` (whose model is fitted in the measurement frame) is split against
+      its nominal (`CalibrationResult.robot_model`);
+    - a table that carries its measurement setup (``measurement_frame``/``marker_frame``, as
+      ``kinchain calibrate -o`` writes it) is the robot's already; `root_measured` /
+      `tip_measured` then put the setup's base / tool part back into the geometry (the
+      measurement frame was the robot's base frame; the marker is the tool frame itself);
+    - a table without them (a description written before they existed, or by hand) is taken as
+      it is.
+    """
+    from kinchain.calibration.model import KinematicModel
+    from kinchain.kinematics.hayati import HayatiRobot
+
+    model = getattr(calibrated, "model", None)
+    if isinstance(model, KinematicModel) and isinstance(getattr(calibrated, "nominal", None), KinematicModel):
+        return calibrated.robot_model(root_measured=root_measured, tip_measured=tip_measured)
+    table = calibrated if isinstance(calibrated, HayatiRobot) else None
+    if table is None and (isinstance(calibrated, str) or hasattr(calibrated, "__fspath__")):
+        import os
+
+        from kinchain.description import DescriptionError, load_description
+        from kinchain.loader import DESCRIPTION_SUFFIXES
+
+        if os.fspath(calibrated).lower().endswith(DESCRIPTION_SUFFIXES):
+            try:
+                table = load_description(calibrated, as_model=True)
+            except DescriptionError as exc:
+                if "kind" not in str(exc):  # a PoE description is a Chain: taken as it is
+                    raise
+    if not isinstance(table, HayatiRobot) or not table.has_setup:
+        return table
+    E = np.eye(4) if table.measurement_frame is None else np.asarray(table.measurement_frame)
+    mk = np.eye(4) if table.marker_frame is None else np.asarray(table.marker_frame)
+    changes: dict[str, Any] = {}
+    if root_measured:
+        changes.update(base=E @ table.base, gravity=E[:3, :3] @ table.gravity, measurement_frame=np.eye(4))
+    if tip_measured:
+        changes.update(tool=table.tool @ mk, marker_frame=np.eye(4))
+    return table.replace(**changes) if changes else table
 
 
 def compensate(
@@ -130,6 +175,7 @@ def compensate(
             )
         assert q_c is not None
         tgt = nom.fk(q_c)
+        _check_same_frame(cal, nom, q_c, tgt)
     else:
         arr = np.asarray(targets)
         tgt = check_array(targets, "targets", (3,)) if arr.shape[-1:] == (3,) and arr.shape[-2:] != (4, 4) \
@@ -162,11 +208,35 @@ def compensate(
     )
 
 
+#: Calibrated and nominal tool positions farther apart than this (m) are not a calibration of
+#: the same robot in the same frame (a calibration changes them by millimetres).
+_FAR = 0.1
+
+
+def _check_same_frame(cal: Chain, nom: Chain, q_c: FloatArray, tgt: FloatArray) -> None:
+    """Warn when the calibrated robot's tool is far from the nominal one's at the commands: the
+    two are then in different frames (or of different robots), and most targets are missed."""
+    import warnings
+
+    q = q_c.reshape(-1, cal.dof)[:64]
+    gap = np.linalg.norm(cal.fk(q)[..., :3, 3] - tgt.reshape(-1, 4, 4)[:64, :3, 3], axis=-1)
+    if gap.size and float(np.median(gap)) > _FAR:
+        warnings.warn(
+            f"the calibrated and nominal tools are {float(np.median(gap)) * 1e3:.1f} mm apart at the commands "
+            "(median): not the same robot in the same frame. A calibrated description written before kinchain "
+            "kept the measurement frame apart has its base in the measurement frame (write it again with "
+            "`kinchain calibrate ... -o`); pair a description with the URDF chain it was calibrated on "
+            "(--nominal-base/--nominal-tip)",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def deflecting_table(robot: Any) -> Any:
     """The calibrated table with compliance or backlash that `robot` is or names, else None."""
     from kinchain.kinematics.hayati import HayatiRobot
 
-    robot = getattr(robot, "model", robot)
+    robot = robot.robot_model() if hasattr(robot, "robot_model") else getattr(robot, "model", robot)
     if isinstance(robot, HayatiRobot):
         return robot if robot.has_deflection else None
     if isinstance(robot, str) or hasattr(robot, "__fspath__"):

@@ -21,12 +21,21 @@ told apart by ``kind``; the schema is documented in the README. A DH file in TOM
 
 Units: SI (m, rad) unless the file says otherwise at the top level, for the whole file:
 ``length_unit = "mm"`` (or ``"m"``, ``"cm"``, ``"in"``) and ``angle_unit = "deg"`` (or
-``"rad"``), e.g. for a datasheet table. Lengths are a, d, the translations of base, tool, M and
+``"rad"``), e.g. for a datasheet table. Lengths are a, d, the translations of base, tool, M,
+measurement_frame, marker_frame and
 link_home, the PoE ``point``, the v part of a revolute ``screw`` and the limits of prismatic
 joints; angles are alpha, theta and the limits of revolute joints; ``pitch`` is in length per
 angle unit; directions (``axis``, the ω of a screw, a prismatic screw) and rotation blocks have
 none. Values are converted to m and rad on reading (`UNIT_FIELDS` lists them), so a `Chain` or
 `DHRobot` is always SI; `read_units` tells the units a file states.
+
+A calibrated DH table (``kinchain calibrate -o``) may carry its measurement setup apart from
+the robot's geometry: ``measurement_frame`` (4x4, ``T_ms``: the robot's base frame in the frame
+the measurements were taken in, e.g. the motion-capture frame) and ``marker_frame`` (4x4,
+``T_bm``: the measured marker or target in the tool frame). ``base`` and ``tool`` are then the
+robot's own (what `kinchain.load`, ``patch-urdf`` and ``compensate`` use); ``evaluate`` scores
+measurements with ``measurement_frame · T_sb(q) · marker_frame``. A table without them (written
+before they existed, or by hand) is read as before: its base is in whatever frame it was made.
 
 A PoE file has ``kind = "poe"``, ``M = [[...4 rows...]]`` and per joint either
 ``screw = [wx, wy, wz, vx, vy, vz]`` or ``axis = [...]`` with ``point = [...]`` (and optional
@@ -93,7 +102,10 @@ _DH_FIELDS = {"name", "type", "a", "alpha", "beta", "d", "theta", "limits", "mas
 _DEFLECTION_FIELDS = ("mass", "com", "compliance", "backlash")
 _POE_FIELDS = {"name", "type", "screw", "axis", "point", "pitch", "limits", "link_home", "mass", "com"}
 _TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "length_unit", "angle_unit",
-        "gravity", "torque_smoothing", "markers"}
+        "gravity", "torque_smoothing", "markers", "measurement_frame", "marker_frame"}
+#: Top-level fields of a calibrated DH table that hold its measurement setup apart from the
+#: robot's geometry (`kinchain.kinematics.hayati.HayatiRobot.robot_frame`): 4x4 transforms.
+_SETUP_FIELDS = ("measurement_frame", "marker_frame")
 
 #: Length units a description may state (``length_unit``) and their size in metres.
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
@@ -418,7 +430,9 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
     )
     top_fields = {"gravity", "torque_smoothing", "markers"} & set(data)
     deflect = any(k in j for j in joints for k in _DEFLECTION_FIELDS) or bool(top_fields)
-    if any("beta" in j for j in joints) or deflect:
+    setup = {key: _scale_translation(_matrix(data[key], _where(path, field=key)), lf)
+             for key in _SETUP_FIELDS if key in data}
+    if any("beta" in j for j in joints) or deflect or setup:
         # Hayati's β (a calibrated table): T = Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ)
         if conv != "modified":
             raise DescriptionError(
@@ -428,10 +442,13 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
         table = HayatiRobot(a=np.array(cols["a"]), alpha=np.array(cols["alpha"]), beta=beta,
                             d=np.array(cols["d"]), theta=np.array(cols["theta"]),
                             hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
-                            joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name, **extra_fields)
+                            joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name, **extra_fields,
+                            **setup)
         if as_model:
             return table
-        return table.to_robot()  # a DHRobot when every β is 0, else the exact Chain
+        # a DHRobot when every β is 0, else the exact Chain: the robot in its own frame (the
+        # measurement setup is for scoring measurements, `kinchain evaluate`)
+        return table.to_robot()
     if as_model:
         return HayatiRobot.from_dh(DHRobot(conv, a=np.array(cols["a"]), alpha=np.array(cols["alpha"]),
                                            d=np.array(cols["d"]), theta=np.array(cols["theta"]),
@@ -698,6 +715,9 @@ def _document(robot: Any) -> tuple[list[tuple[str, Value]], list[list[tuple[str,
                     ("torque_smoothing", float(robot.torque_smoothing))]
         if robot.markers is not None:
             top.append(("markers", np.asarray(robot.markers).tolist()))
+        for key in _SETUP_FIELDS:
+            if getattr(robot, key) is not None:
+                top.append((key, np.asarray(getattr(robot, key)).tolist()))
     elif isinstance(robot, DHRobot):
         top += [("kind", "dh"), ("name", robot.name), ("convention", robot.convention)]
         if not np.array_equal(robot.base, np.eye(4)):
@@ -779,7 +799,7 @@ def _value_text(v: Value, yaml: bool) -> str:
 
 _HEADER = "# kinchain robot description (units: {units}); schema in the kinchain README"
 
-_TRANSFORMS = ("base", "tool", "M", "link_home")
+_TRANSFORMS = ("base", "tool", "M", "link_home", *_SETUP_FIELDS)
 
 
 def _in_units(doc: tuple[list[tuple[str, Value]], list[list[tuple[str, Value]]]], lunit: str, aunit: str

@@ -145,6 +145,24 @@ class Evaluation:
         return "\n".join(L) + "\n"
 
 
+def _table_of(model: Any) -> Any:
+    """A calibrated DH description file as its table (`HayatiRobot`, with its β column and its
+    measurement setup), anything else as it is."""
+    import os
+
+    if isinstance(model, str) or hasattr(model, "__fspath__"):
+        from kinchain.description import DescriptionError, load_description
+        from kinchain.loader import DESCRIPTION_SUFFIXES
+
+        if os.fspath(model).lower().endswith(DESCRIPTION_SUFFIXES):
+            try:
+                return load_description(model, as_model=True)
+            except DescriptionError as exc:
+                if "kind" not in str(exc):  # a PoE description: as_model derives its table
+                    raise
+    return model
+
+
 def evaluate(
     model: Any, meas: Measurements, *, register: str | None = None, covariance: Any = None
 ) -> Evaluation:
@@ -153,7 +171,10 @@ def evaluate(
     Parameters
     ----------
     model : CalibrationResult, KinematicModel, DHRobot, Chain, name or file
-        A `CalibrationResult` also gives the predicted error per row (its covariance).
+        A `CalibrationResult` also gives the predicted error per row (its covariance). A
+        calibrated table that carries its measurement setup (``measurement_frame``,
+        ``marker_frame``: ``kinchain calibrate -o`` writes them) is scored as the measurements
+        see it, ``measurement_frame · fk(q) · marker_frame``.
     meas : Measurements
     register : {None, "base", "base+tool"}
         Estimate the measurement frame (and the tool) on `meas` before scoring.
@@ -165,7 +186,9 @@ def evaluate(
     from kinchain.calibration.solver import CalibrationResult
 
     result = model if isinstance(model, CalibrationResult) else None
-    km: KinematicModel = result.model if result is not None else as_model(model)
+    km: KinematicModel = result.model if result is not None else as_model(_table_of(model))
+    if km.has_setup:  # a calibrated table in the robot's frame: scored where it was measured
+        km = km.measurement_model()
     if isinstance(meas, Observations):
         return _evaluate_markers(km, meas, register)
     if not isinstance(meas, Measurements):

@@ -187,6 +187,22 @@ class CalibrationResult:
             f"{self.fit_after.pos_rms * 1e3:.4g} mm{ho}>"
         )
 
+    def robot_model(self, *, root_measured: bool = False, tip_measured: bool = False) -> KinematicModel:
+        """The calibrated model in the robot's own frame, its measurement setup apart.
+
+        `model` is fitted in the measurement frame: its base holds where the measurement system
+        stands (``T_m0``) and its tool the measured marker. This splits them off against the
+        nominal base and tool (`kinchain.kinematics.hayati.HayatiRobot.robot_frame`): the result
+        has the nominal base and tool (each kept as fitted with `root_measured` /
+        `tip_measured`), the calibrated rows, and ``measurement_frame`` (``T_ms``) and
+        ``marker_frame`` (``T_bm``) with ``measurement_frame · fk(q) · marker_frame`` equal to
+        ``model.fk(q)``. It is what ``kinchain calibrate -o`` writes and what a patched URDF and
+        `kinchain.deploy.compensate` use."""
+        out = self.model.robot_frame(self.nominal.base, self.nominal.tool, root_measured=root_measured,
+                                     tip_measured=tip_measured)
+        assert isinstance(out, KinematicModel)
+        return out
+
     def summary(self, **kwargs: Any) -> str:
         """The text report that ``kinchain calibrate`` prints (see `report.text_report`)."""
         from kinchain.calibration.report import text_report

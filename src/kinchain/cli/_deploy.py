@@ -10,13 +10,49 @@ from typing import Any
 from kinchain._validation import KinchainError
 
 
-def add_patch_option(p: argparse.ArgumentParser) -> None:
-    """``--patch-urdf ORIGINAL.urdf``: -o then names the patched URDF to write."""
+def add_setup_options(p: argparse.ArgumentParser) -> None:
+    """Where the measurement setup ends and the robot begins (see
+    `kinchain.kinematics.hayati.HayatiRobot.robot_frame`)."""
+    p.add_argument(
+        "--measurement-frame-is-root",
+        action="store_true",
+        help="the measurements are in the robot's own base frame (no motion-capture registration): the "
+        "calibrated base correction is the robot's geometry (default: it is where the measurement system "
+        "stands, kept apart as the measurement frame)",
+    )
+    p.add_argument(
+        "--marker-is-tip",
+        action="store_true",
+        help="the measured point/frame is the tip link's own frame: the tool correction is the robot's geometry "
+        "(default: a marker on the tool, kept apart; the tip link keeps its frame on the calibrated chain)",
+    )
+
+
+def add_patch_option(p: argparse.ArgumentParser, setup: bool = True) -> None:
+    """``--patch-urdf ORIGINAL.urdf``: -o then names the patched URDF to write; the links the
+    measurement setup may be written as."""
     p.add_argument(
         "--patch-urdf",
         metavar="ORIGINAL",
         help="write the calibration into this URDF (only the chain's joint origins change) "
         "and save it as -o FILE.urdf",
+    )
+    add_link_options(p)
+    if setup:
+        add_setup_options(p)
+
+
+def add_link_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--measurement-frame",
+        metavar="LINK",
+        help="also add the measurement frame to the patched URDF, as a new link LINK fixed to the chain's base link "
+        "(joint BASE_to_LINK); the robot's links do not move",
+    )
+    p.add_argument(
+        "--marker-link",
+        metavar="LINK",
+        help="also add the measured marker as a new link LINK fixed to the tip link (joint TIP_to_LINK)",
     )
 
 
@@ -24,6 +60,10 @@ def check_patch(args: argparse.Namespace, output: str | None = None) -> None:
     """Refuse, before any work, a missing/xacro original or an -o that is not a .urdf path."""
     original = getattr(args, "patch_urdf", None)
     if original is None:
+        for flag, value in (("--measurement-frame", getattr(args, "measurement_frame", None)),
+                            ("--marker-link", getattr(args, "marker_link", None))):
+            if value is not None:
+                raise KinchainError(f"{flag} names a link to add to the patched URDF: it goes with --patch-urdf")
         return
     out = output if output is not None else args.output
     if not out:
@@ -47,7 +87,9 @@ def write_patched(args: argparse.Namespace, calibrated: Any, output: str | None 
 
     model = getattr(calibrated, "model", calibrated)
     out = output if output is not None else args.output
-    text = patch_urdf(args.patch_urdf, model, base=args.base, tip=args.tip)
+    text = patch_urdf(args.patch_urdf, calibrated, base=args.base, tip=args.tip,
+                      root_measured=args.measurement_frame_is_root, tip_measured=args.marker_is_tip,
+                      measurement_link=args.measurement_frame, marker_link=args.marker_link)
     note = ""
     if getattr(model, "has_deflection", False):
         # a URDF holds geometry: the joint compliance and backlash stay in the description
@@ -60,4 +102,47 @@ def write_patched(args: argparse.Namespace, calibrated: Any, output: str | None 
         text = f"{head}{sep}\n{comment}{rest}" if sep else f"{comment}\n{text}"
         note = " (joint compliance is not in a URDF: it is in the calibrated description)"
     write_output(out, text)
-    return f"calibrated URDF written to {out} (joint origins of {args.patch_urdf} patched){note}\n"
+    return (f"calibrated URDF written to {out} (joint origins of {args.patch_urdf} patched){note}\n"
+            + setup_lines(args, calibrated, text))
+
+
+def setup_lines(args: argparse.Namespace, calibrated: Any, patched: str | None = None) -> str:
+    """The report's lines on the measurement setup (kept out of the robot's geometry) and, with
+    the `patched` URDF text, how far the chain's links moved."""
+    import warnings
+
+    import numpy as np
+
+    from kinchain.deploy import robot_frame_table
+    from kinchain.lie.coords import rpy_from_matrix
+
+    table = robot_frame_table(calibrated, root_measured=args.measurement_frame_is_root,
+                              tip_measured=args.marker_is_tip)
+    lines = []
+    if table is not None and table.has_setup:
+        stats = getattr(calibrated, "fit_after", None)
+        resid = "" if stats is None else f"; fit residual {stats.pos_rms * 1e3:.4g} mm RMS"
+        for key, what in (("measurement_frame", "measurement frame (T_ms: the robot's base frame in the "
+                           "measurement frame)"), ("marker_frame", "marker (T_bm: the measured point in the tool frame)")):
+            T = getattr(table, key)
+            if T is None or np.array_equal(T, np.eye(4)):
+                continue
+            rpy = np.degrees(rpy_from_matrix(np.asarray(T)[:3, :3]))
+            xyz = ", ".join(f"{v:.6g}" for v in np.asarray(T)[:3, 3])
+            lines.append(f"{what}: xyz [{xyz}] m, rpy [{', '.join(f'{v:.4g}' for v in rpy)}] deg"
+                         f"{resid if key == 'measurement_frame' else ''}; kept apart (not in the robot's joints)")
+    elif table is not None:
+        lines.append(f"{getattr(args, 'calibrated', 'the model')}: carries no measurement_frame; taken as the "
+                     "robot's own geometry")
+    if patched is not None:
+        from kinchain.urdf.chain import chain_from_urdf
+        from kinchain.urdf.parse import UrdfWarning, parse_urdf
+        from kinchain.urdf.patch import frame_displacement
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UrdfWarning)
+            a = chain_from_urdf(parse_urdf(args.patch_urdf), args.base, args.tip)
+            b = chain_from_urdf(parse_urdf(patched.encode("utf-8")), args.base, args.tip)
+        lines.append(f"largest move of a chain link frame against {args.patch_urdf} (q = 0 and 64 random "
+                     f"configurations): {frame_displacement(a, b) * 1e3:.3f} mm")
+    return "".join(f"{ln}\n" for ln in lines)

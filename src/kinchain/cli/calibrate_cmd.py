@@ -391,11 +391,15 @@ def run(args: argparse.Namespace) -> int:
             f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
         header += [
-            f"# {key} (tool frame, m): {value}" for key, value in res.extras.items() if key.startswith("marker")
+            f"# {key} (in the marker frame of marker 1, m): {value}" for key, value in res.extras.items() if key.startswith("marker")
         ]
-        text_out = dumps_description(res.model, description_format(args.output))
+        # the robot in its own frame; where the measurement system stood and the marker on the
+        # tool are written apart (measurement_frame, marker_frame), for evaluate
+        robot = res.robot_model(root_measured=args.measurement_frame_is_root, tip_measured=args.marker_is_tip)
+        header.append("# base and tool: the robot's own; measurement_frame and marker_frame: the measurement setup")
+        text_out = dumps_description(robot, description_format(args.output))
         write_output(args.output, "\n".join(header) + "\n" + text_out)
-        text += f"\ncalibrated model written to {args.output} ({kind})\n"
+        text += f"\ncalibrated model written to {args.output} ({kind})\n" + _deploy.setup_lines(args, res)
     if args.plot:
         from kinchain.calibration.figure import plot_report
 

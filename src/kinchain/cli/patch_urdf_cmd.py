@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from kinchain.cli._common import check_outputs
-from kinchain.cli._deploy import check_patch, write_patched
+from kinchain.cli._deploy import add_link_options, add_setup_options, check_patch, write_patched
 
 
 def register(sub: Any) -> None:
@@ -18,13 +18,17 @@ def register(sub: Any) -> None:
         description="Rewrite the <origin> (and, where needed, <axis>) of the joints on the chain "
         "--base -> --tip of ORIGINAL so that its forward kinematics equals CALIBRATED (a "
         "description file, URDF or built-in name, e.g. the output of `kinchain calibrate -o`); "
-        "every other byte of ORIGINAL is kept. See docs/deploy.md.",
+        "every other byte of ORIGINAL is kept. The measurement setup of a calibration (where the motion-capture "
+        "system stood, the marker on the tool) stays out of the robot's joints; --measurement-frame and "
+        "--marker-link add it as links of its own. See docs/deploy.md.",
     )
     p.add_argument("patch_urdf", metavar="ORIGINAL", help="the URDF to patch")
     p.add_argument("calibrated", metavar="CALIBRATED", help="the calibrated robot")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="patched URDF ('-' for stdout)")
     p.add_argument("--base", help="base link of the chain in ORIGINAL (default: the root)")
     p.add_argument("--tip", help="tip link of the chain in ORIGINAL (default: the single leaf)")
+    add_link_options(p)
+    add_setup_options(p)
     p.add_argument("--force", action="store_true", help="allow -o to overwrite ORIGINAL")
     p.set_defaults(func=run)
 
@@ -32,6 +36,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     check_patch(args)
     check_outputs({"-o": args.output}, [args.patch_urdf, args.calibrated], args.force)
-    line = write_patched(args, args.calibrated)
-    print(f"kinchain: {line.strip()}", file=sys.stderr)
+    text = write_patched(args, args.calibrated)
+    for line in text.splitlines():
+        print(f"kinchain: {line}", file=sys.stderr)
     return 0

@@ -32,7 +32,7 @@ __all__ = ["HayatiRobot"]
 #: The fields of a `HayatiRobot`, in order (a subclass adds its own after them).
 _FIELDS = ("a", "alpha", "beta", "d", "theta", "hayati", "joint_types", "joint_names", "limits",
            "base", "tool", "name", "inertials", "compliance", "backlash", "gravity", "torque_smoothing",
-           "markers")
+           "markers", "measurement_frame", "marker_frame")
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,8 +58,20 @@ class HayatiRobot:
     gravity : ndarray (3,)
         Gravity in {s} (m/s²) for the torques; ``torque_smoothing`` is τ₀ (N m).
     markers : ndarray (K - 1, 3) or None
-        Markers 2..K of a calibration's marker body in the tool frame {b} (m; marker 1 is the
-        tool origin), so that a calibrated table scores every marker of a session.
+        Markers 2..K of a calibration's marker body in the measured frame (the tool frame {b}
+        composed with `marker_frame`; m; marker 1 is that frame's origin), so that a calibrated
+        table scores every marker of a session.
+    measurement_frame : ndarray (4, 4) or None
+        The measurement setup's extrinsic ``T_ms``: the robot's base frame {s} (the frame `base`
+        is given in: the root of its URDF, or the chain's base link) in the frame the
+        measurements were taken in (a motion-capture or tracker frame). None: the table carries
+        no measurement setup (a description from before kinchain 0.x wrote it, or one written by
+        hand), its `base` is then whatever frame the file was made in.
+    marker_frame : ndarray (4, 4) or None
+        The measured point or frame on the tool, ``T_bm``: where the marker (or the tracked
+        target) sits in the tool frame {b}. A measurement-setup quantity like
+        `measurement_frame`: `fk` and `to_chain` leave it out (the robot's own tool frame),
+        `measurement_model` puts it in.
 
     Examples
     --------
@@ -89,6 +101,8 @@ class HayatiRobot:
     gravity: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     torque_smoothing: float = 0.5
     markers: FloatArray | None = None
+    measurement_frame: FloatArray | None = None
+    marker_frame: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n = None
@@ -117,7 +131,9 @@ class HayatiRobot:
             object.__setattr__(
                 self, "limits", readonly_array(check_array(self.limits, "limits", (2,), finite=False))
             )
-        for key in ("base", "tool"):
+        for key in ("base", "tool", "measurement_frame", "marker_frame"):
+            if getattr(self, key) is None and key in ("measurement_frame", "marker_frame"):
+                continue
             T = check_transform(getattr(self, key), key)
             if T.shape != (4, 4):
                 raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
@@ -186,6 +202,82 @@ class HayatiRobot:
         fields = {f: getattr(self, f) for f in _FIELDS}
         fields.update(changes)
         return HayatiRobot(**fields)
+
+    # ------------------------------------------------------------------ measurement setup
+    @property
+    def has_setup(self) -> bool:
+        """Whether the table carries its measurement setup (`measurement_frame` or
+        `marker_frame`) apart from the robot's geometry."""
+        return self.measurement_frame is not None or self.marker_frame is not None
+
+    def measurement_model(self) -> HayatiRobot:
+        """The table as the measurements see it: base ``T_ms T_s0``, tool ``T_nb T_bm``, gravity
+        turned into the measurement frame, no setup fields (the table itself when it has none).
+
+        ``measurement_model().fk(q)`` is the pose of the measured frame in the measurement
+        frame: what `kinchain.calibration.evaluate` compares with the measurements."""
+        if not self.has_setup:
+            return self
+        E = np.eye(4) if self.measurement_frame is None else np.asarray(self.measurement_frame)
+        mk = np.eye(4) if self.marker_frame is None else np.asarray(self.marker_frame)
+        return self.replace(base=E @ self.base, tool=self.tool @ mk, gravity=E[:3, :3] @ self.gravity,
+                            measurement_frame=None, marker_frame=None)
+
+    def robot_frame(self, nominal_base: Any, nominal_tool: Any, *, root_measured: bool = False,
+                    tip_measured: bool = False) -> HayatiRobot:
+        """The table split into the robot's own geometry and the measurement setup.
+
+        A table fitted to external measurements (motion capture, a tracker) has the base
+        ``T_m0`` (frame {0} in the measurement frame {m}) and the tool ``T_nm`` (the measured
+        marker or target in frame {n}). The six parameters of the base cannot be told apart
+        from where {m} stands, and a marker's offset is not the robot's tool: by default the
+        robot keeps its nominal base ``B₀ = T_s0`` and tool ``T₀ = T_nb`` and the rest becomes
+        the setup::
+
+            measurement_frame = T_m0 B₀⁻¹   (T_ms, the robot's base frame in {m})
+            marker_frame      = T₀⁻¹ T_nm   (T_bm, the marker in the tool frame)
+
+        so that ``measurement_frame · fk(q) · marker_frame`` is the fitted model exactly, and
+        `fk` moves the robot's links only by the calibrated change of the joint rows.
+
+        Parameters
+        ----------
+        nominal_base, nominal_tool : (4, 4)
+            ``T_s0`` and ``T_nb`` of the nominal table the calibration started from.
+        root_measured : bool
+            The measurements are in the robot's base frame {s} itself (no registration): the
+            base correction is then the robot's geometry and stays in `base`
+            (``measurement_frame`` = identity).
+        tip_measured : bool
+            The measured point or frame is the tool frame itself (a probe at the calibrated
+            tool centre point): the tool correction is geometry (``marker_frame`` = identity).
+
+        Returns
+        -------
+        HayatiRobot
+            The same type (a `kinchain.calibration.KinematicModel` stays one).
+        """
+        if self.has_setup:
+            raise KinchainError(
+                f"{self.name!r} is split already (it has a measurement_frame or marker_frame); "
+                "measurement_model() gives the table in the measurement frame"
+            )
+        B0 = check_transform(nominal_base, "nominal_base")
+        T0 = check_transform(nominal_tool, "nominal_tool")
+        for key, T in (("nominal_base", B0), ("nominal_tool", T0)):
+            if T.shape != (4, 4):
+                raise KinchainError(f"expected `{key}` with shape (4, 4), got {T.shape}")
+        base = np.asarray(self.base) if root_measured else B0
+        tool = np.asarray(self.tool) if tip_measured else T0
+        E = np.asarray(self.base) @ np.linalg.inv(base)
+        mk = np.linalg.inv(tool) @ np.asarray(self.tool)
+        if root_measured:
+            E = np.eye(4)
+        if tip_measured:
+            mk = np.eye(4)
+        E[3], mk[3] = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)
+        return self.replace(base=base, tool=tool, gravity=E[:3, :3].T @ self.gravity,
+                            measurement_frame=E, marker_frame=mk)
 
     # ------------------------------------------------------------------ properties
     @property

@@ -49,7 +49,12 @@ from kinchain.urdf.chain import chain_from_urdf
 from kinchain.urdf.export import _num, origin_from_matrix
 from kinchain.urdf.parse import UrdfWarning, parse_urdf, read_urdf_text
 
-__all__ = ["patch_urdf", "patched_geometry"]
+__all__ = ["frame_displacement", "patch_urdf", "patched_geometry"]
+
+#: A calibrated model whose tip (at q = 0) lies farther than this (m) from the URDF's is not a
+#: correction of it: most likely a table fitted in a measurement frame that does not carry the
+#: frame apart (see `patch_urdf`).
+_FAR = 0.1
 
 #: Changes below this (m, rad, per matrix entry) leave an origin's text as it was: far below
 #: what a calibration resolves, and above the rounding that carrying frames through long fixed
@@ -71,6 +76,21 @@ def _as_calibrated_chain(calibrated: Any) -> Chain:
     from kinchain.deploy import as_chain
 
     return as_chain(calibrated, "calibrated")
+
+
+def frame_displacement(a: Chain, b: Chain, samples: int = 64, seed: int = 0) -> float:
+    """The largest distance (m) between the same frame of chains `a` and `b` (the same joints
+    and frames, e.g. a URDF chain before and after patching) over q = 0 and `samples` random
+    configurations within the joint limits (±π where a joint has none, ±1 m for a slide)."""
+    rng = np.random.default_rng(seed)
+    lim = a.coordinate_limits
+    lo = np.where(np.array(a.joint_types[: a.dof]) == "revolute", -np.pi, -1.0) if lim is None else lim[:, 0]
+    hi = -lo if lim is None else lim[:, 1]
+    lo = np.where(np.isfinite(lo), lo, -np.pi)
+    hi = np.where(np.isfinite(hi), hi, np.pi)
+    q = np.concatenate([np.clip(np.zeros((1, a.dof)), lo, hi), rng.uniform(lo, hi, (samples, a.dof))])
+    d = a.fk_all(q)[..., :3, 3] - b.fk_all(q)[..., :3, 3]
+    return float(np.linalg.norm(d, axis=-1).max())
 
 
 def patched_geometry(
@@ -227,8 +247,23 @@ def patch_urdf(
     base: str | None = None,
     tip: str | None = None,
     check_tol: float = 1e-9,
+    root_measured: bool = False,
+    tip_measured: bool = False,
+    measurement_link: str | None = None,
+    marker_link: str | None = None,
 ) -> str:
     """The original URDF text with the calibrated geometry written into its chain's joints.
+
+    The patched file is the robot's own: a calibration from external measurements (motion
+    capture, a tracker) fits where the measurement system stands (``T_ms``) and where the
+    measured marker sits on the tool (``T_bm``) together with the robot's geometry. Those are
+    the measurement setup's, not the robot's, and are not written into its joints: a
+    `CalibrationResult` is split (`CalibrationResult.robot_model`), a calibrated description
+    carries them apart (``measurement_frame``, ``marker_frame``, as ``kinchain calibrate -o``
+    writes it). Only the chain's calibrated change goes into the joint origins, and every link
+    of the chain moves by what that change implies (millimetres). On request the setup is
+    added as fixed links of its own (`measurement_link`, `marker_link`), which change no link
+    of the robot.
 
     Parameters
     ----------
@@ -244,6 +279,19 @@ def patch_urdf(
         The chain in the URDF (defaults as in `kinchain.load`).
     check_tol : float
         The patched file's FK must equal the calibrated model's to this (m, rad).
+    root_measured : bool
+        The measurements were taken in the robot's base frame itself (the chain's base link;
+        no motion-capture registration): the calibrated base correction is then the robot's
+        geometry and goes into the first joint's origin.
+    tip_measured : bool
+        The measured point or frame is the tip link's own frame (e.g. a tracked tool centre
+        point): the calibrated tool correction goes into the tip joint's origin. By default the
+        tip link keeps its frame on the calibrated chain and the marker stays apart.
+    measurement_link, marker_link : str, optional
+        Add a link of this name for the measurement frame (a child of the chain's base link, by
+        a fixed joint ``<base>_to_<name>`` whose origin is ``T_sm``) and for the marker (a
+        child of the tip link, fixed joint ``<tip>_to_<name>``, origin ``T_bm``), inserted
+        before ``</robot>``. Needs a calibrated model that carries its setup.
 
     Returns
     -------
@@ -273,7 +321,10 @@ def patch_urdf(
         raise KinchainError(
             f"{source}: the chain {base!r} -> {tip!r} has mimic joints; patching it is not supported"
         )
-    cal = _as_calibrated_chain(calibrated)
+    from kinchain.deploy import robot_frame_table
+
+    table = robot_frame_table(calibrated, root_measured=root_measured, tip_measured=tip_measured)
+    cal = _as_calibrated_chain(calibrated if table is None else table)
     if cal.n_joints != nominal.n_joints or cal.joint_types != nominal.joint_types:
         raise KinchainError(
             f"the calibrated model has joints {list(cal.joint_types)}, the URDF chain {base!r} -> {tip!r} "
@@ -281,6 +332,35 @@ def patch_urdf(
         )
     if cal.coupling is not None:
         raise KinchainError("a calibrated chain with mimic couplings cannot be patched into a URDF")
+    setup = table is not None and table.has_setup
+    if (measurement_link or marker_link) and not setup:
+        raise KinchainError(
+            "--measurement-frame/--marker-link (measurement_link/marker_link) need a calibrated model that "
+            "carries its measurement setup (a CalibrationResult, or a description written by kinchain calibrate -o)"
+        )
+    names = {lk.name for lk in robot.links} | {j.name for j in robot.joints}
+    for new_link, parent in ((measurement_link, base), (marker_link, tip)):
+        if new_link is None:
+            continue
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.:/-]*", new_link):
+            raise KinchainError(f"expected a link name of letters, digits and _ . : / -, got {new_link!r}")
+        for nm in (new_link, f"{parent}_to_{new_link}"):
+            if nm in names:
+                raise KinchainError(f"{source}: {nm!r} exists already; name a new link for the measurement setup")
+    if measurement_link is not None and measurement_link == marker_link:
+        raise KinchainError(f"expected two different link names for the measurement frame and the marker, "
+                            f"got {measurement_link!r} for both")
+    if not setup:
+        far = float(np.linalg.norm(cal.home[:3, 3] - nominal.home[:3, 3]))
+        if far > _FAR:
+            warnings.warn(
+                f"the calibrated model's tip lies {far * 1e3:.1f} mm from the URDF's at q = 0 and it carries no "
+                "measurement_frame: a model fitted in a measurement frame (a description written before kinchain "
+                "kept the frame apart)? The patched links would move by as much; write the calibration again with "
+                "`kinchain calibrate ... -o CAL.toml` and patch from that",
+                UrdfWarning,
+                stacklevel=2,
+            )
     path = robot.path(base, tip)
     moving_axes: list[FloatArray | None] = [None]
     for j in path:
@@ -316,16 +396,59 @@ def patch_urdf(
                 a, b = _start_tag(data, loc["joint"])
                 ind = _line_indent(data, a)
                 edits.append((b, b, nl + ind + b"  " + f'<axis xyz="{_vec(ax)}"/>'.encode()))
+    extra: list[tuple[str, str, FloatArray]] = []
+    if setup:
+        assert table is not None
+        E = np.eye(4) if table.measurement_frame is None else np.asarray(table.measurement_frame)
+        mk = np.eye(4) if table.marker_frame is None else np.asarray(table.marker_frame)
+        if measurement_link is not None:
+            extra.append((base, measurement_link, _inv(E)))
+        if marker_link is not None:
+            extra.append((tip, marker_link, mk))
+    if extra:
+        end = data.rfind(b"</robot>")
+        if end < 0:  # pragma: no cover - parse_urdf read a <robot> element
+            raise KinchainError(f"{source}: no </robot> end tag")
+        ind = _line_indent(data, data.rfind(b"<joint", 0, end)) or b"  "
+        block = b""
+        for parent, child, T in extra:
+            o = origin_from_matrix(T)
+            block += (
+                ind + f'<link name="{child}"/>'.encode() + nl
+                + ind + f'<joint name="{parent}_to_{child}" type="fixed">'.encode() + nl
+                + ind + f'  <parent link="{parent}"/>'.encode() + nl
+                + ind + f'  <child link="{child}"/>'.encode() + nl
+                + ind + f'  <origin xyz="{_vec(o.xyz)}" rpy="{_vec(o.rpy)}"/>'.encode() + nl
+                + ind + b"</joint>" + nl
+            )
+        start = data.rfind(b"\n", 0, end) + 1
+        at = start if not data[start:end].strip() else end
+        edits.append((at, at, block))
     out = bytearray(data)
     for a, b, rep in sorted(edits, key=lambda e: e[0], reverse=True):
         out[a:b] = rep
     text = bytes(out)
     _check(text, cal, base, tip, check_tol)
+    for parent, child, T in extra:
+        _check_fixed(text, parent, child, T, check_tol)
     try:
         return text.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise KinchainError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
                             "convert the URDF to UTF-8 to patch it") from None
+
+
+def _check_fixed(text: bytes, parent: str, child: str, T: FloatArray, tol: float) -> None:
+    """The added link `child` sits at `T` in `parent`."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UrdfWarning)
+        robot = parse_urdf(text)
+    got = robot.joint(f"{parent}_to_{child}").origin.matrix
+    err = np.abs(got - T).max()
+    if not err <= max(tol, 1e-9):
+        raise KinchainError(  # pragma: no cover - a defect, not an input error
+            f"patched URDF: link {child!r} is {err:.3g} off the measurement setup"
+        )
 
 
 def _check(text: bytes, cal: Chain, base: str, tip: str, tol: float) -> None:
