@@ -73,14 +73,18 @@ def test_levels_on_the_real_sessions(cli, capsys, tmp_path, urdf, level):
     assert ev["n"] == 62
     assert ev["position"]["rms"] * 1e3 == pytest.approx(PINNED[level], abs=0.01)
     # Against an independent computation: the written model loaded as a kinchain Chain (PoE
-    # route, not the DH model evaluate uses), its tool positions at the validation joints.
+    # route, not the DH model evaluate uses: the robot in its own frame), its tool positions
+    # at the validation joints carried into the measurement frame by the file's setup fields.
     import kinchain
+    from kinchain.description import load_description
 
     chain = kinchain.load(model)
+    table = load_description(model, as_model=True)
+    E, mk = np.asarray(table.measurement_frame), np.asarray(table.marker_frame)
     rows = list(csv.DictReader(VALID.open()))
     q = np.array([[float(r[n]) for n in chain.joint_names] for r in rows])
     p = np.array([[float(r[c]) for c in ("x1", "y1", "z1")] for r in rows])
-    err = np.linalg.norm(p - chain.fk(q)[:, :3, 3], axis=1)
+    err = np.linalg.norm(p - (E @ chain.fk(q) @ mk)[:, :3, 3], axis=1)
     assert np.sqrt(np.mean(err**2)) == pytest.approx(ev["position"]["rms"], abs=1e-9)
     assert np.percentile(err, 95) == pytest.approx(ev["position"]["p95"], abs=1e-9)
     assert err.max() == pytest.approx(ev["position"]["max"], abs=1e-9)

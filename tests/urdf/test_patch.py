@@ -174,8 +174,10 @@ def test_calibrate_patch_round_trip(tmp_path, capsys):
     out = tmp_path / "calibrated.urdf"
     # the geometric model (a URDF patch holds geometry; the default model's compliance lives in
     # the calibrated description)
+    # simulate writes the data in the robot's base frame, with the tool frame as the measured
+    # frame: the base and tool corrections are then the robot's geometry
     assert main(["calibrate", str(path), *common, str(m), "--level", "full", "--patch-urdf", str(path), "-o",
-                 str(out), "-q"]) == 0
+                 str(out), "-q", "--measurement-frame-is-root", "--marker-is-tip"]) == 0
     assert out.exists()
     capsys.readouterr()
     assert main(["calibrate", str(out), *common, str(m), "--level", "full", "-q", "--holdout", "0", "--json", "-"]) == 0
@@ -184,11 +186,13 @@ def test_calibrate_patch_round_trip(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     changes = [p["change"] for p in rep["parameters"] if p.get("change") is not None]
     assert max(abs(c) for c in changes) < 1e-9
-    # the standalone command gives the same file from the calibrated description
+    # the standalone command gives the same file from the calibrated description (written with
+    # the setup apart; patch-urdf's options put it back into the geometry)
     desc = tmp_path / "cal.toml"
     assert main(["calibrate", str(path), *common, str(m), "--level", "full", "-o", str(desc), "-q"]) == 0
     out2 = tmp_path / "again.urdf"
-    assert main(["patch-urdf", str(path), str(desc), *common, "-o", str(out2)]) == 0
+    assert main(["patch-urdf", str(path), str(desc), *common, "-o", str(out2), "--measurement-frame-is-root",
+                 "--marker-is-tip"]) == 0
     a, b = _load_text(out.read_text(), "base_link", "ee_link"), _load_text(out2.read_text(), "base_link", "ee_link")
     q = np.random.default_rng(2).uniform(-1, 1, (10, 6))
     np.testing.assert_allclose(a.fk(q), b.fk(q), atol=1e-9)
@@ -249,8 +253,10 @@ def test_python_api_calibrate_then_patch():
     data = model.createData()
     patched = _load_text(text, base, tip)
     q = np.random.default_rng(4).uniform(-1, 1, (10, 7))
+    robot = res.robot_model()  # the robot's own frame: the measurement setup kept apart
     for qi in q:
-        np.testing.assert_allclose(_pin_pose(pin, model, data, patched, qi, base, tip), res.model.fk(qi), atol=1e-9)
+        np.testing.assert_allclose(_pin_pose(pin, model, data, patched, qi, base, tip), robot.fk(qi), atol=1e-9)
+        np.testing.assert_allclose(robot.measurement_model().fk(qi), res.model.fk(qi), atol=1e-12)
         # and the calibration found the simulated truth
         np.testing.assert_allclose(res.model.fk(qi)[:3, 3], sim.true_model.fk(qi)[:3, 3], atol=1e-8)
     # the fingers (outside the chain, one a mimic) are untouched
