@@ -443,7 +443,7 @@ def _load_dh(data: dict[str, Any], joints: list[dict[str, Any]], names: list[str
                             d=np.array(cols["d"]), theta=np.array(cols["theta"]),
                             hayati=tuple("beta" in j for j in joints), joint_types=tuple(types),
                             joint_names=tuple(names), limits=lim, base=base, tool=tool, name=name, **extra_fields,
-                            **setup)
+                            measurement_frame=setup.get("measurement_frame"), marker_frame=setup.get("marker_frame"))
         if as_model:
             return table
         # a DHRobot when every β is 0, else the exact Chain: the robot in its own frame (the

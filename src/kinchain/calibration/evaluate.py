@@ -188,7 +188,7 @@ def evaluate(
     result = model if isinstance(model, CalibrationResult) else None
     km: KinematicModel = result.model if result is not None else as_model(_table_of(model))
     if km.has_setup:  # a calibrated table in the robot's frame: scored where it was measured
-        km = km.measurement_model()
+        km = as_model(km.measurement_model())
     if isinstance(meas, Observations):
         return _evaluate_markers(km, meas, register)
     if not isinstance(meas, Measurements):

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from kinchain._validation import FloatArray
+from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.identifiability import Identifiability
 from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.model import KinematicModel
@@ -203,6 +203,20 @@ class CalibrationResult:
         assert isinstance(out, KinematicModel)
         return out
 
+    def _setup_dict(self) -> dict[str, Any]:
+        """The measurement setup: ``T_m0`` (frame {0} in {m}, as fitted), and its split
+        (`robot_model`): ``T_ms`` (the robot's base frame in {m}) and ``T_bm`` (the marker in
+        the tool frame), with the fit's position residual."""
+        out: dict[str, Any] = {"T_m0": self.model.base.tolist()}
+        try:
+            robot = self.robot_model()
+        except KinchainError:  # pragma: no cover - a model already split: nothing more to say
+            return out
+        assert robot.measurement_frame is not None and robot.marker_frame is not None
+        out.update(T_ms=np.asarray(robot.measurement_frame).tolist(), T_bm=np.asarray(robot.marker_frame).tolist(),
+                   pos_rms=self.fit_after.pos_rms)
+        return out
+
     def summary(self, **kwargs: Any) -> str:
         """The text report that ``kinchain calibrate`` prints (see `report.text_report`)."""
         from kinchain.calibration.report import text_report
@@ -241,7 +255,7 @@ class CalibrationResult:
                 "rot_rms": self.registration.rot_rms,
                 "method": self.registration.method,
             },
-            "measurement_frame": {"T_m0": self.model.base.tolist()},
+            "measurement_frame": self._setup_dict(),
             "hayati_rows": self.model.hayati_rows,
             "identifiability": self.identifiability.to_dict(),
             "identifiability_at_calibrated_model": None

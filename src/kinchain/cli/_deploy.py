@@ -122,12 +122,14 @@ def setup_lines(args: argparse.Namespace, calibrated: Any, patched: str | None =
     if table is not None and table.has_setup:
         stats = getattr(calibrated, "fit_after", None)
         resid = "" if stats is None else f"; fit residual {stats.pos_rms * 1e3:.4g} mm RMS"
-        for key, what in (("measurement_frame", "measurement frame (T_ms: the robot's base frame in the "
-                           "measurement frame)"), ("marker_frame", "marker (T_bm: the measured point in the tool frame)")):
+        names = {"measurement_frame": "measurement frame (T_ms: the robot's base frame in the measurement frame)",
+                 "marker_frame": "marker (T_bm: the measured point in the tool frame)"}
+        for key, what in names.items():
             T = getattr(table, key)
             if T is None or np.array_equal(T, np.eye(4)):
                 continue
             rpy = np.degrees(rpy_from_matrix(np.asarray(T)[:3, :3]))
+            rpy[np.abs(rpy) < 1e-9] = 0.0  # no -2e-37 deg for a rotation the data do not see
             xyz = ", ".join(f"{v:.6g}" for v in np.asarray(T)[:3, 3])
             lines.append(f"{what}: xyz [{xyz}] m, rpy [{', '.join(f'{v:.4g}' for v in rpy)}] deg"
                          f"{resid if key == 'measurement_frame' else ''}; kept apart (not in the robot's joints)")

@@ -391,7 +391,8 @@ def run(args: argparse.Namespace) -> int:
             f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
         header += [
-            f"# {key} (in the marker frame of marker 1, m): {value}" for key, value in res.extras.items() if key.startswith("marker")
+            f"# {key} (in the marker frame of marker 1, m): {value}"
+            for key, value in res.extras.items() if key.startswith("marker")
         ]
         # the robot in its own frame; where the measurement system stood and the marker on the
         # tool are written apart (measurement_frame, marker_frame), for evaluate
