@@ -54,7 +54,9 @@ def test_simulate_then_calibrate_round_trip(cli, tmp_path, robot_file, capsys):
         )
         == 0
     )
-    assert cli(["calibrate", str(robot_file), str(meas), "-o", str(out), "--json", str(rep), "--holdout", "0.2"]) == 0
+    # simulated in the robot's frame of its tool: base and tool corrections are its geometry
+    assert cli(["calibrate", str(robot_file), str(meas), "-o", str(out), "--json", str(rep), "--holdout", "0.2",
+                "--measurement-frame-is-root", "--marker-is-tip"]) == 0
     captured = capsys.readouterr()
     assert "iteration   1" in captured.err  # progress per iteration on stderr
     assert "30 identifiable (rank 30)" in captured.out

@@ -268,7 +268,9 @@ def test_mixed_file_through_the_command_line(tmp_path, capsys):
     save_description(nominal.to_robot(), robot)
     f = tmp_path / "mixed.csv"
     _write_mixed(f, obs, nominal.joint_names)
-    args = ["calibrate", robot, f, "-q", "-o", tmp_path / "cal.toml"]
+    # simulated in the robot's own frame, of its own tool point: the base and tool corrections
+    # are the robot's geometry (by default they are the measurement setup's, kept apart)
+    args = ["calibrate", robot, f, "-q", "-o", tmp_path / "cal.toml", "--measurement-frame-is-root", "--marker-is-tip"]
     for pid, (n, c) in PLANES.items():
         args += ["--plane", f"{pid}={n[0]},{n[1]},{n[2]},{c}"]
     code = main([str(a) for a in args])

@@ -109,7 +109,9 @@ def test_simulate_then_calibrate(capsys, tmp_path):
     rc, _, err = run(capsys, "simulate", ARM, "--tip", "tcp", "-o", meas, "-n", "50", "--seed", "2",
                      "--sigma-pos", "0", "--sigma-rot", "0", "--true-model", true)
     assert rc == 0, err
-    rc, _, err = run(capsys, "calibrate", ARM, meas, "--tip", "tcp", "-o", out, "-q", "--holdout", "0")
+    # simulated in the robot's frame of its tool: base and tool corrections are its geometry
+    rc, _, err = run(capsys, "calibrate", ARM, meas, "--tip", "tcp", "-o", out, "-q", "--holdout", "0",
+                     "--measurement-frame-is-root", "--marker-is-tip")
     assert rc == 0, err
     cal, tru = kinchain.load(out), kinchain.load(true)
     q = np.random.default_rng(0).uniform(-2, 2, (30, 6))
