@@ -248,10 +248,18 @@ def test_compensate_pairs_a_calibrated_description_with_its_urdf(urdf, tmp_path,
     rows += [",".join(repr(float(v)) for v in (*qi, *pi)) for qi, pi in zip(m.q, m.position, strict=True)]
     csv.write_text("\n".join(rows) + "\n")
     cal = tmp_path / "cal.toml"
+    setup = tmp_path / "setup.json"
     assert main(["calibrate", urdf, "--tip", TIP, str(csv), "--level", "full", "--holdout", "0", "-q",
-                 "-o", str(cal)]) == 0
+                 "-o", str(cal), "--extrinsics", str(setup)]) == 0
     report = capsys.readouterr().out
     assert "measurement frame (T_ms" in report and "kept apart" in report
+    # the setup as a file of its own: the simulated frame and marker
+    doc = json.loads(setup.read_text())
+    np.testing.assert_allclose(doc["measurement_frame"]["T"], E_SIM, atol=1e-6)
+    np.testing.assert_allclose(doc["marker_frame"]["xyz"], MARKER, atol=1e-6)
+    R = Rotation.from_quat(doc["measurement_frame"]["quaternion_wxyz"], scalar_first=True).as_matrix()
+    np.testing.assert_allclose(R, E_SIM[:3, :3], atol=1e-6)
+    assert doc["fit_position_rms"] < 1e-6
     table = load_description(cal, as_model=True)
     np.testing.assert_allclose(table.measurement_frame, E_SIM, atol=1e-6)
     # evaluate scores through the setup: the fitting rows are met
@@ -287,6 +295,10 @@ def test_a_description_from_before_the_setup_fields_loads_as_before(urdf, tmp_pa
     assert evaluate(str(old), m).position["rms"] < 1e-6  # its base is the measurement frame, as before
     with pytest.warns(UrdfWarning, match="carries no measurement_frame"):
         patch_urdf(urdf, str(old), tip=TIP)
+    # it has no setup to write apart
+    assert main(["patch-urdf", urdf, str(old), "--tip", TIP, "-o", str(tmp_path / "p.urdf"), "--extrinsics",
+                 str(tmp_path / "s.json")]) == 2
+    assert not (tmp_path / "p.urdf").exists()  # refused before anything is written
     # compensate says so instead of failing silently
     with pytest.warns(UserWarning, match="apart at the commands"):
         kinchain.deploy.compensate(str(old), _load(urdf), np.zeros((1, nominal.dof)) + 0.1)

@@ -26,6 +26,56 @@ def add_setup_options(p: argparse.ArgumentParser) -> None:
         help="the measured point/frame is the tip link's own frame: the tool correction is the robot's geometry "
         "(default: a marker on the tool, kept apart; the tip link keeps its frame on the calibrated chain)",
     )
+    p.add_argument(
+        "--extrinsics",
+        metavar="JSON",
+        help="write the measurement setup to this file: the measurement frame (T_ms) and the marker (T_bm) as 4x4, "
+        "xyz, rpy and quaternion (w, x, y, z), with the fit's residual ('-' for stdout)",
+    )
+
+
+def setup_table(args: argparse.Namespace, calibrated: Any) -> Any:
+    """The calibrated table with its measurement setup, for --extrinsics (refused, before any
+    output is written, for a model that carries none)."""
+    from kinchain.deploy import robot_frame_table
+
+    table = robot_frame_table(calibrated, root_measured=args.measurement_frame_is_root,
+                              tip_measured=args.marker_is_tip)
+    if table is None or not table.has_setup:
+        raise KinchainError(f"--extrinsics: {getattr(args, 'calibrated', 'the model')} carries no measurement setup "
+                            "(a description written by `kinchain calibrate -o` does)")
+    return table
+
+
+def write_extrinsics(args: argparse.Namespace, calibrated: Any) -> str:
+    """Write --extrinsics (when given); returns a line for the report."""
+    path = getattr(args, "extrinsics", None)
+    if not path:
+        return ""
+    import numpy as np
+
+    from kinchain.cli._common import dumps_json, write_output
+    from kinchain.lie.coords import quat_from_matrix, rpy_from_matrix
+
+    table = setup_table(args, calibrated)
+
+    def entry(T: Any, what: str, parent: str, child: str) -> dict[str, Any]:
+        T = np.eye(4) if T is None else np.asarray(T)
+        return {"what": what, "parent": parent, "child": child, "T": T.tolist(), "xyz": T[:3, 3].tolist(),
+                "rpy": rpy_from_matrix(T[:3, :3]).tolist(), "quaternion_wxyz": quat_from_matrix(T[:3, :3]).tolist()}
+
+    base = getattr(args, "base", None) or "the chain's base link"
+    tip = getattr(args, "tip", None) or "the chain's tip link"
+    stats = getattr(calibrated, "fit_after", None)
+    doc = {
+        "units": "m, rad",
+        "measurement_frame": entry(table.measurement_frame, "T_ms: the robot's base frame in the measurement frame",
+                                   "measurement frame", base),
+        "marker_frame": entry(table.marker_frame, "T_bm: the measured marker in the tool frame", tip, "marker"),
+        "fit_position_rms": None if stats is None else stats.pos_rms,
+    }
+    written = write_output(path, dumps_json(doc, "the measurement setup", indent=2) + "\n")
+    return f"measurement setup written to {path}\n" if written else ""
 
 
 def add_patch_option(p: argparse.ArgumentParser, setup: bool = True) -> None:

@@ -222,7 +222,8 @@ def run(args: argparse.Namespace) -> int:
             what="a description file for the calibrated model",
         )
     check_outputs(
-        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report},
+        {"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report,
+         "--extrinsics": args.extrinsics},
         [args.robot, args.measurements],
         args.force,
     )
@@ -401,6 +402,7 @@ def run(args: argparse.Namespace) -> int:
         text_out = dumps_description(robot, description_format(args.output))
         write_output(args.output, "\n".join(header) + "\n" + text_out)
         text += f"\ncalibrated model written to {args.output} ({kind})\n" + _deploy.setup_lines(args, res)
+    text += _deploy.write_extrinsics(args, res)
     if args.plot:
         from kinchain.calibration.figure import plot_report
 

@@ -8,7 +8,14 @@ import sys
 from typing import Any
 
 from kinchain.cli._common import check_outputs
-from kinchain.cli._deploy import add_link_options, add_setup_options, check_patch, write_patched
+from kinchain.cli._deploy import (
+    add_link_options,
+    add_setup_options,
+    check_patch,
+    setup_table,
+    write_extrinsics,
+    write_patched,
+)
 
 
 def register(sub: Any) -> None:
@@ -35,8 +42,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_patch(args)
-    check_outputs({"-o": args.output}, [args.patch_urdf, args.calibrated], args.force)
-    text = write_patched(args, args.calibrated)
+    check_outputs({"-o": args.output, "--extrinsics": args.extrinsics}, [args.patch_urdf, args.calibrated], args.force)
+    if args.extrinsics:
+        setup_table(args, args.calibrated)  # a model without a setup is refused before anything is written
+    text = write_patched(args, args.calibrated) + write_extrinsics(args, args.calibrated)
     for line in text.splitlines():
         print(f"kinchain: {line}", file=sys.stderr)
     return 0
