@@ -110,3 +110,49 @@ def test_calibrated_model_with_beta_is_written_as_documented(tmp_path: Path, mon
         body = (DOCS / doc).read_text(encoding="utf-8")
         assert "exact `kind = \"poe\"` description" not in body and "exact PoE\n  description" not in body
     assert "a `kind = \"dh\"` modified DH table" in (DOCS / "calibration.md").read_text(encoding="utf-8")
+
+
+def _documented_argvs() -> list[tuple[str, list[str]]]:
+    """Every ``kinchain ...`` command of a ```bash / ```console block of README.md and docs/
+    (continuations joined, ``a && b`` split, a pipe or a comment ended, shell variables and
+    substitutions replaced by a placeholder), with the file it comes from."""
+    out = []
+    for path in [README, *sorted(DOCS.glob("*.md"))]:
+        text = path.read_text(encoding="utf-8")
+        for block in re.findall(r"```(?:bash|console|sh|shell)\n(.*?)```", text, flags=re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                line = line.strip().removeprefix("$ ")
+                if not line.startswith("kinchain ") and " && kinchain " not in line:
+                    continue
+                line = re.sub(r"\$\([^)]*\)|\$\{?\w+\}?", "PLACEHOLDER", line)
+                line = line.split(" | ")[0]
+                words = shlex.split(line, comments=True)
+                cmd: list[str] = []
+                for w in [*words, "&&"]:
+                    if w == "&&":
+                        if cmd and cmd[0] == "kinchain" and len(cmd) > 1:
+                            out.append((path.name, cmd[1:]))
+                        cmd = []
+                    else:
+                        cmd.append(w)
+    return out
+
+
+def test_every_documented_command_is_one_kinchain_accepts() -> None:
+    """Each documented command line parses: its command exists and takes every option and
+    argument as written (a renamed or removed option in the docs fails here). Commands that
+    run on built-in robots are run by the tests above and by the docs' own tests."""
+    from kinchain.cli import build_parser
+
+    argvs = _documented_argvs()
+    assert len(argvs) > 50  # README and docs/ are full of them: the extraction works
+    bad = []
+    for source, argv in argvs:
+        if argv[0] in ("-h", "--help", "--version"):
+            continue
+        try:
+            build_parser(argv[0]).parse_args(argv)
+        except SystemExit as exc:  # argparse's own error exit
+            if exc.code not in (0, None):
+                bad.append(f"{source}: kinchain {' '.join(argv)}")
+    assert not bad, "documented commands kinchain refuses:\n" + "\n".join(bad)
