@@ -6,9 +6,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import ANGLE_UNITS, LENGTH_UNITS, Measurements
 from kinchain.calibration.observations import Observations
-from kinchain.calibration.tables import read_measurements, read_table
+from kinchain.calibration.tables import read_table
 
 
 def add_measurement_options(p: argparse.ArgumentParser) -> None:
@@ -57,12 +58,11 @@ def read_table_file(args: argparse.Namespace, path: str, robot: Any, **options: 
 
 def read_measurement_file(args: argparse.Namespace, path: str, robot: Any) -> Measurements:
     """The poses of `path` (a command that reads pose tables only), with the options of
-    `add_measurement_options`."""
-    return read_measurements(
-        path,
-        robot,
-        columns=args.columns,
-        length_unit=args.length_unit,
-        angle_unit=args.angle_unit,
-        joint_length_unit=args.joint_length_unit,
-    )
+    `add_measurement_options`; an observation table is refused with the reason."""
+    data = read_table_file(args, path, robot)
+    if not isinstance(data, Measurements):
+        raise KinchainError(
+            f"{path}: an observation table ({', '.join(data.kinds)}); this command reads tables of poses "
+            "(one tool pose or point per row)"
+        )
+    return data

@@ -535,23 +535,8 @@ def _obs_sigma(obs: Any) -> np.ndarray:
 
 
 
-def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
-    """--plane ID=nx,ny,nz,c (file length unit) as `read_observations` takes them."""
-    out: dict[str, tuple[list[float], float]] = {}
-    for spec in specs:
-        pid, _, vals = spec.partition("=")
-        try:
-            v = [float(x) for x in vals.split(",")]
-        except ValueError:
-            v = []
-        if not pid or len(v) != 4:
-            raise KinchainError(f"--plane expects ID=nx,ny,nz,c, got {spec!r}")
-        out[pid.strip()] = (v[:3], v[3])
-    return out
-
-
-def _fixed_points(specs: list[str]) -> dict[str, list[float]]:
-    """--fixed-point ID=x,y,z (file length unit) as `read_table` takes them."""
+def _id_values(specs: list[str], flag: str, form: str, n: int) -> dict[str, list[float]]:
+    """``ID=v1,...,vn`` options (repeatable) as ``{id: [v1, ..., vn]}``, n finite numbers each."""
     out: dict[str, list[float]] = {}
     for spec in specs:
         pid, _, vals = spec.partition("=")
@@ -559,10 +544,20 @@ def _fixed_points(specs: list[str]) -> dict[str, list[float]]:
             v = [float(x) for x in vals.split(",")]
         except ValueError:
             v = []
-        if not pid.strip() or len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise KinchainError(f"--fixed-point expects ID=X,Y,Z (three finite numbers), got {spec!r}")
+        if not pid.strip() or len(v) != n or not all(math.isfinite(x) for x in v):
+            raise KinchainError(f"{flag} expects {form} ({n} finite numbers), got {spec!r}")
         out[pid.strip()] = v
     return out
+
+
+def _planes(specs: list[str]) -> dict[str, tuple[list[float], float]]:
+    """--plane ID=nx,ny,nz,c (file length unit) as `read_table` takes them."""
+    return {k: (v[:3], v[3]) for k, v in _id_values(specs, "--plane", "ID=nx,ny,nz,c", 4).items()}
+
+
+def _fixed_points(specs: list[str]) -> dict[str, list[float]]:
+    """--fixed-point ID=x,y,z (file length unit) as `read_table` takes them."""
+    return _id_values(specs, "--fixed-point", "ID=X,Y,Z", 3)
 
 
 def parse_prior(spec: str | None) -> Any:
