@@ -684,13 +684,33 @@ class Chain:
         return f"Chain(name={self.name!r}, dof={self.dof}, joints={kinds}, frames={len(self.frame_names)})"
 
     # ---------------------------------------------------------------- inverse kinematics
-    def ik(self, T: Any, q0: Any = None, **options: Any) -> Any:
+    def ik(self, T: Any, q0: Any = None, *, branch_of: Any = None, **options: Any) -> Any:
         """Inverse kinematics: coordinates q with ``fk(q) = T`` for targets T (..., 4, 4) or
         positions (..., 3); returns a `kinchain.kinematics.ik.IKResult` (q, success,
-        residuals). Options and the method: `kinchain.kinematics.ik.solve_ik`."""
+        residuals). Options and the method: `kinchain.kinematics.ik.solve_ik`.
+
+        ``branch_of=q_ref`` (dof,) or (..., dof): the solution on the same branch as q_ref
+        instead (the same shoulder, elbow and wrist roots of the closed form, the 2π copy
+        nearest q_ref; `kinchain.kinematics.ik_closed.ik_branch`); `tol` is its only option."""
+        if branch_of is not None:
+            from kinchain.kinematics.ik_closed import ik_branch
+
+            if q0 is not None or set(options) - {"tol"}:
+                raise KinchainError(f"branch_of takes no q0 or solver options, got {sorted(options)}"
+                                    + (" and q0" if q0 is not None else ""))
+            return ik_branch(self, T, branch_of, **options)
         from kinchain.kinematics.ik import solve_ik
 
         return solve_ik(self, T, q0, **options)
+
+    def ik_all(self, T: Any, **options: Any) -> Any:
+        """Every inverse-kinematics solution of targets T (..., 4, 4) (positions (..., 3) for a
+        3R chain), in closed form where the geometry allows it, else from the numerical solver
+        from many seeds; returns a `kinchain.kinematics.ik_closed.IKAllResult`. Options
+        (q_ref, arm_angle, tol, seeds) and the method: `kinchain.kinematics.ik_closed.ik_all`."""
+        from kinchain.kinematics.ik_closed import ik_all
+
+        return ik_all(self, T, **options)
 
 
 def _default_link_frames(S: FloatArray, joint_types: Sequence[str]) -> FloatArray:

@@ -1,0 +1,976 @@
+"""Every inverse-kinematics solution, in closed form where the geometry allows it.
+
+Conventions as in `kinchain.kinematics.ik`: SI units and radians, targets ``T_sd`` (..., 4, 4)
+of the end-effector in {s} (or positions (..., 3) for a 3R chain). The geometry is read from the
+chain itself (its joint lines at home: direction ω_i and a point P_i of each screw
+``S_i = [ω_i; -ω_i × P_i]``), never from a robot's name.
+
+Classes (joints numbered from 1 in the text, from 0 in the code):
+
+* ``spherical wrist``: 6R whose axes 4, 5, 6 meet in one point W (Pieper 1968), with a first
+  three joints that the subproblems below solve: axes 2 ∥ 3 (the OPW family: ABB, KUKA, Fanuc,
+  Stäubli, PUMA, with any offsets and a tilted mount), axes 1 ∩ 2, axes 2 ∩ 3, or axes 1 ∥ 2.
+  Up to 4 positions of the first three joints (the wrist point W is moved by them only) times
+  2 wrists: 8 solutions.
+* ``three parallel axes``: 6R whose axes 2, 3, 4 are parallel and axes 5, 6 meet (UR, Doosan,
+  Techman types): up to 8 solutions.
+* ``S-R-S``: 7R whose axes 1, 2, 3 meet in the shoulder S and axes 5, 6, 7 in the wrist W (KUKA
+  iiwa, Kinova Gen3): for each arm angle ψ (the rotation of the elbow point about the line S-W,
+  from the plane that holds that line and axis 1) up to 8 solutions.
+* ``3R position``: a 3R chain and a position target, by the first three joints' subproblems
+  (up to 4 solutions).
+
+The method (Paden–Kahan subproblems, as presented by Murray, Li & Sastry, *A Mathematical
+Introduction to Robotic Manipulation*, 1994, §3.2.2, and the subproblem 4 of Elias & Wen,
+"IK-Geo: Unified robot inverse kinematics using subproblem decomposition", arXiv:2211.05737,
+2022): every step is one of
+
+* subproblem 1: the angle θ that rotates a vector p about a unit axis k onto q
+  (``θ = atan2(k·(p × q), p·q - (k·p)(k·q))``);
+* the cosine equation ``h·R(k, θ) p = d``, i.e. ``A cos(θ - φ) = d - (h·k)(k·p)``, with two
+  roots ``φ ± acos(...)`` (Elias & Wen's subproblem 4; Paden–Kahan's subproblem 3, the
+  rotation that puts a point at a distance δ from another, is the case ``h = q - c``,
+  ``d = (|p|² + |q|² - δ²) / 2``; their subproblem 2, two rotations about intersecting axes,
+  is the cosine equation for the second angle followed by subproblem 1 for the first).
+
+Each root choice is one branch: a solution is indexed by its slot ``4 s + 2 e + w`` (shoulder,
+elbow and wrist root), and the root's margin ``sqrt(1 - (c/A)²)`` (zero where the two roots
+meet) flags the singularities. The candidates are refined on the true chain by Gauss–Newton
+steps with the geometric Jacobian (as `kinchain.kinematics.ik`) until the residual is below
+1e-12, wrapped into the joint limits (each 2π copy within them a separate solution), filtered,
+de-duplicated and sorted by their distance to a reference configuration.
+
+A chain whose axes nearly but not exactly satisfy a class (a calibrated model: β, small
+offsets) is solved on its idealised geometry (the axes moved onto a common point or made
+parallel, the smallest change) and the solutions are refined on the true chain; the result
+says how far the geometry is from the class. A chain in no class is solved by the numerical
+solver from many seeds, the converged solutions clustered, and the result says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinchain._validation import FloatArray, KinchainError, check_array, check_transform
+from kinchain.kinematics import ik as _ik
+
+if TYPE_CHECKING:
+    from kinchain.kinematics.chain import Chain
+
+__all__ = ["ClosedForm", "IKAllResult", "arm_angle", "closed_form", "ik_all", "ik_branch", "sweep_arm_angle"]
+
+#: Geometry within this of a class (rad for directions, relative to the robot's size for
+#: distances) is solved as exact.
+EXACT_TOL = 1e-9
+#: Geometry within this of a class is solved on the idealised chain and refined on the true
+#: one (a calibrated arm: deviations of 1e-5 to 1e-3); beyond it the class does not apply.
+NEAR_TOL = 0.01
+#: A root margin (|sin| of the distance between the two roots of a subproblem) below this
+#: flags the configuration as singular for that subproblem.
+SINGULAR_TOL = 1e-6
+#: Solutions closer than this (rad, m; largest joint difference, revolute joints modulo 2π)
+#: are one.
+DUPLICATE_TOL = 1e-7
+FLAG_NAMES = ("shoulder", "elbow", "wrist")
+TWO_PI = 2 * math.pi
+
+
+# ------------------------------------------------------------------------------ result
+@dataclass(frozen=True, eq=False)
+class IKAllResult:
+    """All solutions of `ik_all` for a batch of targets of shape ``batch``.
+
+    Attributes
+    ----------
+    q : ndarray (*batch, K, dof)
+        The solutions of each target, sorted by their distance to the reference configuration,
+        padded with NaN after ``count`` (K is the largest count in the batch; for one target
+        ``q[:count]`` is all of them).
+    count : ndarray of int (*batch,)
+        Solutions per target.
+    flags : dict of str to ndarray of bool (*batch, K)
+        ``shoulder``, ``elbow``, ``wrist``: the solution is (within `SINGULAR_TOL`) at that
+        singularity (the two roots of the subproblem meet; a singular solution stands for a
+        continuum of them and is given once).
+    branch : ndarray of int (*batch, K)
+        The slot of each solution in the class's enumeration (``4 s + 2 e + w``, roots of the
+        shoulder, elbow and wrist subproblems; -1 for padding and for the numerical fallback).
+    position_error, rotation_error : ndarray (*batch, K)
+        Residuals (m, rad) of each solution, from FK of the true chain.
+    method : str
+        ``"closed-form <class>"``, with ``" (idealised geometry, refined)"`` for a chain near a
+        class, or ``"numerical fallback"``.
+    reason : str
+        Why the class applies (with how far the geometry is from it), or why none does.
+    deviation : float
+        How far the chain's axes are from the class (rad for directions; m for distances), 0
+        for an exact one, NaN for the fallback.
+    """
+
+    q: FloatArray
+    count: np.ndarray
+    flags: dict[str, np.ndarray] = field(repr=False)
+    branch: np.ndarray
+    position_error: FloatArray
+    rotation_error: FloatArray
+    method: str
+    reason: str
+    deviation: float
+
+    @property
+    def singular(self) -> np.ndarray:
+        """Any of the flags (*batch, K)."""
+        return self.flags["shoulder"] | self.flags["elbow"] | self.flags["wrist"]
+
+    def solutions(self, index: tuple[int, ...] = ()) -> FloatArray:
+        """The solutions (count, dof) of the target at batch `index` (() for one target)."""
+        return np.asarray(self.q[index][: int(self.count[index])])
+
+
+# ------------------------------------------------------------------------------ subproblems
+def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _rotate(k: FloatArray, th: FloatArray, v: FloatArray) -> FloatArray:
+    """Rodrigues' formula: v rotated by θ about the unit axis k (all broadcast, (..., 3))."""
+    th = np.asarray(th)
+    shape = np.broadcast_shapes(k.shape, v.shape, (*th.shape, 3))
+    k, v = np.broadcast_to(k, shape), np.broadcast_to(v, shape)
+    c, s = np.cos(th)[..., None], np.sin(th)[..., None]
+    return v * c + np.cross(k, v) * s + k * (_dot(k, v)[..., None] * (1.0 - c))
+
+
+def _rotmat(k: FloatArray, th: FloatArray) -> FloatArray:
+    """R(k, θ) (..., 3, 3) for a unit axis k (3,) and angles θ (...)."""
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    s, c = np.sin(th)[..., None, None], np.cos(th)[..., None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def _motion(k: FloatArray, P: FloatArray, th: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Rotation and translation of the rotation by θ about the line (k, P): ``x ↦ R x + t``."""
+    R = _rotmat(k, th)
+    return R, P - R @ P
+
+
+def _sp1(k: FloatArray, p: FloatArray, q: FloatArray) -> FloatArray:
+    """Paden–Kahan subproblem 1: θ with R(k, θ) p ∥ q (p, q relative to a point of the axis);
+    0 where p or q lies along k (every θ then serves)."""
+    kp = np.broadcast_to(k, p.shape)
+    return np.arctan2(_dot(kp, np.cross(p, q)), _dot(p, q) - _dot(kp, p) * _dot(kp, q))
+
+
+def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """The roots θ (..., 2) of ``h·R(k, θ) p = d`` (Elias & Wen's subproblem 4), whether they
+    exist (within 1e-9, the rest left to the refinement), and their margin (0: a double root;
+    1 where h·R p does not depend on θ and d matches it: every θ serves, 0 is given)."""
+    shape = np.broadcast_shapes(h.shape, p.shape)
+    h, p = np.broadcast_to(h, shape), np.broadcast_to(p, shape)
+    kb = np.broadcast_to(k, shape)
+    kp = _dot(kb, p)
+    a = _dot(h, p - kp[..., None] * kb)
+    b = _dot(h, np.cross(kb, p))
+    c = d - _dot(h, kb) * kp
+    A = np.hypot(a, b)
+    scale = np.maximum(np.sqrt(_dot(h, h) * _dot(p, p)), 1e-300)
+    flat = A <= 1e-12 * scale
+    ratio = c / np.where(flat, 1.0, A)
+    ok = np.where(flat, np.abs(c) <= 1e-9 * scale, np.abs(ratio) <= 1.0 + 1e-9)
+    r = np.clip(ratio, -1.0, 1.0)
+    phi = np.arctan2(b, a)
+    delta = np.arccos(r)
+    th = np.stack([phi + delta, phi - delta], axis=-1)
+    th = np.where(flat[..., None], 0.0, th)
+    margin = np.where(flat, 0.0, np.sqrt(np.maximum(0.0, 1.0 - r * r)))
+    return th, ok, margin
+
+
+def _sp3(k: FloatArray, P: FloatArray, x: FloatArray, c: FloatArray, delta: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Paden–Kahan subproblem 3: θ with |R(k, θ)(x - P) + P - c| = δ (points in {s})."""
+    p, q = x - P, c - P
+    return _cos_eq(q, k, p, 0.5 * (_dot(p, p) + _dot(q, q) - delta * delta))
+
+
+def _sp2(k1: FloatArray, k2: FloatArray, p: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray]:
+    """Paden–Kahan subproblem 2: (θ1, θ2) (..., 2 each) with R(k1, θ1) R(k2, θ2) p = q, axes
+    through a common point (vectors relative to it), by the cosine equation
+    ``k1·R(k2, θ2) p = k1·q`` and subproblem 1; ok and margin (...) of the θ2 roots."""
+    shape = np.broadcast_shapes(p.shape, q.shape)
+    p, q = np.broadcast_to(p, shape), np.broadcast_to(q, shape)
+    th2, ok, margin = _cos_eq(np.broadcast_to(k1, shape), k2, p, _dot(np.broadcast_to(k1, shape), q))
+    p2 = _rotate(k2, th2, p[..., None, :])
+    th1 = _sp1(k1, p2, np.broadcast_to(q[..., None, :], p2.shape))
+    return th1, th2, ok, margin
+
+
+def _perp(v: FloatArray) -> FloatArray:
+    a = np.eye(3)[int(np.argmin(np.abs(v)))]
+    w = np.cross(v, a)
+    return w / np.linalg.norm(w)
+
+
+# ------------------------------------------------------------------------------ geometry
+def _lines(S: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Unit directions (n, 3) and the point nearest the origin (n, 3) of revolute screws."""
+    W = S[:, :3]
+    return W, np.cross(W, S[:, 3:])
+
+
+def _scale(chain: Chain) -> float:
+    return float(max(1e-3, np.linalg.norm(chain.frame_homes[:, :3, 3], axis=-1).max()))
+
+
+def _common_point(W: FloatArray, P: FloatArray) -> tuple[FloatArray | None, float]:
+    """The least-squares common point of the lines (W_i, P_i) and its largest distance from
+    them (m); None where the directions do not fix a point (parallel lines)."""
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for w, p in zip(W, P, strict=True):
+        Pm = np.eye(3) - np.outer(w, w)
+        A += Pm
+        b += Pm @ p
+    if np.linalg.svd(A, compute_uv=False)[-1] < 1e-6:
+        return None, math.inf
+    c = np.linalg.solve(A, b)
+    return c, float(max(np.linalg.norm(np.cross(c - p, w)) for w, p in zip(W, P, strict=True)))
+
+
+def _parallel_dev(W: FloatArray) -> tuple[FloatArray, float]:
+    """A common direction of the lines (sign of the first) and the largest angle (rad) of any
+    of them from it."""
+    signed = W * np.sign(W @ W[0])[:, None]
+    h = signed.sum(axis=0)
+    h /= np.linalg.norm(h)
+    return h, float(max(math.asin(min(1.0, np.linalg.norm(np.cross(h, w)))) for w in signed))
+
+
+def _angle(a: FloatArray, b: FloatArray) -> float:
+    """The angle (rad) between two lines' directions, in [0, π/2]."""
+    return float(math.asin(min(1.0, float(np.linalg.norm(np.cross(a, b))))))
+
+
+def _line_distance(w1: FloatArray, p1: FloatArray, w2: FloatArray, p2: FloatArray) -> float:
+    c = np.cross(w1, w2)
+    if np.linalg.norm(c) < 1e-9:
+        return float(np.linalg.norm(np.cross(p2 - p1, w1)))
+    return float(abs(np.dot(p2 - p1, c)) / np.linalg.norm(c))
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedForm:
+    """Which closed form applies to a chain (`closed_form`).
+
+    Attributes
+    ----------
+    kind : str or None
+        ``"spherical wrist"``, ``"three parallel axes"``, ``"S-R-S"``, ``"3R position"``; None:
+        no class (`reason` says why).
+    arm : str
+        The sub-case of the first joints (``"2 ∥ 3"``, ``"1 ∩ 2"``, ...), '' where none.
+    reason : str
+        The geometry that decided it, with the deviation from the class, or why none applies.
+    deviation : float
+        Largest deviation from the class: an angle (rad) or a distance relative to the robot's
+        size; 0 when exact (within `EXACT_TOL`).
+    solutions : int
+        Solutions of a generic reachable target (per arm angle for S-R-S), 0 without a class.
+    """
+
+    kind: str | None
+    arm: str
+    reason: str
+    deviation: float
+    solutions: int
+    W: FloatArray = field(repr=False)
+    P: FloatArray = field(repr=False)
+    point_a: FloatArray | None = field(default=None, repr=False)  # W (wrist) or u (axes 5-6)
+    point_b: FloatArray | None = field(default=None, repr=False)  # S (S-R-S shoulder) or 1∩2 / 2∩3
+
+    @property
+    def exact(self) -> bool:
+        return self.kind is not None and self.deviation <= EXACT_TOL
+
+    def summary(self) -> str:
+        if self.kind is None:
+            return f"closed-form IK: none ({self.reason}); ik_all uses the numerical solver from many seeds"
+        per = " per arm angle" if self.kind == "S-R-S" else ""
+        near = "" if self.exact else ", near the class: solved on the idealised geometry and refined"
+        return f"closed-form IK: {self.kind}{' (' + self.arm + ')' if self.arm else ''}, " \
+               f"up to {self.solutions} solutions{per} ({self.reason}{near})"
+
+
+def _arm3(W: FloatArray, P: FloatArray, L: float, idx: tuple[int, int, int]) -> tuple[str, float, str, FloatArray | None]:
+    """The sub-case of three revolute joints idx for a point's position: (case, deviation,
+    text, intersection point); case '' where none applies."""
+    a, b, c = idx
+    pairs = {
+        "2 ∥ 3": (_angle(W[b], W[c]), _angle(W[a], W[b])),
+        "1 ∥ 2": (_angle(W[a], W[b]), _angle(W[b], W[c])),
+    }
+    best: tuple[str, float, str, FloatArray | None] = ("", math.inf, "", None)
+    for name, (dev, other) in pairs.items():
+        if other > 1e-3 and dev < best[1]:  # the third axis must not be parallel too
+            best = (name, dev, f"axes {name}", None)
+    for name, (i, j) in (("1 ∩ 2", (a, b)), ("2 ∩ 3", (b, c))):
+        if _angle(W[i], W[j]) > 1e-3:
+            pt, dev = _common_point(W[[i, j]], P[[i, j]])
+            if pt is not None and dev / L < best[1]:
+                best = (name, dev / L, f"axes {name} at {dev * 1e3:.3g} mm", pt)
+    return best
+
+
+def closed_form(chain: Chain) -> ClosedForm:
+    """The closed-form class of a chain, from its joint axes at home (cached on the chain).
+
+    Examples
+    --------
+    >>> import kinchain
+    >>> from kinchain.kinematics.ik_closed import closed_form
+    >>> cf = closed_form(kinchain.load("ur5"))
+    >>> cf.kind, cf.solutions
+    ('three parallel axes', 8)
+    """
+    _ik._check_chain(chain)
+    hit = chain._cache.get("closed_form")
+    if hit is None:
+        hit = _classify(chain)
+        chain._cache["closed_form"] = hit
+    return hit  # type: ignore[no-any-return]
+
+
+def _classify(chain: Chain) -> ClosedForm:
+    n = chain.n_joints
+    W, P = _lines(np.asarray(chain.screws)) if n else (np.zeros((0, 3)), np.zeros((0, 3)))
+    L = _scale(chain)
+
+    def none(reason: str) -> ClosedForm:
+        return ClosedForm(None, "", reason, math.nan, 0, W, P)
+
+    if chain.coupling is not None:
+        return none("the chain has mimic couplings")
+    if any(t != "revolute" for t in chain.joint_types):
+        return none("the chain has prismatic joints (the classes are all-revolute)")
+    if n == 3:
+        case, dev, text, pt = _arm3(W, P, L, (0, 1, 2))
+        if case and dev <= NEAR_TOL:
+            return ClosedForm("3R position", case, f"{text}, deviation {dev:.2g}", dev, 4, W, P, None, pt)
+        return none("3R: no two consecutive axes parallel or intersecting (a quartic, not solved in closed form)")
+    if n == 6:
+        reasons = []
+        wc, wdev = _common_point(W[3:], P[3:])
+        wrel = wdev / L
+        par = min(_angle(W[3], W[4]), _angle(W[4], W[5]))
+        if wc is not None and par > 1e-3 and wrel <= NEAR_TOL:
+            case, dev, text, pt = _arm3(W, P, L, (0, 1, 2))
+            if case and dev <= NEAR_TOL:
+                d = max(wrel, dev)
+                return ClosedForm(
+                    "spherical wrist", case,
+                    f"axes 4, 5, 6 meet at ({wc[0]:.4g}, {wc[1]:.4g}, {wc[2]:.4g}) m within {wdev * 1e3:.3g} mm; "
+                    f"{text}; deviation {d:.2g}", d, 8, W, P, wc, pt)
+            reasons.append("axes 4, 5, 6 meet, but no two of axes 1-3 are parallel or intersect")
+        elif wc is None or par <= 1e-3:
+            reasons.append("axes 4, 5, 6 include parallel axes")
+        else:
+            reasons.append(f"axes 4, 5, 6 do not intersect: {wdev * 1e3:.3g} mm apart")
+        h, pdev = _parallel_dev(W[1:4])
+        u, udev = _common_point(W[4:6], P[4:6])
+        ok_dirs = _angle(W[0], h) > 1e-3 and _angle(W[4], h) > 1e-3
+        if pdev <= NEAR_TOL and u is not None and udev / L <= NEAR_TOL and ok_dirs:
+            d = max(pdev, udev / L)
+            return ClosedForm(
+                "three parallel axes", "2 ∥ 3 ∥ 4",
+                f"axes 2, 3, 4 parallel within {pdev:.2g} rad, axes 5, 6 meet within {udev * 1e3:.3g} mm; "
+                f"deviation {d:.2g}", d, 8, W, P, u, None)
+        if pdev > NEAR_TOL:
+            reasons.append(f"axes 2, 3, 4 are not parallel ({pdev:.3g} rad)")
+        elif u is None or udev / L > NEAR_TOL:
+            reasons.append(f"axes 5, 6 do not intersect: {udev * 1e3:.3g} mm apart")
+        else:
+            reasons.append("axis 1 or axis 5 is parallel to axes 2-4")
+        return none("; ".join(reasons))
+    if n == 7:
+        s, sdev = _common_point(W[:3], P[:3])
+        w, wdev = _common_point(W[4:], P[4:])
+        if s is None or sdev / L > NEAR_TOL:
+            return none(f"7R: axes 1, 2, 3 do not meet in a shoulder point ({sdev * 1e3:.3g} mm apart)")
+        if w is None or wdev / L > NEAR_TOL:
+            return none(f"7R: axes 5, 6, 7 do not meet in a wrist point ({wdev * 1e3:.3g} mm apart)")
+        if min(_angle(W[i], W[i + 1]) for i in (0, 1, 4, 5)) <= 1e-3:
+            return none("7R: consecutive shoulder or wrist axes are parallel")
+        for pt_, nm in ((s, "shoulder"), (w, "wrist")):
+            if np.linalg.norm(np.cross(pt_ - P[3], W[3])) < 1e-6 * L:
+                return none(f"7R: the {nm} point lies on axis 4")
+        d = max(sdev, wdev) / L
+        return ClosedForm(
+            "S-R-S", "",
+            f"axes 1-3 meet at ({s[0]:.4g}, {s[1]:.4g}, {s[2]:.4g}) m within {sdev * 1e3:.3g} mm, axes 5-7 at "
+            f"({w[0]:.4g}, {w[1]:.4g}, {w[2]:.4g}) m within {wdev * 1e3:.3g} mm; deviation {d:.2g}",
+            d, 8, W, P, w, s)
+    return none(f"{n} joints: the classes are 3R (position), 6R and 7R")
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _idealised(cf: ClosedForm) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+    """Axis lines of the idealised geometry: the near-intersecting axes moved onto their common
+    point, the near-parallel ones turned to their common direction (the smallest change)."""
+    W, P = cf.W.copy(), cf.P.copy()
+    a, b = cf.point_a, cf.point_b
+    if cf.kind == "spherical wrist":
+        P[3:] = a
+    elif cf.kind == "three parallel axes":
+        h, _ = _parallel_dev(W[1:4])
+        W[1:4] = h * np.sign(W[1:4] @ h)[:, None]
+        P[4:6] = a
+    elif cf.kind == "S-R-S":
+        P[:3] = b
+        P[4:] = a
+    if cf.kind in ("spherical wrist", "3R position"):
+        if cf.arm in ("2 ∥ 3", "1 ∥ 2"):
+            ij = [1, 2] if cf.arm == "2 ∥ 3" else [0, 1]
+            h, _ = _parallel_dev(W[ij])
+            W[ij] = h * np.sign(W[ij] @ h)[:, None]
+        else:
+            ij = [0, 1] if cf.arm == "1 ∩ 2" else [1, 2]
+            P[ij] = b
+    return W, P, a, b
+
+
+# ------------------------------------------------------------------------------ solvers
+def _position3(W: FloatArray, P: FloatArray, arm: str, x0: FloatArray, pt: FloatArray,
+               c12: FloatArray | None) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
+    """Joints 1-3 that move the point x0 (3,) (home) to the targets pt (B, 3): q (B, 4, 3),
+    ok (B, 4) and the margins (B, 4) of the first (shoulder) and second (elbow) root; slot
+    ``2 s + e``."""
+    B = pt.shape[0]
+    full = (B, 2, 2)
+    if arm == "2 ∥ 3":
+        h = W[1]
+        # h·(x - P2) is kept by joints 2 and 3: joint 1 must bring the target to it; R(ω1, θ)
+        # with θ = -q1 is e1⁻¹ on vectors
+        th, ok1, m1 = _cos_eq(h, W[0], pt - P[0], np.full(B, h @ (x0 - P[0])))
+        x = _rotate(W[0], th, (pt - P[0])[:, None, :]) + P[0]  # e1⁻¹ pt, (B, 2, 3)
+        c = P[1] + h * _dot(x - P[1], h)[..., None]  # its foot on axis 2
+        t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(x0, x.shape), c, np.linalg.norm(x - c, axis=-1))
+        y = _rotate(W[2], t3, x0 - P[2]) + P[2]  # (B, 2, 2, 3)
+        t2 = _sp1(W[1], y - c[:, :, None], np.broadcast_to((x - c)[:, :, None], y.shape))
+        q = np.stack([np.broadcast_to(-th[:, :, None], full), t2, t3], axis=-1)
+        ok = ok1[:, None, None] & ok3[:, :, None]
+        ms, me = np.broadcast_to(m1[:, None, None], full), np.broadcast_to(m3[:, :, None], full)
+    elif arm == "1 ∥ 2":
+        h = W[0]
+        # h·x is kept by joints 1 and 2: joint 3 must give the target's
+        t3, ok3, m3 = _cos_eq(h, W[2], np.broadcast_to(x0 - P[2], pt.shape), _dot(pt - P[2], h))
+        y = _rotate(W[2], t3, (x0 - P[2])) + P[2]  # (B, 2, 3)
+        c = P[0] + h * _dot(pt - P[0], h)[:, None]
+        t2, ok2, m2 = _sp3(W[1], P[1], y, c[:, None, :], np.linalg.norm(pt - c, axis=-1)[:, None])
+        z = _rotate(W[1], t2, (y - P[1])[:, :, None, :]) + P[1]
+        t1 = _sp1(W[0], z - c[:, None, None, :], np.broadcast_to((pt - c)[:, None, None, :], z.shape))
+        q = np.stack([t1, t2, np.broadcast_to(t3[:, :, None], full)], axis=-1)
+        ok = ok3[:, None, None] & ok2[:, :, None]
+        ms, me = np.broadcast_to(m3[:, None, None], full), np.broadcast_to(m2[:, :, None], full)
+    elif arm == "1 ∩ 2":
+        assert c12 is not None
+        # |x - c| is kept by joints 1 and 2 (rotations about lines through c): joint 3 gives it
+        t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(x0, pt.shape), np.broadcast_to(c12, pt.shape),
+                           np.linalg.norm(pt - c12, axis=-1))
+        y = _rotate(W[2], t3, x0 - P[2]) + P[2]  # (B, 2[e], 3)
+        t1, t2, ok2, m2 = _sp2(W[0], W[1], y - c12, (pt - c12)[:, None, :])  # (B, 2[e], 2[s])
+        q = np.stack([t1.swapaxes(1, 2), t2.swapaxes(1, 2), np.broadcast_to(t3[:, None, :], full)], axis=-1)
+        ok = ok3[:, None, None] & ok2[:, None, :]
+        ms, me = np.broadcast_to(m2[:, None, :], full), np.broadcast_to(m3[:, None, None], full)
+    else:  # "2 ∩ 3": |e1⁻¹ x - c| = |x0 - c|, then joints 2 and 3 about c
+        assert c12 is not None
+        th, ok1, m1 = _sp3(W[0], P[0], pt, np.broadcast_to(c12, pt.shape), np.full(B, np.linalg.norm(x0 - c12)))
+        x = _rotate(W[0], th, (pt - P[0])[:, None, :]) + P[0]
+        t2, t3, ok2, m2 = _sp2(W[1], W[2], np.broadcast_to(x0 - c12, x.shape), x - c12)
+        q = np.stack([np.broadcast_to(-th[:, :, None], full), t2, t3], axis=-1)
+        ok = ok1[:, None, None] & ok2[:, :, None]
+        ms, me = np.broadcast_to(m1[:, None, None], full), np.broadcast_to(m2[:, :, None], full)
+    return q.reshape(B, 4, 3), np.broadcast_to(ok, full).reshape(B, 4), ms.reshape(B, 4), me.reshape(B, 4)
+
+
+def _orient3(W: FloatArray, R: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Three rotations about intersecting axes W (3, 3) with R(W0, a) R(W1, b) R(W2, c) = R
+    (..., 3, 3): angles (..., 2, 3), ok and the margin of the middle angle's roots (...), zero
+    where the first and third axes line up."""
+    t = R @ W[2]
+    a, b, ok, m = _sp2(W[0], W[1], np.broadcast_to(W[2], t.shape), t)
+    v = _perp(W[2])
+    rv = np.einsum("...ij,...jk,...kl,l->...i", _rotmat(W[1], -b), _rotmat(W[0], -a), R[..., None, :, :], v)
+    c = _sp1(W[2], np.broadcast_to(v, rv.shape), rv)
+    return np.stack([a, b, c], axis=-1), ok, m
+
+
+def _solve_wrist6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """6R with a spherical wrist: the wrist point W_c is moved by joints 1-3 only
+    (``e1 e2 e3 W_c = G W_c`` with ``G = T M⁻¹``), then the wrist's rotation."""
+    B = G.shape[0]
+    wc = cf.point_a
+    assert wc is not None
+    pt = G[:, :3, :3] @ wc + G[:, :3, 3]
+    q3, ok3, ms, me = _position3(W, P, cf.arm, wc, pt, cf.point_b)
+    Rs = _rotmat(W[0], q3[..., 0]) @ _rotmat(W[1], q3[..., 1]) @ _rotmat(W[2], q3[..., 2])
+    qw, okw, mw = _orient3(W[3:], np.swapaxes(Rs, -1, -2) @ G[:, None, :3, :3])  # (B, 4, 2, 3)
+    q = np.concatenate([np.broadcast_to(q3[:, :, None, :], (B, 4, 2, 3)), qw], axis=-1).reshape(B, 8, 6)
+    ok = np.broadcast_to((ok3 & okw)[:, :, None], (B, 4, 2)).reshape(B, 8)
+    marg = np.stack([np.repeat(ms, 2, axis=1), np.repeat(me, 2, axis=1), np.repeat(mw, 2, axis=1)], axis=-1)
+    return q, ok, marg
+
+
+def _solve_parallel6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """6R with axes 2, 3, 4 parallel (direction h) and axes 5, 6 meeting in u: joint 1 from
+    ``h·(e1⁻¹ G u) = h·u``, joint 5 from ``hᵀ R1ᵀ G_R ω6 = hᵀ R5 ω6``, joint 6 from
+    ``R6 (R1ᵀ G_R)ᵀ h = R5ᵀ h``, then the planar arm of joints 2-4."""
+    B = G.shape[0]
+    u = cf.point_a
+    assert u is not None
+    h = W[1]
+    GR, Gp = G[:, :3, :3], G[:, :3, 3]
+    th, ok1, m1 = _cos_eq(h, W[0], GR @ u + Gp - P[0], np.full(B, h @ (u - P[0])))  # θ = -q1, (B, 2)
+    R1i, d1i = _motion(W[0], P[0], th)  # e1⁻¹
+    A = R1i @ GR[:, None]  # R1ᵀ G_R = R234 R5 R6, (B, 2, 3, 3)
+    t5, ok5, m5 = _cos_eq(h, W[4], np.broadcast_to(W[5], (B, 2, 3)), np.einsum("i,...ij,j->...", h, A, W[5]))
+    Ah = np.einsum("...ji,j->...i", A, h)
+    r5h = _rotate(W[4], -t5, h)  # (B, 2, 2, 3)
+    t6 = _sp1(W[5], np.broadcast_to(Ah[:, :, None, :], r5h.shape), r5h)
+    shape4 = (B, 2, 2, 4, 4)
+
+    def homog(R: FloatArray, d: FloatArray) -> FloatArray:
+        out = np.zeros(shape4)
+        out[..., :3, :3], out[..., :3, 3], out[..., 3, 3] = R, d, 1.0
+        return out
+
+    Gm = homog(np.broadcast_to((A)[:, :, None], (B, 2, 2, 3, 3)),
+               np.broadcast_to((np.einsum("...ij,...j->...i", R1i, Gp[:, None]) + d1i)[:, :, None], (B, 2, 2, 3)))
+    H = Gm @ _inv44(homog(*_motion(W[5], P[5], t6))) @ _inv44(homog(*_motion(W[4], P[4], t5)))  # e2 e3 e4
+    x = H[..., :3, :3] @ P[3] + H[..., :3, 3]  # e2 e3 P4 (P4 on axis 4)
+    c = P[1] + h * _dot(x - P[1], h)[..., None]
+    t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(P[3], x.shape), c, np.linalg.norm(x - c, axis=-1))
+    y = _rotate(W[2], t3, P[3] - P[2]) + P[2]  # (B, 2[s], 2[w], 2[e], 3)
+    t2 = _sp1(W[1], y - c[..., None, :], np.broadcast_to((x - c)[..., None, :], y.shape))
+    v = _perp(W[3])
+    R23 = _rotmat(W[1], t2) @ _rotmat(W[2], t3)
+    rv = np.einsum("...ji,...jk,k->...i", R23, H[..., None, :3, :3], v)
+    t4 = _sp1(W[3], np.broadcast_to(v, rv.shape), rv)
+    full = (B, 2, 2, 2)
+    q = np.stack([np.broadcast_to(-th[:, :, None, None], full), t2, t3, t4,
+                  np.broadcast_to(t5[:, :, :, None], full), np.broadcast_to(t6[..., None], full)], axis=-1)
+    ok = ok1[:, None, None, None] & ok5[:, :, None, None] & ok3[..., None]
+    marg = np.stack([np.broadcast_to(m1[:, None, None, None], full), np.broadcast_to(m3[..., None], full),
+                     np.broadcast_to(m5[:, :, None, None], full)], axis=-1)
+    # (shoulder, wrist, elbow) -> slots 4 s + 2 e + w
+    return (q.swapaxes(2, 3).reshape(B, 8, 6), np.broadcast_to(ok, full).swapaxes(2, 3).reshape(B, 8),
+            marg.swapaxes(2, 3).reshape(B, 8, 3))
+
+
+def _inv44(T: FloatArray) -> FloatArray:
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _solve_srs(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray, psi: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """7R S-R-S at arm angle ψ: the elbow from ``|W_t - S| = |e4 W - S|`` (subproblem 3), the
+    shoulder rotation that maps the elbow triangle (S, E, e4 W) onto (S, E_t(ψ), W_t), split
+    into joints 1-3, then the wrist's rotation (after Shimizu et al., "Analytical inverse
+    kinematic computation for 7-DOF redundant manipulators with joint limits and its application
+    to redundancy resolution", IEEE T-RO 24(5), 2008, with the elbow point and reference plane
+    defined from the chain's own axes)."""
+    B = G.shape[0]
+    w, s = cf.point_a, cf.point_b
+    assert w is not None and s is not None
+    wt = G[:, :3, :3] @ w + G[:, :3, 3]
+    t4, ok4, m4 = _sp3(W[3], P[3], np.broadcast_to(w, wt.shape), np.broadcast_to(s, wt.shape),
+                       np.linalg.norm(wt - s, axis=-1))  # (B, 2[e])
+    wp = _rotate(W[3], t4, w - P[3]) + P[3]  # e4 W, (B, 2, 3)
+    E = P[3] + W[3] * ((s - P[3]) @ W[3])  # the elbow point: the foot of S on axis 4
+    xh = _unit(wp - s)
+    e = E - s
+    eh = _unit(e - _dot(e, xh)[..., None] * xh)
+    Fh = np.stack([xh, eh, np.cross(xh, eh)], axis=-1)  # (B, 2, 3, 3), columns
+    u, v1 = _srs_frame(W, s, wt)
+    nvec = np.cos(psi)[:, None] * v1 + np.sin(psi)[:, None] * np.cross(u, v1)
+    Ft = np.stack([u, nvec, np.cross(u, nvec)], axis=-1)  # (B, 3, 3)
+    qs, oks, ms = _orient3(W[:3], Ft[:, None] @ np.swapaxes(Fh, -1, -2))  # (B, 2[e], 2[s], 3)
+    Rsh = _rotmat(W[0], qs[..., 0]) @ _rotmat(W[1], qs[..., 1]) @ _rotmat(W[2], qs[..., 2])
+    Rw = np.swapaxes(Rsh @ _rotmat(W[3], t4)[:, :, None], -1, -2) @ G[:, None, None, :3, :3]
+    qw, okw, mw = _orient3(W[4:], Rw)  # (B, 2, 2, 2[w], 3)
+    full = (B, 2, 2, 2)
+    q = np.concatenate([np.broadcast_to(qs[:, :, :, None, :], (*full, 3)),
+                        np.broadcast_to(t4[:, :, None, None, None], (*full, 1)), qw], axis=-1)
+    ok = ok4[:, None, None, None] & oks[:, :, None, None] & okw[..., None]
+    # the shoulder is singular where axes 1 and 3 line up, the elbow where S, E and W do
+    marg = np.stack([np.broadcast_to(ms[:, :, None, None], full), np.broadcast_to(m4[:, None, None, None], full),
+                     np.broadcast_to(mw[..., None], full)], axis=-1)
+    # (elbow, shoulder, wrist) -> slots 4 s + 2 e + w
+    return (q.swapaxes(1, 2).reshape(B, 8, 7), np.broadcast_to(ok, full).swapaxes(1, 2).reshape(B, 8),
+            marg.swapaxes(1, 2).reshape(B, 8, 3))
+
+
+def _srs_frame(W: FloatArray, s: FloatArray, wt: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """u = unit(W_t - S) and the reference v1 ⊥ u of the arm angle: the direction of axis 1
+    made perpendicular to u (another direction where u lies along axis 1)."""
+    u = _unit(wt - s)
+    r0 = np.broadcast_to(W[0], u.shape)
+    v1 = r0 - _dot(r0, u)[..., None] * u
+    small = np.linalg.norm(v1, axis=-1) < 1e-9
+    if small.any():
+        alt = np.broadcast_to(_perp(W[0]), u.shape)
+        v1 = np.where(small[..., None], alt - _dot(alt, u)[..., None] * u, v1)
+    return u, _unit(v1)
+
+
+def arm_angle(chain: Chain, q: Any) -> FloatArray:
+    """The arm angle ψ (...) of configurations q (..., 7) of an S-R-S chain: the angle of the
+    elbow point (the foot of the shoulder point on axis 4) about the line from the shoulder to
+    the wrist, from the plane through that line and axis 1 (ψ = 0 where the elbow lies towards
+    +ω₁)."""
+    cf = closed_form(chain)
+    if cf.kind != "S-R-S":
+        raise KinchainError(f"expected an S-R-S chain for the arm angle, got {chain.name!r} ({cf.reason})")
+    qa = check_array(q, "q", (chain.dof,), dtype=np.float64)
+    W, P, w, s = _idealised(cf)
+    assert w is not None and s is not None
+    E = P[3] + W[3] * ((s - P[3]) @ W[3])
+    Rs = _rotmat(W[0], qa[..., 0]) @ _rotmat(W[1], qa[..., 1]) @ _rotmat(W[2], qa[..., 2])
+    et = Rs @ (E - s)
+    wp = _rotate(W[3], qa[..., 3], w - P[3]) + P[3]
+    wt = (Rs @ (wp - s)[..., None])[..., 0] + s
+    u, v1 = _srs_frame(W, s, wt)
+    v2 = np.cross(u, v1)
+    return np.asarray(np.arctan2(_dot(et, v2), _dot(et, v1)))
+
+
+# ------------------------------------------------------------------------------ refinement
+def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool,
+            iters: int = 12, tol: float = 1e-12) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Gauss–Newton steps on the true chain (least-norm for redundant chains), damped by
+    1e-12 (a singular solution stays put), until the residual is below `tol`."""
+    task = _ik._Task(chain, target, position_only, None)
+    q = q.copy()
+    T = task.fk(q)
+    e = task.error(T)
+    pe, re = _ik._norms(e, position_only)
+    active = np.flatnonzero((pe > tol) | (re > tol))
+    eye = np.eye(task.m)
+    for _ in range(iters):
+        if active.size == 0:
+            break
+        qa = q[active]
+        J = task.jacobian(qa, T[active])
+        Jt = np.swapaxes(J, 1, 2)
+        step = (Jt @ np.linalg.solve(J @ Jt + 1e-12 * eye, e[active][:, :, None]))[:, :, 0]
+        qn = qa + step
+        Tn = task.fk(qn)
+        en = task.error(Tn, active)
+        pn, rn = _ik._norms(en, position_only)
+        better = pn + rn <= pe[active] + re[active]
+        acc = active[better]
+        q[acc], T[acc], e[acc], pe[acc], re[acc] = qn[better], Tn[better], en[better], pn[better], rn[better]
+        active = acc[(pe[acc] > tol) | (re[acc] > tol)]
+    return q, pe, re
+
+
+# ------------------------------------------------------------------------------ assembling
+def _wrapped_delta(d: FloatArray, rev: np.ndarray) -> FloatArray:
+    return np.where(rev, np.mod(d + math.pi, TWO_PI) - math.pi, d)
+
+
+def _dedupe(q: FloatArray, keep: np.ndarray, rev: np.ndarray) -> np.ndarray:
+    """keep (B, K) less the candidates that repeat an earlier kept one (revolute joints modulo 2π)."""
+    d = np.abs(_wrapped_delta(q[:, :, None, :] - q[:, None, :, :], rev)).max(axis=-1)  # (B, K, K)
+    K = q.shape[1]
+    keep = keep.copy()
+    for j in range(1, K):
+        dup = ((d[:, :j, j] < DUPLICATE_TOL) & keep[:, :j]).any(axis=1)
+        keep[:, j] &= ~dup
+    return keep
+
+
+def _copies(rows: FloatArray, lo: FloatArray, hi: FloatArray, rev: np.ndarray, ref: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """Every 2π copy within the limits of each row (N, dof): (M, dof) and the row each came from."""
+    src = np.arange(rows.shape[0])
+    eps = 1e-10
+    for j in range(rows.shape[1]):
+        x = rows[:, j]
+        if rev[j] and np.isfinite(lo[j]) and np.isfinite(hi[j]):
+            base = lo[j] + np.mod(x - lo[j] + eps, TWO_PI) - eps
+            count = np.where(base <= hi[j] + eps, np.floor((hi[j] + eps - base) / TWO_PI).astype(np.int64) + 1, 0)
+            start = np.cumsum(count) - count
+            total = int(count.sum())
+            rep = np.repeat(np.arange(rows.shape[0]), count)
+            k = np.arange(total) - start[rep]
+            rows = rows[rep].copy()
+            rows[:, j] = np.clip(base[rep] + TWO_PI * k, lo[j], hi[j])
+            src, ref = src[rep], ref[rep]
+            continue
+        if rev[j]:  # unbounded (or bounded on one side): the copy nearest the reference
+            x = ref[:, j] + _wrapped_delta(x - ref[:, j], np.ones_like(x, dtype=bool))
+            x = np.where(x < lo[j], x + TWO_PI * np.ceil((lo[j] - x) / TWO_PI), x)
+            x = np.where(x > hi[j], x - TWO_PI * np.ceil((x - hi[j]) / TWO_PI), x)
+            rows = rows.copy()
+            rows[:, j] = x
+        inside = (rows[:, j] >= lo[j] - eps) & (rows[:, j] <= hi[j] + eps)
+        rows, src, ref = rows[inside], src[inside], ref[inside]
+    return rows, src
+
+
+def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
+              position_only: bool, ref: FloatArray, tol: float) -> tuple[FloatArray, ...]:
+    """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
+    arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
+    B, K, dof = q.shape
+    rev = _ik._revolute(chain)
+    lo, hi = _ik._bounds(chain)
+    flat = q.reshape(B * K, dof)
+    okf = ok.reshape(-1) & np.all(np.isfinite(flat), axis=1)
+    rows = np.flatnonzero(okf)
+    pe_all = np.full(B * K, np.inf)
+    re_all = np.full(B * K, np.inf)
+    if rows.size:
+        tgt = np.repeat(target, K, axis=0)[rows]
+        qr, pe, re = _refine(chain, flat[rows], tgt, position_only)
+        flat = flat.copy()
+        flat[rows], pe_all[rows], re_all[rows] = qr, pe, re
+    good = okf & (pe_all <= tol) & (re_all <= tol)
+    qc = flat.reshape(B, K, dof)
+    keep = _dedupe(qc, good.reshape(B, K), rev)
+    tid, slot = np.nonzero(keep)
+    cand = qc[tid, slot]
+    sing = (marg[tid, slot] < SINGULAR_TOL) if marg is not None else np.zeros((tid.size, 3), dtype=bool)
+    out, src = _copies(cand, lo, hi, rev, ref[tid])
+    tid, slot, sing = tid[src], slot[src], sing[src]
+    pe_o = pe_all.reshape(B, K)[tid, slot]
+    re_o = re_all.reshape(B, K)[tid, slot]
+    dist = np.linalg.norm(out - ref[tid], axis=1)
+    order = np.lexsort((dist, tid))
+    out, tid, slot, sing, pe_o, re_o = out[order], tid[order], slot[order], sing[order], pe_o[order], re_o[order]
+    count = np.bincount(tid, minlength=B)
+    Kmax = int(count.max()) if B else 0
+    start = np.cumsum(count) - count
+    pos = np.arange(tid.size) - start[tid]
+    Q = np.full((B, Kmax, dof), np.nan)
+    F = np.zeros((B, Kmax, 3), dtype=bool)
+    Br = np.full((B, Kmax), -1, dtype=np.int64)
+    PE = np.full((B, Kmax), np.nan)
+    RE = np.full((B, Kmax), np.nan)
+    Q[tid, pos], F[tid, pos], PE[tid, pos], RE[tid, pos] = out, sing, pe_o, re_o
+    if marg is not None:
+        Br[tid, pos] = slot
+    return Q, count, F, Br, PE, RE
+
+
+def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray | None) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Raw closed-form candidates (B, 8 or 4, dof) on the (idealised) geometry."""
+    W, P, a, b = _idealised(cf) if not cf.exact else (cf.W, cf.P, cf.point_a, cf.point_b)
+    cf2 = ClosedForm(cf.kind, cf.arm, cf.reason, cf.deviation, cf.solutions, W, P, a, b)
+    if cf.kind == "3R position":
+        x0 = chain.home[:3, 3]
+        q, ok, m1, m2 = _position3(W, P, cf.arm, x0, target, b)
+        return q, ok, np.stack([m1, m2, np.ones_like(m1)], axis=-1)
+    G = target @ _ik_inv_home(chain)
+    if cf.kind == "spherical wrist":
+        return _solve_wrist6(W, P, cf2, G)
+    if cf.kind == "three parallel axes":
+        return _solve_parallel6(W, P, cf2, G)
+    assert psi is not None
+    return _solve_srs(W, P, cf2, G, psi)
+
+
+def _ik_inv_home(chain: Chain) -> FloatArray:
+    return _inv44(np.asarray(chain.home))
+
+
+def _check_target(chain: Chain, T: Any) -> tuple[FloatArray, tuple[int, ...], bool]:
+    arr = np.asarray(T)
+    position_only = arr.ndim >= 1 and arr.shape[-1] == 3 and not (arr.ndim >= 2 and arr.shape[-2:] == (4, 4))
+    if position_only:
+        tgt = check_array(T, "T", (3,), dtype=np.float64)
+        return tgt.reshape(-1, 3), tgt.shape[:-1], True
+    if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
+        raise KinchainError(f"expected `T` with shape (..., 4, 4) or (..., 3), got {arr.shape}")
+    tgt = np.asarray(check_transform(T, "T"), dtype=np.float64)
+    return tgt.reshape(-1, 4, 4), tgt.shape[:-2], False
+
+
+def _check_ref(chain: Chain, q_ref: Any, batch: tuple[int, ...], name: str) -> FloatArray:
+    B = int(np.prod(batch)) if batch else 1
+    if q_ref is None:
+        return np.broadcast_to(_ik._mid(chain), (B, chain.dof)).copy()
+    qa = check_array(q_ref, name, (chain.dof,), dtype=np.float64)
+    try:
+        return np.broadcast_to(qa, (*batch, chain.dof)).reshape(B, chain.dof).copy()
+    except ValueError:
+        raise KinchainError(f"expected `{name}` with shape ({chain.dof},) or {(*batch, chain.dof)}, "
+                            f"got {qa.shape}") from None
+
+
+def ik_all(
+    chain: Chain,
+    T: Any,
+    *,
+    q_ref: Any = None,
+    arm_angle: Any = 0.0,
+    tol: float = 1e-10,
+    seeds: int = 200,
+    random_state: int | None = 0,
+) -> IKAllResult:
+    """Every inverse-kinematics solution of targets T (..., 4, 4) (positions (..., 3) for a 3R
+    chain), in closed form where `closed_form` finds a class, else from the numerical solver
+    (see the module notes).
+
+    Parameters
+    ----------
+    chain : Chain
+    T : array_like (..., 4, 4) or (..., 3)
+        Target poses ``T_sd`` of the end-effector in {s}.
+    q_ref : array_like (dof,) or (..., dof), optional
+        The solutions are sorted by their distance to it (default: the middle of the range; 0
+        for unbounded joints); unbounded revolute joints are given within π of it.
+    arm_angle : float or array_like (...)
+        S-R-S chains: the arm angle ψ (rad) of the solutions (see `arm_angle`).
+    tol : float
+        A solution's residuals after the refinement must be below this (m, rad).
+    seeds, random_state : int
+        The numerical fallback: seeds per target, and the scrambling of their sequence.
+
+    Returns
+    -------
+    IKAllResult
+
+    Examples
+    --------
+    >>> import numpy as np, kinchain
+    >>> puma = kinchain.load("puma560")
+    >>> r = puma.ik_all(puma.fk([0.3, -0.5, 0.4, 0.2, 0.6, -0.1]))
+    >>> r.method, int(r.count) > 0, bool(np.allclose(puma.fk(r.solutions()), r.q[0] * 0 + puma.fk(r.q[0]), atol=1e-9))
+    ('closed-form spherical wrist', True, True)
+    """
+    _ik._check_chain(chain)
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise KinchainError(f"expected `tol` to be a positive number, got {tol!r}")
+    flat, batch, position_only = _check_target(chain, T)
+    B = flat.shape[0]
+    ref = _check_ref(chain, q_ref, batch, "q_ref")
+    cf = closed_form(chain)
+    usable = cf.kind is not None and (cf.kind == "3R position") == position_only
+    if usable:
+        psi = None
+        if cf.kind == "S-R-S":
+            pa = check_array(arm_angle, "arm_angle", (), dtype=np.float64)
+            try:
+                psi = np.broadcast_to(pa, batch).reshape(B).copy()
+            except ValueError:
+                raise KinchainError(f"expected `arm_angle` with a shape that broadcasts to {batch}, got {pa.shape}") \
+                    from None
+        q, ok, marg = _candidates(chain, cf, flat, psi)
+        Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol)
+        method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
+        reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
+    else:
+        Q, count, F, Br, PE, RE = _fallback(chain, flat, position_only, ref, tol, seeds, random_state)
+        method = "numerical fallback"
+        reason = cf.reason if cf.kind is None else f"the class {cf.kind!r} does not take this kind of target"
+        dev = math.nan
+    K = Q.shape[1]
+    return IKAllResult(
+        q=Q.reshape(*batch, K, chain.dof),
+        count=count.reshape(batch),
+        flags={nm: F[..., i].reshape(*batch, K) for i, nm in enumerate(FLAG_NAMES)},
+        branch=Br.reshape(*batch, K),
+        position_error=PE.reshape(*batch, K),
+        rotation_error=(PE * 0 if position_only else RE).reshape(*batch, K),
+        method=method,
+        reason=reason,
+        deviation=dev,
+    )
+
+
+def _fallback(chain: Chain, flat: FloatArray, position_only: bool, ref: FloatArray, tol: float, seeds: int,
+              random_state: int | None) -> tuple[FloatArray, ...]:
+    """The numerical solver from `seeds` seeds per target (q_ref's copy first, then a
+    scrambled Halton sequence over the limits), the converged ones clustered."""
+    if not isinstance(seeds, (int, np.integer)) or isinstance(seeds, bool) or seeds < 1:
+        raise KinchainError(f"expected `seeds` to be a positive integer, got {seeds!r}")
+    lo, hi = _ik._bounds(chain)
+    s_lo, s_hi = _ik.seed_range(chain)
+    S = np.clip(_ik._restart_seeds(s_lo, s_hi, int(seeds), random_state), lo, hi)
+    B, dof = flat.shape[0], chain.dof
+    q0 = np.repeat(S[None], B, axis=0)
+    q0[:, 0] = np.clip(ref, lo, hi)
+    tg = np.repeat(flat, seeds, axis=0)
+    r = _ik.solve_ik(chain, tg, q0.reshape(-1, dof), seeds=1, nullspace=False, wrap=False,
+                     tol_position=min(tol, 1e-10), tol_rotation=min(tol, 1e-10))
+    q = r.q.reshape(B, seeds, dof)
+    ok = r.success.reshape(B, seeds)
+    return _assemble(chain, q, ok, None, flat, position_only, ref, tol)
+
+
+def sweep_arm_angle(chain: Chain, T: Any, psi: Any = 36, **options: Any) -> IKAllResult:
+    """`ik_all` of one target T (4, 4) of an S-R-S chain over arm angles: `psi` is an array of
+    angles (m,) or a number of equally spaced ones over [-π, π); the result has batch (m,)."""
+    Ta = check_transform(T, "T", batch=False)
+    if isinstance(psi, (int, np.integer)) and not isinstance(psi, bool):
+        if psi < 1:
+            raise KinchainError(f"expected `psi` to be a positive number of angles or an array, got {psi}")
+        psi = -math.pi + TWO_PI * np.arange(int(psi)) / int(psi)
+    pa = check_array(psi, "psi", (), dtype=np.float64).reshape(-1)
+    return ik_all(chain, np.broadcast_to(Ta, (pa.size, 4, 4)), arm_angle=pa, **options)
+
+
+def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _ik.IKResult:
+    """The solution of targets T (..., 4, 4) on the same branch as `branch_of` (dof,) or
+    (..., dof): the closed-form solution with the same shoulder, elbow and wrist roots (and,
+    for S-R-S chains, the same arm angle), its 2π copy nearest `branch_of` within the limits.
+    A chain in no class: the numerical solver seeded with `branch_of` (the nearest solution).
+    Returns a `kinchain.kinematics.ik.IKResult` (success False where the branch does not reach
+    the target within the limits; q is then `branch_of`)."""
+    _ik._check_chain(chain)
+    flat, batch, position_only = _check_target(chain, T)
+    B, dof = flat.shape[0], chain.dof
+    qref = _check_ref(chain, branch_of, batch, "branch_of")
+    cf = closed_form(chain)
+    if cf.kind is None or (cf.kind == "3R position") != position_only:
+        return _ik.solve_ik(chain, T, qref.reshape(*batch, dof), seeds=1, tol_position=tol, tol_rotation=tol)
+    rev = _ik._revolute(chain)
+    lo, hi = _ik._bounds(chain)
+    psi = arm_angle(chain, qref) if cf.kind == "S-R-S" else None
+    # the slot of the reference: the candidate of its own pose nearest it
+    Tref = chain.fk(qref)
+    tref = Tref[:, :3, 3] if position_only else Tref
+    qc, okc, _ = _candidates(chain, cf, tref, psi)
+    d = np.abs(_wrapped_delta(qc - qref[:, None, :], rev)).max(axis=-1)
+    d = np.where(okc, d, np.inf)
+    slot = np.argmin(d, axis=1)
+    q, ok, _ = _candidates(chain, cf, flat, psi)
+    rows = np.arange(B)
+    qs, oks = q[rows, slot], ok[rows, slot] & np.all(np.isfinite(q[rows, slot]), axis=1)
+    qs, pe, re = _refine(chain, np.where(oks[:, None], qs, qref), flat, position_only)
+    # the copy nearest the reference, then into the limits where a turn allows
+    qs = np.where(rev, qref + _wrapped_delta(qs - qref, rev), qs)
+    for sign in (1.0, -1.0):
+        qs = np.where(rev & (qs < lo) & (qs + TWO_PI <= hi) if sign > 0 else rev & (qs > hi) & (qs - TWO_PI >= lo),
+                      qs + sign * TWO_PI, qs)
+    inside = np.all((qs >= lo - 1e-10) & (qs <= hi + 1e-10), axis=1)
+    success = oks & inside & (pe <= tol) & (re <= tol)
+    qs = np.where(success[:, None], np.clip(qs, lo, hi), qref)
+    return _ik.IKResult(
+        q=qs.reshape(*batch, dof),
+        success=success.reshape(batch),
+        position_error=pe.reshape(batch),
+        rotation_error=(pe * 0 if position_only else re).reshape(batch),
+        iterations=np.zeros(batch, dtype=np.int64),
+        seeds_used=np.ones(batch, dtype=np.int64),
+    )

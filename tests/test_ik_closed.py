@@ -1,0 +1,292 @@
+"""All IK solutions (kinchain.kinematics.ik_closed, Chain.ik_all): every solution that a dense
+multi-seed numerical search finds is among ik_all's, each verified by FK (an independent
+route); counts, singular flags, 2π copies, branch keeping, calibrated and non-class chains."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import kinchain
+from kinchain import Chain, DHRobot, KinchainError
+from kinchain.kinematics.ik import seed_range
+from kinchain.kinematics.ik_closed import arm_angle, closed_form, ik_all, sweep_arm_angle
+
+PI = np.pi
+
+
+def _dh(a, alpha, d, name, limits=None):
+    return DHRobot("standard", a=np.array(a, float), alpha=np.array(alpha, float), d=np.array(d, float),
+                   theta=np.zeros(len(a)), limits=limits, name=name).to_chain()
+
+
+def ur10():
+    # Universal Robots' published DH parameters of the UR10 (support article "Parameters for
+    # calculations of kinematics and dynamics")
+    return _dh([0, -0.612, -0.5723, 0, 0, 0], [PI / 2, 0, 0, PI / 2, -PI / 2, 0],
+               [0.1273, 0, 0, 0.163941, 0.1157, 0.0922], "ur10", np.tile([-PI, PI], (6, 1)))
+
+
+def opw():
+    # an OPW-type arm (KUKA-like: shoulder offset a1, elbow offset a3, lateral offset d2) with
+    # a tool offset along axis 6
+    return _dh([0.025, 0.455, 0.035, 0, 0, 0], [-PI / 2, 0, -PI / 2, PI / 2, -PI / 2, 0],
+               [0.4, 0.03, 0, 0.42, 0, 0.08], "opw", np.tile([-PI, PI], (6, 1)))
+
+
+def tilted(chain):
+    c, s = np.cos(0.4), np.sin(0.4)
+    T = np.array([[1, 0, 0, 0.1], [0, c, -s, 0.2], [0, s, c, 0.3], [0, 0, 0, 1.0]])
+    return chain.with_base(T)
+
+
+def iiwa():
+    # KUKA LBR iiwa 14 R820: standard DH with zero link lengths (shoulder, elbow, wrist points)
+    return _dh([0] * 7, [-PI / 2, PI / 2, PI / 2, -PI / 2, -PI / 2, PI / 2, 0],
+               [0.36, 0, 0.42, 0, 0.4, 0, 0.126], "iiwa")
+
+
+def perturbed(chain, seed=0, angle=1e-3, offset=1e-3):
+    """A calibrated-like copy: every axis turned by ~angle rad and moved by ~offset m."""
+    rng = np.random.default_rng(seed)
+    S = np.array(chain.screws)
+    w, p = S[:, :3], np.cross(S[:, :3], S[:, 3:])
+    w = w + rng.normal(0, angle, w.shape)
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    p = p + rng.normal(0, offset, p.shape)
+    return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), chain.home, limits=chain.limits,
+                          name=chain.name + "-cal")
+
+
+def _wrapped(d):
+    return np.mod(d + PI, 2 * PI) - PI
+
+
+def dense_search(chain, T, seeds=400, seed=0):
+    """Distinct solutions that the numerical solver reaches from many random seeds."""
+    lo, hi = seed_range(chain)
+    q0 = np.random.default_rng(seed).uniform(lo, hi, (seeds, chain.dof))
+    r = chain.ik(np.broadcast_to(T, (seeds, *np.shape(T))), q0, seeds=1, nullspace=False, wrap=False)
+    found = r.q[r.success]
+    out: list[np.ndarray] = []
+    for q in found:
+        if not any(np.abs(q - o).max() < 1e-6 for o in out):
+            out.append(q)
+    return np.array(out).reshape(-1, chain.dof)
+
+
+def _check_complete(chain, T, res, index=()):
+    sols = res.solutions(index)
+    assert sols.shape[0] == int(res.count[index]) > 0
+    # each verified by FK (the product of exponentials, another route than the subproblems)
+    Tq = chain.fk(sols)
+    np.testing.assert_allclose(Tq, np.broadcast_to(T, Tq.shape), atol=1e-10)
+    lim = chain.coordinate_limits
+    if lim is not None:
+        assert np.all(sols >= lim[:, 0] - 1e-12) and np.all(sols <= lim[:, 1] + 1e-12)
+    found = dense_search(chain, T)
+    assert found.shape[0] > 0
+    for q in found:  # none missing
+        assert np.abs(sols - q).max(axis=1).min() < 1e-6, (q, sols)
+    return sols, found
+
+
+@pytest.mark.parametrize("make", [lambda: kinchain.load("ur5"), ur10, lambda: kinchain.load("puma560"), opw,
+                                  lambda: tilted(opw()), lambda: tilted(ur10())])
+def test_every_numerical_solution_is_found(make):
+    chain = make()
+    assert closed_form(chain).exact
+    lim = chain.coordinate_limits
+    q = np.random.default_rng(3).uniform(lim[:, 0] * 0.8, lim[:, 1] * 0.8, (3, 6))
+    T = chain.fk(q)
+    res = chain.ik_all(T)
+    assert res.method.startswith("closed-form") and res.q.shape[:1] == (3,)
+    for i in range(3):
+        sols, _ = _check_complete(chain, T[i], res, (i,))
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9  # the configuration the pose came from
+
+
+def test_classes_from_the_geometry():
+    assert closed_form(kinchain.load("ur5")).kind == "three parallel axes"
+    assert closed_form(ur10()).kind == "three parallel axes"
+    cf = closed_form(tilted(kinchain.load("puma560")))
+    assert (cf.kind, cf.arm, cf.solutions) == ("spherical wrist", "2 ∥ 3", 8)
+    assert closed_form(iiwa()).kind == "S-R-S"
+    assert closed_form(kinchain.load("panda")).kind is None  # the Panda's offsets: no S-R-S
+
+
+def test_eight_solutions_for_a_generic_pose():
+    for chain in (ur10(), opw(), tilted(opw())):
+        free = Chain.from_poe(chain.screws, chain.home)  # no limits: one copy per solution
+        T = free.fk([0.3, -0.9, 0.6, 0.4, 0.7, 0.2])
+        res = free.ik_all(T)
+        assert int(res.count) == 8
+        assert sorted(res.branch[:8].tolist()) == list(range(8))
+        np.testing.assert_allclose(free.fk(res.solutions()), np.broadcast_to(T, (8, 4, 4)), atol=1e-10)
+        assert np.all(res.position_error <= 1e-12) and np.all(res.rotation_error <= 1e-12)
+
+
+def test_sorted_by_distance_to_the_reference():
+    chain = ur10()
+    q = np.array([0.3, -0.9, 0.6, 0.4, 0.7, 0.2])
+    res = chain.ik_all(chain.fk(q), q_ref=q)
+    np.testing.assert_allclose(res.q[0], q, atol=1e-10)
+    d = np.linalg.norm(res.solutions() - q, axis=1)
+    assert np.all(np.diff(d) >= 0)
+
+
+def test_wrist_singularity_is_flagged():
+    # the joints that the singular continuum leaves fixed: PUMA q4 and q6 trade off; UR q2, q3,
+    # q4 and q6 (axis 6 then parallel to axes 2-4)
+    for chain, arm in ((kinchain.load("puma560"), [0, 1, 2, 4]), (ur10(), [0, 4])):
+        q = np.array([0.2, -0.5, 0.4, 0.3, 0.0, 0.1])  # q5 = 0: axes 4 and 6 line up
+        res = chain.ik_all(chain.fk(q))
+        n = int(res.count)
+        sols = res.solutions()
+        near = np.argmin(np.abs(_wrapped(sols[:, arm] - q[arm])).max(axis=1))
+        assert np.abs(_wrapped(sols[near, arm] - q[arm])).max() < 1e-9 and res.flags["wrist"][near]
+        # flagged: exactly the solutions whose q5 is 0 or π (the wrist axes 4 and 6 line up)
+        np.testing.assert_array_equal(res.flags["wrist"][:n], np.abs(np.sin(sols[:, 4])) < 1e-6)
+        assert not res.flags["shoulder"][near] and not res.flags["elbow"][near]
+        np.testing.assert_allclose(chain.fk(res.solutions()), np.broadcast_to(chain.fk(q), (n, 4, 4)), atol=1e-10)
+        generic = chain.ik_all(chain.fk(q + [0, 0, 0, 0, 0.5, 0]))
+        assert not generic.flags["wrist"].any()
+
+
+def test_two_pi_copies_within_the_limits():
+    ur5 = kinchain.load("ur5")  # limits ±2π: every solution twice per joint
+    q = np.array([0.3, -1.2, 1.0, -0.5, 0.8, 0.1])
+    res = ur5.ik_all(ur5.fk(q))
+    sols = res.solutions()
+    distinct = np.unique(np.round(_wrapped(sols), 7), axis=0)
+    assert sols.shape[0] == 64 * distinct.shape[0]
+    for shift in ([-2 * PI, 0, 0, 0, 0, 0], [0, 2 * PI, 0, 0, 0, -2 * PI]):
+        assert np.abs(sols - (q + shift)).max(axis=1).min() < 1e-9
+    # a joint limited to less than a turn keeps one copy or none
+    lim = np.tile([-PI, PI], (6, 1))
+    lim[0] = [0.0, 1.0]
+    narrow = Chain.from_poe(ur5.screws, ur5.home, limits=lim)
+    sols = narrow.ik_all(ur5.fk(q)).solutions()
+    assert np.all((sols[:, 0] >= 0) & (sols[:, 0] <= 1.0)) and np.abs(sols - q).max(axis=1).min() < 1e-9
+
+
+def test_batched_equals_loop():
+    chain = opw()
+    q = np.random.default_rng(5).uniform(-2, 2, (2, 3, 6))
+    T = chain.fk(q)
+    res = chain.ik_all(T)
+    assert res.q.shape[:2] == (2, 3) and res.count.shape == (2, 3)
+    for i in range(2):
+        for j in range(3):
+            one = chain.ik_all(T[i, j])
+            n = int(one.count)
+            assert n == res.count[i, j]
+            np.testing.assert_allclose(one.q, res.q[i, j, :n], atol=1e-12)
+
+
+def test_branch_of_keeps_the_branch_along_a_path():
+    for chain in (kinchain.load("ur5"), opw(), tilted(kinchain.load("puma560"))):
+        q0 = np.array([0.4, -0.8, 0.9, 0.5, 0.9, 0.3])
+        path = q0 + np.linspace(0, 1, 20)[:, None] * np.array([0.5, 0.3, -0.4, 0.6, 0.5, -0.8])
+        T = chain.fk(path)
+        r = chain.ik(T, branch_of=q0)
+        assert r.success.all()
+        np.testing.assert_allclose(r.q, path, atol=1e-9)
+        # step by step, each from the previous solution
+        q = q0
+        for k in range(20):
+            one = chain.ik(T[k], branch_of=q)
+            assert one.success
+            q = one.q
+        np.testing.assert_allclose(q, path[-1], atol=1e-9)
+
+
+def test_branch_of_other_branches():
+    chain = opw()
+    q = np.array([0.3, -0.9, 0.6, 0.4, 0.7, 0.2])
+    T = chain.fk(q)
+    res = chain.ik_all(T)
+    for other in res.solutions():
+        r = chain.ik(chain.fk(other + 0.01), branch_of=other)
+        assert r.success and np.abs(r.q - other).max() < 0.1
+
+
+@pytest.mark.parametrize("make", [kinchain.load("ur5").__class__ and (lambda: Chain.from_poe(
+    kinchain.load("ur5").screws, kinchain.load("ur5").home, limits=np.tile([-PI, PI], (6, 1)))), opw])
+def test_calibrated_chain_still_gives_every_branch(make):
+    nominal = make()
+    cal = perturbed(nominal)
+    cf = closed_form(cal)
+    assert cf.kind == closed_form(nominal).kind and not cf.exact and 1e-5 < cf.deviation < 1e-2
+    q = np.array([[0.3, -0.9, 0.6, 0.4, 0.7, 0.2], [-1.0, -1.5, 1.2, -0.5, 1.1, 2.0]])
+    T = cal.fk(q)
+    res = cal.ik_all(T)
+    assert "idealised" in res.method and res.deviation == cf.deviation
+    for i in range(2):
+        sols, _ = _check_complete(cal, T[i], res, (i,))
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
+
+
+def test_non_class_chain_falls_back():
+    # the PUMA with its wrist axes 4 and 5 moved 30 mm apart
+    base = kinchain.load("puma560")
+    arm = _dh([0, 0.4318, 0.0203, 0.03, 0, 0], [PI / 2, 0, -PI / 2, PI / 2, -PI / 2, 0],
+              [0.6718, 0, 0.15005, 0.4318, 0, 0], "offset wrist", base.limits)
+    cf = closed_form(arm)
+    assert cf.kind is None and re.search(r"axes 4, 5, 6 do not intersect: \d+ mm apart", cf.reason)
+    q = np.array([0.2, -0.4, 0.3, 0.5, 0.6, -0.2])
+    res = arm.ik_all(arm.fk(q), seeds=100)
+    assert res.method == "numerical fallback" and "do not intersect" in res.reason
+    sols = res.solutions()
+    np.testing.assert_allclose(arm.fk(sols), np.broadcast_to(arm.fk(q), (sols.shape[0], 4, 4)), atol=1e-10)
+    assert np.abs(sols - q).max(axis=1).min() < 1e-8
+    assert np.all(res.branch[: sols.shape[0]] == -1)
+
+
+def test_srs_arm_angle():
+    chain = iiwa()
+    q = np.array([0.4, 0.7, -0.3, 1.1, 0.5, -0.6, 0.2])
+    T = chain.fk(q)
+    psi = float(arm_angle(chain, q))
+    res = chain.ik_all(T, arm_angle=psi)
+    assert res.method == "closed-form S-R-S" and int(res.count) == 8
+    sols = res.solutions()
+    np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T, (8, 4, 4)), atol=1e-10)
+    np.testing.assert_allclose(_wrapped(arm_angle(chain, sols) - psi), 0, atol=1e-9)
+    assert np.abs(sols - q).max(axis=1).min() < 1e-9
+    sweep = sweep_arm_angle(chain, T, 12)
+    assert sweep.q.shape[0] == 12 and np.all(sweep.count > 0)
+    for k in range(12):
+        s = sweep.solutions((k,))
+        np.testing.assert_allclose(chain.fk(s), np.broadcast_to(T, (s.shape[0], 4, 4)), atol=1e-10)
+    r = chain.ik(chain.fk(q + 0.02), branch_of=q)  # the same roots at the same arm angle
+    assert r.success and np.abs(r.q - q).max() < 0.2
+    np.testing.assert_allclose(arm_angle(chain, r.q), psi, atol=1e-9)
+
+
+def test_position_of_a_3r_arm():
+    arm = _dh([0.05, 0.4, 0.3], [PI / 2, 0, 0], [0.3, 0.0, 0.0], "3r")
+    cf = closed_form(arm)
+    assert cf.kind == "3R position"
+    q = np.array([0.5, -0.4, 1.5])
+    p = arm.fk(q)[:3, 3]
+    res = arm.ik_all(p)
+    sols = res.solutions()
+    assert sols.shape[0] == 4
+    np.testing.assert_allclose(arm.fk(sols)[:, :3, 3], np.broadcast_to(p, (4, 3)), atol=1e-10)
+    for qf in dense_search(arm, p):
+        assert np.abs(_wrapped(sols - qf)).max(axis=1).min() < 1e-6
+
+
+def test_errors():
+    ur5 = kinchain.load("ur5")
+    with pytest.raises(KinchainError, match="`T`"):
+        ur5.ik_all(np.eye(4)[:3])
+    with pytest.raises(KinchainError, match="q_ref"):
+        ur5.ik_all(np.eye(4), q_ref=[0, 0])
+    with pytest.raises(KinchainError, match="S-R-S"):
+        arm_angle(ur5, np.zeros(6))
+    with pytest.raises(KinchainError, match="branch_of"):
+        ur5.ik(np.eye(4), branch_of=[0, 0])
