@@ -12,7 +12,7 @@ import pytest
 import kinchain
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics.ik import seed_range
-from kinchain.kinematics.ik_closed import arm_angle, closed_form, ik_all, sweep_arm_angle
+from kinchain.kinematics.ik_closed import arm_angle, closed_form, sweep_arm_angle
 
 PI = np.pi
 
@@ -151,7 +151,7 @@ def test_wrist_singularity_is_flagged():
         np.testing.assert_array_equal(res.flags["wrist"][:n], np.abs(np.sin(sols[:, 4])) < 1e-6)
         assert not res.flags["shoulder"][near] and not res.flags["elbow"][near]
         np.testing.assert_allclose(chain.fk(res.solutions()), np.broadcast_to(chain.fk(q), (n, 4, 4)), atol=1e-10)
-        generic = chain.ik_all(chain.fk(q + [0, 0, 0, 0, 0.5, 0]))
+        generic = chain.ik_all(chain.fk(q + np.array([0, 0, 0, 0, 0.5, 0])))
         assert not generic.flags["wrist"].any()
 
 

@@ -72,10 +72,18 @@ NEAR_TOL = 0.01
 #: A root margin (|sin| of the distance between the two roots of a subproblem) below this
 #: flags the configuration as singular for that subproblem.
 SINGULAR_TOL = 1e-6
+#: A cosine equation whose ratio exceeds 1 by up to this still gives (mirrored) candidate
+#: roots: the refinement on the true chain decides (calibrated chains near a boundary of reach).
+ROOT_SLACK = 1e-2
 #: Solutions closer than this (rad, m; largest joint difference, revolute joints modulo 2π)
 #: are one.
 DUPLICATE_TOL = 1e-7
 FLAG_NAMES = ("shoulder", "elbow", "wrist")
+#: (angles or candidates, ok, margins) and (θ1, θ2, ok, margin) of the subproblems and solvers.
+_Roots = tuple[FloatArray, np.ndarray, FloatArray]
+_Roots2 = tuple[FloatArray, FloatArray, np.ndarray, FloatArray]
+#: q, count, flags, branch, position and rotation errors of the padded result.
+_Assembled = tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray, FloatArray]
 TWO_PI = 2 * math.pi
 
 
@@ -165,9 +173,9 @@ def _sp1(k: FloatArray, p: FloatArray, q: FloatArray) -> FloatArray:
     return np.arctan2(_dot(kp, np.cross(p, q)), _dot(p, q) - _dot(kp, p) * _dot(kp, q))
 
 
-def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> _Roots:
     """The roots θ (..., 2) of ``h·R(k, θ) p = d`` (Elias & Wen's subproblem 4), whether they
-    exist (within 1e-9, the rest left to the refinement), and their margin (0: a double root;
+    exist (within `ROOT_SLACK`, the rest left to the refinement), and their margin (0: a double root;
     1 where h·R p does not depend on θ and d matches it: every θ serves, 0 is given)."""
     shape = np.broadcast_shapes(h.shape, p.shape)
     h, p = np.broadcast_to(h, shape), np.broadcast_to(p, shape)
@@ -180,23 +188,26 @@ def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> tuple
     scale = np.maximum(np.sqrt(_dot(h, h) * _dot(p, p)), 1e-300)
     flat = A <= 1e-12 * scale
     ratio = c / np.where(flat, 1.0, A)
-    ok = np.where(flat, np.abs(c) <= 1e-9 * scale, np.abs(ratio) <= 1.0 + 1e-9)
+    ok = np.where(flat, np.abs(c) <= 1e-9 * scale, np.abs(ratio) <= 1.0 + ROOT_SLACK)
     r = np.clip(ratio, -1.0, 1.0)
     phi = np.arctan2(b, a)
-    delta = np.arccos(r)
+    # a ratio just past ±1 (a target at the edge of the idealised geometry's reach, which the
+    # true chain may still reach twice) is mirrored inside: two seeds on either side of the
+    # double root, for the refinement to find both roots or neither
+    delta = np.arccos(np.clip(np.where(np.abs(ratio) > 1.0, 2.0 * np.sign(ratio) - ratio, ratio), -1.0, 1.0))
     th = np.stack([phi + delta, phi - delta], axis=-1)
     th = np.where(flat[..., None], 0.0, th)
     margin = np.where(flat, 0.0, np.sqrt(np.maximum(0.0, 1.0 - r * r)))
     return th, ok, margin
 
 
-def _sp3(k: FloatArray, P: FloatArray, x: FloatArray, c: FloatArray, delta: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _sp3(k: FloatArray, P: FloatArray, x: FloatArray, c: FloatArray, delta: FloatArray) -> _Roots:
     """Paden–Kahan subproblem 3: θ with |R(k, θ)(x - P) + P - c| = δ (points in {s})."""
     p, q = x - P, c - P
     return _cos_eq(q, k, p, 0.5 * (_dot(p, p) + _dot(q, q) - delta * delta))
 
 
-def _sp2(k1: FloatArray, k2: FloatArray, p: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray]:
+def _sp2(k1: FloatArray, k2: FloatArray, p: FloatArray, q: FloatArray) -> _Roots2:
     """Paden–Kahan subproblem 2: (θ1, θ2) (..., 2 each) with R(k1, θ1) R(k2, θ2) p = q, axes
     through a common point (vectors relative to it), by the cosine equation
     ``k1·R(k2, θ2) p = k1·q`` and subproblem 1; ok and margin (...) of the θ2 roots."""
@@ -246,7 +257,7 @@ def _parallel_dev(W: FloatArray) -> tuple[FloatArray, float]:
     signed = W * np.sign(W @ W[0])[:, None]
     h = signed.sum(axis=0)
     h /= np.linalg.norm(h)
-    return h, float(max(math.asin(min(1.0, np.linalg.norm(np.cross(h, w)))) for w in signed))
+    return h, float(max(math.asin(min(1.0, float(np.linalg.norm(np.cross(h, w))))) for w in signed))
 
 
 def _angle(a: FloatArray, b: FloatArray) -> float:
@@ -304,7 +315,9 @@ class ClosedForm:
                f"up to {self.solutions} solutions{per} ({self.reason}{near})"
 
 
-def _arm3(W: FloatArray, P: FloatArray, L: float, idx: tuple[int, int, int]) -> tuple[str, float, str, FloatArray | None]:
+def _arm3(
+    W: FloatArray, P: FloatArray, L: float, idx: tuple[int, int, int]
+) -> tuple[str, float, str, FloatArray | None]:
     """The sub-case of three revolute joints idx for a point's position: (case, deviation,
     text, intersection point); case '' where none applies."""
     a, b, c = idx
@@ -319,7 +332,8 @@ def _arm3(W: FloatArray, P: FloatArray, L: float, idx: tuple[int, int, int]) -> 
     for name, (i, j) in (("1 ∩ 2", (a, b)), ("2 ∩ 3", (b, c))):
         if _angle(W[i], W[j]) > 1e-3:
             pt, dev = _common_point(W[[i, j]], P[[i, j]])
-            if pt is not None and dev / L < best[1]:
+            # a parallel pair within the near tolerance is kept (the same deviation scale)
+            if pt is not None and dev / L < best[1] and not (best[0] and best[1] <= NEAR_TOL):
                 best = (name, dev / L, f"axes {name} at {dev * 1e3:.3g} mm", pt)
     return best
 
@@ -340,7 +354,7 @@ def closed_form(chain: Chain) -> ClosedForm:
     if hit is None:
         hit = _classify(chain)
         chain._cache["closed_form"] = hit
-    return hit  # type: ignore[no-any-return]
+    return hit
 
 
 def _classify(chain: Chain) -> ClosedForm:
@@ -498,7 +512,7 @@ def _position3(W: FloatArray, P: FloatArray, arm: str, x0: FloatArray, pt: Float
     return q.reshape(B, 4, 3), np.broadcast_to(ok, full).reshape(B, 4), ms.reshape(B, 4), me.reshape(B, 4)
 
 
-def _orient3(W: FloatArray, R: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _orient3(W: FloatArray, R: FloatArray) -> _Roots:
     """Three rotations about intersecting axes W (3, 3) with R(W0, a) R(W1, b) R(W2, c) = R
     (..., 3, 3): angles (..., 2, 3), ok and the margin of the middle angle's roots (...), zero
     where the first and third axes line up."""
@@ -510,7 +524,7 @@ def _orient3(W: FloatArray, R: FloatArray) -> tuple[FloatArray, np.ndarray, Floa
     return np.stack([a, b, c], axis=-1), ok, m
 
 
-def _solve_wrist6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _solve_wrist6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> _Roots:
     """6R with a spherical wrist: the wrist point W_c is moved by joints 1-3 only
     (``e1 e2 e3 W_c = G W_c`` with ``G = T M⁻¹``), then the wrist's rotation."""
     B = G.shape[0]
@@ -526,7 +540,7 @@ def _solve_wrist6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -
     return q, ok, marg
 
 
-def _solve_parallel6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _solve_parallel6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray) -> _Roots:
     """6R with axes 2, 3, 4 parallel (direction h) and axes 5, 6 meeting in u: joint 1 from
     ``h·(e1⁻¹ G u) = h·u``, joint 5 from ``hᵀ R1ᵀ G_R ω6 = hᵀ R5 ω6``, joint 6 from
     ``R6 (R1ᵀ G_R)ᵀ h = R5ᵀ h``, then the planar arm of joints 2-4."""
@@ -581,7 +595,7 @@ def _inv44(T: FloatArray) -> FloatArray:
     return out
 
 
-def _solve_srs(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray, psi: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _solve_srs(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray, psi: FloatArray) -> _Roots:
     """7R S-R-S at arm angle ψ: the elbow from ``|W_t - S| = |e4 W - S|`` (subproblem 3), the
     shoulder rotation that maps the elbow triangle (S, E, e4 W) onto (S, E_t(ψ), W_t), split
     into joints 1-3, then the wrist's rotation (after Shimizu et al., "Analytical inverse
@@ -655,32 +669,38 @@ def arm_angle(chain: Chain, q: Any) -> FloatArray:
 
 # ------------------------------------------------------------------------------ refinement
 def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool,
-            iters: int = 12, tol: float = 1e-12) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Gauss–Newton steps on the true chain (least-norm for redundant chains), damped by
-    1e-12 (a singular solution stays put), until the residual is below `tol`."""
+            iters: int = 10, tol: float = 1e-12) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Damped Gauss–Newton steps on the true chain, ``Δq = Jᵀ(JJᵀ + λI)⁻¹e`` with
+    ``λ = 0.1·½|e|² + 1e-15`` (the damping of `kinchain.kinematics.ik`: vanishing at the
+    solution, so that the last steps are Newton's and converge quadratically; least-norm for
+    redundant chains), every step taken, until both residuals are below `tol`; the best
+    iterate of each row is kept."""
     task = _ik._Task(chain, target, position_only, None)
     q = q.copy()
     T = task.fk(q)
     e = task.error(T)
     pe, re = _ik._norms(e, position_only)
+    best_q, best_p, best_r = q.copy(), pe.copy(), re.copy()
     active = np.flatnonzero((pe > tol) | (re > tol))
     eye = np.eye(task.m)
     for _ in range(iters):
         if active.size == 0:
             break
-        qa = q[active]
+        qa, ea = q[active], e[active]
         J = task.jacobian(qa, T[active])
         Jt = np.swapaxes(J, 1, 2)
-        step = (Jt @ np.linalg.solve(J @ Jt + 1e-12 * eye, e[active][:, :, None]))[:, :, 0]
+        lam = 0.1 * 0.5 * np.einsum("bi,bi->b", ea, ea) + 1e-15
+        step = (Jt @ np.linalg.solve(J @ Jt + lam[:, None, None] * eye, ea[:, :, None]))[:, :, 0]
         qn = qa + step
         Tn = task.fk(qn)
         en = task.error(Tn, active)
         pn, rn = _ik._norms(en, position_only)
-        better = pn + rn <= pe[active] + re[active]
+        q[active], T[active], e[active] = qn, Tn, en
+        better = pn + rn < best_p[active] + best_r[active]
         acc = active[better]
-        q[acc], T[acc], e[acc], pe[acc], re[acc] = qn[better], Tn[better], en[better], pn[better], rn[better]
-        active = acc[(pe[acc] > tol) | (re[acc] > tol)]
-    return q, pe, re
+        best_q[acc], best_p[acc], best_r[acc] = qn[better], pn[better], rn[better]
+        active = active[(pn > tol) | (rn > tol)]
+    return best_q, best_p, best_r
 
 
 # ------------------------------------------------------------------------------ assembling
@@ -699,7 +719,9 @@ def _dedupe(q: FloatArray, keep: np.ndarray, rev: np.ndarray) -> np.ndarray:
     return keep
 
 
-def _copies(rows: FloatArray, lo: FloatArray, hi: FloatArray, rev: np.ndarray, ref: FloatArray) -> tuple[FloatArray, np.ndarray]:
+def _copies(
+    rows: FloatArray, lo: FloatArray, hi: FloatArray, rev: np.ndarray, ref: FloatArray
+) -> tuple[FloatArray, np.ndarray]:
     """Every 2π copy within the limits of each row (N, dof): (M, dof) and the row each came from."""
     src = np.arange(rows.shape[0])
     eps = 1e-10
@@ -728,7 +750,7 @@ def _copies(rows: FloatArray, lo: FloatArray, hi: FloatArray, rev: np.ndarray, r
 
 
 def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
-              position_only: bool, ref: FloatArray, tol: float) -> tuple[FloatArray, ...]:
+              position_only: bool, ref: FloatArray, tol: float, iters: int = 10) -> _Assembled:
     """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
     arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
     B, K, dof = q.shape
@@ -741,7 +763,7 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     re_all = np.full(B * K, np.inf)
     if rows.size:
         tgt = np.repeat(target, K, axis=0)[rows]
-        qr, pe, re = _refine(chain, flat[rows], tgt, position_only)
+        qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters)
         flat = flat.copy()
         flat[rows], pe_all[rows], re_all[rows] = qr, pe, re
     good = okf & (pe_all <= tol) & (re_all <= tol)
@@ -772,7 +794,7 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     return Q, count, F, Br, PE, RE
 
 
-def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray | None) -> tuple[FloatArray, np.ndarray, FloatArray]:
+def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray | None) -> _Roots:
     """Raw closed-form candidates (B, 8 or 4, dof) on the (idealised) geometry."""
     W, P, a, b = _idealised(cf) if not cf.exact else (cf.W, cf.P, cf.point_a, cf.point_b)
     cf2 = ClosedForm(cf.kind, cf.arm, cf.reason, cf.deviation, cf.solutions, W, P, a, b)
@@ -876,7 +898,8 @@ def ik_all(
                 raise KinchainError(f"expected `arm_angle` with a shape that broadcasts to {batch}, got {pa.shape}") \
                     from None
         q, ok, marg = _candidates(chain, cf, flat, psi)
-        Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol)
+        Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
+                                            10 if cf.exact else 40)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
@@ -899,7 +922,7 @@ def ik_all(
 
 
 def _fallback(chain: Chain, flat: FloatArray, position_only: bool, ref: FloatArray, tol: float, seeds: int,
-              random_state: int | None) -> tuple[FloatArray, ...]:
+              random_state: int | None) -> _Assembled:
     """The numerical solver from `seeds` seeds per target (q_ref's copy first, then a
     scrambled Halton sequence over the limits), the converged ones clustered."""
     if not isinstance(seeds, (int, np.integer)) or isinstance(seeds, bool) or seeds < 1:
