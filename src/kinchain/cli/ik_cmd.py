@@ -77,6 +77,12 @@ def register(sub: Any) -> None:
                    help="revolute joint values in degrees: --q0, the printed q and the q columns of "
                    "--out (--json stays in rad, as fk's)")
     p.add_argument("--json", action="store_true", help="print one JSON object (--pose)")
+    p.add_argument("--all", action="store_true",
+                   help="every solution of the --pose target (closed form where the geometry allows it, "
+                   "else the numerical solver from --seeds seeds, default 200 then), sorted by the distance "
+                   "to --q0 (default: the middle of the range); see docs/deploy.md")
+    p.add_argument("--arm-angle", type=float, default=0.0, metavar="RAD",
+                   help="with --all on an S-R-S 7R arm: the arm angle of the solutions (rad, default 0)")
     p.add_argument("-o", "--out", metavar="CSV", help="output file for --poses-file (default: stdout)")
     _add_solver_options(p, 10)
     p.set_defaults(func=run_ik)
@@ -307,10 +313,14 @@ def run_ik(args: argparse.Namespace) -> int:
         opts["q0"] = q0
     if args.frame:
         opts["frame"] = args.frame
+    if args.all and (args.pose is None or args.frame):
+        raise KinchainError("--all is for one --pose target of the end-effector (no --poses-file, no --frame)")
     if args.pose is not None:
         if len(args.pose) not in (3, 7):
             raise KinchainError(f"--pose expects x y z or x y z qw qx qy qz, got {len(args.pose)} values")
         vals = np.array([[parse_float(v, f"--pose value {i + 1}") for i, v in enumerate(args.pose)]])
+        if args.all:
+            return _ik_all(args, chain, _targets(vals)[0], q0)
         return _ik_single(args, chain, _targets(vals), opts)
     return _ik_batch(args, chain, opts)
 
@@ -340,6 +350,44 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
     if not res.success:
         print("kinchain: warning: target not reached within the tolerance; q is the best found; "
               f"exit status {NOT_CONVERGED}", file=sys.stderr)
+        return NOT_CONVERGED
+    return 0
+
+
+def _ik_all(args: argparse.Namespace, chain: Chain, target: np.ndarray, q0: Any) -> int:
+    """``ik --all``: every solution of one target, with the method, reason and singular flags."""
+    seeds = args.seeds if args.seeds != 10 else 200  # the default of ik_all's fallback
+    res = chain.ik_all(target, q_ref=q0, arm_angle=args.arm_angle, tol=args.tol, seeds=seeds,
+                       random_state=args.random_state)
+    n = int(res.count)
+    sols = res.solutions()
+    flags = [[f for f in ("shoulder", "elbow", "wrist") if res.flags[f][k]] for k in range(n)]
+    if args.json:
+        print(json.dumps({
+            "robot": chain.name,
+            "joint_names": list(chain.coordinate_names),
+            "method": res.method,
+            "reason": res.reason,
+            "deviation": None if math.isnan(res.deviation) else res.deviation,
+            "count": n,
+            "q": sols.tolist(),
+            "singular": flags,
+            "branch": res.branch[:n].tolist(),
+            "position_error": res.position_error[:n].tolist(),
+            "rotation_error": res.rotation_error[:n].tolist(),
+        }, indent=2, ensure_ascii=False))
+    else:
+        print(f"robot: {chain.name} ({chain.dof} DOF): {n} solution{'s' * (n != 1)}, {res.method}")
+        print(f"geometry: {res.reason}")
+        unit = "deg for revolute, m" if args.degrees else "rad, m"
+        print(f"q [{unit}] ({', '.join(chain.coordinate_names)}), sorted by the distance to the reference:")
+        for k in range(n):
+            shown = to_degrees(sols[k], chain) if args.degrees else sols[k]
+            sing = f"  singular: {', '.join(flags[k])}" if flags[k] else ""
+            print(f"  {k + 1:3d}: " + ", ".join(f"{v:.10g}" for v in shown)
+                  + f"  (residual {res.position_error[k]:.1g} m, {res.rotation_error[k]:.1g} rad){sing}")
+    if n == 0:
+        print(f"kinchain: warning: no solution found; exit status {NOT_CONVERGED}", file=sys.stderr)
         return NOT_CONVERGED
     return 0
 

@@ -19,6 +19,7 @@ from kinchain.cli._common import (
 )
 from kinchain.kinematics.analysis import GEOM_TOL, Classification, RedundancyReport, classify, redundancy
 from kinchain.kinematics.chain import Chain
+from kinchain.kinematics.ik_closed import closed_form
 from kinchain.loader import DESCRIPTION_SUFFIXES
 
 if TYPE_CHECKING:
@@ -178,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
         "",
         "classification:",
         cls.summary(),
+        closed_form(chain).summary(),
         "",
         "redundancy:",
         rep.summary(),
@@ -240,6 +242,14 @@ def _classification_dict(cls: Classification) -> dict[str, Any]:
         "wrist_reason": cls.wrist_reason,
         "tol": cls.tol,
     }
+
+
+def _closed_form_dict(chain: Chain) -> dict[str, Any]:
+    """Which closed-form IK applies (`kinchain.kinematics.ik_closed.closed_form`)."""
+    cf = closed_form(chain)
+    return {"class": cf.kind, "case": cf.arm or None, "reason": cf.reason, "deviation": _num(cf.deviation),
+            "exact": cf.exact, "generic_solutions": cf.solutions, "per_arm_angle": cf.kind == "S-R-S",
+            "summary": cf.summary()}
 
 
 def _redundancy_dict(rep: RedundancyReport) -> dict[str, Any]:
@@ -312,6 +322,7 @@ def info_dict(chain: Chain, cls: Classification, rep: RedundancyReport,
         "units": {"length": "m", "angle": "rad", "file": file_units},
         "joints": joints_list(chain),
         "classification": _classification_dict(cls),
+        "closed_form_ik": _closed_form_dict(chain),
         "redundancy": _redundancy_dict(rep),
         "tree": tree,
     }

@@ -74,7 +74,7 @@ NEAR_TOL = 0.01
 SINGULAR_TOL = 1e-6
 #: A cosine equation whose ratio exceeds 1 by up to this still gives (mirrored) candidate
 #: roots: the refinement on the true chain decides (calibrated chains near a boundary of reach).
-ROOT_SLACK = 1e-2
+ROOT_SLACK = 5e-2
 #: Solutions closer than this (rad, m; largest joint difference, revolute joints modulo 2π)
 #: are one.
 DUPLICATE_TOL = 1e-7
@@ -115,8 +115,9 @@ class IKAllResult:
     reason : str
         Why the class applies (with how far the geometry is from it), or why none does.
     deviation : float
-        How far the chain's axes are from the class (rad for directions; m for distances), 0
-        for an exact one, NaN for the fallback.
+        How far the chain's axes are from the class: the largest angle (rad) of a direction
+        or distance (relative to the robot's size, the largest distance of a home frame from
+        {s}) of a line; 0 for an exact class, NaN for the fallback.
     """
 
     q: FloatArray
@@ -334,7 +335,7 @@ def _arm3(
             pt, dev = _common_point(W[[i, j]], P[[i, j]])
             # a parallel pair within the near tolerance is kept (the same deviation scale)
             if pt is not None and dev / L < best[1] and not (best[0] and best[1] <= NEAR_TOL):
-                best = (name, dev / L, f"axes {name} at {dev * 1e3:.3g} mm", pt)
+                best = (name, dev / L, f"axes {name} at {_mm(dev)}", pt)
     return best
 
 
@@ -372,7 +373,7 @@ def _classify(chain: Chain) -> ClosedForm:
     if n == 3:
         case, dev, text, pt = _arm3(W, P, L, (0, 1, 2))
         if case and dev <= NEAR_TOL:
-            return ClosedForm("3R position", case, f"{text}, deviation {dev:.2g}", dev, 4, W, P, None, pt)
+            return ClosedForm("3R position", case, f"{text}, {_dev(dev)}", dev, 4, W, P, None, pt)
         return none("3R: no two consecutive axes parallel or intersecting (a quartic, not solved in closed form)")
     if n == 6:
         reasons = []
@@ -385,13 +386,13 @@ def _classify(chain: Chain) -> ClosedForm:
                 d = max(wrel, dev)
                 return ClosedForm(
                     "spherical wrist", case,
-                    f"axes 4, 5, 6 meet at ({wc[0]:.4g}, {wc[1]:.4g}, {wc[2]:.4g}) m within {wdev * 1e3:.3g} mm; "
-                    f"{text}; deviation {d:.2g}", d, 8, W, P, wc, pt)
+                    f"axes 4, 5, 6 meet at ({wc[0]:.4g}, {wc[1]:.4g}, {wc[2]:.4g}) m within {_mm(wdev)}; "
+                    f"{text}; {_dev(d)}", d, 8, W, P, wc, pt)
             reasons.append("axes 4, 5, 6 meet, but no two of axes 1-3 are parallel or intersect")
         elif wc is None or par <= 1e-3:
             reasons.append("axes 4, 5, 6 include parallel axes")
         else:
-            reasons.append(f"axes 4, 5, 6 do not intersect: {wdev * 1e3:.3g} mm apart")
+            reasons.append(f"axes 4, 5, 6 do not intersect: {_mm(wdev)} apart")
         h, pdev = _parallel_dev(W[1:4])
         u, udev = _common_point(W[4:6], P[4:6])
         ok_dirs = _angle(W[0], h) > 1e-3 and _angle(W[4], h) > 1e-3
@@ -399,12 +400,12 @@ def _classify(chain: Chain) -> ClosedForm:
             d = max(pdev, udev / L)
             return ClosedForm(
                 "three parallel axes", "2 ∥ 3 ∥ 4",
-                f"axes 2, 3, 4 parallel within {pdev:.2g} rad, axes 5, 6 meet within {udev * 1e3:.3g} mm; "
-                f"deviation {d:.2g}", d, 8, W, P, u, None)
+                f"axes 2, 3, 4 parallel within {_rad(pdev)}, axes 5, 6 meet within {_mm(udev)}; "
+                f"{_dev(d)}", d, 8, W, P, u, None)
         if pdev > NEAR_TOL:
             reasons.append(f"axes 2, 3, 4 are not parallel ({pdev:.3g} rad)")
         elif u is None or udev / L > NEAR_TOL:
-            reasons.append(f"axes 5, 6 do not intersect: {udev * 1e3:.3g} mm apart")
+            reasons.append(f"axes 5, 6 do not intersect: {_mm(udev)} apart")
         else:
             reasons.append("axis 1 or axis 5 is parallel to axes 2-4")
         return none("; ".join(reasons))
@@ -412,9 +413,9 @@ def _classify(chain: Chain) -> ClosedForm:
         s, sdev = _common_point(W[:3], P[:3])
         w, wdev = _common_point(W[4:], P[4:])
         if s is None or sdev / L > NEAR_TOL:
-            return none(f"7R: axes 1, 2, 3 do not meet in a shoulder point ({sdev * 1e3:.3g} mm apart)")
+            return none(f"7R: axes 1, 2, 3 do not meet in a shoulder point ({_mm(sdev)} apart)")
         if w is None or wdev / L > NEAR_TOL:
-            return none(f"7R: axes 5, 6, 7 do not meet in a wrist point ({wdev * 1e3:.3g} mm apart)")
+            return none(f"7R: axes 5, 6, 7 do not meet in a wrist point ({_mm(wdev)} apart)")
         if min(_angle(W[i], W[i + 1]) for i in (0, 1, 4, 5)) <= 1e-3:
             return none("7R: consecutive shoulder or wrist axes are parallel")
         for pt_, nm in ((s, "shoulder"), (w, "wrist")):
@@ -423,10 +424,23 @@ def _classify(chain: Chain) -> ClosedForm:
         d = max(sdev, wdev) / L
         return ClosedForm(
             "S-R-S", "",
-            f"axes 1-3 meet at ({s[0]:.4g}, {s[1]:.4g}, {s[2]:.4g}) m within {sdev * 1e3:.3g} mm, axes 5-7 at "
-            f"({w[0]:.4g}, {w[1]:.4g}, {w[2]:.4g}) m within {wdev * 1e3:.3g} mm; deviation {d:.2g}",
+            f"axes 1-3 meet at ({s[0]:.4g}, {s[1]:.4g}, {s[2]:.4g}) m within {_mm(sdev)}, axes 5-7 at "
+            f"({w[0]:.4g}, {w[1]:.4g}, {w[2]:.4g}) m within {_mm(wdev)}; {_dev(d)}",
             d, 8, W, P, w, s)
     return none(f"{n} joints: the classes are 3R (position), 6R and 7R")
+
+
+def _mm(d: float) -> str:
+    """A distance (m) for the reasons: in mm, 0 below rounding."""
+    return "0 mm" if d < 1e-12 else f"{d * 1e3:.3g} mm"
+
+
+def _rad(a: float) -> str:
+    return "0 rad" if a < 1e-12 else f"{a:.2g} rad"
+
+
+def _dev(d: float) -> str:
+    return "exact" if d <= EXACT_TOL else f"deviation {d:.2g} from the class"
 
 
 def _unit(v: FloatArray) -> FloatArray:
@@ -710,13 +724,75 @@ def _wrapped_delta(d: FloatArray, rev: np.ndarray) -> FloatArray:
 
 def _dedupe(q: FloatArray, keep: np.ndarray, rev: np.ndarray) -> np.ndarray:
     """keep (B, K) less the candidates that repeat an earlier kept one (revolute joints modulo 2π)."""
-    d = np.abs(_wrapped_delta(q[:, :, None, :] - q[:, None, :, :], rev)).max(axis=-1)  # (B, K, K)
     K = q.shape[1]
     keep = keep.copy()
-    for j in range(1, K):
-        dup = ((d[:, :j, j] < DUPLICATE_TOL) & keep[:, :j]).any(axis=1)
-        keep[:, j] &= ~dup
+    for j in range(1, K):  # one column at a time: (B, j, dof), not (B, K, K, dof)
+        d = np.abs(_wrapped_delta(q[:, :j] - q[:, j : j + 1], rev)).max(axis=-1)
+        keep[:, j] &= ~((d < DUPLICATE_TOL) & keep[:, :j]).any(axis=1)
     return keep
+
+
+#: Idealised chains: a candidate whose wrist margin is below this is also refined from
+#: `WRIST_SHIFTS` other points of the wrist's self-motion (q_a + Δ, q_c ∓ Δ), since the true
+#: chain's solutions near a wrist singularity lie anywhere along it (and may be more than 8:
+#: a general 6R has up to 16).
+NEAR_SINGULAR = 0.25
+WRIST_SHIFTS = (0.5 * math.pi, math.pi, 1.5 * math.pi)
+
+
+#: Idealised chains: targets with a candidate whose shoulder or elbow margin is below
+#: `NEAR_SINGULAR` (or with no candidate) are also searched numerically from this many seeds:
+#: near such a singularity the true chain's two roots may lie far from the idealised ones (the
+#: roots move as the square root of the deviation), or exist where the idealised ones do not.
+NUMERIC_SEEDS = 40
+
+
+def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: FloatArray, ok: np.ndarray,
+                   marg: FloatArray, ref: FloatArray, random_state: int | None) -> _Roots:
+    """Candidates with the numerical solutions of the targets near a shoulder or elbow
+    singularity appended (NUMERIC_SEEDS columns, slot -1 after `_assemble`'s modulo: marked
+    by a margin of 1 and found by `_branch_slots`)."""
+    need = ~ok.any(axis=1) | (ok & (marg[..., :2].min(axis=-1) < NEAR_SINGULAR)).any(axis=1)
+    rows = np.flatnonzero(need)
+    B, K, dof = q.shape
+    if rows.size == 0:
+        return q, ok, marg
+    n = NUMERIC_SEEDS
+    lo, hi = _ik._bounds(chain)
+    s_lo, s_hi = _ik.seed_range(chain)
+    S = np.clip(_ik._restart_seeds(s_lo, s_hi, n, random_state), lo, hi)
+    q0 = np.repeat(S[None], rows.size, axis=0)
+    q0[:, 0] = np.clip(ref[rows], lo, hi)
+    r = _ik.solve_ik(chain, np.repeat(flat[rows], n, axis=0), q0.reshape(-1, dof), seeds=1, nullspace=False,
+                     wrap=False)
+    qx = np.full((B, n, dof), np.nan)
+    okx = np.zeros((B, n), dtype=bool)
+    qx[rows], okx[rows] = r.q.reshape(rows.size, n, dof), r.success.reshape(rows.size, n)
+    return (np.concatenate([q, qx], axis=1), np.concatenate([ok, okx], axis=1),
+            np.concatenate([marg, np.full((B, n, 3), np.inf)], axis=1))
+
+
+def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
+                 marg: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Candidates (B, K, dof) with the wrist self-motion seeds of the near-singular ones
+    appended (columns of K · len(WRIST_SHIFTS), ok only where used)."""
+    near = ok & (marg[..., 2] < NEAR_SINGULAR)
+    if cf.kind not in ("spherical wrist", "S-R-S") or not near.any():
+        return q, ok, marg
+    a, c = (3, 5) if cf.kind == "spherical wrist" else (4, 6)
+    b, k = np.nonzero(near)
+    J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
+    sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
+    extra = np.repeat(q[:, :, None, :], len(WRIST_SHIFTS), axis=2).copy()  # (B, K, m, dof)
+    for m, shift in enumerate(WRIST_SHIFTS):
+        extra[b, k, m, a] += shift
+        extra[b, k, m, c] -= sign * shift
+    B, K, dof = q.shape
+    okx = np.zeros((B, K, len(WRIST_SHIFTS)), dtype=bool)
+    okx[b, k] = True
+    mx = np.repeat(marg[:, :, None], len(WRIST_SHIFTS), axis=2)
+    return (np.concatenate([q, extra.reshape(B, -1, dof)], axis=1), np.concatenate([ok, okx.reshape(B, -1)], axis=1),
+            np.concatenate([marg, mx.reshape(B, -1, 3)], axis=1))
 
 
 def _copies(
@@ -750,7 +826,7 @@ def _copies(
 
 
 def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
-              position_only: bool, ref: FloatArray, tol: float, iters: int = 10) -> _Assembled:
+              position_only: bool, ref: FloatArray, tol: float, iters: int = 10, slots: int = 8) -> _Assembled:
     """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
     arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
     B, K, dof = q.shape
@@ -790,7 +866,8 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     RE = np.full((B, Kmax), np.nan)
     Q[tid, pos], F[tid, pos], PE[tid, pos], RE[tid, pos] = out, sing, pe_o, re_o
     if marg is not None:
-        Br[tid, pos] = slot
+        # the wrist self-motion seeds keep their candidate's slot; numerical ones have none
+        Br[tid, pos] = np.where(np.isfinite(marg[tid, slot, 0]), slot % slots, -1)
     return Q, count, F, Br, PE, RE
 
 
@@ -898,8 +975,12 @@ def ik_all(
                 raise KinchainError(f"expected `arm_angle` with a shape that broadcasts to {batch}, got {pa.shape}") \
                     from None
         q, ok, marg = _candidates(chain, cf, flat, psi)
+        if not cf.exact:
+            q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
+            if cf.kind != "S-R-S":
+                q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40)
+                                            10 if cf.exact else 40, cf.solutions)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:

@@ -1,0 +1,105 @@
+"""All IK solutions (`Chain.ik_all`, the numpy closed forms of kinchain.kinematics.ik_closed)
+against the numerical solver (`Chain.ik`, compiled kernel, one solution per target, 10 seeds)
+and the numerical fallback of `ik_all` (200 seeds, clustered).
+
+Robots: the built-in UR5 (limits ±2π: 64 copies of each solution) and the same screws with
+±π limits, the UR10 and an OPW-type arm (standard DH, ±π), the PUMA 560 (its own limits), a
+calibrated-like OPW arm (every axis turned by ~1e-3 rad and moved by ~1 mm: idealised geometry
+then refinement) and a KUKA iiwa-like S-R-S 7R (arm angle 0). Targets: FK of configurations
+uniform within the limits. Time per target = wall time of the batch / targets.
+
+    python bench/bench_ik_all.py [--n 1000] [--n-fallback 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+import kinchain
+from kinchain import Chain, DHRobot
+
+PI = np.pi
+
+
+def _dh(a, alpha, d, name, limits=None):
+    return DHRobot("standard", a=np.array(a, float), alpha=np.array(alpha, float), d=np.array(d, float),
+                   theta=np.zeros(len(a)), limits=limits, name=name).to_chain()
+
+
+def robots():
+    pm = np.tile([-PI, PI], (6, 1))
+    ur5 = kinchain.load("ur5")
+    opw = _dh([0.025, 0.455, 0.035, 0, 0, 0], [-PI / 2, 0, -PI / 2, PI / 2, -PI / 2, 0],
+              [0.4, 0.03, 0, 0.42, 0, 0.08], "opw", pm)
+    rng = np.random.default_rng(0)
+    S = np.array(opw.screws)
+    w = S[:, :3] + rng.normal(0, 1e-3, (6, 3))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    p = np.cross(S[:, :3], S[:, 3:]) + rng.normal(0, 1e-3, (6, 3))
+    cal = Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), opw.home, limits=pm, name="opw-calibrated")
+    return [
+        ("ur5 (±2π)", ur5),
+        ("ur5 (±π)", Chain.from_poe(ur5.screws, ur5.home, limits=pm, name="ur5pi")),
+        ("ur10", _dh([0, -0.612, -0.5723, 0, 0, 0], [PI / 2, 0, 0, PI / 2, -PI / 2, 0],
+                     [0.1273, 0, 0, 0.163941, 0.1157, 0.0922], "ur10", pm)),
+        ("puma560", kinchain.load("puma560")),
+        ("opw", opw),
+        ("opw calibrated", cal),
+        ("iiwa S-R-S", _dh([0] * 7, [-PI / 2, PI / 2, PI / 2, -PI / 2, -PI / 2, PI / 2, 0],
+                           [0.36, 0, 0.42, 0, 0.4, 0, 0.126], "iiwa", np.tile([-2.9, 2.9], (7, 1)))),
+    ]
+
+
+def per_target(f, n, repeat=3):
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best / n * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--n-fallback", type=int, default=20)
+    args = ap.parse_args()
+    load0 = os.getloadavg()[0]
+    t_start = time.perf_counter()
+    rows = []
+    for label, c in robots():
+        lim = c.coordinate_limits
+        q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (args.n, c.dof))
+        T = c.fk(q)
+        res = c.ik_all(T)
+        found = np.mean([np.abs(res.solutions((i,)) - q[i]).max(axis=1).min() < 1e-8 if res.count[i] else False
+                         for i in range(args.n)])
+        t1 = per_target(lambda: c.ik_all(T[0]), 1, 20)
+        tb = per_target(lambda: c.ik_all(T), args.n)
+        tn = per_target(lambda: c.ik(T), args.n)
+        nf = args.n_fallback
+        t0 = time.perf_counter()
+        fb = kinchain.kinematics.ik_closed._fallback(
+            c, T[:nf], False, np.tile(kinchain.kinematics.ik._mid(c), (nf, 1)), 1e-10, 200, 0)
+        tf = (time.perf_counter() - t0) / nf * 1e6
+        rows.append((label, res.method.replace("closed-form ", ""), float(res.count.mean()), found, t1, tb, tn, tf,
+                     float(fb[1].mean())))
+    print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
+          f"(shared with other agents: load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after), "
+          f"numpy {np.__version__}, Python {platform.python_version()}. {args.n} targets per robot.\n")
+    print("| robot | class | solutions per target (mean) | own q found | `ik_all` 1 target µs | `ik_all` batch µs/target "
+          "| `ik` (numerical, 1 solution) µs/target | fallback (200 seeds) µs/target | fallback solutions (mean) |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r[0]} | {r[1]} | {r[2]:.1f} | {100 * r[3]:.1f} % | {r[4]:,.0f} | {r[5]:,.1f} | {r[6]:,.1f} | "
+              f"{r[7]:,.0f} | {r[8]:.1f} |")
+    print(f"\nWall time {time.perf_counter() - t_start:.0f} s.")
+
+
+if __name__ == "__main__":
+    main()
