@@ -22,6 +22,7 @@ import numpy as np
 
 import kinchain
 from kinchain import Chain, DHRobot
+from kinchain.kinematics.ik_closed import arm_angle
 
 PI = np.pi
 
@@ -76,28 +77,33 @@ def main() -> None:
         lim = c.coordinate_limits
         q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (args.n, c.dof))
         T = c.fk(q)
-        res = c.ik_all(T)
+        opts = {}
+        if c.dof == 7:  # the arm angle of each target's own configuration
+            opts["arm_angle"] = arm_angle(c, q)
+        res = c.ik_all(T, **opts)
         found = np.mean([np.abs(res.solutions((i,)) - q[i]).max(axis=1).min() < 1e-8 if res.count[i] else False
                          for i in range(args.n)])
-        t1 = per_target(lambda: c.ik_all(T[0]), 1, 20)
-        tb = per_target(lambda: c.ik_all(T), args.n)
-        tn = per_target(lambda: c.ik(T), args.n)
+        t1 = per_target(lambda c=c, T=T: c.ik_all(T[0]), 1, 20)
+        tb = per_target(lambda c=c, T=T, o=opts: c.ik_all(T, **o), args.n)
+        tbr = per_target(lambda c=c, T=T, q=q: c.ik(T, branch_of=q), args.n)
+        tn = per_target(lambda c=c, T=T: c.ik(T), args.n)
         nf = args.n_fallback
         t0 = time.perf_counter()
         fb = kinchain.kinematics.ik_closed._fallback(
             c, T[:nf], False, np.tile(kinchain.kinematics.ik._mid(c), (nf, 1)), 1e-10, 200, 0)
         tf = (time.perf_counter() - t0) / nf * 1e6
-        rows.append((label, res.method.replace("closed-form ", ""), float(res.count.mean()), found, t1, tb, tn, tf,
-                     float(fb[1].mean())))
+        rows.append((label, res.method.replace("closed-form ", ""), float(res.count.mean()), found, t1, tb, tbr, tn,
+                     tf, float(fb[1].mean())))
     print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
           f"(shared with other agents: load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after), "
           f"numpy {np.__version__}, Python {platform.python_version()}. {args.n} targets per robot.\n")
-    print("| robot | class | solutions per target (mean) | own q found | `ik_all` 1 target µs | `ik_all` batch µs/target "
-          "| `ik` (numerical, 1 solution) µs/target | fallback (200 seeds) µs/target | fallback solutions (mean) |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("| robot | class | solutions per target (mean) | own q found | `ik_all` 1 target µs "
+          "| `ik_all` batch µs/target | `ik(branch_of=)` batch µs/target | `ik` (numerical, 1 solution) µs/target | fallback (200 seeds) "
+          "µs/target | fallback solutions (mean) |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]:.1f} | {100 * r[3]:.1f} % | {r[4]:,.0f} | {r[5]:,.1f} | {r[6]:,.1f} | "
-              f"{r[7]:,.0f} | {r[8]:.1f} |")
+              f"{r[7]:,.1f} | {r[8]:,.0f} | {r[9]:.1f} |")
     print(f"\nWall time {time.perf_counter() - t_start:.0f} s.")
 
 

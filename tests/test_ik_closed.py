@@ -266,6 +266,23 @@ def test_srs_arm_angle():
     np.testing.assert_allclose(arm_angle(chain, r.q), psi, atol=1e-9)
 
 
+def test_calibrated_srs_keeps_the_arm_angle():
+    cal = perturbed(iiwa(), 1)
+    assert not closed_form(cal).exact and closed_form(cal).kind == "S-R-S"
+    q = np.random.default_rng(0).uniform(-2, 2, (4, 7))
+    T = cal.fk(q)
+    psi = arm_angle(cal, q)
+    res = cal.ik_all(T, arm_angle=psi)
+    assert "idealised" in res.method
+    for i in range(4):
+        sols = res.solutions((i,))
+        np.testing.assert_allclose(cal.fk(sols), np.broadcast_to(T[i], (sols.shape[0], 4, 4)), atol=1e-10)
+        np.testing.assert_allclose(_wrapped(arm_angle(cal, sols) - psi[i]), 0, atol=1e-10)
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
+    r = cal.ik(T, branch_of=q)
+    assert r.success.all() and np.abs(r.q - q).max() < 1e-9
+
+
 def test_position_of_a_3r_arm():
     arm = _dh([0.05, 0.4, 0.3], [PI / 2, 0, 0], [0.3, 0.0, 0.0], "3r")
     cf = closed_form(arm)
@@ -290,3 +307,28 @@ def test_errors():
         arm_angle(ur5, np.zeros(6))
     with pytest.raises(KinchainError, match="branch_of"):
         ur5.ik(np.eye(4), branch_of=[0, 0])
+
+
+def test_cli_all_and_info(capsys):
+    import json
+    import shlex
+    from pathlib import Path
+
+    from kinchain.cli import main
+
+    doc = (Path(__file__).parents[1] / "docs" / "deploy.md").read_text(encoding="utf-8")
+    (line,) = [ln.strip() for ln in doc.splitlines() if ln.startswith("kinchain ik puma560") and "--all" in ln]
+    assert main([*shlex.split(line)[1:], "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    puma = kinchain.load("puma560")
+    q = np.array(out["q"])
+    assert out["method"] == "closed-form spherical wrist" and out["count"] == q.shape[0] > 1
+    np.testing.assert_allclose(puma.fk(q), np.broadcast_to(puma.fk(q[0]), (q.shape[0], 4, 4)), atol=1e-12)
+    assert np.abs(q - [0.3, -0.5, 0.4, 0.2, 0.6, -0.1]).max(axis=1).min() < 1e-6  # the pose's source
+    assert main(["ik", "ur5", "--poses-file", "x.csv", "--all"]) == 2
+    assert "--all is for one --pose" in capsys.readouterr().err
+    assert main(["info", "ur5"]) == 0
+    assert "closed-form IK: three parallel axes (2 ∥ 3 ∥ 4), up to 8 solutions" in capsys.readouterr().out
+    assert main(["info", "panda", "--json"]) == 0
+    cf = json.loads(capsys.readouterr().out)["closed_form_ik"]
+    assert cf["class"] is None and "do not meet" in cf["reason"]

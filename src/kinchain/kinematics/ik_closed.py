@@ -682,42 +682,63 @@ def arm_angle(chain: Chain, q: Any) -> FloatArray:
 
 
 # ------------------------------------------------------------------------------ refinement
-def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool,
-            iters: int = 10, tol: float = 1e-12) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool, iters: int = 10,
+            tol: float = 1e-12, psi: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Damped Gauss–Newton steps on the true chain, ``Δq = Jᵀ(JJᵀ + λI)⁻¹e`` with
     ``λ = 0.1·½|e|² + 1e-15`` (the damping of `kinchain.kinematics.ik`: vanishing at the
-    solution, so that the last steps are Newton's and converge quadratically; least-norm for
-    redundant chains), every step taken, until both residuals are below `tol`; the best
-    iterate of each row is kept."""
+    solution, so that the last steps are Newton's and converge quadratically), every step
+    taken, until the residuals are below `tol`; the best iterate of each row is kept. `psi`
+    (N,): the arm angle of each row (S-R-S chains) is a seventh equation, its gradient by
+    central differences (the arm angle is a smooth function of q away from the elbow's
+    straight line), so that the refined solutions keep the arm angle asked for."""
     task = _ik._Task(chain, target, position_only, None)
     q = q.copy()
+
+    def residual(qq: FloatArray, T: FloatArray, idx: Any) -> FloatArray:
+        e = task.error(T, idx)
+        if psi is None:
+            return e
+        return np.concatenate([e, _wrapped_delta(psi[idx] - arm_angle(chain, qq), _ALL)[:, None]], axis=1)
+
+    def norms(e: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        pe, re = _ik._norms(e[:, : task.m], position_only)
+        return pe, re, (np.abs(e[:, task.m]) if psi is not None else np.zeros_like(pe))
+
     T = task.fk(q)
-    e = task.error(T)
-    pe, re = _ik._norms(e, position_only)
-    best_q, best_p, best_r = q.copy(), pe.copy(), re.copy()
-    active = np.flatnonzero((pe > tol) | (re > tol))
-    eye = np.eye(task.m)
+    e = residual(q, T, slice(None))
+    pe, re, ae = norms(e)
+    best_q, best_p, best_r, best_a = q.copy(), pe.copy(), re.copy(), ae.copy()
+    active = np.flatnonzero((pe > tol) | (re > tol) | (ae > tol))
+    eye = np.eye(e.shape[1])
     for _ in range(iters):
         if active.size == 0:
             break
         qa, ea = q[active], e[active]
         J = task.jacobian(qa, T[active])
+        if psi is not None:
+            h = 1e-6
+            rows = [(arm_angle(chain, qa + h * d) - arm_angle(chain, qa - h * d)) for d in np.eye(chain.dof)]
+            J = np.concatenate([J, (_wrapped_delta(np.stack(rows, axis=-1), _ALL) / (2 * h))[:, None, :]], axis=1)
         Jt = np.swapaxes(J, 1, 2)
         lam = 0.1 * 0.5 * np.einsum("bi,bi->b", ea, ea) + 1e-15
         step = (Jt @ np.linalg.solve(J @ Jt + lam[:, None, None] * eye, ea[:, :, None]))[:, :, 0]
         qn = qa + step
         Tn = task.fk(qn)
-        en = task.error(Tn, active)
-        pn, rn = _ik._norms(en, position_only)
+        en = residual(qn, Tn, active)
+        pn, rn, an = norms(en)
         q[active], T[active], e[active] = qn, Tn, en
-        better = pn + rn < best_p[active] + best_r[active]
+        better = pn + rn + an < best_p[active] + best_r[active] + best_a[active]
         acc = active[better]
-        best_q[acc], best_p[acc], best_r[acc] = qn[better], pn[better], rn[better]
-        active = active[(pn > tol) | (rn > tol)]
-    return best_q, best_p, best_r
+        best_q[acc], best_p[acc], best_r[acc], best_a[acc] = qn[better], pn[better], rn[better], an[better]
+        active = active[(pn > tol) | (rn > tol) | (an > tol)]
+    # a row whose arm angle is not met is not a solution at that angle: reported as a residual
+    return best_q, best_p, np.maximum(best_r, np.where(best_a > tol, best_a, 0.0))
 
 
 # ------------------------------------------------------------------------------ assembling
+_ALL = np.array(True)
+
+
 def _wrapped_delta(d: FloatArray, rev: np.ndarray) -> FloatArray:
     return np.where(rev, np.mod(d + math.pi, TWO_PI) - math.pi, d)
 
@@ -741,10 +762,11 @@ WRIST_SHIFTS = (0.5 * math.pi, math.pi, 1.5 * math.pi)
 
 
 #: Idealised chains: targets with a candidate whose shoulder or elbow margin is below
-#: `NEAR_SINGULAR` (or with no candidate) are also searched numerically from this many seeds:
+#: `NUMERIC_NEAR` (or with no candidate) are also searched numerically from `NUMERIC_SEEDS` seeds:
 #: near such a singularity the true chain's two roots may lie far from the idealised ones (the
 #: roots move as the square root of the deviation), or exist where the idealised ones do not.
 NUMERIC_SEEDS = 40
+NUMERIC_NEAR = 0.1
 
 
 def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: FloatArray, ok: np.ndarray,
@@ -752,9 +774,9 @@ def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: Float
     """Candidates with the numerical solutions of the targets near a shoulder or elbow
     singularity appended (NUMERIC_SEEDS columns, slot -1 after `_assemble`'s modulo: marked
     by a margin of 1 and found by `_branch_slots`)."""
-    need = ~ok.any(axis=1) | (ok & (marg[..., :2].min(axis=-1) < NEAR_SINGULAR)).any(axis=1)
+    need = ~ok.any(axis=1) | (ok & (marg[..., :2].min(axis=-1) < NUMERIC_NEAR)).any(axis=1)
     rows = np.flatnonzero(need)
-    B, K, dof = q.shape
+    B, _, dof = q.shape
     if rows.size == 0:
         return q, ok, marg
     n = NUMERIC_SEEDS
@@ -777,9 +799,9 @@ def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
     """Candidates (B, K, dof) with the wrist self-motion seeds of the near-singular ones
     appended (columns of K · len(WRIST_SHIFTS), ok only where used)."""
     near = ok & (marg[..., 2] < NEAR_SINGULAR)
-    if cf.kind not in ("spherical wrist", "S-R-S") or not near.any():
+    if cf.kind != "spherical wrist" or not near.any():  # (S-R-S: the arm angle fixes the wrist)
         return q, ok, marg
-    a, c = (3, 5) if cf.kind == "spherical wrist" else (4, 6)
+    a, c = 3, 5
     b, k = np.nonzero(near)
     J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
     sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
@@ -826,7 +848,8 @@ def _copies(
 
 
 def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
-              position_only: bool, ref: FloatArray, tol: float, iters: int = 10, slots: int = 8) -> _Assembled:
+              position_only: bool, ref: FloatArray, tol: float, iters: int = 10, slots: int = 8,
+              psi: FloatArray | None = None) -> _Assembled:
     """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
     arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
     B, K, dof = q.shape
@@ -839,7 +862,8 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     re_all = np.full(B * K, np.inf)
     if rows.size:
         tgt = np.repeat(target, K, axis=0)[rows]
-        qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters)
+        ang = None if psi is None else np.repeat(psi, K)[rows]
+        qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters, psi=ang)
         flat = flat.copy()
         flat[rows], pe_all[rows], re_all[rows] = qr, pe, re
     good = okf & (pe_all <= tol) & (re_all <= tol)
@@ -980,7 +1004,7 @@ def ik_all(
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40, cf.solutions)
+                                            10 if cf.exact else 40, cf.solutions, psi)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
@@ -1061,7 +1085,8 @@ def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _i
     q, ok, _ = _candidates(chain, cf, flat, psi)
     rows = np.arange(B)
     qs, oks = q[rows, slot], ok[rows, slot] & np.all(np.isfinite(q[rows, slot]), axis=1)
-    qs, pe, re = _refine(chain, np.where(oks[:, None], qs, qref), flat, position_only)
+    qs, pe, re = _refine(chain, np.where(oks[:, None], qs, qref), flat, position_only, iters=10 if cf.exact else 40,
+                         psi=psi)
     # the copy nearest the reference, then into the limits where a turn allows
     qs = np.where(rev, qref + _wrapped_delta(qs - qref, rev), qs)
     for sign in (1.0, -1.0):
