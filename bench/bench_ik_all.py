@@ -98,8 +98,8 @@ def main() -> None:
           f"(shared with other agents: load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after), "
           f"numpy {np.__version__}, Python {platform.python_version()}. {args.n} targets per robot.\n")
     print("| robot | class | solutions per target (mean) | own q found | `ik_all` 1 target µs "
-          "| `ik_all` batch µs/target | `ik(branch_of=)` batch µs/target | `ik` (numerical, 1 solution) µs/target | fallback (200 seeds) "
-          "µs/target | fallback solutions (mean) |")
+          "| `ik_all` batch µs/target | `ik(branch_of=)` batch µs/target | `ik` (numerical, 1 solution) µs/target "
+          "| fallback (200 seeds) µs/target | fallback solutions (mean) |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]:.1f} | {100 * r[3]:.1f} % | {r[4]:,.0f} | {r[5]:,.1f} | {r[6]:,.1f} | "

@@ -229,6 +229,19 @@ def test_calibrated_chain_still_gives_every_branch(make):
         assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
 
 
+def test_numpy_refinement_equals_the_compiled_one():
+    cal = perturbed(opw(), 4)
+    T = cal.fk(np.random.default_rng(6).uniform(-2, 2, (5, 6)))
+    fast = cal.ik_all(T)
+    kinchain.set_backend("numpy")
+    try:
+        ref = Chain.from_poe(cal.screws, cal.home, limits=cal.limits).ik_all(T)  # a fresh cache
+    finally:
+        kinchain.set_backend("auto")
+    np.testing.assert_array_equal(fast.count, ref.count)
+    np.testing.assert_allclose(fast.q, ref.q, atol=1e-9)
+
+
 def test_non_class_chain_falls_back():
     # the PUMA with its wrist axes 4 and 5 moved 30 mm apart
     base = kinchain.load("puma560")

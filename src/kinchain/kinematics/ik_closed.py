@@ -691,6 +691,13 @@ def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool
     (N,): the arm angle of each row (S-R-S chains) is a seventh equation, its gradient by
     central differences (the arm angle is a smooth function of q away from the elbow's
     straight line), so that the refined solutions keep the arm angle asked for."""
+    if psi is None and _ik._use_kernel(chain, None):
+        # the same damped iteration in the compiled kernel (one candidate at a time, threads),
+        # unbounded: the limits are applied to the refined solutions afterwards
+        inf = np.full(chain.dof, np.inf)
+        qo, _, pe, re, _, _ = _ik._lm_compiled(chain, None, position_only, target, q, np.zeros((0, chain.dof)),
+                                                -inf, inf, tol, tol, iters)
+        return qo, pe, re
     task = _ik._Task(chain, target, position_only, None)
     q = q.copy()
 
@@ -747,9 +754,11 @@ def _dedupe(q: FloatArray, keep: np.ndarray, rev: np.ndarray) -> np.ndarray:
     """keep (B, K) less the candidates that repeat an earlier kept one (revolute joints modulo 2π)."""
     K = q.shape[1]
     keep = keep.copy()
-    for j in range(1, K):  # one column at a time: (B, j, dof), not (B, K, K, dof)
-        d = np.abs(_wrapped_delta(q[:, :j] - q[:, j : j + 1], rev)).max(axis=-1)
-        keep[:, j] &= ~((d < DUPLICATE_TOL) & keep[:, :j]).any(axis=1)
+    for j in range(1, K):  # one column at a time, the rows that still keep it: (b, j, dof)
+        rows = np.flatnonzero(keep[:, j])
+        if rows.size:
+            d = np.abs(_wrapped_delta(q[rows, :j] - q[rows, j : j + 1], rev)).max(axis=-1)
+            keep[rows, j] = ~((d < DUPLICATE_TOL) & keep[rows, :j]).any(axis=1)
     return keep
 
 
