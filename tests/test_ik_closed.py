@@ -233,11 +233,12 @@ def test_numpy_refinement_equals_the_compiled_one():
     cal = perturbed(opw(), 4)
     T = cal.fk(np.random.default_rng(6).uniform(-2, 2, (5, 6)))
     fast = cal.ik_all(T)
+    before = kinchain.get_backend()
     kinchain.set_backend("numpy")
     try:
         ref = Chain.from_poe(cal.screws, cal.home, limits=cal.limits).ik_all(T)  # a fresh cache
     finally:
-        kinchain.set_backend("auto")
+        kinchain.set_backend(before)
     np.testing.assert_array_equal(fast.count, ref.count)
     np.testing.assert_allclose(fast.q, ref.q, atol=1e-9)
 
