@@ -6,7 +6,9 @@ Robots: the built-in UR5 (limits ±2π: 64 copies of each solution) and the same
 ±π limits, the UR10 and an OPW-type arm (standard DH, ±π), the PUMA 560 (its own limits), a
 calibrated-like OPW arm (every axis turned by ~1e-3 rad and moved by ~1 mm: idealised geometry
 then refinement) and a KUKA iiwa-like S-R-S 7R (arm angle 0). Targets: FK of configurations
-uniform within the limits. Time per target = wall time of the batch / targets.
+uniform within the limits; "own q found": the configuration a target came from is among its
+solutions (to 1e-6 rad: near a wrist singularity q4 and q6 are ill-conditioned). Time per
+target = wall time of the batch / targets (best of 3).
 
     python bench/bench_ik_all.py [--n 1000] [--n-fallback 20]
 """
@@ -81,7 +83,7 @@ def main() -> None:
         if c.dof == 7:  # the arm angle of each target's own configuration
             opts["arm_angle"] = arm_angle(c, q)
         res = c.ik_all(T, **opts)
-        found = np.mean([np.abs(res.solutions((i,)) - q[i]).max(axis=1).min() < 1e-8 if res.count[i] else False
+        found = np.mean([np.abs(res.solutions((i,)) - q[i]).max(axis=1).min() < 1e-6 if res.count[i] else False
                          for i in range(args.n)])
         t1 = per_target(lambda c=c, T=T: c.ik_all(T[0]), 1, 20)
         tb = per_target(lambda c=c, T=T, o=opts: c.ik_all(T, **o), args.n)
