@@ -311,6 +311,21 @@ def test_position_of_a_3r_arm():
         assert np.abs(_wrapped(sols - qf)).max(axis=1).min() < 1e-6
 
 
+def test_unreachable_and_empty():
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0, 0]
+    for chain in (kinchain.load("ur5"), kinchain.load("puma560"), iiwa()):
+        res = chain.ik_all(far)
+        assert int(res.count) == 0 and res.solutions().shape == (0, chain.dof)
+        empty = chain.ik_all(np.broadcast_to(np.eye(4), (0, 4, 4)))
+        assert empty.q.shape == (0, 0, chain.dof) and empty.count.shape == (0,)
+        r = chain.ik(far, branch_of=np.full(chain.dof, 0.1))
+        assert not r.success and np.all(r.q == 0.1)  # the reference is given back
+    panda = kinchain.load("panda")  # no class: the numerical solver seeded with branch_of
+    r = panda.ik(far, branch_of=np.zeros(7))  # (outside the Panda's limits: clipped to seed)
+    assert not r.success
+
+
 def test_errors():
     ur5 = kinchain.load("ur5")
     with pytest.raises(KinchainError, match="`T`"):

@@ -141,6 +141,14 @@ class IKAllResult:
 
 
 # ------------------------------------------------------------------------------ subproblems
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a × b`` over broadcast (..., 3) arrays (np.cross's axis handling costs more than the
+    product on the small arrays here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.einsum("...i,...i->...", a, b)
 
@@ -151,7 +159,7 @@ def _rotate(k: FloatArray, th: FloatArray, v: FloatArray) -> FloatArray:
     shape = np.broadcast_shapes(k.shape, v.shape, (*th.shape, 3))
     k, v = np.broadcast_to(k, shape), np.broadcast_to(v, shape)
     c, s = np.cos(th)[..., None], np.sin(th)[..., None]
-    return v * c + np.cross(k, v) * s + k * (_dot(k, v)[..., None] * (1.0 - c))
+    return v * c + _cross(k, v) * s + k * (_dot(k, v)[..., None] * (1.0 - c))
 
 
 def _rotmat(k: FloatArray, th: FloatArray) -> FloatArray:
@@ -171,7 +179,7 @@ def _sp1(k: FloatArray, p: FloatArray, q: FloatArray) -> FloatArray:
     """Paden–Kahan subproblem 1: θ with R(k, θ) p ∥ q (p, q relative to a point of the axis);
     0 where p or q lies along k (every θ then serves)."""
     kp = np.broadcast_to(k, p.shape)
-    return np.arctan2(_dot(kp, np.cross(p, q)), _dot(p, q) - _dot(kp, p) * _dot(kp, q))
+    return np.arctan2(_dot(kp, _cross(p, q)), _dot(p, q) - _dot(kp, p) * _dot(kp, q))
 
 
 def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> _Roots:
@@ -183,7 +191,7 @@ def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> _Root
     kb = np.broadcast_to(k, shape)
     kp = _dot(kb, p)
     a = _dot(h, p - kp[..., None] * kb)
-    b = _dot(h, np.cross(kb, p))
+    b = _dot(h, _cross(kb, p))
     c = d - _dot(h, kb) * kp
     A = np.hypot(a, b)
     scale = np.maximum(np.sqrt(_dot(h, h) * _dot(p, p)), 1e-300)
@@ -222,7 +230,7 @@ def _sp2(k1: FloatArray, k2: FloatArray, p: FloatArray, q: FloatArray) -> _Roots
 
 def _perp(v: FloatArray) -> FloatArray:
     a = np.eye(3)[int(np.argmin(np.abs(v)))]
-    w = np.cross(v, a)
+    w = _cross(v, a)
     return w / np.linalg.norm(w)
 
 
@@ -230,7 +238,7 @@ def _perp(v: FloatArray) -> FloatArray:
 def _lines(S: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Unit directions (n, 3) and the point nearest the origin (n, 3) of revolute screws."""
     W = S[:, :3]
-    return W, np.cross(W, S[:, 3:])
+    return W, _cross(W, S[:, 3:])
 
 
 def _scale(chain: Chain) -> float:
@@ -249,7 +257,7 @@ def _common_point(W: FloatArray, P: FloatArray) -> tuple[FloatArray | None, floa
     if np.linalg.svd(A, compute_uv=False)[-1] < 1e-6:
         return None, math.inf
     c = np.linalg.solve(A, b)
-    return c, float(max(np.linalg.norm(np.cross(c - p, w)) for w, p in zip(W, P, strict=True)))
+    return c, float(max(np.linalg.norm(_cross(c - p, w)) for w, p in zip(W, P, strict=True)))
 
 
 def _parallel_dev(W: FloatArray) -> tuple[FloatArray, float]:
@@ -258,18 +266,18 @@ def _parallel_dev(W: FloatArray) -> tuple[FloatArray, float]:
     signed = W * np.sign(W @ W[0])[:, None]
     h = signed.sum(axis=0)
     h /= np.linalg.norm(h)
-    return h, float(max(math.asin(min(1.0, float(np.linalg.norm(np.cross(h, w))))) for w in signed))
+    return h, float(max(math.asin(min(1.0, float(np.linalg.norm(_cross(h, w))))) for w in signed))
 
 
 def _angle(a: FloatArray, b: FloatArray) -> float:
     """The angle (rad) between two lines' directions, in [0, π/2]."""
-    return float(math.asin(min(1.0, float(np.linalg.norm(np.cross(a, b))))))
+    return float(math.asin(min(1.0, float(np.linalg.norm(_cross(a, b))))))
 
 
 def _line_distance(w1: FloatArray, p1: FloatArray, w2: FloatArray, p2: FloatArray) -> float:
-    c = np.cross(w1, w2)
+    c = _cross(w1, w2)
     if np.linalg.norm(c) < 1e-9:
-        return float(np.linalg.norm(np.cross(p2 - p1, w1)))
+        return float(np.linalg.norm(_cross(p2 - p1, w1)))
     return float(abs(np.dot(p2 - p1, c)) / np.linalg.norm(c))
 
 
@@ -419,7 +427,7 @@ def _classify(chain: Chain) -> ClosedForm:
         if min(_angle(W[i], W[i + 1]) for i in (0, 1, 4, 5)) <= 1e-3:
             return none("7R: consecutive shoulder or wrist axes are parallel")
         for pt_, nm in ((s, "shoulder"), (w, "wrist")):
-            if np.linalg.norm(np.cross(pt_ - P[3], W[3])) < 1e-6 * L:
+            if np.linalg.norm(_cross(pt_ - P[3], W[3])) < 1e-6 * L:
                 return none(f"7R: the {nm} point lies on axis 4")
         d = max(sdev, wdev) / L
         return ClosedForm(
@@ -627,10 +635,10 @@ def _solve_srs(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray, psi:
     xh = _unit(wp - s)
     e = E - s
     eh = _unit(e - _dot(e, xh)[..., None] * xh)
-    Fh = np.stack([xh, eh, np.cross(xh, eh)], axis=-1)  # (B, 2, 3, 3), columns
+    Fh = np.stack([xh, eh, _cross(xh, eh)], axis=-1)  # (B, 2, 3, 3), columns
     u, v1 = _srs_frame(W, s, wt)
-    nvec = np.cos(psi)[:, None] * v1 + np.sin(psi)[:, None] * np.cross(u, v1)
-    Ft = np.stack([u, nvec, np.cross(u, nvec)], axis=-1)  # (B, 3, 3)
+    nvec = np.cos(psi)[:, None] * v1 + np.sin(psi)[:, None] * _cross(u, v1)
+    Ft = np.stack([u, nvec, _cross(u, nvec)], axis=-1)  # (B, 3, 3)
     qs, oks, ms = _orient3(W[:3], Ft[:, None] @ np.swapaxes(Fh, -1, -2))  # (B, 2[e], 2[s], 3)
     Rsh = _rotmat(W[0], qs[..., 0]) @ _rotmat(W[1], qs[..., 1]) @ _rotmat(W[2], qs[..., 2])
     Rw = np.swapaxes(Rsh @ _rotmat(W[3], t4)[:, :, None], -1, -2) @ G[:, None, None, :3, :3]
@@ -677,7 +685,7 @@ def arm_angle(chain: Chain, q: Any) -> FloatArray:
     wp = _rotate(W[3], qa[..., 3], w - P[3]) + P[3]
     wt = (Rs @ (wp - s)[..., None])[..., 0] + s
     u, v1 = _srs_frame(W, s, wt)
-    v2 = np.cross(u, v1)
+    v2 = _cross(u, v1)
     return np.asarray(np.arctan2(_dot(et, v2), _dot(et, v1)))
 
 
@@ -1080,7 +1088,9 @@ def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _i
     qref = _check_ref(chain, branch_of, batch, "branch_of")
     cf = closed_form(chain)
     if cf.kind is None or (cf.kind == "3R position") != position_only:
-        return _ik.solve_ik(chain, T, qref.reshape(*batch, dof), seeds=1, tol_position=tol, tol_rotation=tol)
+        lo, hi = _ik._bounds(chain)  # the seed within the limits (the solver refuses others)
+        return _ik.solve_ik(chain, T, np.clip(qref, lo, hi).reshape(*batch, dof), seeds=1, tol_position=tol,
+                            tol_rotation=tol)
     rev = _ik._revolute(chain)
     lo, hi = _ik._bounds(chain)
     psi = arm_angle(chain, qref) if cf.kind == "S-R-S" else None
