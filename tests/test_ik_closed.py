@@ -8,6 +8,9 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 import kinchain
 from kinchain import Chain, DHRobot, KinchainError
@@ -106,6 +109,23 @@ def test_every_numerical_solution_is_found(make):
     for i in range(3):
         sols, _ = _check_complete(chain, T[i], res, (i,))
         assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9  # the configuration the pose came from
+
+
+_OPW, _UR10 = opw(), ur10()
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, 6, elements=st.floats(-3.0, 3.0)), st.booleans())
+def test_the_source_configuration_is_always_a_solution(q, ur):
+    # identity: q is among the solutions of fk(q), whatever q (singular ones included: then
+    # the solution may stand for q's continuum, so only FK is compared there)
+    chain = _UR10 if ur else _OPW
+    T = chain.fk(q)
+    res = chain.ik_all(T)
+    sols = res.solutions()
+    np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T, (sols.shape[0], 4, 4)), atol=1e-10)
+    if not res.singular[: sols.shape[0]].any():
+        assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
 
 
 def test_classes_from_the_geometry():

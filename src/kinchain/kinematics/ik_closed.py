@@ -182,7 +182,7 @@ def _sp1(k: FloatArray, p: FloatArray, q: FloatArray) -> FloatArray:
     return np.arctan2(_dot(kp, _cross(p, q)), _dot(p, q) - _dot(kp, p) * _dot(kp, q))
 
 
-def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> _Roots:
+def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray, mirror: bool = True) -> _Roots:
     """The roots θ (..., 2) of ``h·R(k, θ) p = d`` (Elias & Wen's subproblem 4), whether they
     exist (within `ROOT_SLACK`, the rest left to the refinement), and their margin (0: a double root;
     1 where h·R p does not depend on θ and d matches it: every θ serves, 0 is given)."""
@@ -203,17 +203,20 @@ def _cos_eq(h: FloatArray, k: FloatArray, p: FloatArray, d: FloatArray) -> _Root
     # a ratio just past ±1 (a target at the edge of the idealised geometry's reach, which the
     # true chain may still reach twice) is mirrored inside: two seeds on either side of the
     # double root, for the refinement to find both roots or neither
-    delta = np.arccos(np.clip(np.where(np.abs(ratio) > 1.0, 2.0 * np.sign(ratio) - ratio, ratio), -1.0, 1.0))
+    # (mirror=False: the nearest θ instead, where there is no root)
+    far = (np.abs(ratio) > 1.0) & mirror
+    delta = np.arccos(np.clip(np.where(far, 2.0 * np.sign(ratio) - ratio, ratio), -1.0, 1.0))
     th = np.stack([phi + delta, phi - delta], axis=-1)
     th = np.where(flat[..., None], 0.0, th)
     margin = np.where(flat, 0.0, np.sqrt(np.maximum(0.0, 1.0 - r * r)))
     return th, ok, margin
 
 
-def _sp3(k: FloatArray, P: FloatArray, x: FloatArray, c: FloatArray, delta: FloatArray) -> _Roots:
+def _sp3(k: FloatArray, P: FloatArray, x: FloatArray, c: FloatArray, delta: FloatArray,
+         mirror: bool = True) -> _Roots:
     """Paden–Kahan subproblem 3: θ with |R(k, θ)(x - P) + P - c| = δ (points in {s})."""
     p, q = x - P, c - P
-    return _cos_eq(q, k, p, 0.5 * (_dot(p, p) + _dot(q, q) - delta * delta))
+    return _cos_eq(q, k, p, 0.5 * (_dot(p, p) + _dot(q, q) - delta * delta), mirror)
 
 
 def _sp2(k1: FloatArray, k2: FloatArray, p: FloatArray, q: FloatArray) -> _Roots2:
@@ -587,6 +590,21 @@ def _solve_parallel6(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray
 
     Gm = homog(np.broadcast_to((A)[:, :, None], (B, 2, 2, 3, 3)),
                np.broadcast_to((np.einsum("...ij,...j->...i", R1i, Gp[:, None]) + d1i)[:, :, None], (B, 2, 2, 3)))
+    R5i, d5i = _motion(W[4], P[4], -t5)
+    z = (R5i @ P[3][:, None])[..., 0] + d5i  # e5⁻¹ P4, (B, 2, 2, 3)
+    lost = np.linalg.norm(_cross(np.broadcast_to(Ah[:, :, None, :], r5h.shape), W[5]), axis=-1) < 1e-10
+    if lost.any():
+        # wrist singular (axis 6 parallel to axes 2-4): joints 2, 3, 4 and 6 form a planar 4R and
+        # q6 is free; take the q6 that puts P4 at the middle of the planar arm's reach from
+        # axis 2 (subproblem 3 about axis 6), so that the arm reaches it
+        GmR, Gmd = Gm[..., :3, :3], Gm[..., :3, 3]
+        x0 = (GmR @ z[..., None])[..., 0] + Gmd
+        c0 = P[1] + h * _dot(x0 - P[1], h)[..., None]
+        cp = (np.swapaxes(GmR, -1, -2) @ (c0 - Gmd)[..., None])[..., 0]
+        l2 = np.linalg.norm(_cross(P[2] - P[1], h))
+        l3 = np.linalg.norm(_cross(P[3] - P[2], h))
+        alt, _, _ = _sp3(W[5], P[5], z, cp, np.full(z.shape[:-1], max(l2, l3)), mirror=False)
+        t6 = np.where(lost, -alt[..., 0], t6)
     H = Gm @ _inv44(homog(*_motion(W[5], P[5], t6))) @ _inv44(homog(*_motion(W[4], P[4], t5)))  # e2 e3 e4
     x = H[..., :3, :3] @ P[3] + H[..., :3, 3]  # e2 e3 P4 (P4 on axis 4)
     c = P[1] + h * _dot(x - P[1], h)[..., None]
@@ -691,7 +709,8 @@ def arm_angle(chain: Chain, q: Any) -> FloatArray:
 
 # ------------------------------------------------------------------------------ refinement
 def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool, iters: int = 10,
-            tol: float = 1e-12, psi: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
+            tol: float = 1e-12, psi: FloatArray | None = None,
+            compiled: bool = True) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Damped Gauss–Newton steps on the true chain, ``Δq = Jᵀ(JJᵀ + λI)⁻¹e`` with
     ``λ = 0.1·½|e|² + 1e-15`` (the damping of `kinchain.kinematics.ik`: vanishing at the
     solution, so that the last steps are Newton's and converge quadratically), every step
@@ -699,12 +718,18 @@ def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool
     (N,): the arm angle of each row (S-R-S chains) is a seventh equation, its gradient by
     central differences (the arm angle is a smooth function of q away from the elbow's
     straight line), so that the refined solutions keep the arm angle asked for."""
-    if psi is None and _ik._use_kernel(chain, None):
-        # the same damped iteration in the compiled kernel (one candidate at a time, threads),
-        # unbounded: the limits are applied to the refined solutions afterwards
+    if compiled and psi is None and _ik._use_kernel(chain, None):
+        # the damped iteration of the compiled IK kernel (one candidate at a time, threads),
+        # unbounded: the limits are applied to the refined solutions afterwards. Its damping
+        # floor (1e-9) slows the last steps near a singularity (σ² below it): the rows it
+        # leaves above `tol` go on in numpy with the floor below
         inf = np.full(chain.dof, np.inf)
         qo, _, pe, re, _, _ = _ik._lm_compiled(chain, None, position_only, target, q, np.zeros((0, chain.dof)),
                                                 -inf, inf, tol, tol, iters)
+        left = np.flatnonzero((pe > tol) | (re > tol))
+        if left.size:
+            qo[left], pe[left], re[left] = _refine(chain, qo[left], target[left], position_only, iters, tol,
+                                                   compiled=False)
         return qo, pe, re
     task = _ik._Task(chain, target, position_only, None)
     q = q.copy()
@@ -994,9 +1019,10 @@ def ik_all(
     --------
     >>> import numpy as np, kinchain
     >>> puma = kinchain.load("puma560")
-    >>> r = puma.ik_all(puma.fk([0.3, -0.5, 0.4, 0.2, 0.6, -0.1]))
-    >>> r.method, int(r.count) > 0, bool(np.allclose(puma.fk(r.solutions()), r.q[0] * 0 + puma.fk(r.q[0]), atol=1e-9))
-    ('closed-form spherical wrist', True, True)
+    >>> T = puma.fk([0.3, -0.5, 0.4, 0.2, 0.6, -0.1])
+    >>> r = puma.ik_all(T)
+    >>> r.method, int(r.count), bool(np.allclose(puma.fk(r.solutions()), T, atol=1e-12))
+    ('closed-form spherical wrist', 5, True)
     """
     _ik._check_chain(chain)
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
