@@ -652,7 +652,12 @@ def _solve_srs(W: FloatArray, P: FloatArray, cf: ClosedForm, G: FloatArray, psi:
     E = P[3] + W[3] * ((s - P[3]) @ W[3])  # the elbow point: the foot of S on axis 4
     xh = _unit(wp - s)
     e = E - s
-    eh = _unit(e - _dot(e, xh)[..., None] * xh)
+    eperp = e - _dot(e, xh)[..., None] * xh
+    straight = np.linalg.norm(eperp, axis=-1) < 1e-12  # elbow on the line S-W: ψ has no meaning
+    if straight.any():
+        alt = np.broadcast_to(_perp(W[3]), eperp.shape)
+        eperp = np.where(straight[..., None], alt - _dot(alt, xh)[..., None] * xh, eperp)
+    eh = _unit(eperp)
     Fh = np.stack([xh, eh, _cross(xh, eh)], axis=-1)  # (B, 2, 3, 3), columns
     u, v1 = _srs_frame(W, s, wt)
     nvec = np.cos(psi)[:, None] * v1 + np.sin(psi)[:, None] * _cross(u, v1)
@@ -733,12 +738,14 @@ def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool
         return qo, pe, re
     task = _ik._Task(chain, target, position_only, None)
     q = q.copy()
+    free = np.isnan(psi) if psi is not None else np.zeros(q.shape[0], dtype=bool)  # no arm angle there
 
     def residual(qq: FloatArray, T: FloatArray, idx: Any) -> FloatArray:
         e = task.error(T, idx)
         if psi is None:
             return e
-        return np.concatenate([e, _wrapped_delta(psi[idx] - arm_angle(chain, qq), _ALL)[:, None]], axis=1)
+        r = np.where(free[idx], 0.0, _wrapped_delta(np.nan_to_num(psi[idx]) - arm_angle(chain, qq), _ALL))
+        return np.concatenate([e, r[:, None]], axis=1)
 
     def norms(e: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         pe, re = _ik._norms(e[:, : task.m], position_only)
@@ -758,7 +765,8 @@ def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool
         if psi is not None:
             h = 1e-6
             rows = [(arm_angle(chain, qa + h * d) - arm_angle(chain, qa - h * d)) for d in np.eye(chain.dof)]
-            J = np.concatenate([J, (_wrapped_delta(np.stack(rows, axis=-1), _ALL) / (2 * h))[:, None, :]], axis=1)
+            g = np.where(free[active][:, None], 0.0, _wrapped_delta(np.stack(rows, axis=-1), _ALL) / (2 * h))
+            J = np.concatenate([J, g[:, None, :]], axis=1)
         Jt = np.swapaxes(J, 1, 2)
         lam = 0.1 * 0.5 * np.einsum("bi,bi->b", ea, ea) + 1e-15
         step = (Jt @ np.linalg.solve(J @ Jt + lam[:, None, None] * eye, ea[:, :, None]))[:, :, 0]
@@ -904,7 +912,11 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     re_all = np.full(B * K, np.inf)
     if rows.size:
         tgt = np.repeat(target, K, axis=0)[rows]
-        ang = None if psi is None else np.repeat(psi, K)[rows]
+        ang = None
+        if psi is not None:  # no arm angle where the elbow is straight (S, E, W on a line)
+            ang = np.repeat(psi, K)[rows]
+            if marg is not None:
+                ang = np.where(marg.reshape(B * K, 3)[rows, 1] < SINGULAR_TOL, np.nan, ang)
         qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters, psi=ang)
         flat = flat.copy()
         flat[rows], pe_all[rows], re_all[rows] = qr, pe, re
