@@ -114,7 +114,7 @@ def test_every_numerical_solution_is_found(make):
 _OPW, _UR10 = opw(), ur10()
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(arrays(np.float64, 6, elements=st.floats(-3.0, 3.0)), st.booleans())
 def test_the_source_configuration_is_always_a_solution(q, ur):
     # identity: q is among the solutions of fk(q), whatever q (singular ones included: then

@@ -803,12 +803,12 @@ def _dedupe(q: FloatArray, keep: np.ndarray, rev: np.ndarray) -> np.ndarray:
     return keep
 
 
-#: Idealised chains: a candidate whose wrist margin is below this is also refined from
-#: `WRIST_SHIFTS` other points of the wrist's self-motion (q_a + Δ, q_c ∓ Δ), since the true
-#: chain's solutions near a wrist singularity lie anywhere along it (and may be more than 8:
-#: a general 6R has up to 16).
+#: Idealised chains: a candidate whose wrist margin (S-R-S: also shoulder margin) is below this
+#: is also refined from `WRIST_SHIFTS` other points of the singular self-motion (q_a + Δ,
+#: q_c ∓ Δ), since the true chain's solutions near such a singularity lie anywhere along it
+#: (and may be more than 8: a general 6R has up to 16).
 NEAR_SINGULAR = 0.25
-WRIST_SHIFTS = (0.5 * math.pi, math.pi, 1.5 * math.pi)
+WRIST_SHIFTS = tuple(k * math.pi / 4 for k in range(1, 8))
 
 
 #: Idealised chains: targets with a candidate whose shoulder or elbow margin is below
@@ -846,25 +846,30 @@ def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: Float
 
 def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
                  marg: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
-    """Candidates (B, K, dof) with the wrist self-motion seeds of the near-singular ones
-    appended (columns of K · len(WRIST_SHIFTS), ok only where used)."""
-    near = ok & (marg[..., 2] < NEAR_SINGULAR)
-    if cf.kind != "spherical wrist" or not near.any():  # (S-R-S: the arm angle fixes the wrist)
-        return q, ok, marg
-    a, c = 3, 5
-    b, k = np.nonzero(near)
-    J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
-    sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
-    extra = np.repeat(q[:, :, None, :], len(WRIST_SHIFTS), axis=2).copy()  # (B, K, m, dof)
-    for m, shift in enumerate(WRIST_SHIFTS):
-        extra[b, k, m, a] += shift
-        extra[b, k, m, c] -= sign * shift
+    """Candidates (B, K, dof) with the self-motion seeds of the near-singular ones appended
+    (columns of K · len(WRIST_SHIFTS) per singularity, ok only where used): the wrist of a
+    spherical wrist (joints 4 and 6) and of an S-R-S chain (5 and 7), and the S-R-S shoulder
+    (1 and 3), whose first and third axes line up there."""
+    pairs = {"spherical wrist": ((2, 3, 5),), "S-R-S": ((2, 4, 6), (0, 0, 2))}.get(cf.kind or "", ())
     B, K, dof = q.shape
-    okx = np.zeros((B, K, len(WRIST_SHIFTS)), dtype=bool)
-    okx[b, k] = True
-    mx = np.repeat(marg[:, :, None], len(WRIST_SHIFTS), axis=2)
-    return (np.concatenate([q, extra.reshape(B, -1, dof)], axis=1), np.concatenate([ok, okx.reshape(B, -1)], axis=1),
-            np.concatenate([marg, mx.reshape(B, -1, 3)], axis=1))
+    qs, oks, ms = [q], [ok], [marg]
+    for col, a, c in pairs:
+        near = ok & (marg[..., col] < NEAR_SINGULAR)
+        if not near.any():
+            continue
+        b, k = np.nonzero(near)
+        J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
+        sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
+        extra = np.repeat(q[:, :, None, :], len(WRIST_SHIFTS), axis=2)  # (B, K, m, dof)
+        for m, shift in enumerate(WRIST_SHIFTS):
+            extra[b, k, m, a] += shift
+            extra[b, k, m, c] -= sign * shift
+        okx = np.zeros((B, K, len(WRIST_SHIFTS)), dtype=bool)
+        okx[b, k] = True
+        qs.append(extra.reshape(B, -1, dof))
+        oks.append(okx.reshape(B, -1))
+        ms.append(np.repeat(marg[:, :, None], len(WRIST_SHIFTS), axis=2).reshape(B, -1, 3))
+    return np.concatenate(qs, axis=1), np.concatenate(oks, axis=1), np.concatenate(ms, axis=1)
 
 
 def _copies(
