@@ -7,7 +7,8 @@ chain itself (its joint lines at home: direction ω_i and a point P_i of each sc
 
 Classes (joints numbered from 1 in the text, from 0 in the code):
 
-* ``spherical wrist``: 6R whose axes 4, 5, 6 meet in one point W (Pieper 1968), with a first
+* ``spherical wrist``: 6R whose axes 4, 5, 6 meet in one point W (Pieper, "The kinematics of
+  manipulators under computer control", PhD thesis, Stanford, 1968), with a first
   three joints that the subproblems below solve: axes 2 ∥ 3 (the OPW family: ABB, KUKA, Fanuc,
   Stäubli, PUMA, with any offsets and a tilted mount), axes 1 ∩ 2, axes 2 ∩ 3, or axes 1 ∥ 2.
   Up to 4 positions of the first three joints (the wrist point W is moved by them only) times
@@ -15,7 +16,7 @@ Classes (joints numbered from 1 in the text, from 0 in the code):
 * ``three parallel axes``: 6R whose axes 2, 3, 4 are parallel and axes 5, 6 meet (UR, Doosan,
   Techman types): up to 8 solutions.
 * ``S-R-S``: 7R whose axes 1, 2, 3 meet in the shoulder S and axes 5, 6, 7 in the wrist W (KUKA
-  iiwa, Kinova Gen3): for each arm angle ψ (the rotation of the elbow point about the line S-W,
+  iiwa; the Kinova Gen3's 6 mm shoulder offsets put it near the class): for each arm angle ψ (the rotation of the elbow point about the line S-W,
   from the plane that holds that line and axis 1) up to 8 solutions.
 * ``3R position``: a 3R chain and a position target, by the first three joints' subproblems
   (up to 4 solutions).
@@ -43,8 +44,13 @@ de-duplicated and sorted by their distance to a reference configuration.
 A chain whose axes nearly but not exactly satisfy a class (a calibrated model: β, small
 offsets) is solved on its idealised geometry (the axes moved onto a common point or made
 parallel, the smallest change) and the solutions are refined on the true chain; the result
-says how far the geometry is from the class. A chain in no class is solved by the numerical
-solver from many seeds, the converged solutions clustered, and the result says why.
+says how far the geometry is from the class. Near a singularity the true chain's roots move
+much more than the geometry, so there the candidates are completed by seeds along the singular
+self-motion (`WRIST_SHIFTS`) and, for 6R targets near a shoulder or elbow singularity, by the
+numerical solver from `NUMERIC_SEEDS` seeds. For S-R-S chains the arm angle is a seventh
+equation of the refinement, so that the refined solutions keep it. A chain in no class is
+solved by the numerical solver from many seeds, the converged solutions clustered, and the
+result says why.
 """
 
 from __future__ import annotations
