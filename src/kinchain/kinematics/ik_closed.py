@@ -16,8 +16,9 @@ Classes (joints numbered from 1 in the text, from 0 in the code):
 * ``three parallel axes``: 6R whose axes 2, 3, 4 are parallel and axes 5, 6 meet (UR, Doosan,
   Techman types): up to 8 solutions.
 * ``S-R-S``: 7R whose axes 1, 2, 3 meet in the shoulder S and axes 5, 6, 7 in the wrist W (KUKA
-  iiwa; the Kinova Gen3's 6 mm shoulder offsets put it near the class): for each arm angle ψ (the rotation of the elbow point about the line S-W,
-  from the plane that holds that line and axis 1) up to 8 solutions.
+  iiwa; the Kinova Gen3's 6 mm shoulder offsets put it near the class): for each arm angle
+  ψ (the rotation of the elbow point about the line S-W, from the plane that holds that line
+  and axis 1) up to 8 solutions.
 * ``3R position``: a 3R chain and a position target, by the first three joints' subproblems
   (up to 4 solutions).
 
