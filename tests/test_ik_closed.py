@@ -137,6 +137,23 @@ def test_classes_from_the_geometry():
     assert closed_form(kinchain.load("panda")).kind is None  # the Panda's offsets: no S-R-S
 
 
+def test_urdf_round_trip_keeps_the_class(tmp_path):
+    # the classes come from the geometry, whichever route built the chain: a URDF of the
+    # tilted OPW arm (rpy origins, numbers as the exporter writes them)
+    from kinchain.urdf.export import chain_to_urdf
+
+    chain = tilted(opw())
+    path = tmp_path / "opw.urdf"
+    path.write_text(chain_to_urdf(chain, name="opw"), encoding="utf-8")
+    back = kinchain.load(str(path))
+    cf = closed_form(back)
+    assert cf.kind == "spherical wrist" and cf.arm == "2 ∥ 3"
+    q = np.array([0.3, -0.9, 0.6, 0.4, 0.7, 0.2])
+    T = back.fk(q)
+    sols, _ = _check_complete(back, T, back.ik_all(T))
+    assert sols.shape[0] == 8
+
+
 def test_eight_solutions_for_a_generic_pose():
     for chain in (ur10(), opw(), tilted(opw())):
         free = Chain.from_poe(chain.screws, chain.home)  # no limits: one copy per solution
