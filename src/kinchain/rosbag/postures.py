@@ -1,0 +1,248 @@
+"""Static postures in time series: where the joints stood still, and the averages over it.
+
+Pure numpy, no bag library: `kinchain.rosbag.read_bag` feeds it the samples it streams from a
+bag, and the tests feed it synthetic streams directly.
+
+The rules (docs/rosbag.md, "How postures are found"):
+
+* the joint velocity of a sample is the difference quotient to the newest sample at least
+  `PostureOptions.velocity_span` older (a span, not the previous sample: at 100 Hz with
+  timestamp jitter the quotient of neighbouring samples amplifies encoder noise);
+* a sample is still when every joint's |velocity| is below `still_velocity` (rad/s, or m/s
+  for prismatic joints); a still interval is a maximal run of still samples with no gap in the
+  joint stream longer than `max_gap`; it runs from its first still sample t0 to its last t1;
+* an interval shorter than `min_duration` (t1 − t0) is dropped as too short;
+* both streams are averaged over the window [t0 + settle + max_offset, t1 − max_offset]: the
+  robot has settled, and a measurement whose clock is off by up to `max_offset` from the
+  joints' still comes from the still robot (every measurement sample stamped in the window is
+  used, the nearest one to each joint sample and its neighbours);
+* the σ of a row is the standard deviation of the measurement samples in the window (per
+  position component, the root mean square of the three; `sigma_floor` at least); a posture
+  whose measurement spread exceeds `max_std` is dropped as moving, one with fewer than two
+  measurement samples in its window as marker missing (with several markers: that marker's
+  field is left empty, and the posture dropped only when every marker is missing).
+
+Memory: running sums per interval (`RunningStats`), plus the samples of the last
+`max_offset` seconds of the joint stream; never the whole stream.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import deque
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinchain._validation import KinchainError
+
+__all__ = ["PostureOptions", "RunningStats", "StillInterval", "find_still_intervals", "WindowIndex"]
+
+
+@dataclass(frozen=True)
+class PostureOptions:
+    """How still postures are found and averaged (the module docstring gives the rules).
+
+    Parameters
+    ----------
+    still_velocity : float
+        Every joint below this speed (rad/s; m/s for prismatic joints) counts as still.
+    min_duration : float
+        Shortest still interval kept (s, t1 − t0).
+    settle : float
+        Time after the start of a still interval before averaging starts (s).
+    max_offset : float
+        Largest clock offset between the joint and measurement streams tolerated (s); trims
+        both ends of the averaging window.
+    time_offset : float
+        Known offset added to the measurement stamps to bring them to the joint clock (s).
+    max_std : float
+        A measurement spread (RMS of the per-component standard deviations, m) above this marks
+        the posture as moving.
+    sigma_floor : float
+        Smallest σ written (m; rad for orientations): a noise-free stream still gets a σ > 0.
+    velocity_span : float
+        Time base of the velocity's difference quotient (s).
+    max_gap : float
+        A longer gap in the joint stream ends a still interval (s).
+    """
+
+    still_velocity: float = 0.01
+    min_duration: float = 1.0
+    settle: float = 0.5
+    max_offset: float = 0.1
+    time_offset: float = 0.0
+    max_std: float = 0.005
+    sigma_floor: float = 1e-6
+    velocity_span: float = 0.05
+    max_gap: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("still_velocity", "min_duration", "settle", "max_offset", "max_std", "sigma_floor",
+                     "velocity_span", "max_gap", "time_offset"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise KinchainError(f"PostureOptions.{name} expects a finite number, got {v!r}")
+        for name in ("still_velocity", "max_std", "sigma_floor", "velocity_span", "max_gap"):
+            if not getattr(self, name) > 0:
+                raise KinchainError(f"PostureOptions.{name} expects a number > 0, got {getattr(self, name)!r}")
+        for name in ("min_duration", "settle", "max_offset"):
+            if getattr(self, name) < 0:
+                raise KinchainError(f"PostureOptions.{name} expects a number >= 0, got {getattr(self, name)!r}")
+
+
+class RunningStats:
+    """Mean and standard deviation of a stream of vectors from running sums.
+
+    The sums are of the samples less the first one (shifted data: the textbook one-pass
+    formula loses every digit when the spread is small against the values, e.g. 0.1 mm noise
+    on a marker 2 m away; Chan, Golub & LeVeque, "Algorithms for computing the sample
+    variance", The American Statistician 37(3), 1983).
+    """
+
+    __slots__ = ("n", "ref", "s1", "s2")
+
+    def __init__(self, dim: int) -> None:
+        self.n = 0
+        self.ref = np.zeros(dim)
+        self.s1 = np.zeros(dim)
+        self.s2 = np.zeros(dim)
+
+    def add(self, x: np.ndarray) -> None:
+        if self.n == 0:
+            self.ref = np.array(x, dtype=float)
+        d = x - self.ref
+        self.s1 += d
+        self.s2 += d * d
+        self.n += 1
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.ref + self.s1 / self.n
+
+    @property
+    def std(self) -> np.ndarray:
+        """Per-component sample standard deviation (ddof 1; 0 for one sample)."""
+        if self.n < 2:
+            return np.zeros_like(self.s1)
+        var = (self.s2 - self.s1 * self.s1 / self.n) / (self.n - 1)
+        return np.sqrt(np.maximum(var, 0.0))
+
+
+@dataclass
+class StillInterval:
+    """One still interval of the joint stream (times on the joint clock, s).
+
+    ``joints`` holds the running statistics of the joint samples in the averaging window
+    ``[w0, w1]``; ``n_still`` counts the still samples of the whole interval."""
+
+    t0: float
+    t1: float
+    w0: float
+    w1: float
+    joints: RunningStats
+    n_still: int
+
+    @property
+    def duration(self) -> float:
+        return self.t1 - self.t0
+
+
+@dataclass
+class _Open:
+    t0: float
+    t_last: float
+    n: int
+    stats: RunningStats
+    pending: deque[tuple[float, np.ndarray]] = field(default_factory=deque)
+
+
+def find_still_intervals(
+    samples: Iterable[tuple[float, np.ndarray]], opts: PostureOptions, counts: dict[str, int] | None = None
+) -> list[StillInterval]:
+    """Every still interval of a joint stream, in time order (short ones included: the caller
+    drops them with their reason).
+
+    Parameters
+    ----------
+    samples : iterable of (t, q)
+        Joint samples: time (s) and positions (n,), in stream order. A sample not later than
+        the previous one is skipped (counted in ``counts["out_of_order"]``); a non-finite one
+        too (``counts["non_finite"]``).
+    opts : PostureOptions
+    counts : dict, optional
+        Filled with ``samples``, ``out_of_order``, ``non_finite``.
+    """
+    counts = counts if counts is not None else {}
+    for key in ("samples", "out_of_order", "non_finite"):
+        counts.setdefault(key, 0)
+    out: list[StillInterval] = []
+    recent: deque[tuple[float, np.ndarray]] = deque()
+    cur: _Open | None = None
+    t_prev = -math.inf
+    start_at = opts.settle + opts.max_offset  # window start after t0
+
+    def close(c: _Open) -> None:
+        w0, w1 = c.t0 + start_at, c.t_last - opts.max_offset
+        for t, q in c.pending:  # the last max_offset seconds: only those in the window
+            if w0 <= t <= w1:
+                c.stats.add(q)
+        out.append(StillInterval(c.t0, c.t_last, w0, w1, c.stats, c.n))
+
+    for t, q in samples:
+        counts["samples"] += 1
+        t = float(t)
+        q = np.asarray(q, dtype=float)
+        if not (math.isfinite(t) and np.all(np.isfinite(q))):
+            counts["non_finite"] += 1
+            continue
+        if t <= t_prev:
+            counts["out_of_order"] += 1
+            continue
+        if t - t_prev > opts.max_gap:  # a hole in the stream: nothing is known across it
+            if cur is not None:
+                close(cur)
+                cur = None
+            recent.clear()
+        t_prev = t
+        recent.append((t, q))
+        # the newest sample at least velocity_span older is recent[0]
+        while len(recent) > 2 and recent[1][0] <= t - opts.velocity_span:
+            recent.popleft()
+        t_old, q_old = recent[0]
+        if t - t_old < 0.5 * opts.velocity_span:
+            continue  # not yet a time base for the velocity (start of the stream or after a gap)
+        still = bool(np.all(np.abs(q - q_old) < opts.still_velocity * (t - t_old)))
+        if still:
+            if cur is None:
+                cur = _Open(t0=t, t_last=t, n=0, stats=RunningStats(q.shape[0]))
+            cur.t_last = t
+            cur.n += 1
+            cur.pending.append((t, q))
+            # a sample max_offset older than the newest still one is inside [.., t1 - max_offset]
+            while cur.pending and cur.pending[0][0] <= t - opts.max_offset:
+                tp, qp = cur.pending.popleft()
+                if tp >= cur.t0 + start_at:
+                    cur.stats.add(qp)
+        elif cur is not None:
+            close(cur)
+            cur = None
+    if cur is not None:
+        close(cur)
+    return out
+
+
+class WindowIndex:
+    """Which averaging window a measurement time falls in (windows sorted and disjoint)."""
+
+    def __init__(self, intervals: Sequence[StillInterval]) -> None:
+        self._w0 = [iv.w0 for iv in intervals]
+        self._w1 = [iv.w1 for iv in intervals]
+
+    def find(self, t: float) -> int | None:
+        k = bisect.bisect_right(self._w0, t) - 1
+        if k >= 0 and t <= self._w1[k]:
+            return k
+        return None
