@@ -74,7 +74,7 @@ class Session:
             seen[I == i, k] = False
         t_joint = T + rng.normal(0, self.jitter, len(T))
         t_marker = T + self.offset + rng.normal(0, self.jitter, len(T))
-        grip = 0.02 + 0.02 * np.sin(T * 0.7)
+        grip = 0.02 + 0.02 * np.sin(T * 2.0)  # up to 0.04 m/s: never still for long
         return dict(t=T, t_joint=t_joint, q=Q, idx=I, P=P, seen=seen, t_marker=t_marker, grip=grip)
 
 

@@ -36,6 +36,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("check", "check_cmd", "report every problem of a URDF/xacro file (exit 1 if there is an error)"),
     ("export", "export_cmd", "write a robot (or the chain --base/--tip pick) as a URDF file"),
     ("calibrate", "calibrate_cmd", "estimate DH parameters, encoder offsets, base and tool from measured poses"),
+    ("measurements", "measurements_cmd", "the static postures of a ROS bag as a measurement table (CSV)"),
     ("simulate", "simulate_cmd", "perturb ROBOT into a 'true' robot and write noisy measurements of it (CSV)"),
     ("plan-poses", "plan_poses_cmd", "choose measurement configurations that maximise an observability index"),
     ("accuracy", "accuracy_cmd", "pose accuracy and repeatability (ISO 9283 style) from repeated measurements"),

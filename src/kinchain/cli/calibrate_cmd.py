@@ -14,7 +14,7 @@ import numpy as np
 from kinchain._validation import KinchainError
 from kinchain.calibration.measurements import parse_column_map
 from kinchain.calibration.solver import DEFAULT_SIGMA_POS
-from kinchain.cli import _deploy
+from kinchain.cli import _bag, _deploy
 from kinchain.cli._common import (
     NOT_CONVERGED,
     add_robot_argument,
@@ -39,8 +39,10 @@ def register(sub: Any) -> None:
         "before/after on the fitting and held-out poses).",
     )
     add_robot_argument(p)
-    p.add_argument("measurements", help="measurement table (CSV, semicolon, tab or space separated)")
+    p.add_argument("measurements", help="measurement table (CSV, semicolon, tab or space separated), or a ROS bag "
+                   f"(docs/rosbag.md; ROBOT '{_bag.ROBOT_FROM_BAG}': the URDF the bag carries)")
     add_measurement_options(p)
+    _bag.add_bag_options(p)
     p.add_argument(
         "--level",
         choices=("registration", "offsets", "full", "auto"),
@@ -187,7 +189,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     _deploy.add_patch_option(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=lambda args: _bag.run_with_bag(args, run))  # a bag: its table, then run
 
 
 def split_holdout(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:

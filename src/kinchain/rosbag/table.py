@@ -102,6 +102,12 @@ class BagTable:
         if rows.ndim != 2 or rows.shape[1] != len(self.header):
             raise ValueError(f"BagTable: rows of shape {rows.shape} do not match {len(self.header)} columns")
 
+    def without_sigma(self) -> BagTable:
+        """The table less its σ columns (the calibration then takes the noise from its
+        options or its own residual, as for a table written without them)."""
+        keep = [i for i, h in enumerate(self.header) if not h.startswith("sigma_")]
+        return BagTable(tuple(self.header[i] for i in keep), self.rows[:, keep], self.report)
+
     def to_csv(self) -> str:
         """The table as CSV text: floats written with `repr` (they read back to the same
         double), an empty field for nan."""
