@@ -131,6 +131,11 @@ def report_text(report: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
+def source_name(args: argparse.Namespace) -> str:
+    """What the report names as the measurements: the bag, where the table came from one."""
+    return str(getattr(args, "bag_source", None) or args.measurements)
+
+
 def given_bag_options(args: argparse.Namespace) -> list[str]:
     return [f"--{a.replace('_', '-')}" for a in _BAG_FLAGS if getattr(args, a, None) not in (None, [], ())]
 
@@ -154,7 +159,7 @@ def run_with_bag(args: argparse.Namespace, run: Callable[[argparse.Namespace], i
     check_outputs({"-o": args.output, "--plot": args.plot, "--json": args.json, "--report": args.report},
                   [args.robot, bag], args.force)
     with _bag_inputs(args, bag) as (robot, table_path):
-        args.robot, args.measurements = robot, table_path
+        args.robot, args.measurements, args.bag_source = robot, table_path, bag
         return run(args)
 
 
@@ -170,8 +175,8 @@ def _bag_inputs(args: argparse.Namespace, bag: str) -> Iterator[tuple[str, str]]
             Path(robot).write_text(text, encoding="utf-8")
         names = robot_joint_names(args, robot)
         table = table_from_args(args, bag, names)
-        if not getattr(args, "quiet", False):
-            sys.stderr.write("".join(f"kinchain: {line}\n" for line in report_text(table.report).splitlines()))
+        # on stderr, -q or not (it is what was read, not progress): stdout stays the report's
+        sys.stderr.write("".join(f"kinchain: {line}\n" for line in report_text(table.report).splitlines()))
         name = Path(bag.rstrip("/\\")).name or "bag"
         path = os.path.join(tmp, f"{name}.csv")
         Path(path).write_text(table.to_csv(), encoding="utf-8")

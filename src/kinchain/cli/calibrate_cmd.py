@@ -365,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
     sr = None if sr is None else sr * res.noise_scale
     text = text_report(
         res,
-        source=args.measurements,
+        source=_bag.source_name(args),
         n_fit=data_rows(fit),
         n_holdout=0 if holdout is None else data_rows(holdout),
         sigma=(sp, sr),
@@ -389,7 +389,7 @@ def run(args: argparse.Namespace) -> int:
         # tool, which kinchain reads back (load_description; as_model=True for the model).
         kind = "a modified DH table" + ("" if res.model.is_plain_dh else " with Hayati's beta column")
         header = [
-            f"# calibrated by `kinchain calibrate` from {args.measurements}: {kind}",
+            f"# calibrated by `kinchain calibrate` from {_bag.source_name(args)}: {kind}",
             f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
         header += [
@@ -407,7 +407,7 @@ def run(args: argparse.Namespace) -> int:
         payload = dumps_json(
             report_dict(
                 res,
-                source=args.measurements,
+                source=_bag.source_name(args),
                 output=args.output,
                 n_holdout=0 if holdout is None else data_rows(holdout),
             ),
