@@ -45,7 +45,7 @@ def test_the_held_postures_are_found_with_their_times_and_values():
         assert iv.t0 == pytest.approx(t0 + opts.velocity_span * (0.5 if t0 == 0 else 1), abs=0.012)
         assert iv.t1 == pytest.approx(t1, abs=0.02)
         assert iv.w0 == pytest.approx(iv.t0 + opts.settle + opts.max_offset)
-        assert iv.w1 == pytest.approx(iv.t1 - opts.max_offset)
+        assert iv.w1 == pytest.approx(iv.t1 - opts.max_offset - opts.velocity_span)
         np.testing.assert_array_equal(iv.joints.mean, q)  # constant samples: the exact mean
         assert iv.joints.n == pytest.approx((iv.w1 - iv.w0) * 100, abs=2)
     short = [iv for iv in found if iv.duration < opts.min_duration]

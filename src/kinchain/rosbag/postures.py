@@ -12,18 +12,19 @@ The rules (docs/rosbag.md, "How postures are found"):
   for prismatic joints); a still interval is a maximal run of still samples with no gap in the
   joint stream longer than `max_gap`; it runs from its first still sample t0 to its last t1;
 * an interval shorter than `min_duration` (t1 − t0) is dropped as too short;
-* both streams are averaged over the window [t0 + settle + max_offset, t1 − max_offset]: the
-  robot has settled, and a measurement whose clock is off by up to `max_offset` from the
-  joints' still comes from the still robot (every measurement sample stamped in the window is
-  used, the nearest one to each joint sample and its neighbours);
+* both streams are averaged over the window [t0 + settle + max_offset,
+  t1 − max_offset − velocity_span]: the robot has settled, a move that starts slowly is not in
+  it (the velocity sees it up to one span late), and a measurement whose clock is off by up to
+  `max_offset` from the joints' still comes from the still robot (every measurement sample
+  stamped in the window is used: the nearest one to each joint sample and its neighbours);
 * the σ of a row is the standard deviation of the measurement samples in the window (per
   position component, the root mean square of the three; `sigma_floor` at least); a posture
   whose measurement spread exceeds `max_std` is dropped as moving, one with fewer than two
   measurement samples in its window as marker missing (with several markers: that marker's
   field is left empty, and the posture dropped only when every marker is missing).
 
-Memory: running sums per interval (`RunningStats`), plus the samples of the last
-`max_offset` seconds of the joint stream; never the whole stream.
+Memory: running sums per interval (`RunningStats`), plus the joint samples of the last
+``max_offset + velocity_span`` seconds; never the whole stream.
 """
 
 from __future__ import annotations
@@ -183,9 +184,12 @@ def find_still_intervals(
     cur: _Open | None = None
     t_prev = -math.inf
     start_at = opts.settle + opts.max_offset  # window start after t0
+    # window end before t1: the clock offset, and the velocity's time base (a move that starts
+    # slowly is seen up to that much late)
+    end_at = opts.max_offset + opts.velocity_span
 
     def close(c: _Open) -> None:
-        w0, w1 = c.t0 + start_at, c.t_last - opts.max_offset
+        w0, w1 = c.t0 + start_at, c.t_last - end_at
         for t, q in c.pending:  # the last max_offset seconds: only those in the window
             if w0 <= t <= w1:
                 c.stats.add(q)
@@ -221,8 +225,8 @@ def find_still_intervals(
             cur.t_last = t
             cur.n += 1
             cur.pending.append((t, q))
-            # a sample max_offset older than the newest still one is inside [.., t1 - max_offset]
-            while cur.pending and cur.pending[0][0] <= t - opts.max_offset:
+            # a sample end_at older than the newest still one is inside [.., t1 - end_at]
+            while cur.pending and cur.pending[0][0] <= t - end_at:
                 tp, qp = cur.pending.popleft()
                 if tp >= cur.t0 + start_at:
                     cur.stats.add(qp)
