@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import re
 import subprocess
 import sys
 
@@ -80,7 +81,9 @@ def test_help_lists_every_command_without_importing_them():
         "out['stdout'] = text.getvalue()"
     )
     assert out["rc"] == 0
-    listed = [line.split()[0] for line in out["stdout"].splitlines() if line.startswith("    ") and line.split()]
+    # a command's line is indented 4 spaces; a wrapped help text more (its first word may be a
+    # command's name: "... from repeated\n<spaces>measurements")
+    listed = [line.split()[0] for line in out["stdout"].splitlines() if re.match(r"    \S", line)]
     assert [name for name in listed if name in {n for n, _, _ in cli.COMMANDS}] == [n for n, _, _ in cli.COMMANDS]
     assert "patch-urdf" in out["stdout"] and "list the built-in robots" in out["stdout"]
     assert not [m for m in out["modules"] if m.startswith("kinchain.cli.") and m.endswith("_cmd")]

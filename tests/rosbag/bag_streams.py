@@ -47,7 +47,7 @@ class Session:
         ts, qs, idx, ps = [], [], [], []
         t = 0.0
         for i in range(m):
-            n_hold = int(round(self.hold[i] * self.rate))
+            n_hold = round(self.hold[i] * self.rate)
             for _ in range(n_hold):
                 ts.append(t)
                 qs.append(self.q[i])
@@ -55,7 +55,7 @@ class Session:
                 ps.append(self.points[i])
                 t += dt
             if i + 1 < m:
-                n_move = int(round(self.move * self.rate))
+                n_move = round(self.move * self.rate)
                 for k in range(1, n_move):
                     s = 0.5 - 0.5 * np.cos(np.pi * k / n_move)
                     ts.append(t)
@@ -137,7 +137,8 @@ def write_bag(path: Path, session: Session, *, storage: str = "sqlite3", marker_
 
         writer = W1(path)
     else:
-        from rosbags.rosbag2 import StoragePlugin, Writer as W2
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as W2
 
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         writer = W2(path, version=9, storage_plugin=plugin)
@@ -155,16 +156,16 @@ def write_bag(path: Path, session: Session, *, storage: str = "sqlite3", marker_
             msgs.append((T0_NS, rc, ser(String(data=urdf), String.__msgtype__)))
         names = [*session.joint_names, "gripper_joint"] if session.gripper else list(session.joint_names)
         for j in range(len(s["t"])):
-            ns = T0_NS + int(round(s["t_joint"][j] * 1e9))
+            ns = T0_NS + round(s["t_joint"][j] * 1e9)
             vals = [*s["q"][j], s["grip"][j]] if session.gripper else list(s["q"][j])
             order = rng.permutation(len(names)) if shuffle_names else np.arange(len(names))
             msg = JointState(header=_header(ts, ns, ""), name=[names[i] for i in order],
                              position=np.array([vals[i] for i in order], dtype=float),
                              velocity=np.zeros(0), effort=np.zeros(0))
-            bag_ns = T0_NS + int(round(s["t"][j] * 1e9)) + 2_000_000  # received 2 ms later
+            bag_ns = T0_NS + round(s["t"][j] * 1e9) + 2_000_000  # received 2 ms later
             msgs.append((bag_ns, jc, ser(msg, JointState.__msgtype__)))
-            mns = T0_NS + int(round(s["t_marker"][j] * 1e9))
-            mbag = T0_NS + int(round(s["t"][j] * 1e9)) + 4_000_000
+            mns = T0_NS + round(s["t_marker"][j] * 1e9)
+            mbag = T0_NS + round(s["t"][j] * 1e9) + 4_000_000
             i = s["idx"][j]
             quat = quats[i] if (quats is not None and i >= 0) else np.array([1.0, 0, 0, 0])
             tfs = []
@@ -206,6 +207,6 @@ def table_of(session: Session, *, ordered: bool = True) -> str:
     head = list(session.joint_names) + (["x", "y", "z"] if K == 1 else
                                         [f"{c}{k}" for k in range(1, K + 1) for c in "xyz"])
     lines = [",".join(head)]
-    for q, P in zip(session.q, session.points):
+    for q, P in zip(session.q, session.points, strict=True):
         lines.append(",".join(repr(float(v)) for v in [*q, *P.reshape(-1)]))
     return "\n".join(lines) + "\n"

@@ -8,12 +8,13 @@ import json
 import numpy as np
 import pytest
 from bag_streams import Session, write_bag
+
 from kc_helpers import run_cli
 
 pytest.importorskip("rosbags")
 
-from kinchain.calibration import read_measurements  # noqa: E402
-from kinchain.rosbag import read_bag  # noqa: E402
+from kinchain.calibration import read_measurements
+from kinchain.rosbag import read_bag
 
 N = 20
 
@@ -34,7 +35,7 @@ def simulated(tmp_path_factory):
     names = list(robot.joint_names)
     csv = tmp / "postures.csv"
     csv.write_text(",".join([*names, "x", "y", "z"]) + "\n" + "".join(
-        ",".join(repr(float(v)) for v in [*q, *p]) + "\n" for q, p in zip(m.q, m.position)))
+        ",".join(repr(float(v)) for v in [*q, *p]) + "\n" for q, p in zip(m.q, m.position, strict=True)))
     s = Session(names, m.q, m.position[:, None, :], hold=np.full(N, 2.0), move=1.5, noise=0.0, joint_noise=0.0,
                 jitter=1e-3, offset=0.05)
     urdf = tmp / "ur5.urdf"
@@ -64,7 +65,7 @@ def test_the_bag_table_is_the_csv(simulated, tmp_path, capsys):
 def _calibrate(capsys, tmp, robot, data, *extra):
     rep = tmp / f"rep_{abs(hash((str(robot), str(data)))) % 10**6}.json"
     out = rep.with_suffix(".toml")
-    code, stdout, err = run_cli(capsys, "calibrate", robot, data, "--level", "full", "-q", "--json", rep,
+    code, _stdout, err = run_cli(capsys, "calibrate", robot, data, "--level", "full", "-q", "--json", rep,
                                 "-o", out, *extra)
     assert code == 0, err
     report = json.loads(rep.read_text())

@@ -18,12 +18,12 @@ def _stream(holds, moves, rate=100.0, n=2, jitter=0.0, seed=0):
     truth = []
     for k, h in enumerate(holds):
         t_start = t
-        for _ in range(int(round(h * rate))):
+        for _ in range(round(h * rate)):
             out.append((t + rng.normal(0, jitter), q.copy()))
             t += 1 / rate
         truth.append((t_start, t - 1 / rate, q.copy()))
         if k < len(moves):
-            for _ in range(int(round(moves[k] * rate))):
+            for _ in range(round(moves[k] * rate)):
                 q = q + 0.5 / rate
                 out.append((t + rng.normal(0, jitter), q.copy()))
                 t += 1 / rate
@@ -38,7 +38,7 @@ def test_the_held_postures_are_found_with_their_times_and_values():
     assert counts["samples"] == len(samples)
     long = [iv for iv in found if iv.duration >= opts.min_duration]
     assert len(long) == 3  # the 0.6 s hold is too short
-    for iv, (t0, t1, q) in zip(long, [truth[0], truth[1], truth[3]]):
+    for iv, (t0, t1, q) in zip(long, [truth[0], truth[1], truth[3]], strict=True):
         # the first still sample is one velocity span in (the difference quotient looks back that
         # far into the move; at the stream's start half a span is enough), the last one is the last
         # held sample

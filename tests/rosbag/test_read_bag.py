@@ -12,10 +12,10 @@ from bag_streams import Session, write_bag
 
 pytest.importorskip("rosbags")
 
-from kinchain import KinchainError  # noqa: E402
-from kinchain.calibration.measurements import parse_measurements  # noqa: E402
-from kinchain.calibration.observations import read_observations  # noqa: E402
-from kinchain.rosbag import PostureOptions, bag_kind, is_bag, read_bag, robot_description  # noqa: E402
+from kinchain import KinchainError
+from kinchain.calibration.measurements import parse_measurements
+from kinchain.calibration.observations import read_observations
+from kinchain.rosbag import PostureOptions, bag_kind, is_bag, read_bag, robot_description
 
 STORAGES = ["sqlite3", "mcap", "ros1"]
 NAMES = ["shoulder", "elbow", "wrist"]
@@ -71,7 +71,7 @@ def test_the_recorded_postures_are_found(two_marker_bag):
     sig = table.rows[:, 9:]
     np.testing.assert_allclose(sig[seen], NOISE, rtol=0.15)  # the per-component spread
     assert np.isnan(sig[2, 1])
-    for p, hold in zip(rep.postures, s.hold):
+    for p, hold in zip(rep.postures, s.hold, strict=True):
         assert abs(p.duration - hold) < 0.15
         assert p.n_joint_samples == pytest.approx((p.window[1] - p.window[0]) * 100, rel=0.05)
     assert rep.postures[2].n_samples[1] == 0
@@ -79,7 +79,7 @@ def test_the_recorded_postures_are_found(two_marker_bag):
 
 
 def test_the_table_round_trips_through_the_calibration_reader(two_marker_bag, tmp_path):
-    _, path, specs, s = two_marker_bag
+    _, path, specs, _s = two_marker_bag
     table = read_bag(path, points=specs, joint_names=ROBOT_ORDER)
     f = tmp_path / "t.csv"
     f.write_text(table.to_csv())
@@ -276,7 +276,8 @@ def test_a_message_of_another_type_under_the_topic(tmp_path, storage):
 
         writer = W(bad)
     else:
-        from rosbags.rosbag2 import StoragePlugin, Writer as W2
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as W2
 
         writer = W2(bad, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
     String = ts.types["std_msgs/msg/String"]
@@ -297,9 +298,8 @@ def test_a_message_of_another_type_under_the_topic(tmp_path, storage):
 
 def _big_bag(path, storage, compression):
     """A bag with one joint state of 4 MiB of zeros (compresses to almost nothing)."""
-    from rosbags.typesys import Stores, get_typestore
-
     from bag_streams import _header
+    from rosbags.typesys import Stores, get_typestore
 
     ros1 = storage == "ros1"
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -309,7 +309,8 @@ def _big_bag(path, storage, compression):
         writer = W(path)
         writer.set_compression(W.CompressionFormat[compression])
     else:
-        from rosbags.rosbag2 import StoragePlugin, Writer as W2
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as W2
 
         writer = W2(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
@@ -320,7 +321,8 @@ def _big_bag(path, storage, compression):
     with writer:
         j = writer.add_connection("/joint_states", JS.__msgtype__, typestore=ts)
         m = writer.add_connection("/m", "geometry_msgs/msg/PointStamped", typestore=ts)
-        big = JS(header=_header(ts, 1), name=["a"], position=np.zeros(1 << 19), velocity=np.zeros(0), effort=np.zeros(0))
+        big = JS(header=_header(ts, 1), name=["a"], position=np.zeros(1 << 19), velocity=np.zeros(0),
+                 effort=np.zeros(0))
         writer.write(j, 1, ser(big, JS.__msgtype__))
         del m
 

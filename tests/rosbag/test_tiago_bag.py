@@ -16,6 +16,7 @@ import json
 import numpy as np
 import pytest
 from bag_streams import Session, write_bag
+
 from kc_helpers import run_cli, tiago_files
 
 pytest.importorskip("rosbags")
@@ -55,7 +56,7 @@ def test_the_recorded_postures_are_found(session):
     assert np.all(np.abs(P - s.points)[seen] <= np.broadcast_to(tol, P.shape)[seen])
     sig = t.rows[:, 20:]
     np.testing.assert_allclose(sig[seen], np.broadcast_to(session["noise"][:, None], sig.shape)[seen], rtol=0.15)
-    for p, h in zip(t.report.postures, s.hold):
+    for p, h in zip(t.report.postures, s.hold, strict=True):
         # a short move is slower than the threshold for longer at its ends (a cosine profile)
         assert -0.1 < p.duration - h < 0.5
 

@@ -94,7 +94,9 @@ def table_from_args(args: argparse.Namespace, path: str, joint_names: Any = None
     from kinchain.rosbag import PostureOptions, read_bag
 
     if not args.points and not args.pose:
-        raise KinchainError(f"{path}: a ROS bag needs the measurement topic(s): --points TOPIC (repeatable) or --pose TOPIC")
+        raise KinchainError(
+            f"{path}: a ROS bag needs the measurement topic(s): --points TOPIC (repeatable) or --pose TOPIC"
+        )
     opts = PostureOptions(**{f: getattr(args, a) for a, f in _OPTION_FIELDS.items() if getattr(args, a) is not None})
     table = read_bag(
         path, joints=args.joints or DEFAULT_JOINTS, points=args.points or (), pose=args.pose,
@@ -108,16 +110,18 @@ def report_text(report: Any) -> str:
     kept, dropped = report.postures, report.dropped
     lines = [
         f"bag {report.bag} ({report.storage}): {report.n_joint_messages} joint states on {report.joints_topic}, "
-        + ", ".join(f"{n} samples on {t}" for t, n in zip(report.measurement_topics, report.n_measurement_samples)),
+        + ", ".join(f"{n} samples on {t}"
+                    for t, n in zip(report.measurement_topics, report.n_measurement_samples, strict=True)),
         f"joints: {', '.join(report.joint_names)}",
         f"postures found: {len(kept)}" + (
             f" (held {min(p.duration for p in kept):.2f} to {max(p.duration for p in kept):.2f} s)" if kept else ""),
     ]
     for k, p in enumerate(kept, 1):
-        miss = [t for t, n in zip(report.measurement_topics, p.n_samples) if n < 2]
-        spread = ", ".join(f"{s * 1e3:.3f}" for s, n in zip(p.std, p.n_samples) if n >= 2)
+        miss = [t for t, n in zip(report.measurement_topics, p.n_samples, strict=True) if n < 2]
+        spread = ", ".join(f"{s * 1e3:.3f}" for s, n in zip(p.std, p.n_samples, strict=True) if n >= 2)
         lines.append(
-            f"  {k:3d}: t {p.t_start:9.3f} to {p.t_end:9.3f} s ({p.duration:.2f} s), averaged {p.n_joint_samples} joint "
+            f"  {k:3d}: t {p.t_start:9.3f} to {p.t_end:9.3f} s ({p.duration:.2f} s), "
+            f"averaged {p.n_joint_samples} joint "
             f"and {'/'.join(str(n) for n in p.n_samples)} measurement samples, spread {spread} mm"
             + (f"; not seen: {', '.join(miss)}" if miss else "")
         )

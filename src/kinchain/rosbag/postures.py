@@ -39,7 +39,7 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 
-__all__ = ["PostureOptions", "RunningStats", "StillInterval", "find_still_intervals", "WindowIndex"]
+__all__ = ["PostureOptions", "RunningStats", "StillInterval", "WindowIndex", "find_still_intervals"]
 
 
 @dataclass(frozen=True)

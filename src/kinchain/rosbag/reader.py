@@ -195,7 +195,7 @@ def _bounded_decompression(limit: int) -> Iterator[None]:
     mc_tab = getattr(mc, "DECOMPRESSORS", {})
     swap(mc_tab, "lz4", lambda x, _: _bounded(lz4.frame.LZ4FrameDecompressor, x, limit, "lz4 chunk"))
     swap(mc_tab, "zstd", lambda x, _: _bounded(zstd.ZstdDecompressor, x, limit, "zstd chunk"))
-    r2.zstd = _BoundedZstd(zstd, limit)
+    r2.zstd = _BoundedZstd(zstd, limit)  # type: ignore[assignment]
     try:
         yield
     finally:
@@ -278,7 +278,8 @@ def _open(path: str | os.PathLike[str]) -> Iterator[_Bag]:
         if not os.path.exists(name):
             raise KinchainError(f"{name}: no such file or folder")
         raise KinchainError(
-            f"{name}: not a ROS bag (expected a rosbag2 folder with metadata.yaml, or an .mcap, .db3 or ROS 1 .bag file)"
+            f"{name}: not a ROS bag (expected a rosbag2 folder with metadata.yaml, or an .mcap, .db3 or "
+            "ROS 1 .bag file)"
         )
     with contextlib.ExitStack() as stack:
         p = Path(name)
@@ -384,7 +385,7 @@ class _PoseStats:
         return self.pos.n
 
     def quat_mean(self) -> np.ndarray:
-        w, v = np.linalg.eigh(self.M)
+        _w, v = np.linalg.eigh(self.M)
         q = v[:, -1]
         return q if q[0] >= 0 else -q
 
@@ -522,7 +523,7 @@ def read_bag(
         index = WindowIndex(intervals)
         stats = [[_PoseStats() for _ in intervals] for _ in specs]
         n_meas = []
-        for k, (s, typ) in enumerate(zip(specs, types)):
+        for k, (s, typ) in enumerate(zip(specs, types, strict=True)):
             count = 0
             for t_ns, msg in bag.messages(s.topic):
                 try:
