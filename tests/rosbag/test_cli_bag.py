@@ -95,6 +95,8 @@ def test_calibrate_from_the_bag_equals_calibrate_from_the_csv(simulated, tmp_pat
     (["measurements", "{bag}", "--points", "/mocap/marker1", "--joints", "/mocap/marker1"],
      r"topic /mocap/marker1 \(the joint states\) has messages of type geometry_msgs/PointStamped"),
     (["measurements", "{bag}", "--pose", "/joint_states"], r"expected geometry_msgs/PoseStamped or"),
+    (["calibrate", "ur5", "{bag}", "--points", "/mocap/marker1", "--robot-description", "/rd"],
+     r"--robot-description is read for ROBOT '-' only"),
 ])
 def test_errors_are_one_line_and_exit_2(simulated, capsys, args, match):
     import re

@@ -338,10 +338,12 @@ def test_a_compression_bomb_is_refused(tmp_path, monkeypatch, storage, compressi
     size = sum(p.stat().st_size for p in ([path] if path.is_file() else path.iterdir()))
     assert size < 200_000  # 4 MiB of zeros, compressed
     monkeypatch.setattr(reader, "MAX_DECOMPRESSED_BYTES", 1 << 20)
+    monkeypatch.setattr(reader, "MAX_DECOMPRESSED_FILE_BYTES", 1 << 20)
     with pytest.raises(KinchainError, match="decompresses to more than 1048576 bytes") as exc:
         read_bag(path, points=["/m"])
     assert "\n" not in str(exc.value)
     monkeypatch.setattr(reader, "MAX_DECOMPRESSED_BYTES", 1 << 23)  # 8 MiB: read, then the message bound
+    monkeypatch.setattr(reader, "MAX_DECOMPRESSED_FILE_BYTES", 1 << 23)
     monkeypatch.setattr(reader, "MAX_MESSAGE_BYTES", 1 << 20)
     with pytest.raises(KinchainError, match=r"topic /joint_states: message 1 has 4194\d+ bytes"):
         read_bag(path, points=["/m"])
@@ -358,3 +360,14 @@ def test_the_library_tables_are_restored_after_reading(small_bag):
     with pytest.raises(KinchainError):
         read_bag(path, points=["/missing"])
     assert (dict(r1.decompressors), dict(mc.DECOMPRESSORS), r2.zstd) == before
+
+
+def test_measurements_on_another_clock_say_where_both_lie(tmp_path):
+    s = _session(m=2, K=1, offset=-500.0)  # the tracker's clock 500 s behind the robot's
+    path = _path(tmp_path, "mcap")
+    specs = write_bag(path, s, storage="mcap")
+    with pytest.raises(KinchainError,
+                       match=r"2 marker missing.*measurements from -500\.\d+ to -491\.\d+ s .*--stamps bag"):
+        read_bag(path, points=specs, joint_names=NAMES)
+    # the record times are on one clock
+    assert len(read_bag(path, points=specs, joint_names=NAMES, stamps="bag").rows) == 2

@@ -169,6 +169,7 @@ def run_with_bag(args: argparse.Namespace, run: Callable[[argparse.Namespace], i
 
 @contextlib.contextmanager
 def _bag_inputs(args: argparse.Namespace, bag: str) -> Iterator[tuple[str, str]]:
+    check_description_topic(args)
     with tempfile.TemporaryDirectory(prefix="kinchain-bag-") as tmp:
         robot = args.robot
         if robot == ROBOT_FROM_BAG:
@@ -185,6 +186,11 @@ def _bag_inputs(args: argparse.Namespace, bag: str) -> Iterator[tuple[str, str]]
         path = os.path.join(tmp, f"{name}.csv")
         Path(path).write_text(table.to_csv(), encoding="utf-8")
         yield robot, path
+
+
+def check_description_topic(args: argparse.Namespace) -> None:
+    if args.robot_description and args.robot != ROBOT_FROM_BAG:
+        raise KinchainError(f"--robot-description is read for ROBOT '{ROBOT_FROM_BAG}' only; the robot is {args.robot}")
 
 
 def robot_joint_names(args: argparse.Namespace, robot: str) -> list[str]:

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     check_outputs({"-o": args.output}, [args.bag, args.robot if args.robot != _bag.ROBOT_FROM_BAG else None])
     if args.robot and args.joint_names:
         raise KinchainError("give --robot or --joint-names, not both")
+    _bag.check_description_topic(args)
     if (args.base or args.tip) and not args.robot:
         raise KinchainError("--base/--tip need --robot")
     names: Any = None

@@ -4,8 +4,10 @@
 when a bag is opened, never at ``import kinchain``. A bag is untrusted input: every error of
 the library (a truncated or corrupted file, a message that does not deserialize as its
 declared type) becomes one `KinchainError` naming the bag and topic, and what is decompressed
-is bounded (`MAX_DECOMPRESSED_BYTES` per chunk, message or file), so that a compression bomb
-is refused instead of filling the memory or the disk.
+is bounded (`MAX_DECOMPRESSED_BYTES` per chunk or message in memory; a rosbag2 file compressed
+whole, which rosbags decompresses to a temporary file, `MAX_DECOMPRESSED_FILE_BYTES` and half
+the free space of the temporary folder), so that a compression bomb is refused instead of
+filling the memory or the disk.
 """
 
 from __future__ import annotations
@@ -22,11 +24,13 @@ from typing import Any
 import numpy as np
 
 from kinchain._validation import KinchainError
+from kinchain.lie import coords, so3
 from kinchain.rosbag.postures import PostureOptions, RunningStats, WindowIndex, find_still_intervals
 from kinchain.rosbag.table import BagTable, DroppedPosture, Posture, PostureReport
 
 __all__ = [
     "MAX_DECOMPRESSED_BYTES",
+    "MAX_DECOMPRESSED_FILE_BYTES",
     "MAX_MESSAGE_BYTES",
     "TopicSpec",
     "bag_kind",
@@ -40,6 +44,9 @@ MAX_MESSAGE_BYTES = 64 << 20
 #: Largest output of one decompression (a ROS 1 chunk, an MCAP chunk, a rosbag2 message or a
 #: rosbag2 file compressed whole): recorders write chunks of about 1 MB.
 MAX_DECOMPRESSED_BYTES = 1 << 30
+#: Largest rosbag2 storage file decompressed to disk (``compression_mode: file``), and never
+#: more than half the free space of the temporary folder.
+MAX_DECOMPRESSED_FILE_BYTES = 1 << 36
 
 _MAGIC = {
     b"#ROSBAG V2.0\n": "ros1",
@@ -140,8 +147,10 @@ class _BoundedZstd:
         return _bounded(self._zstd.ZstdDecompressor, data, self._limit, "zstd")
 
     def open(self, fileobj: Any, mode: str = "rb", **kw: Any) -> Any:
+        import shutil
+
         inner = self._zstd.open(fileobj, mode, **kw)
-        limit = self._limit
+        limit = min(MAX_DECOMPRESSED_FILE_BYTES, shutil.disk_usage(tempfile.gettempdir()).free // 2)
 
         class _Reader:
             def __init__(self) -> None:
@@ -371,8 +380,6 @@ class _PoseStats:
         self.pos.add(p)
         if q is None:
             return
-        from kinchain.lie import coords, so3
-
         q = q / np.linalg.norm(q)
         self.M += np.outer(q, q)
         R = coords.matrix_from_quat(q)
@@ -522,6 +529,7 @@ def read_bag(
         # pass 2: each measurement stream -> sums per averaging window
         index = WindowIndex(intervals)
         stats = [[_PoseStats() for _ in intervals] for _ in specs]
+        span = [math.inf, -math.inf]  # of the measurement times (s), for the message below
         n_meas = []
         for k, (s, typ) in enumerate(zip(specs, types, strict=True)):
             count = 0
@@ -538,6 +546,7 @@ def read_bag(
                     count += 1
                     use = ns if (ns is not None and stamps == "header") else t_ns
                     t = (use - bag.start_ns) * 1e-9 + opts.time_offset
+                    span[0], span[1] = min(span[0], t), max(span[1], t)
                     j = index.find(t)
                     if j is not None:
                         stats[k][j].add(p, qt if pose is not None else None)
@@ -545,8 +554,18 @@ def read_bag(
                 frame = f" for frame {s.frame}" if s.frame else ""
                 raise KinchainError(f"{bag.name}: topic {s.topic} has no measurement{frame}")
             n_meas.append(count)
-    return _assemble(bag.name, bag.kind, joints, specs, names_used, n_msgs[0], n_meas, intervals, stats,
-                     pose is not None, opts, skipped)
+    try:
+        return _assemble(bag.name, bag.kind, joints, specs, names_used, n_msgs[0], n_meas, intervals, stats,
+                         pose is not None, opts, skipped)
+    except KinchainError as exc:
+        if "marker missing" not in str(exc) or not intervals:
+            raise
+        # measurement stamps on another clock than the joints'? say where both lie
+        raise KinchainError(
+            f"{exc}; still intervals from {intervals[0].t0:.3f} to {intervals[-1].t1:.3f} s, measurements "
+            f"from {span[0]:.3f} to {span[1]:.3f} s (from the bag's start): --stamps bag or --time-offset "
+            "if the clocks differ"
+        ) from None
 
 
 def _assemble(name: str, kind: str, joints: str, specs: list[TopicSpec], names: list[str], n_msgs: int,
