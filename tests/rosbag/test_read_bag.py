@@ -75,6 +75,7 @@ def test_the_recorded_postures_are_found(two_marker_bag):
         assert abs(p.duration - hold) < 0.15
         assert p.n_joint_samples == pytest.approx((p.window[1] - p.window[0]) * 100, rel=0.05)
     assert rep.postures[2].n_samples[1] == 0
+    assert rep.time_offset == pytest.approx(-s.offset, abs=0.02) and rep.offset_postures == 5
     assert rep.n_joint_messages == len(s.streams()["t"])
 
 
@@ -145,11 +146,15 @@ def test_a_measured_pose_gives_a_pose_table(tmp_path, storage):
     np.testing.assert_allclose(m.rotation, coords.matrix_from_quat(q4), atol=1e-12)
 
 
-def test_a_clock_offset_beyond_the_window_is_dropped_as_moving_and_time_offset_fixes_it(tmp_path):
+def test_a_clock_offset_is_estimated_and_one_beyond_the_window_drops_postures_as_moving(tmp_path):
     s = _session(m=3, K=1, offset=1.5, noise=1e-5)
     path = _path(tmp_path, "mcap")
     specs = write_bag(path, s, storage="mcap")
     t = read_bag(path, points=specs, joint_names=NAMES)
+    assert t.report.time_offset == pytest.approx(-1.5, abs=0.03) and t.report.offset_postures == 3
+    np.testing.assert_allclose(t.rows[:, 3:6], s.points[:, 0], atol=1e-5)
+    t = read_bag(path, points=specs, joint_names=NAMES, options=PostureOptions(time_offset=0.0))
+    assert t.report.offset_postures is None
     # the markers of postures 2 and 3 come from the moves (1.5 s later on the robot's clock); the
     # first one's from the start of the bag, where the robot already stood
     assert t.report.dropped_counts()["moving"] == 2 and len(t.rows) == 1

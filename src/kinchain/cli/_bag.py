@@ -33,6 +33,10 @@ def _nonneg_float(text: str) -> float:
     return x
 
 
+def _offset(text: str) -> float | str:
+    return "auto" if text.strip() == "auto" else _finite(text)
+
+
 def _finite(text: str) -> float:
     import math
 
@@ -69,8 +73,9 @@ def add_bag_options(p: argparse.ArgumentParser, *, sigma_default: str = "none") 
                    help="time after the robot stops before averaging (s, default 0.5)")
     g.add_argument("--max-offset", type=_nonneg_float, metavar="S",
                    help="largest clock offset between joint and measurement streams tolerated (s, default 0.1)")
-    g.add_argument("--time-offset", type=_finite, metavar="S",
-                   help="known offset added to the measurement stamps (s, default 0)")
+    g.add_argument("--time-offset", type=_offset, metavar="S|auto",
+                   help="offset added to the measurement stamps to bring them to the joints' clock (s); default "
+                   "auto: estimated from where the first measured point and the joints stand still")
     g.add_argument("--max-std", type=positive_float, metavar="M",
                    help="a posture whose measurement spread exceeds this is dropped as moving (m, default 0.005)")
     g.add_argument("--row-sigma", choices=("std", "none"),
@@ -97,7 +102,8 @@ def table_from_args(args: argparse.Namespace, path: str, joint_names: Any = None
         raise KinchainError(
             f"{path}: a ROS bag needs the measurement topic(s): --points TOPIC (repeatable) or --pose TOPIC"
         )
-    opts = PostureOptions(**{f: getattr(args, a) for a, f in _OPTION_FIELDS.items() if getattr(args, a) is not None})
+    given = {f: getattr(args, a) for a, f in _OPTION_FIELDS.items() if getattr(args, a) not in (None, "auto")}
+    opts = PostureOptions(**given)
     table = read_bag(
         path, joints=args.joints or DEFAULT_JOINTS, points=args.points or (), pose=args.pose,
         joint_names=joint_names, options=opts, stamps=args.stamps or "header",
@@ -113,6 +119,10 @@ def report_text(report: Any) -> str:
         + ", ".join(f"{n} samples on {t}"
                     for t, n in zip(report.measurement_topics, report.n_measurement_samples, strict=True)),
         f"joints: {', '.join(report.joint_names)}",
+        f"clock offset: {report.time_offset:+.4f} s added to the measurement stamps ("
+        + ("given" if report.offset_postures is None else
+           f"estimated from {report.offset_postures} postures" if report.offset_postures else
+           "no posture seen in both streams to estimate it from: 0") + ")",
         f"postures found: {len(kept)}" + (
             f" (held {min(p.duration for p in kept):.2f} to {max(p.duration for p in kept):.2f} s)" if kept else ""),
     ]

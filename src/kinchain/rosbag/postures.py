@@ -39,7 +39,20 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 
-__all__ = ["PostureOptions", "RunningStats", "StillInterval", "WindowIndex", "find_still_intervals"]
+__all__ = [
+    "MARKER_VELOCITY_SPAN",
+    "PostureOptions",
+    "RunningStats",
+    "StillInterval",
+    "WindowIndex",
+    "estimate_offset",
+    "find_still_intervals",
+    "marker_options",
+]
+
+#: Time base of a measured point's velocity (s): long enough that 1 mm of marker noise stays
+#: well below the still threshold (√2 σ / span = 6 mm/s).
+MARKER_VELOCITY_SPAN = 0.25
 
 
 @dataclass(frozen=True)
@@ -57,8 +70,9 @@ class PostureOptions:
     max_offset : float
         Largest clock offset between the joint and measurement streams tolerated (s); trims
         both ends of the averaging window.
-    time_offset : float
-        Known offset added to the measurement stamps to bring them to the joint clock (s).
+    time_offset : float or None
+        Offset added to the measurement stamps to bring them to the joint clock (s); None (the
+        default): estimated from the bag (`estimate_offset`), 0 where it cannot be.
     max_std : float
         A measurement spread (RMS of the per-component standard deviations, m) above this marks
         the posture as moving.
@@ -74,7 +88,7 @@ class PostureOptions:
     min_duration: float = 1.0
     settle: float = 0.5
     max_offset: float = 0.1
-    time_offset: float = 0.0
+    time_offset: float | None = None
     max_std: float = 0.005
     sigma_floor: float = 1e-6
     velocity_span: float = 0.05
@@ -84,6 +98,8 @@ class PostureOptions:
         for name in ("still_velocity", "min_duration", "settle", "max_offset", "max_std", "sigma_floor",
                      "velocity_span", "max_gap", "time_offset"):
             v = getattr(self, name)
+            if name == "time_offset" and v is None:
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise KinchainError(f"PostureOptions.{name} expects a finite number, got {v!r}")
         for name in ("still_velocity", "max_std", "sigma_floor", "velocity_span", "max_gap"):
@@ -250,3 +266,41 @@ class WindowIndex:
         if k >= 0 and t <= self._w1[k]:
             return k
         return None
+
+
+def marker_options(opts: PostureOptions) -> PostureOptions:
+    """The options that find where a measured point stands still (m/s, the same threshold
+    number as the joints', over `MARKER_VELOCITY_SPAN`)."""
+    return PostureOptions(still_velocity=opts.still_velocity, min_duration=0.0, settle=0.0, max_offset=0.0,
+                          velocity_span=MARKER_VELOCITY_SPAN, max_gap=opts.max_gap, time_offset=0.0)
+
+
+def estimate_offset(joint: Sequence[StillInterval], marker: Sequence[StillInterval],
+                    opts: PostureOptions) -> tuple[float, int] | None:
+    """The clock offset of the measurement stream, to add to its stamps (s), and how many
+    postures gave it; None where no posture is seen in both streams.
+
+    Each still interval of the joints (at least `min_duration` long) is paired with the still
+    interval of the measured point whose midpoint is nearest to its own, closer than half the
+    way to the neighbouring postures' (so that the pairing is unambiguous: offsets up to half
+    the time between postures); the offset is the median of the midpoint differences. Midpoints, because a
+    still interval is seen late at both ends by about half the velocity's time base (a move's
+    end and the next one's start alike); that half of each stream's time base is taken off.
+    """
+    mids = sorted((iv.t0 + iv.t1) / 2 for iv in marker if iv.duration >= 0.5 * opts.min_duration)
+    lag = 0.5 * (MARKER_VELOCITY_SPAN - opts.velocity_span)
+    diffs = []
+    jmids = [(iv.t0 + iv.t1) / 2 for iv in joint if iv.duration >= max(opts.min_duration, 1e-9)]
+    for i, mid in enumerate(jmids):
+        bound = 0.5 * min(mid - jmids[i - 1] if i > 0 else math.inf,
+                          jmids[i + 1] - mid if i + 1 < len(jmids) else math.inf)
+        k = bisect.bisect_left(mids, mid)
+        near = mids[max(k - 1, 0):k + 1]
+        if not near:
+            continue
+        best = min(near, key=lambda m: abs(m - mid))
+        if abs(best - mid) < bound:
+            diffs.append(best - lag - mid)
+    if not diffs:
+        return None
+    return -float(np.median(diffs)), len(diffs)

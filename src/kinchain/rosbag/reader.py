@@ -13,6 +13,7 @@ filling the memory or the disk.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import tempfile
@@ -25,7 +26,14 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.lie import coords, so3
-from kinchain.rosbag.postures import PostureOptions, RunningStats, WindowIndex, find_still_intervals
+from kinchain.rosbag.postures import (
+    PostureOptions,
+    RunningStats,
+    WindowIndex,
+    estimate_offset,
+    find_still_intervals,
+    marker_options,
+)
 from kinchain.rosbag.table import BagTable, DroppedPosture, Posture, PostureReport
 
 __all__ = [
@@ -526,6 +534,29 @@ def read_bag(
                 )
             raise KinchainError(f"{bag.name}: topic {joints}: no joint state with names and positions")
         names_used = names_box[0]
+
+        def measured(s: TopicSpec, typ: str, counts: dict[str, int]) -> Iterator[tuple[float, Any, Any]]:
+            """(time on the bag's clock less its start (s), position, quaternion or None)."""
+            for t_ns, msg in bag.messages(s.topic):
+                try:
+                    found = _samples(msg, typ, s.frame, counts)
+                except AttributeError:
+                    raise KinchainError(f"{bag.name}: topic {s.topic}: a message is not a {typ}") from None
+                for ns, p, qt in found:
+                    if not (np.all(np.isfinite(p)) and (qt is None or (np.all(np.isfinite(qt)) and
+                                                                        np.linalg.norm(qt) > 0.5))):
+                        counts["measurement_non_finite"] = counts.get("measurement_non_finite", 0) + 1
+                        continue
+                    use = ns if (ns is not None and stamps == "header") else t_ns
+                    yield (use - bag.start_ns) * 1e-9, p, qt
+
+        # the clock offset: where the first measured point stands still, against the joints
+        offset, n_offset = opts.time_offset, None
+        if offset is None:
+            still = find_still_intervals(((t, p) for t, p, _ in measured(specs[0], types[0], {})),
+                                         marker_options(opts))
+            got = estimate_offset(intervals, still, opts)
+            offset, n_offset = (0.0, 0) if got is None else got
         # pass 2: each measurement stream -> sums per averaging window
         index = WindowIndex(intervals)
         stats = [[_PoseStats() for _ in intervals] for _ in specs]
@@ -533,30 +564,22 @@ def read_bag(
         n_meas = []
         for k, (s, typ) in enumerate(zip(specs, types, strict=True)):
             count = 0
-            for t_ns, msg in bag.messages(s.topic):
-                try:
-                    found = _samples(msg, typ, s.frame, skipped)
-                except AttributeError:
-                    raise KinchainError(f"{bag.name}: topic {s.topic}: a message is not a {typ}") from None
-                for ns, p, qt in found:
-                    if not (np.all(np.isfinite(p)) and (qt is None or (np.all(np.isfinite(qt)) and
-                                                                        np.linalg.norm(qt) > 0.5))):
-                        skipped["measurement_non_finite"] = skipped.get("measurement_non_finite", 0) + 1
-                        continue
-                    count += 1
-                    use = ns if (ns is not None and stamps == "header") else t_ns
-                    t = (use - bag.start_ns) * 1e-9 + opts.time_offset
-                    span[0], span[1] = min(span[0], t), max(span[1], t)
-                    j = index.find(t)
-                    if j is not None:
-                        stats[k][j].add(p, qt if pose is not None else None)
+            for t, p, qt in measured(s, typ, skipped):
+                count += 1
+                t += offset
+                span[0], span[1] = min(span[0], t), max(span[1], t)
+                j = index.find(t)
+                if j is not None:
+                    stats[k][j].add(p, qt if pose is not None else None)
             if count == 0:
                 frame = f" for frame {s.frame}" if s.frame else ""
                 raise KinchainError(f"{bag.name}: topic {s.topic} has no measurement{frame}")
             n_meas.append(count)
     try:
-        return _assemble(bag.name, bag.kind, joints, specs, names_used, n_msgs[0], n_meas, intervals, stats,
-                         pose is not None, opts, skipped)
+        table = _assemble(bag.name, bag.kind, joints, specs, names_used, n_msgs[0], n_meas, intervals, stats,
+                          pose is not None, opts, skipped)
+        report = dataclasses.replace(table.report, time_offset=offset, offset_postures=n_offset)
+        return dataclasses.replace(table, report=report)
     except KinchainError as exc:
         if "marker missing" not in str(exc) or not intervals:
             raise

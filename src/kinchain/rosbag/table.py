@@ -53,7 +53,9 @@ class PostureReport:
 
     ``skipped`` counts samples not used, by reason (``joints_incomplete``: a joint state that
     did not name every joint, ``non_finite``, ``out_of_order``, ``measurement_non_finite``,
-    ``frame_not_named``: transforms of other child frames are not counted)."""
+    ``frame_not_named``: transforms of other child frames are not counted). ``time_offset``:
+    what was added to the measurement stamps (s); ``offset_postures``: how many postures
+    estimated it (None: given, not estimated; 0: it could not be, 0 used)."""
 
     bag: str
     storage: str
@@ -66,6 +68,8 @@ class PostureReport:
     dropped: tuple[DroppedPosture, ...]
     skipped: dict[str, int] = field(default_factory=dict)
     options: Any = None
+    time_offset: float = 0.0
+    offset_postures: int | None = None
 
     def dropped_counts(self) -> dict[str, int]:
         """Number of dropped intervals per reason."""
