@@ -220,6 +220,8 @@ def small_bag(tmp_path_factory):
     ({"points": ["/tf:marker1"], "options": PostureOptions(min_duration=60)}, r"no usable posture .*2 too short"),
     ({"points": ["/tf:marker1"], "pose": "/tf:marker1"}, "not both"),
     ({"points": ["/tf:marker1", "/tf:marker1"]}, "given twice"),
+    ({"points": "/tf:marker1", "joint_names": "shoulder"}, "expects a sequence of names"),
+    ({"points": ["/tf:"]}, "expected a topic TOPIC or TOPIC:FRAME"),
 ])
 def test_errors_are_one_line_naming_the_bag_and_topic(small_bag, kwargs, match):
     path, _ = small_bag

@@ -17,6 +17,8 @@ The rules (docs/rosbag.md, "How postures are found"):
   it (the velocity sees it up to one span late), and a measurement whose clock is off by up to
   `max_offset` from the joints' still comes from the still robot (every measurement sample
   stamped in the window is used: the nearest one to each joint sample and its neighbours);
+* the clock offset of the measurements, unless given, is estimated first from where the
+  measured point stands still (`estimate_offset`);
 * the σ of a row is the standard deviation of the measurement samples in the window (per
   position component, the root mean square of the three; `sigma_floor` at least); a posture
   whose measurement spread exceeds `max_std` is dropped as moving, one with fewer than two

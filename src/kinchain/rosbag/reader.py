@@ -462,6 +462,8 @@ def read_bag(
         raise KinchainError(f"`options` expects a PostureOptions, got {type(opts).__name__}")
     if stamps not in ("header", "bag"):
         raise KinchainError(f"`stamps` expects 'header' or 'bag', got {stamps!r}")
+    if isinstance(points, (str, TopicSpec)):
+        points = [points]  # one topic
     specs = [TopicSpec.parse(s) for s in points]
     if pose is not None:
         if specs:
@@ -472,6 +474,8 @@ def read_bag(
     if len({str(s) for s in specs}) != len(specs):
         raise KinchainError(f"a measurement topic is given twice: {', '.join(map(str, specs))}")
     if joint_names is not None:
+        if isinstance(joint_names, str):
+            raise KinchainError(f"`joint_names` expects a sequence of names, got the string {joint_names!r}")
         joint_names = [str(j) for j in joint_names]
         if not joint_names or len(set(joint_names)) != len(joint_names):
             raise KinchainError(f"`joint_names` expects distinct names, got {joint_names}")
