@@ -249,14 +249,15 @@ def test_truncated_bags_give_one_line(tmp_path, storage, frac):
 
 
 @pytest.mark.parametrize("storage", STORAGES)
-def test_corrupted_bytes_give_one_line(tmp_path, storage):
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_corrupted_bytes_give_one_line(tmp_path, storage, seed):
     s = _session(m=2, K=1)
     path = _path(tmp_path, storage)
     specs = write_bag(path, s, storage=storage)
     f = path if storage == "ros1" else next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
     data = bytearray(f.read_bytes())
-    rng = np.random.default_rng(0)
-    for i in rng.integers(64, len(data), 400):
+    rng = np.random.default_rng(seed)
+    for i in rng.integers(64, len(data), [400, 40, 4, 4000][seed]):
         data[i] = rng.integers(0, 256)
     f.write_bytes(bytes(data))
     try:
