@@ -13,7 +13,7 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.calibration.solver import DEFAULT_SIGMA_POS
-from kinchain.cli import _deploy
+from kinchain.cli import _bag, _deploy
 from kinchain.cli._common import (
     NOT_CONVERGED,
     add_robot_argument,
@@ -38,8 +38,10 @@ def register(sub: Any) -> None:
         "before/after on the fitting and held-out poses).",
     )
     add_robot_argument(p)
-    p.add_argument("measurements", help="measurement table (CSV, semicolon, tab or space separated)")
+    p.add_argument("measurements", help="measurement table (CSV, semicolon, tab or space separated), or a ROS bag "
+                   f"(docs/rosbag.md; ROBOT '{_bag.ROBOT_FROM_BAG}': the URDF the bag carries)")
     add_measurement_options(p)
+    _bag.add_bag_options(p)
     p.add_argument(
         "--level",
         choices=("registration", "offsets", "full", "auto"),
@@ -195,7 +197,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     _deploy.add_patch_option(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=lambda args: _bag.run_with_bag(args, run))  # a bag: its table, then run
 
 
 def split_holdout(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -372,7 +374,7 @@ def run(args: argparse.Namespace) -> int:
     sr = None if sr is None else sr * res.noise_scale
     text = text_report(
         res,
-        source=args.measurements,
+        source=_bag.source_name(args),
         n_fit=data_rows(fit),
         n_holdout=0 if holdout is None else data_rows(holdout),
         sigma=(sp, sr),
@@ -396,7 +398,7 @@ def run(args: argparse.Namespace) -> int:
         # tool, which kinchain reads back (load_description; as_model=True for the model).
         kind = "a modified DH table" + ("" if res.model.is_plain_dh else " with Hayati's beta column")
         header = [
-            f"# calibrated by `kinchain calibrate` from {args.measurements}: {kind}",
+            f"# calibrated by `kinchain calibrate` from {_bag.source_name(args)}: {kind}",
             f"# level {res.level}; converged: {res.converged} ({res.reason})",
         ]
         header += [
@@ -426,7 +428,7 @@ def run(args: argparse.Namespace) -> int:
         payload = dumps_json(
             report_dict(
                 res,
-                source=args.measurements,
+                source=_bag.source_name(args),
                 output=args.output,
                 n_holdout=0 if holdout is None else data_rows(holdout),
             ),
