@@ -208,3 +208,26 @@ def test_cli_compensate_pairs_a_calibrated_table_with_its_urdf(tmp_path, capsys)
     T = as_model(kinchain.load_description(cal, as_model=True)).fk(rows[:, : nominal.dof])
     np.testing.assert_allclose(T, nominal.fk(q), atol=1e-8)
     assert main(["compensate", str(cal), str(cmds), "--nominal-tip", "ee_link"]) == 2
+
+
+@pytest.mark.parametrize("name", ["ur5", "puma560"])
+def test_compensate_keeps_the_branch_of_each_command(name):
+    """Where the calibrated arm has a closed form, the corrected command is the command's own
+    branch (kinchain.kinematics.ik_closed.ik_branch), also next to the wrist singularity,
+    where a seeded solve may flip the wrist."""
+    from kinchain.kinematics.ik_closed import closed_form, ik_branch
+
+    true, _ = perturb(name, length_dev=5e-4, angle_dev=1e-3, offset_dev=1e-3, seed=11)
+    cal = true.to_chain()
+    assert closed_form(cal).kind is not None  # calibrated: near the class, refined on the true chain
+    q = _commands(name, 30, seed=13)
+    q[:10, 4] = np.linspace(-0.02, 0.02, 10)  # the wrist almost straight: the flip is one step away
+    out = compensate(true, name, q)
+    ref = ik_branch(cal, kinchain.load(name).fk(q), q)
+    # (next to the singularity the branch's refinement can miss 1e-10: the seeded solve serves)
+    assert out.success.all() and ref.success.mean() > 0.9
+    np.testing.assert_allclose(out.q[ref.success], ref.q[ref.success], atol=1e-9)
+    # no correction flips the wrist (the sign of joint 5 is the wrist's branch); next to the
+    # singularity joints 4 and 6 trade a lot for a millimetre, away from it every step is small
+    assert np.all(np.sign(out.q[:10, 4]) == np.sign(q[:10, 4]))
+    assert np.abs(out.q[10:] - q[10:]).max() < 0.05

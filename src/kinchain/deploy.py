@@ -192,6 +192,8 @@ def compensate(
             )
     res = solve_ik(cal, tgt, q0, tol_position=tol_position, tol_rotation=tol_rotation, seeds=seeds,
                    **ik_options)
+    if q_c is not None and tgt.shape[-2:] == (4, 4):
+        res = _keep_branch(cal, tgt, q_c, res)
     q_out = res.q
     table = deflecting_table(calibrated)
     if table is not None:
@@ -206,6 +208,28 @@ def compensate(
         rotation_error=res.rotation_error,
         ik=res,
     )
+
+
+def _keep_branch(cal: Chain, tgt: FloatArray, q_c: FloatArray, res: Any) -> Any:
+    """Where the calibrated chain has a closed form (`kinchain.kinematics.ik_closed`), each
+    corrected command on the command's own branch (the same shoulder, elbow and wrist roots,
+    the 2π copy nearest it): a correction never flips the arm, even where the seeded solve
+    would have reached another branch. Rows the branch cannot reach keep the seeded solve."""
+    from dataclasses import replace
+
+    from kinchain.kinematics.ik_closed import closed_form, ik_branch
+
+    if closed_form(cal).kind is None:
+        return res
+    rb = ik_branch(cal, tgt, q_c)
+    keep = np.asarray(rb.success)
+
+    def pick(a: Any, b: Any) -> Any:
+        return np.where(keep.reshape(keep.shape + (1,) * (np.ndim(a) - keep.ndim)), a, b)
+
+    return replace(res, q=pick(rb.q, res.q), success=res.success | keep,
+                   position_error=pick(rb.position_error, res.position_error),
+                   rotation_error=pick(rb.rotation_error, res.rotation_error))
 
 
 #: Calibrated and nominal tool positions farther apart than this (m) are not a calibration of
