@@ -156,3 +156,31 @@ def test_every_documented_command_is_one_kinchain_accepts() -> None:
             if exc.code not in (0, None):
                 bad.append(f"{source}: kinchain {' '.join(argv)}")
     assert not bad, "documented commands kinchain refuses:\n" + "\n".join(bad)
+
+
+_FILE = re.compile(r"\.(csv|txt|toml|ya?ml|json|urdf|xml|xacro|db3|mcap|bag|png|svg|pdf|html)$|/$")
+_OUTPUT_FLAGS = {"-o", "--out", "--json", "--plot", "--report", "--html", "--true-model", "--extrinsics", "--map-out"}
+
+
+@pytest.mark.parametrize("doc", [README.name, *sorted(p.name for p in DOCS.glob("*.md"))])
+def test_documented_commands_run_as_written(doc: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """The commands of each page run in order in a fresh folder, as a reader would type them:
+    each one whose input files exist there (built-in robots, files that earlier commands of the
+    page wrote) must succeed. Skipped: `view` (a server), commands with a shell variable, and
+    commands that name the reader's own files (a URDF of theirs, their measurements)."""
+    monkeypatch.chdir(tmp_path)
+    ran = 0
+    for source, argv in _documented_argvs():
+        if source != doc or argv[0] == "view" or "PLACEHOLDER" in argv:
+            continue
+        outputs = {argv[i + 1] for i, a in enumerate(argv[:-1]) if a in _OUTPUT_FLAGS}
+        inputs = [a for a in argv[1:] if not a.startswith("-") and _FILE.search(a) and a not in outputs]
+        if not all(Path(f).exists() for f in inputs):
+            continue
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code == 0, f"{doc}: `kinchain {' '.join(argv)}` exited {code}: {err.strip()[:300]}"
+        ran += 1
+    if doc == README.name:
+        assert ran >= 15  # the README's own walk-through runs, not only its first lines
