@@ -338,7 +338,8 @@ def test_real_tiago_session(urdf, tmp_path, capsys):
     cal, out = tmp_path / "cal.toml", tmp_path / "patched.urdf"
     common = ["--tip", TIP, "--columns", "x=x1,y=y1,z=z1", "--level", "full", "--holdout", "0",
               "--sigma-pos", "1e-3", "-q"]
-    assert main(["calibrate", urdf, str(train), *common, "-o", str(cal)]) == 0
+    rep = tmp_path / "rep.json"
+    assert main(["calibrate", urdf, str(train), *common, "-o", str(cal), "--json", str(rep)]) == 0
     capsys.readouterr()
     assert main(["patch-urdf", urdf, str(cal), "--tip", TIP, "-o", str(out), "--measurement-frame", "mocap",
                  "--marker-link", "marker1"]) == 0
@@ -358,6 +359,32 @@ def test_real_tiago_session(urdf, tmp_path, capsys):
     # the 0.3-0.7 m of the folded-in registration
     assert moves["arm_1_link"] < 0.002
     assert max(moves.values()) < 0.06
+    # ... and never by more than the parameter changes imply: to first order, the child link of
+    # moving joint k moves by |Δa| + |Δd| of rows 1..k plus (|Δα| + |Δβ| + |Δθ|) times the lever
+    # arm, the largest distance of the link from the frames the row's axes pass through
+    change = {p["name"]: abs(p["change"] or 0.0) for p in json.loads(rep.read_text())["parameters"]}
+    chain = _load(urdf)
+    model = pin.buildModelFromXML(original)
+    at = _pin_frames(original, qs)
+
+    def child_of(jn):
+        jid = model.getJointId(jn)
+        return next(f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint == jid)
+
+    # frame 0: joint 1's own frame (its axis passes through it), then each joint's child link
+    joint1 = model.frames[model.frames[model.getFrameId(child_of(chain.joint_names[0]))].parentFrame].name
+    links = [joint1] + [child_of(jn) for jn in chain.joint_names]
+    tight = []
+    for k in range(1, chain.dof + 1):
+        pk = at[links[k]][:, :3, 3]
+        bound = 0.0
+        for i in range(1, k + 1):
+            lever = max(np.linalg.norm(pk - at[links[j]][:, :3, 3], axis=1).max() for j in (i - 1, i))
+            bound += change.get(f"a{i}", 0.0) + change.get(f"d{i}", 0.0) + lever * sum(
+                change.get(f"{c}{i}", 0.0) for c in ("alpha", "beta", "theta"))
+        assert moves[links[k]] <= 1.05 * bound + 1e-6, (links[k], moves[links[k]], bound)
+        tight.append(moves[links[k]] / max(bound, 1e-12))
+    assert max(tight) > 0.2  # the bound is one the moves come near, not a vacuous one
     chain = _load(urdf)
     frames = _pin_frames(text, qs)
     for k, qp in enumerate(qs):
