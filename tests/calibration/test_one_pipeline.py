@@ -283,6 +283,13 @@ def test_sigma_pos_serves_every_marker_and_every_row_type():
     np.testing.assert_allclose(obs.fixed.sigma, [7e-3])  # no σ of its own: the default
 
 
+def test_a_pose_table_with_an_export_s_own_columns_stays_a_pose_table():
+    m = read_table(_write(f"{J},x,y,z,group,distance,plane\n{Z},1,2,3,left,far,A\n"), n_joints=6)
+    assert isinstance(m, Measurements) and m.unused_columns == ("group", "distance", "plane")
+    with pytest.raises(MeasurementError, match="only an observation table"):
+        read_table(_write(f"{J},x,y,z,g\n{Z},1,2,3,left\n"), n_joints=6, columns="group=g")
+
+
 def test_a_single_marker_named_x1_is_a_pose_table_and_mapping_x_picks_marker_1(tables):
     nominal, _ = truth()
     m = read_table(_write(f"{J},x1,y1,z1\n{Z},1,2,3\n"), n_joints=6)

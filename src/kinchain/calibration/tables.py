@@ -14,9 +14,9 @@ column's unit, a missing joint column or a bad field reads the same in every tab
   ``cmd_x …``) in `length_unit`; ``sigma_rot`` in `angle_unit`; a column's own ``:UNIT`` wins;
 - text columns (``pose_id``, ``type``, ``pair``, ``plane``, ``group``) are read as they are.
 
-Which table it is comes from its columns: a ``type``, ``pair``, ``distance``, ``plane`` or
-``group`` column, or markers beyond the first, make an observation table (`Observations`);
-otherwise it is a pose table (`Measurements`). A quantity that only one kind can use (an
+Which table it is comes from its columns: a ``type`` column, or markers beyond the first
+and no single tool point ``x, y, z``, make an observation table (`Observations`); otherwise
+it is a pose table (`Measurements`), whose other columns are listed unused. A quantity that only one kind can use (an
 orientation, ``pose_id``, measured torques on an observation table) is refused with the reason,
 never dropped. Every bad row is reported with its line; nothing is skipped silently.
 """
@@ -243,13 +243,12 @@ def read_observations(path: str | os.PathLike[str], robot: Any = None, **options
 
 
 def is_observation_table(header: Sequence[str], mapping: Mapping[str, Any]) -> bool:
-    """Whether a table with this header (and column map) is an observation table: a column
-    only observations have (``type``, ``pair``, ``distance``, ``plane``, ``group``), or a
-    marker beyond the first."""
+    """Whether a table with this header (and column map) is an observation table: a ``type``
+    column, or markers beyond the first and no single tool point ``x, y, z``."""
     names = [*mapping, *(h for h in header if h not in {c for c, _ in mapping.values()})]
-    if any(r in OBSERVATION_ROLES for r in names):
+    if "type" in names:
         return True
-    return any(int(m.group(2)) >= 2 for r in names if (m := _MARKER.match(r)))
+    return "x" not in names and any(int(m.group(2)) >= 2 for r in names if (m := _MARKER.match(r)))
 
 
 def _as_poses(data: Measurements | Observations, source: str) -> Measurements:
@@ -372,14 +371,20 @@ def _parse(
         idx = joint_columns(free_header, jnames, where)
         for j, c in zip(jnames, idx, strict=True):
             used.setdefault(j, (c, None))
-    # A single tool point (x, y, z, in the file or mapped) makes a pose table, whose markers
-    # beyond it are not read (listed unused): `--columns x=x1,...` picks marker 1 of a marker table.
-    single = ("x" in used or "x" in header) and not any(r in header or r in mapping for r in OBSERVATION_ROLES)
+    # ---- which kind of table: a `type` column, or several markers without a single tool point
+    # (x, y, z, in the file or mapped), make an observation table; its own columns (pair,
+    # distance, plane, group) elsewhere are not read (listed unused), and a pose table reads
+    # no marker beyond the first (`--columns x=x1,...` picks marker 1 of a marker table)
+    named = [*mapping, *(h for i, h in enumerate(header) if i not in mapped_cols)]
+    single = "x" in named
+    observation = "type" in named or (not single and any(
+        int(m.group(2)) >= 2 for r in named if (m := _MARKER.match(r))))
     for i, h in enumerate(header):
-        if _is_quantity(h) and h not in used and i not in mapped_cols:
-            if single and (_MARKER.match(h) or _MARKER_SIGMA.match(h)):
-                continue
-            used[h] = (i, None)
+        if h in used or i in mapped_cols or not _is_quantity(h):
+            continue
+        if not observation and (h in OBSERVATION_ROLES or (single and (_MARKER.match(h) or _MARKER_SIGMA.match(h)))):
+            continue
+        used[h] = (i, None)
     tau_cols = [f"tau_{j}" for j in jnames]
     have_tau = [c for c in tau_cols if c in header]
     if have_tau and len(have_tau) != len(tau_cols):
@@ -388,10 +393,6 @@ def _parse(
     for tc in have_tau:
         used[tc] = (header.index(tc), None)
 
-    # ---- which kind of table
-    observation = any(r in used for r in OBSERVATION_ROLES) or any(
-        int(m.group(2)) >= 2 for r in used if (m := _MARKER.match(r))
-    )
     if observation:
         pose_only = [header[used[r][0]] for r in (*POSE_ONLY_ROLES, *tau_cols) if r in used]
         if pose_only:
@@ -406,6 +407,11 @@ def _parse(
             if ax in used:
                 used[f"{ax}1"] = used.pop(ax)
     else:
+        obs_only = [r for r in OBSERVATION_ROLES if r in mapping]
+        if obs_only:
+            raise MeasurementError(
+                f"{where}: `columns` maps {obs_only}, which only an observation table (with a `type` column) reads"
+            )
         # a pose table may name its one point x1, y1, z1
         for ax in ("x", "y", "z", "sigma_pos"):
             if f"{ax}1" in used and ax not in used:
