@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 #: The manifest of a dataset directory.
-MANIFEST = "manifest.json"
+MANIFEST = "_manifest.json"  # "_": pyarrow's dataset readers skip it
 FORMAT = "kinchain-sample-dataset/1"
 POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 
