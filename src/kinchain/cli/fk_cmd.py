@@ -17,12 +17,14 @@ import re
 import sys
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import IO, Any, TextIO
 
 import numpy as np
 
 from kinchain._atomic import atomic_output
+from kinchain._columnar import is_columnar
 from kinchain._table import (
     cell,
     detect_separator,
@@ -70,7 +72,9 @@ def register(sub: Any) -> None:
     add_robot_argument(p)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--q", nargs="+", metavar="Q", help="joint values, one per joint coordinate")
-    src.add_argument("--q-file", metavar="CSV", help="file with one configuration per row ('-' for stdin)")
+    src.add_argument("--q-file", metavar="FILE",
+                     help="file with one configuration per row ('-' for stdin): CSV, or Parquet/Arrow "
+                     "(.parquet, .arrow, .feather) or a directory of Parquet files, with joint columns by name")
     p.add_argument("--degrees", action="store_true", help="revolute joint values (and printed angles) in degrees")
     p.add_argument("--angle-unit", choices=("rad", "deg"), default="rad",
                    help="unit of revolute joint values in --q-file (deg: as --degrees)")
@@ -82,7 +86,8 @@ def register(sub: Any) -> None:
                    help="Euler sequence to print (default ZYX intrinsic; lower case = extrinsic)")
     p.add_argument("--frame", help="report this named frame instead of the end-effector")
     p.add_argument("--json", action="store_true", help="print one JSON object (single configuration)")
-    p.add_argument("--out", metavar="CSV", help="output file for --q-file (default: stdout)")
+    p.add_argument("--out", metavar="FILE",
+                   help="output file for --q-file (default: stdout): CSV, or Parquet/Arrow by its extension")
     p.add_argument("--out-format", choices=tuple(OUT_COLUMNS), default="pose",
                    help="columns of --out: pose = x,y,z,qw,qx,qy,qz; matrix = r11..r33,x,y,z")
     p.add_argument("--no-progress", action="store_true", help="no progress display on a terminal")
@@ -118,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     if args.q is not None:
         return _single(args, chain, fk)
     if args.json:
-        raise KinchainError("--json is for a single configuration (--q); --q-file writes CSV")
+        raise KinchainError("--json is for a single configuration (--q); --q-file writes a table")
     return _batch(args, chain, fk)
 
 
@@ -300,6 +305,49 @@ def _slow_rows(
     return out
 
 
+def columnar_chunks(path: str, chain: Chain) -> Iterator[tuple[None, np.ndarray, np.ndarray]]:
+    """`_chunks` of a Parquet/Arrow file or dataset directory: the joint columns by name (the
+    robot's joint names or q1..qn, as a CSV header), one row group at a time; the "line" of a
+    row is its row number (from 1)."""
+    from kinchain._columnar import iter_columns, read_header
+
+    header = read_header(path)
+    idx = joint_columns(header, list(chain.coordinate_names), f"{path} (columns)")
+    for row0, q in iter_columns(path, [header[i] for i in idx]):
+        yield None, q, np.arange(row0 + 1, row0 + 1 + q.shape[0])
+
+
+@contextmanager
+def table_sink(out: str | None, names: list[str], format_rows: Callable[[np.ndarray], str],
+               types: list[str] | None = None) -> Iterator[Callable[[np.ndarray], None]]:
+    """A function that appends rows (k, len(names)) to the output `out`: a Parquet/Arrow file
+    (by its extension; `types` per column, default float64), a CSV file (the header `names`,
+    the rows as `format_rows` writes them) or stdout (None or '-', after the input is read);
+    each written completely or not at all."""
+    if out and out != "-" and is_columnar(out):
+        from kinchain._columnar import ColumnarWriter
+
+        with ColumnarWriter(out, names, types) as w:
+            yield w.write
+        return
+    if out and out != "-":
+        with atomic_output(out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+            yield _text_writer(fh, names, format_rows)
+        return
+    with stdout_when_done() as buf:
+        yield _text_writer(buf, names, format_rows)
+
+
+def _text_writer(fh: IO[str], names: list[str], format_rows: Callable[[np.ndarray], str]
+                 ) -> Callable[[np.ndarray], None]:
+    fh.write(",".join(names) + "\n")
+
+    def write(data: np.ndarray) -> None:
+        fh.write(format_rows(data))
+
+    return write
+
+
 class _Progress:
     """A one-line progress display on a terminal (stderr), at most ~4 updates a second."""
 
@@ -338,25 +386,23 @@ def _format_rows(out: np.ndarray) -> str:
 def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
     path = args.q_file
     check_outputs({"--out": args.out}, [path, args.robot])
-    fh = _open_input(path)
+    columnar = path != "-" and is_columnar(path)
+    fh = None if columnar else _open_input(path)
     total = None
-    if path != "-":
+    if path != "-" and not columnar:
         try:
             total = os.path.getsize(path)
         except OSError:
             total = None
     progress = _Progress(sys.stderr.isatty() and not args.no_progress, total)
     t0 = time.perf_counter()
+    chunks = columnar_chunks(path, chain) if columnar else _chunks(fh, path, chain)
     try:
-        if args.out:
-            with atomic_output(args.out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
-                rows = _stream(args, fh, path, chain, fk, out_fh, progress)
-        else:
-            with stdout_when_done() as buf:
-                rows = _stream(args, fh, path, chain, fk, buf, progress)
+        with table_sink(args.out, OUT_COLUMNS[args.out_format], _format_rows) as write:
+            rows = _stream(args, chunks, path, chain, fk, write, progress)
     finally:
         progress.close()
-        if fh is not sys.stdin:
+        if fh is not None and fh is not sys.stdin:
             fh.close()
     dt = time.perf_counter() - t0
     rate = rows / dt if dt > 0 else math.inf
@@ -364,12 +410,11 @@ def _batch(args: argparse.Namespace, chain: Chain, fk: Any) -> int:
     return 0
 
 
-def _stream(args: argparse.Namespace, fh: TextIO, path: str, chain: Chain, fk: Any, out_fh: IO[str],
-            progress: _Progress) -> int:
-    """Read q chunks from `fh`, write their poses to `out_fh`; return the number of rows."""
+def _stream(args: argparse.Namespace, chunks: Iterator[tuple[Any, np.ndarray, np.ndarray]], path: str,
+            chain: Chain, fk: Any, write: Callable[[np.ndarray], None], progress: _Progress) -> int:
+    """Compute the poses of the q chunks and `write` them; return the number of rows."""
     rows = 0
-    out_fh.write(",".join(OUT_COLUMNS[args.out_format]) + "\n")
-    for consumed, q, _ in _chunks(fh, path, chain):
+    for consumed, q, _ in chunks:
         if args.degrees or args.angle_unit == "deg":
             q = to_radians(q, chain)
         if args.length_unit != "m":
@@ -379,7 +424,7 @@ def _stream(args: argparse.Namespace, fh: TextIO, path: str, chain: Chain, fk: A
             data = np.concatenate([T[:, :3, 3], coords.quat_from_matrix(T[:, :3, :3])], axis=1)
         else:
             data = np.concatenate([T[:, :3, :3].reshape(-1, 9), T[:, :3, 3]], axis=1)
-        out_fh.write(_format_rows(data))
+        write(data)
         rows += q.shape[0]
         progress.update(rows, consumed)
     if rows == 0:

@@ -40,7 +40,17 @@ from kinchain.cli._common import (
     to_degrees,
     to_radians,
 )
-from kinchain.cli.fk_cmd import CHUNK_ROWS, OUT_COLUMNS, Prepended, _chunks, _open_input, _Progress
+from kinchain._columnar import is_columnar
+from kinchain.cli.fk_cmd import (
+    CHUNK_ROWS,
+    OUT_COLUMNS,
+    Prepended,
+    _chunks,
+    _open_input,
+    _Progress,
+    columnar_chunks,
+    table_sink,
+)
 from kinchain.kinematics.chain import Chain
 from kinchain.lie import coords
 
@@ -69,15 +79,17 @@ def register(sub: Any) -> None:
     add_robot_argument(p)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--pose", nargs="+", metavar="V", help="x y z [qw qx qy qz] of one target")
-    src.add_argument("--poses-file", metavar="CSV",
-                     help="file with one target per row: x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z ('-' for stdin)")
+    src.add_argument("--poses-file", metavar="FILE",
+                     help="file with one target per row: x,y,z[,qw,qx,qy,qz] or r11..r33,x,y,z ('-' for stdin); "
+                     "CSV, or Parquet/Arrow (.parquet, .arrow, .feather) or a directory of Parquet files")
     p.add_argument("--q0", nargs="+", metavar="Q", help="first seed (and null-space reference), one per joint")
     p.add_argument("--frame", help="place this named frame instead of the end-effector")
     p.add_argument("--degrees", action="store_true",
                    help="revolute joint values in degrees: --q0, the printed q and the q columns of "
                    "--out (--json stays in rad, as fk's)")
     p.add_argument("--json", action="store_true", help="print one JSON object (--pose)")
-    p.add_argument("-o", "--out", metavar="CSV", help="output file for --poses-file (default: stdout)")
+    p.add_argument("-o", "--out", metavar="FILE",
+                   help="output file for --poses-file (default: stdout): CSV, or Parquet/Arrow by its extension")
     _add_solver_options(p, 10)
     p.set_defaults(func=run_ik)
 
@@ -227,14 +239,20 @@ def _pose_chunks(fh: TextIO, path: str) -> Iterator[tuple[int, np.ndarray, np.nd
     yield from _chunks(Prepended(head, fh), path, _Columns(POSE_COLUMNS[width]))  # type: ignore[arg-type]
 
 
-def _write_stream(out_path: str | None, header: list[str], produce: Any) -> int:
-    if out_path and out_path != "-":
-        with atomic_output(out_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as out_fh:
-            out_fh.write(",".join(header) + "\n")
-            return int(produce(out_fh))
-    with stdout_when_done() as buf:  # as `fk --q-file`: nothing printed before the input is valid
-        buf.write(",".join(header) + "\n")
-        return int(produce(buf))
+def _columnar_pose_chunks(path: str) -> Iterator[tuple[None, np.ndarray, np.ndarray]]:
+    """Target chunks of a Parquet/Arrow file or dataset: the full pose columns
+    x,y,z,qw,qx,qy,qz if it has them, else r11..r33,x,y,z, else x,y,z."""
+    from kinchain._columnar import read_header
+
+    header = read_header(path)
+    for k in (7, 12, 3):
+        if all(c in header for c in POSE_COLUMNS[k]):
+            yield from columnar_chunks(path, _Columns(POSE_COLUMNS[k]))  # type: ignore[arg-type]
+            return
+    raise KinchainError(
+        f"{path}: no target columns; expected " + " or ".join(",".join(c) for c in POSE_COLUMNS.values())
+        + f" (it has {', '.join(header)})"
+    )
 
 
 def _rows(res: Any) -> np.ndarray:
@@ -263,30 +281,29 @@ def _report(what: str, n: int, failed: int, dt: float) -> None:
 
 def _solve_stream(args: argparse.Namespace, path: str, header: list[str], dof: int, what: str,
                   chunks: Any, solve: Any) -> int:
-    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values, lines)``) through
-    ``solve(values, lines) -> (rows, success)`` to --out under `header`, with progress on a
-    terminal and the summary line; the input is closed, the output written whole or not at all."""
-    fh = _open_input(path)
+    """Stream the input `path` in chunks (``chunks(fh)`` yields ``(_, values, lines)``; `fh`
+    is None for a Parquet/Arrow input) through ``solve(values, lines) -> (rows, success)`` to
+    --out under `header` (CSV, or Parquet/Arrow by its extension, the success flag a boolean
+    column), with progress on a terminal and the summary line; the input is closed, the output
+    written whole or not at all."""
+    fh = None if path != "-" and is_columnar(path) else _open_input(path)
     progress = _Progress(sys.stderr.isatty() and not args.no_progress, None)
     counts = [0, 0]
     t0 = time.perf_counter()
-
-    def produce(out_fh: TextIO) -> int:
-        for _, vals, lines in chunks(fh):
-            data, success = solve(vals, lines)
-            out_fh.write(_format(data, dof))
-            counts[0] += vals.shape[0]
-            counts[1] += int((~success).sum())
-            progress.update(counts[0], None)
-        if counts[0] == 0:
-            raise KinchainError(f"{path}: no rows found")
-        return counts[0]
-
+    types = ["float64"] * dof + ["bool"] + ["float64"] * (len(header) - dof - 1)
     try:
-        _write_stream(args.out, header, produce)
+        with table_sink(args.out, header, lambda data: _format(data, dof), types) as write:
+            for _, vals, lines in chunks(fh):
+                data, success = solve(vals, lines)
+                write(data)
+                counts[0] += vals.shape[0]
+                counts[1] += int((~success).sum())
+                progress.update(counts[0], None)
+            if counts[0] == 0:
+                raise KinchainError(f"{path}: no rows found")
     finally:
         progress.close()
-        if fh is not sys.stdin:
+        if fh is not None and fh is not sys.stdin:
             fh.close()
     _report(what, counts[0], counts[1], time.perf_counter() - t0)
     return NOT_CONVERGED if counts[1] else 0
@@ -297,7 +314,7 @@ def run_ik(args: argparse.Namespace) -> int:
     if args.poses_file is None and args.out is not None:
         raise KinchainError("--out goes with --poses-file")
     if args.json and args.poses_file is not None:
-        raise KinchainError("--json is for a single target (--pose); --poses-file writes CSV")
+        raise KinchainError("--json is for a single target (--pose); --poses-file writes a table")
     check_outputs({"--out": args.out}, [args.poses_file, args.robot])
     chain = load_robot(args)
     if args.frame:
@@ -355,7 +372,10 @@ def _ik_batch(args: argparse.Namespace, chain: Chain, opts: dict[str, Any]) -> i
         return data, res.success
 
     header = [*chain.coordinate_names, "success", "position_error", "rotation_error"]
-    return _solve_stream(args, path, header, chain.dof, "targets", lambda fh: _pose_chunks(fh, path), solve)
+    def chunks(fh: TextIO | None) -> Any:
+        return _columnar_pose_chunks(path) if fh is None else _pose_chunks(fh, path)
+
+    return _solve_stream(args, path, header, chain.dof, "targets", chunks, solve)
 
 
 # ------------------------------------------------------------------------------ compensate
@@ -404,7 +424,9 @@ def run_compensate(args: argparse.Namespace) -> int:
             data[:, : cal.dof] = to_degrees(data[:, : cal.dof], cal)
         return data, res.success
 
-    def chunks(fh: TextIO) -> Any:
+    def chunks(fh: TextIO | None) -> Any:
+        if fh is None:
+            return _columnar_pose_chunks(path) if args.poses else columnar_chunks(path, cal)
         return _pose_chunks(fh, path) if args.poses else _chunks(fh, path, cal)
 
     header = [*cal.coordinate_names, "success", "position_error", "rotation_error"]
