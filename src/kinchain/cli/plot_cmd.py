@@ -110,7 +110,21 @@ def register(sub: Any) -> None:
         help="height (m above the floor) of the horizontal section (default: where the arm "
         "reaches farthest)",
     )
-    _add_figure_arguments(w)
+    _add_figure_arguments(w, required=False)
+    m = w.add_argument_group(
+        "reachability/dexterity map",
+        "a voxel map of the tip positions of many samples (extra kinchain[parquet] not needed), reduced "
+        "over partitions in parallel with the memory of the map: --map-out alone writes no picture",
+    )
+    m.add_argument("--map-out", metavar="FILE.npz", help="write the voxel map (counts, manipulability) here")
+    m.add_argument("--map-samples", metavar="N", help="samples of the map, e.g. 1e9 (default: -n)")
+    m.add_argument("--voxel", metavar="M", help="voxel edge in m (default: 1/64 of the reached box)")
+    m.add_argument("--dexterity", action="store_true",
+                   help="also the mean and largest manipulability per voxel (6 x dof space Jacobian)")
+    m.add_argument("--partition-size", default="100000", metavar="K", help="samples per task (default 1e5)")
+    from kinchain.cli._scale import add_executor_arguments
+
+    add_executor_arguments(m)
     w.set_defaults(func=run_workspace)
 
 
@@ -126,9 +140,9 @@ def _add_q_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_figure_arguments(p: argparse.ArgumentParser) -> None:
+def _add_figure_arguments(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument(
-        "-o", "--output", required=True, metavar="FILE", help="output figure: .png, .svg or .pdf"
+        "-o", "--output", required=required, metavar="FILE", help="output figure: .png, .svg or .pdf"
     )
     p.add_argument(
         "--view",
@@ -246,7 +260,46 @@ def _draw_plot(args: argparse.Namespace) -> Any:
 
 
 def run_workspace(args: argparse.Namespace) -> int:
+    if args.output is None and args.map_out is None:
+        raise KinchainError("expected -o FILE (the picture), --map-out FILE.npz (the voxel map), or both")
+    if args.map_out is not None:
+        _write_map(args)
+    if args.output is None:
+        return 0
     return _write_figure(args, lambda: _draw_workspace(args))
+
+
+def _write_map(args: argparse.Namespace) -> None:
+    """The voxel map of --map-samples samples (`kinchain.scale.maps`), written to --map-out."""
+    import time
+
+    from kinchain.cli._scale import ProgressBar, executor_of, parse_count
+    from kinchain.scale.maps import grid_for, workspace_map
+    from kinchain.scale.sample import SampleSpec
+
+    if not str(args.map_out).lower().endswith(".npz"):
+        raise KinchainError(f"--map-out: expected a file name ending in .npz, got {args.map_out!r}")
+    check_outputs({"--map-out": args.map_out}, [args.robot])
+    n = parse_count(args.map_samples, "--map-samples") if args.map_samples is not None else int(args.samples)
+    k = parse_count(args.partition_size, "--partition-size")
+    chain = load_robot(args)
+    from kinchain.plot.workspace import sampling_ranges
+
+    ranges = sampling_ranges(chain, _float_pair(args.prismatic_range, "--prismatic-range LO", "--prismatic-range HI"))
+    spec = SampleSpec(chain, n, partition_size=min(k, n), seed=args.seed, ranges=ranges)
+    grid = grid_for(spec, None if args.voxel is None else parse_float(args.voxel, "--voxel"))
+    bar = ProgressBar("partitions", not args.no_progress)
+    t0 = time.perf_counter()
+    try:
+        with executor_of(args) as ex:
+            vmap = workspace_map(spec, grid, dexterity=args.dexterity, executor=ex, progress=bar)
+    finally:
+        bar.close()
+    vmap.save(args.map_out)
+    g = vmap.grid
+    print(f"kinchain: map of {vmap.samples:,} samples in {time.perf_counter() - t0:.2f} s: "
+          f"{int(vmap.reached.sum()):,} of {g.size:,} voxels ({g.voxel:.4g} m) reached, "
+          f"{vmap.outside:,} samples outside the grid; wrote {args.map_out}", file=sys.stderr)
 
 
 def _draw_workspace(args: argparse.Namespace) -> Any:

@@ -159,11 +159,13 @@ def partition_configurations(spec: SampleSpec, p: int) -> tuple[FloatArray, np.r
 
 
 def manipulability(chain: Chain, q: FloatArray) -> FloatArray:
-    """Yoshikawa's manipulability of the 6 x dof space Jacobian: the product of its
-    min(6, dof) singular values (``sqrt(det(J Jᵀ))`` for dof >= 6)."""
+    """Yoshikawa's manipulability of the 6 x dof space Jacobian J: the product of its
+    min(6, dof) singular values, ``sqrt(det(J Jᵀ))`` (dof >= 6) or ``sqrt(det(Jᵀ J))`` (dof < 6)
+    (Yoshikawa 1985), computed from the smaller Gram matrix (a determinant, not an SVD)."""
     J = chain.jacobian(q)
-    s = np.linalg.svd(J, compute_uv=False)
-    return np.asarray(np.prod(s[..., : min(6, chain.dof)], axis=-1))
+    Jt = np.swapaxes(J, -1, -2)
+    G = J @ Jt if chain.dof >= 6 else Jt @ J
+    return np.sqrt(np.maximum(np.linalg.det(G), 0.0))
 
 
 def partition_columns(spec: SampleSpec, p: int) -> dict[str, Any]:
