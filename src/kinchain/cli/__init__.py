@@ -46,6 +46,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("ik", "ik_cmd", "inverse kinematics: joint values for target poses or positions"),
     ("compensate", "ik_cmd", "corrected joint commands: the calibrated robot reaches what the nominal model promises"),
     ("sample", "sample_cmd", "write a partitioned Parquet dataset of sampled configurations, poses and IK (resumable)"),
+    ("fleet", "fleet_cmd", "calibrate and evaluate a fleet of robots from a manifest (resumable, in parallel)"),
     ("patch-urdf", "patch_urdf_cmd",
      "write a calibrated model into an existing URDF (only chain joint origins change)"),
 )
