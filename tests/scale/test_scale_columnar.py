@@ -131,11 +131,14 @@ def test_bad_columnar_inputs_name_file_row_column(tmp_path: Path, capsys: pytest
     q = configs(10)
     cols = {n: q[:, k] for k, n in enumerate(NAMES)}
     cases = {
-        "missing.parquet": ({k: v for k, v in cols.items() if k != NAMES[2]}, f"missing joint column(s) ['{NAMES[2]}']"),
-        "null.parquet": ({**cols, NAMES[1]: pa.array([*q[:6, 1], None, *q[7:, 1]])}, f"row 7, column '{NAMES[1]}': empty"),
+        "missing.parquet": ({k: v for k, v in cols.items() if k != NAMES[2]},
+                            f"missing joint column(s) ['{NAMES[2]}']"),
+        "null.parquet": ({**cols, NAMES[1]: pa.array([*q[:6, 1], None, *q[7:, 1]])},
+                         f"row 7, column '{NAMES[1]}': empty"),
         "nan.parquet": ({**cols, NAMES[0]: np.where(np.arange(10) == 4, np.nan, q[:, 0])},
                         f"row 5, column '{NAMES[0]}': expected a finite number"),
-        "text.parquet": ({**cols, NAMES[3]: pa.array([str(v) for v in q[:, 3]])}, f"column '{NAMES[3]}': expected numbers"),
+        "text.parquet": ({**cols, NAMES[3]: pa.array([str(v) for v in q[:, 3]])},
+                         f"column '{NAMES[3]}': expected numbers"),
     }
     for name, (data, message) in cases.items():
         pq.write_table(pa.table(data), tmp_path / name)
@@ -175,8 +178,10 @@ def test_writer_is_atomic_and_streams_row_groups(tmp_path: Path, monkeypatch: py
 
 def test_csv_fk_does_not_import_pyarrow(tmp_path: Path) -> None:
     np.savetxt(tmp_path / "q.csv", configs(5), delimiter=",")
+    q_file, out = str(tmp_path / "q.csv"), str(tmp_path / "o.csv")
     code = ("import sys, contextlib, io\nfrom kinchain.cli import main\n"
-            f"rc = main(['fk', 'ur5', '--q-file', {str(tmp_path / 'q.csv')!r}, '--out', {str(tmp_path / 'o.csv')!r}])\n"
-            "print(json.dumps([rc, sorted(m for m in sys.modules if m.split('.')[0] in ('pyarrow', 'dask', 'distributed'))]))")
+            f"rc = main(['fk', 'ur5', '--q-file', {q_file!r}, '--out', {out!r}])\n"
+            "print(json.dumps([rc, sorted(m for m in sys.modules\n"
+            "    if m.split('.')[0] in ('pyarrow', 'dask', 'distributed'))]))")
     proc = subprocess.run([sys.executable, "-c", "import json\n" + code], capture_output=True, text=True, check=True)
     assert json.loads(proc.stdout.splitlines()[-1]) == [0, []]

@@ -13,8 +13,8 @@ import pytest
 from kinchain import KinchainError
 from kinchain.cli import main
 from kinchain.loader import load
-from kinchain.scale import open_executor
 from kinchain.scale import maps as maps_mod
+from kinchain.scale import open_executor
 from kinchain.scale.maps import VoxelGrid, VoxelMap, grid_for, voxel_map, workspace_map
 from kinchain.scale.sample import SampleSpec, manipulability, partition_configurations
 
@@ -87,7 +87,7 @@ def test_map_of_the_dataset(spec: SampleSpec, tmp_path: Path) -> None:
     t = pq.read_table(tmp_path, columns=["x", "y", "z"])
     P = np.column_stack([t.column(c).to_numpy() for c in "xyz"])
     grid = grid_for(spec, cells=16)
-    idx, inside = grid.flat_index(P)
+    idx, _ = grid.flat_index(P)
     counts = np.bincount(idx, minlength=grid.size).reshape(grid.shape)
     assert np.array_equal(workspace_map(spec, grid).counts, counts)
 

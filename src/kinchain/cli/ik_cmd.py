@@ -26,7 +26,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from kinchain._atomic import atomic_output
+from kinchain._columnar import is_columnar
 from kinchain._table import MAX_LINE, detect_separator, is_number, split_fields
 from kinchain._validation import KinchainError
 from kinchain.cli._common import (
@@ -36,11 +36,9 @@ from kinchain.cli._common import (
     load_robot,
     parse_float,
     parse_q,
-    stdout_when_done,
     to_degrees,
     to_radians,
 )
-from kinchain._columnar import is_columnar
 from kinchain.cli.fk_cmd import (
     CHUNK_ROWS,
     OUT_COLUMNS,

@@ -197,7 +197,7 @@ def open_executor(
     with dask_client(scheduler=scheduler, workers=n, threads_per_worker=threads_per_worker,
                      memory_limit=memory_limit) as client:
         ex = client.get_executor(pure=False, retries=3)
-        ex.workers = len(client.scheduler_info().get("workers", {})) or n  # type: ignore[attr-defined]
+        ex.workers = len(client.scheduler_info().get("workers", {})) or n
         yield ex
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import datetime
 import functools
 import hashlib
+import itertools
 import json
 import os
 import re
@@ -156,12 +157,12 @@ def read_fleet_manifest(path: str | os.PathLike[str]) -> list[RobotJob]:
                     raise KinchainError(f"{where}: robot {rid!r} has another description than on {job['where']}")
                 job["sessions"].append(s)
     out = []
-    for rid, j in jobs.items():
+    for rid, entry in jobs.items():
         if not _ID.fullmatch(rid):
-            raise KinchainError(f"{j['where']}: robot id {rid!r}: expected letters, digits, '.', '_' or '-'")
-        for s in j["sessions"]:
-            _check_session(s)
-        out.append(RobotJob(rid, j["description"], tuple(j["sessions"]), j["where"]))
+            raise KinchainError(f"{entry['where']}: robot id {rid!r}: expected letters, digits, '.', '_' or '-'")
+        for session in entry["sessions"]:
+            _check_session(session)
+        out.append(RobotJob(rid, entry["description"], tuple(entry["sessions"]), entry["where"]))
     if not out:
         raise KinchainError(f"{path}: no robots")
     return out
@@ -228,7 +229,7 @@ def calibrate_robot(job: RobotJob, options: dict[str, Any], out: str) -> dict[st
     base: dict[str, Any] = {"robot": job.id, "description": job.description, "hash": digest}
     try:
         res = _calibrate(job, options, folder)
-    except Exception as exc:  # noqa: BLE001 - one robot's failure is reported, the fleet goes on
+    except Exception as exc:
         msg = str(exc) or type(exc).__name__
         return {**base, "status": "error", "error": f"{type(exc).__name__}: {msg}" if not isinstance(
             exc, KinchainError) else msg}
@@ -251,24 +252,25 @@ def _calibrate(job: RobotJob, options: dict[str, Any], folder: Path) -> dict[str
     res = calibrate(chain, _concat([data[s.file] for s in fits]), level=options.get("level", "full"))
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "model.toml", dumps_description(res.model, "toml"))
-    sessions = []
-    for s in sorted(job.sessions, key=lambda s: (s.date, s.role, s.file)):
-        m = data[s.file]
-        sessions.append({"file": s.file, "date": s.date, "role": s.role,
+    sessions: list[dict[str, Any]] = []
+    for ses in sorted(job.sessions, key=lambda x: (x.date, x.role, x.file)):
+        m = data[ses.file]
+        sessions.append({"file": ses.file, "date": ses.date, "role": ses.role,
                          "calibrated": _stats(evaluate(res, m, register=options.get("register"))),
                          "nominal": _stats(evaluate(chain, m, register=options.get("register")))})
-    hold = [s for s in sessions if s["role"] == "holdout"]
+    hold = [x for x in sessions if x["role"] == "holdout"]
     drift = [{"from": a["date"], "to": b["date"],
               "position_rms_change": b["calibrated"]["position"]["rms"] - a["calibrated"]["position"]["rms"]}
-             for a, b in zip(hold, hold[1:], strict=False)]
+             for a, b in itertools.pairwise(hold)]
     return {
         "converged": bool(res.converged),
         "fit": {"rows": int(sum(data[s.file].n_poses for s in fits)),
-                "position_rms_before": float(res.fit_before.pos_rms), "position_rms_after": float(res.fit_after.pos_rms)},
+                "position_rms_before": float(res.fit_before.pos_rms),
+                "position_rms_after": float(res.fit_after.pos_rms)},
         "parameters": {p["name"]: float(p["estimate"]) for p in res.parameters},
         "model": str(folder / "model.toml"),
         "sessions": sessions,
-        "holdout_position_rms": max((s["calibrated"]["position"]["rms"] for s in hold), default=None),
+        "holdout_position_rms": max((x["calibrated"]["position"]["rms"] for x in hold), default=None),
         "drift": drift,
         "warnings": [str(w) for w in res.warnings],
     }
@@ -314,8 +316,10 @@ def fleet_text(report: dict[str, Any]) -> str:
     """The fleet report as text: one line per robot (mm), then the robots outside the
     tolerance and the errors."""
     tol = report["tolerance_m"]
-    lines = [f"fleet of {len(report['robots'])} robots; tolerance {tol * 1e3:.4g} mm (worst held-out position RMS)",
-             f"{'robot':<16} {'status':<8} {'fit before':>11} {'fit after':>10} {'holdout':>10} {'drift':>10}  sessions"]
+    lines = [f"fleet of {len(report['robots'])} robots; tolerance {tol * 1e3:.4g} mm (worst held-out "
+             "position RMS)",
+             f"{'robot':<16} {'status':<8} {'fit before':>11} {'fit after':>10} {'holdout':>10} "
+             f"{'drift':>10}  sessions"]
     for r in report["robots"]:
         if r["status"] != "ok":
             lines.append(f"{r['robot']:<16} {'ERROR':<8} {r['error']}")
@@ -323,10 +327,11 @@ def fleet_text(report: dict[str, Any]) -> str:
         h = r["holdout_position_rms"]
         d = r["drift"][-1]["position_rms_change"] if r["drift"] else None
         flag = "  OUTSIDE" if r["robot"] in report["outside_tolerance"] else ""
-        lines.append(
-            f"{r['robot']:<16} {'ok':<8} {r['fit']['position_rms_before'] * 1e3:>8.4f} mm {r['fit']['position_rms_after'] * 1e3:>7.4f} mm"
-            f" {'-' if h is None else f'{h * 1e3:.4f}':>7} mm {'-' if d is None else f'{d * 1e3:+.4f}':>7} mm"
-            f"  {len(r['sessions'])}{flag}")
+        before, after = r["fit"]["position_rms_before"] * 1e3, r["fit"]["position_rms_after"] * 1e3
+        hold = "-" if h is None else f"{h * 1e3:.4f}"
+        drift = "-" if d is None else f"{d * 1e3:+.4f}"
+        lines.append(f"{r['robot']:<16} {'ok':<8} {before:>8.4f} mm {after:>7.4f} mm {hold:>7} mm {drift:>7} mm"
+                     f"  {len(r['sessions'])}{flag}")
     lines.append(f"outside the tolerance: {', '.join(report['outside_tolerance']) or 'none'}")
     lines.append(f"errors: {len(report['errors'])}" + "".join(f"\n  {k}: {v}" for k, v in report["errors"].items()))
     return "\n".join(lines) + "\n"
@@ -338,7 +343,7 @@ def fleet_figure(report: dict[str, Any]) -> Any:
     from kinchain.plot import style
 
     style.require_matplotlib()
-    fig, ax = style.new_figure("2d", size=(11.0, 4.6), dpi=110)
+    fig, _ = style.new_figure("2d", size=(11.0, 4.6), dpi=110)
     fig.clear()
     a1, a2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     tol = report["tolerance_m"] * 1e3

@@ -24,7 +24,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -84,7 +84,7 @@ class SampleSpec:
     ik: bool = False
     jacobian: bool = False
     ik_seeds: int = 1
-    ranges: FloatArray = field(default=None)  # type: ignore[assignment]
+    ranges: Any = None  # (dof, 2); default `sampling_ranges` (set in __post_init__)
 
     def __post_init__(self) -> None:
         for name in ("n", "partition_size", "ik_seeds"):
