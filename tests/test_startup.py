@@ -22,6 +22,7 @@ from kinchain import cli
 HEAVY = (
     "kinchain.calibration", "kinchain.plot", "kinchain.urdf", "kinchain.mjcf", "kinchain.deploy",
     "scipy", "matplotlib", "torch", "jax", "array_api_compat", "pinocchio", "mujoco",
+    "kinchain.scale", "pyarrow", "dask", "distributed",
 )  # fmt: skip
 
 
@@ -115,7 +116,7 @@ def test_import_kinchain_loads_no_optional_subpackage_or_scipy():
     assert "kinchain.cli" not in out["modules"]
 
 
-@pytest.mark.parametrize("name", ["calibration", "cli", "deploy", "mjcf", "plot", "urdf"])
+@pytest.mark.parametrize("name", ["calibration", "cli", "deploy", "mjcf", "plot", "scale", "urdf"])
 def test_public_submodules_are_attributes_imported_on_first_use(name):
     out = _imported(
         "import kinchain\n"
