@@ -208,3 +208,14 @@ def test_cli_sample_resume_and_workers(tmp_path: Path, capsys: pytest.CaptureFix
     assert "(3 kept from an earlier run)" in capsys.readouterr().err
     assert main([*argv[:3], "1.5", "--out", str(tmp_path / "c")]) == 2
     assert "--n: expected a positive whole number" in capsys.readouterr().err
+
+
+def _threads(_: int) -> str | None:
+    return os.environ.get("KINCHAIN_NUM_THREADS")
+
+
+def test_workers_run_one_kernel_thread_each(dask_executor: Any) -> None:
+    """The workers share the cores: each one's compiled kernels run one thread."""
+    with open_executor("process", workers=2) as ex:
+        assert {r for _, r in run_tasks(_threads, range(4), ex)} == {"1"}
+    assert {r for _, r in run_tasks(_threads, range(4), dask_executor)} == {"1"}

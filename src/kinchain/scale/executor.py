@@ -44,6 +44,12 @@ def cpu_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _limit_threads(threads: int) -> None:
+    """In a worker process: the compiled kernels use `threads` threads (the workers share the
+    cores; a single process uses them all, `kinchain.kinematics._fast`)."""
+    os.environ["KINCHAIN_NUM_THREADS"] = str(int(threads))
+
+
 class RenewingPool(Executor):
     """A `ProcessPoolExecutor` that `run_tasks` can renew after a worker died.
 
@@ -52,17 +58,21 @@ class RenewingPool(Executor):
     again the tasks that were in flight (they are idempotent).
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, threads_per_worker: int = 1) -> None:
         self.workers = int(workers)
-        self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        self.threads = int(threads_per_worker)
+        self._pool = self._new()
         self.renewals = 0
+
+    def _new(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self.workers, initializer=_limit_threads, initargs=(self.threads,))
 
     def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
         return self._pool.submit(fn, *args, **kwargs)
 
     def renew(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        self._pool = self._new()
         self.renewals += 1
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
@@ -172,6 +182,8 @@ def open_executor(
         "process": a `RenewingPool` of `workers` processes. "dask": Dask, a cluster at
         `scheduler` if given, else a local cluster of `workers` processes with
         `threads_per_worker` threads each, every server bound to 127.0.0.1 and no dashboard.
+        A local worker's compiled kernels run `threads_per_worker` threads
+        (``KINCHAIN_NUM_THREADS``): the workers share the cores between them.
     workers : int, optional
         Processes (default: the CPUs of this machine). Not used with a `scheduler`.
     scheduler : str, optional
@@ -188,7 +200,7 @@ def open_executor(
         raise KinchainError(f"--workers: expected a positive integer, got {workers!r}")
     n = workers or cpu_count()
     if engine == "process":
-        pool = RenewingPool(n)
+        pool = RenewingPool(n, threads_per_worker)
         try:
             yield pool
         finally:
@@ -222,7 +234,8 @@ def dask_client(
     kwargs: dict[str, Any] = {} if memory_limit is None else {"memory_limit": memory_limit}
     cluster = distributed.LocalCluster(
         n_workers=workers or cpu_count(), threads_per_worker=threads_per_worker, processes=True,
-        host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None, **kwargs,
+        host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None,
+        env={"KINCHAIN_NUM_THREADS": str(int(threads_per_worker))}, **kwargs,
     )
     try:
         client = distributed.Client(cluster)
