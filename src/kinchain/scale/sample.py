@@ -33,7 +33,7 @@ import numpy as np
 from kinchain._atomic import write_atomic
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.kinematics.chain import Chain
-from kinchain.lie import coords
+from kinchain.lie import so3
 
 __all__ = [
     "MANIFEST",
@@ -174,7 +174,7 @@ def partition_columns(spec: SampleSpec, p: int) -> dict[str, Any]:
     q, rng = partition_configurations(spec, p)
     T = chain.fk(q)
     out: dict[str, Any] = {n: q[:, k] for k, n in enumerate(chain.coordinate_names)}
-    quat = coords.quat_from_matrix(T[:, :3, :3])
+    quat = so3.quat_from_matrix_wxyz(T[:, :3, :3])  # FK gives rotations: no need to check them again
     for k, n in enumerate("xyz"):
         out[n] = T[:, k, 3]
     for k, n in enumerate(("qw", "qx", "qy", "qz")):
