@@ -210,12 +210,16 @@ def test_cli_sample_resume_and_workers(tmp_path: Path, capsys: pytest.CaptureFix
     assert "--n: expected a positive whole number" in capsys.readouterr().err
 
 
-def _threads(_: int) -> str | None:
-    return os.environ.get("KINCHAIN_NUM_THREADS")
+def _threads(_: int) -> tuple[str | None, str | None]:
+    return os.environ.get("KINCHAIN_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS")
 
 
-def test_workers_run_one_kernel_thread_each(dask_executor: Any) -> None:
-    """The workers share the cores: each one's compiled kernels run one thread."""
+def test_workers_run_one_thread_each(dask_executor: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The workers share the cores: each one's compiled kernels and BLAS run one thread; the
+    variables of this process are what they were once the pool is closed."""
+    monkeypatch.delenv("KINCHAIN_NUM_THREADS", raising=False)
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     with open_executor("process", workers=2) as ex:
-        assert {r for _, r in run_tasks(_threads, range(4), ex)} == {"1"}
-    assert {r for _, r in run_tasks(_threads, range(4), dask_executor)} == {"1"}
+        assert {r for _, r in run_tasks(_threads, range(4), ex)} == {("1", "1")}
+    assert "KINCHAIN_NUM_THREADS" not in os.environ and "OPENBLAS_NUM_THREADS" not in os.environ
+    assert {r for _, r in run_tasks(_threads, range(4), dask_executor)} == {("1", "1")}

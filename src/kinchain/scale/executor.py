@@ -27,7 +27,7 @@ from typing import Any, TypeVar
 from kinchain._optional import require
 from kinchain._validation import KinchainError
 
-__all__ = ["ENGINES", "RenewingPool", "cpu_count", "open_executor", "run_tasks"]
+__all__ = ["ENGINES", "THREAD_VARIABLES", "RenewingPool", "cpu_count", "dask_client", "open_executor", "run_tasks"]
 
 #: Engines of `open_executor`.
 ENGINES = ("process", "dask")
@@ -44,28 +44,41 @@ def cpu_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _limit_threads(threads: int) -> None:
-    """In a worker process: the compiled kernels use `threads` threads (the workers share the
-    cores; a single process uses them all, `kinchain.kinematics._fast`)."""
-    os.environ["KINCHAIN_NUM_THREADS"] = str(int(threads))
+#: Thread counts of the libraries a worker process uses (numpy's BLAS reads its variable when
+#: it loads, so these must be in the environment the worker starts with).
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class RenewingPool(Executor):
-    """A `ProcessPoolExecutor` that `run_tasks` can renew after a worker died.
+    """A process pool for `run_tasks` that can be renewed after a worker died.
 
     The standard library's pool is broken for good once one of its processes is killed
     (`BrokenProcessPool` on every future); `renew` starts a new pool, and `run_tasks` submits
     again the tasks that were in flight (they are idempotent).
+
+    The workers are started fresh ("spawn"), with ``KINCHAIN_NUM_THREADS`` and the BLAS thread
+    variables set to `threads_per_worker` (where the user has not set them): the workers share
+    the cores instead of each running a thread per core, which oversubscribes the machine (a
+    forked worker would inherit the parent's BLAS threads). The variables are set in this
+    process while the pool is open (the workers start on demand) and restored at `shutdown`.
     """
 
     def __init__(self, workers: int, threads_per_worker: int = 1) -> None:
+        import multiprocessing
+
         self.workers = int(workers)
         self.threads = int(threads_per_worker)
+        self._context = multiprocessing.get_context("spawn")
+        self._saved: dict[str, str | None] = {}
+        for var in ("KINCHAIN_NUM_THREADS", *THREAD_VARIABLES):
+            if var == "KINCHAIN_NUM_THREADS" or var not in os.environ:
+                self._saved[var] = os.environ.get(var)
+                os.environ[var] = str(self.threads)
         self._pool = self._new()
         self.renewals = 0
 
     def _new(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self.workers, initializer=_limit_threads, initargs=(self.threads,))
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context)
 
     def submit(self, fn: Callable[..., R], /, *args: Any, **kwargs: Any) -> Future[R]:
         return self._pool.submit(fn, *args, **kwargs)
@@ -76,7 +89,15 @@ class RenewingPool(Executor):
         self.renewals += 1
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+        try:
+            self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+        finally:
+            for var, value in self._saved.items():
+                if value is None:
+                    os.environ.pop(var, None)
+                else:
+                    os.environ[var] = value
+            self._saved = {}
 
 
 def _workers_of(executor: Executor) -> int:
@@ -235,7 +256,8 @@ def dask_client(
     cluster = distributed.LocalCluster(
         n_workers=workers or cpu_count(), threads_per_worker=threads_per_worker, processes=True,
         host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None,
-        env={"KINCHAIN_NUM_THREADS": str(int(threads_per_worker))}, **kwargs,
+        env={"KINCHAIN_NUM_THREADS": str(int(threads_per_worker)),
+             **{var: str(int(threads_per_worker)) for var in THREAD_VARIABLES}}, **kwargs,
     )
     try:
         client = distributed.Client(cluster)

@@ -18,9 +18,9 @@ rows of its fitting sessions (in manifest order) and `kinchain.calibration.evalu
 session (the calibrated and the nominal model), and writes ``robots/<id>/model.toml`` and
 ``robots/<id>/result.json`` atomically. A robot's bad data (a missing file, a malformed row,
 a fit that fails) gives a per-robot error in the report and never stops the fleet. A result
-carries the SHA-256 of its inputs (the description, the session files' bytes, dates, roles,
-options, kinchain version): a rerun reuses a robot's result when that hash is unchanged
-(resume). The tasks are independent and deterministic, so the fleet equals a serial run.
+carries the SHA-256 of its inputs (the description file's bytes, not of files it includes;
+the session files' bytes, dates, roles, options, kinchain version): a rerun reuses a robot's
+result when that hash is unchanged (resume). The tasks are independent and deterministic, so the fleet equals a serial run.
 """
 
 from __future__ import annotations
@@ -250,8 +250,6 @@ def _calibrate(job: RobotJob, options: dict[str, Any], folder: Path) -> dict[str
     chain = load(job.description)
     data = {s.file: read_measurements(s.file, chain) for s in job.sessions}
     res = calibrate(chain, _concat([data[s.file] for s in fits]), level=options.get("level", "full"))
-    folder.mkdir(parents=True, exist_ok=True)
-    write_atomic(folder / "model.toml", dumps_description(res.model, "toml"))
     sessions: list[dict[str, Any]] = []
     for ses in sorted(job.sessions, key=lambda x: (x.date, x.role, x.file)):
         m = data[ses.file]
@@ -262,6 +260,9 @@ def _calibrate(job: RobotJob, options: dict[str, Any], folder: Path) -> dict[str
     drift = [{"from": a["date"], "to": b["date"],
               "position_rms_change": b["calibrated"]["position"]["rms"] - a["calibrated"]["position"]["rms"]}
              for a, b in itertools.pairwise(hold)]
+    # the model is written once everything of this robot succeeded (never beside an error)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_atomic(folder / "model.toml", dumps_description(res.model, "toml"))
     return {
         "converged": bool(res.converged),
         "fit": {"rows": int(sum(data[s.file].n_poses for s in fits)),
