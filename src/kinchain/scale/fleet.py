@@ -20,7 +20,8 @@ session (the calibrated and the nominal model), and writes ``robots/<id>/model.t
 a fit that fails) gives a per-robot error in the report and never stops the fleet. A result
 carries the SHA-256 of its inputs (the description file's bytes, not of files it includes;
 the session files' bytes, dates, roles, options, kinchain version): a rerun reuses a robot's
-result when that hash is unchanged (resume). The tasks are independent and deterministic, so the fleet equals a serial run.
+result when that hash is unchanged (resume). The tasks are independent and deterministic, so
+the fleet equals a serial run.
 """
 
 from __future__ import annotations
