@@ -152,3 +152,13 @@ def test_robot_without_fit_session_is_an_error(fleet: Path, tmp_path: Path) -> N
     (tmp_path / "m.csv").write_text(text)
     report = fleet_calibrate(read_fleet_manifest(tmp_path / "m.csv"), tmp_path / "o")
     assert "no fitting session" in report["errors"]["z"]
+
+
+def test_dask_local_cluster_equals_serial(fleet: Path, serial: dict, tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    with open_executor("dask", workers=2) as ex:
+        par = fleet_calibrate(read_fleet_manifest(fleet / "fleet.csv"), tmp_path, executor=ex)
+    for a, b in zip(serial["robots"], par["robots"], strict=True):
+        assert a["status"] == b["status"]
+        if a["status"] == "ok":
+            assert max(abs(a["parameters"][k] - b["parameters"][k]) for k in a["parameters"]) <= 1e-12

@@ -114,3 +114,11 @@ def test_cli_map_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert "-o FILE (the picture), --map-out FILE.npz" in capsys.readouterr().err
     assert main(["workspace", "ur5", "--map-out", str(tmp_path / "m.txt")]) == 2
     assert "ending in .npz" in capsys.readouterr().err
+
+
+def test_cli_picture_and_map_together(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    argv = ["workspace", "ur5", "-n", "2000", "-o", str(tmp_path / "w.png"), "--map-out", str(tmp_path / "m.npz"),
+            "--map-samples", "5e3", "--workers", "1", "--layout", "cloud"]
+    assert main(argv) == 0
+    assert (tmp_path / "w.png").stat().st_size > 1000 and VoxelMap.load(tmp_path / "m.npz").samples == 5000

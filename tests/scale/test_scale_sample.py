@@ -106,12 +106,23 @@ def test_dask_local_cluster_bit_for_bit(spec: SampleSpec, serial: Path, tmp_path
     assert files_of(tmp_path) == files_of(serial)
 
 
+def _http_hosts(dask_worker: Any) -> list[str]:
+    server = dask_worker.http_server
+    return [sock.getsockname()[0] for sock in server._sockets.values()]
+
+
 def test_local_cluster_binds_to_loopback(dask_executor: Any) -> None:
+    """Scheduler, workers, nannies and their HTTP servers listen on 127.0.0.1 only."""
     client = dask_executor._client
     assert client.scheduler.address.startswith("tcp://127.0.0.1:")
     workers = client.scheduler_info()["workers"]
     assert len(workers) == 2 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
     assert all(info["nthreads"] == 1 for info in workers.values())
+    assert all(info["nanny"].startswith("tcp://127.0.0.1:") for info in workers.values())
+    scheduler = client.cluster.scheduler
+    hosts = [sock.getsockname()[0] for sock in scheduler.http_server._sockets.values()]
+    assert hosts and set(hosts) == {"127.0.0.1"}
+    assert {h for hs in client.run(_http_hosts).values() for h in hs} == {"127.0.0.1"}
 
 
 def test_resume_after_interruption(spec: SampleSpec, serial: Path, tmp_path: Path) -> None:
@@ -223,3 +234,21 @@ def test_workers_run_one_thread_each(dask_executor: Any, monkeypatch: pytest.Mon
         assert {r for _, r in run_tasks(_threads, range(4), ex)} == {("1", "1")}
     assert "KINCHAIN_NUM_THREADS" not in os.environ and "OPENBLAS_NUM_THREADS" not in os.environ
     assert {r for _, r in run_tasks(_threads, range(4), dask_executor)} == {("1", "1")}
+
+
+def test_scheduler_by_address(spec: SampleSpec, serial: Path, tmp_path: Path, dask_executor: Any) -> None:
+    """--scheduler ADDR: a client of a running scheduler (here the module's local cluster)."""
+    address = dask_executor._client.scheduler.address
+    with open_executor(scheduler=address) as ex:
+        assert ex._client.scheduler.address == address
+        sample_dataset(spec, tmp_path, executor=ex)
+    assert files_of(tmp_path) == files_of(serial)
+
+
+def test_bad_scheduler_address_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from kinchain.cli import main
+
+    assert main(["sample", "ur5", "--n", "10", "--out", str(tmp_path / "d"), "--scheduler", "host:8786"]) == 2
+    assert "expected an address such as tcp://host:8786" in capsys.readouterr().err
+    assert main(["sample", "ur5", "--n", "10", "--out", str(tmp_path / "d"), "--workers", "0"]) == 2
+    assert "--workers: expected a positive integer" in capsys.readouterr().err

@@ -161,7 +161,13 @@ def run_tasks(
             item, fut = pending[0]
             try:
                 result = fut.result()
-            except BrokenProcessPool:
+            except Exception as exc:
+                if not isinstance(exc, BrokenProcessPool):
+                    if type(exc).__name__ == "KilledWorker":  # Dask gave up on a task's lost workers
+                        raise KinchainError(
+                            f"the workers running item {item!r} died repeatedly ({exc}); run again to resume"
+                        ) from None
+                    raise
                 renew = getattr(executor, "renew", None)
                 if renew is None or renewals >= retries:
                     raise KinchainError(
@@ -240,8 +246,9 @@ def dask_client(
     memory_limit: str | None = None,
 ) -> Iterator[Any]:
     """A `distributed.Client`: of the scheduler at `scheduler`, or of a new local cluster of
-    `workers` processes bound to 127.0.0.1 (nothing listens on another address; no dashboard),
-    closed with its cluster when the block ends."""
+    `workers` processes bound to 127.0.0.1 (the scheduler, the nannies, the workers and their
+    HTTP servers for health checks: nothing listens on another address; no dashboard), closed
+    with its cluster when the block ends."""
     require("distributed", "dask", "Dask execution (--scheduler, --engine dask)")
     import distributed
 
@@ -256,6 +263,8 @@ def dask_client(
     cluster = distributed.LocalCluster(
         n_workers=workers or cpu_count(), threads_per_worker=threads_per_worker, processes=True,
         host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None,
+        # no dashboard; the scheduler's small HTTP server (health checks) on a free loopback port
+        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
         env={"KINCHAIN_NUM_THREADS": str(int(threads_per_worker)),
              **{var: str(int(threads_per_worker)) for var in THREAD_VARIABLES}}, **kwargs,
     )
