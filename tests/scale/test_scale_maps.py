@@ -122,3 +122,38 @@ def test_cli_picture_and_map_together(tmp_path: Path) -> None:
             "--map-samples", "5e3", "--workers", "1", "--layout", "cloud"]
     assert main(argv) == 0
     assert (tmp_path / "w.png").stat().st_size > 1000 and VoxelMap.load(tmp_path / "m.npz").samples == 5000
+
+
+def _peak(fn: object) -> int:
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        fn()  # type: ignore[operator]
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_memory_bounded_by_the_map_not_the_samples() -> None:
+    """Four times the samples (in partitions of the same size): the same peak memory, far
+    below what holding the samples would take (numpy reports its buffers to tracemalloc)."""
+    small = SampleSpec(CHAIN, 40_000, partition_size=10_000, seed=1)
+    large = SampleSpec(CHAIN, 160_000, partition_size=10_000, seed=1)
+    grid = grid_for(small, cells=32)
+    p_small = _peak(lambda: workspace_map(small, grid, dexterity=True))
+    p_large = _peak(lambda: workspace_map(large, grid, dexterity=True))
+    held = 160_000 * (CHAIN.dof + 16 + 36) * 8  # q, T and J of every sample
+    assert p_large < 1.25 * p_small and p_large < held / 4
+
+
+def test_dataset_memory_bounded(tmp_path: Path) -> None:
+    pytest.importorskip("pyarrow")
+    from kinchain.scale import sample_dataset
+
+    def run(n: int, out: Path) -> None:
+        sample_dataset(SampleSpec(CHAIN, n, partition_size=10_000, seed=1), out)
+
+    p_small = _peak(lambda: run(30_000, tmp_path / "a"))
+    p_large = _peak(lambda: run(120_000, tmp_path / "b"))
+    assert p_large < 1.25 * p_small and p_large < 120_000 * 13 * 8 / 2
