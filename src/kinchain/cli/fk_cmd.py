@@ -4,7 +4,9 @@ One configuration: ``kinchain fk ur5 --q 0 -1.5708 0 0 1.5708 0`` prints ``T_sb`
 minimum coordinates (``--json`` for one JSON object). A file: ``kinchain fk ur5 --q-file
 configs.csv --out poses.csv`` reads one configuration per row (an optional header of joint
 names, in any order) in chunks, so memory stays constant for files of any size, and writes the
-output file completely or not at all.
+output file completely or not at all. Parquet and Arrow IPC files (``.parquet``, ``.arrow``,
+``.feather``) and directories of Parquet files are read and written as well, by their
+extension, one batch at a time (`kinchain._columnar`; docs/scaling.md).
 """
 
 from __future__ import annotations

@@ -4,7 +4,9 @@ One target: ``kinchain ik ur5 --pose 0.3 0.2 0.5 0 1 0 0`` (position, then an op
 quaternion (w, x, y, z)). A file: ``kinchain ik ur5 --poses-file poses.csv -o q.csv`` reads one
 target per row, in the columns ``fk --out`` writes (x,y,z,qw,qx,qy,qz; x,y,z for positions;
 r11..r33,x,y,z for matrices; an optional header), in chunks, and writes per row the joint
-coordinates, a success flag and the residuals (m, rad), completely or not at all.
+coordinates, a success flag and the residuals (m, rad), completely or not at all. Inputs and
+outputs may be Parquet or Arrow IPC files (by their extension; a directory of Parquet files
+as input), as for ``kinchain fk``.
 
 ``kinchain compensate CALIBRATED --nominal NOMINAL commands.csv -o corrected.csv`` reads joint
 commands (an optional header of joint names, as ``fk --q-file``) and writes, per row, the joint
