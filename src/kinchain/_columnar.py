@@ -38,6 +38,7 @@ __all__ = [
     "iter_columns",
     "read_header",
     "read_table",
+    "text_lines",
 ]
 
 #: File name endings of the columnar formats.
@@ -156,6 +157,37 @@ def iter_columns(
                 continue
             yield row, _as_floats(batch, columns, src, row)
             row += batch.num_rows
+
+
+def text_lines(path: str | os.PathLike[str]) -> Iterator[tuple[int, str]]:
+    """The table as the lines of a comma-separated text table, one batch at a time: ``(0,
+    header)``, then ``(k, row k)`` for the data rows k = 1, 2, … (numbers written exactly as
+    ``repr``, text as it is, quoted where it holds a comma or a quote; null as an empty
+    field), so that the text-table reader of calibration reads Parquet/Arrow unchanged."""
+    import csv
+    import io
+
+    header = read_header(path)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="")
+
+    def line(fields: Sequence[Any]) -> str:
+        buf.seek(0)
+        buf.truncate()
+        w.writerow(fields)
+        return buf.getvalue()
+
+    yield 0, line(header)
+    row = 0
+    for src, fmt in _sources(path):
+        names, batches = _open(src, fmt)
+        if names != header:
+            raise KinchainError(f"{src}: columns {names} differ from the dataset's first file ({header})")
+        for batch in batches:
+            cols = [batch.column(i).to_pylist() for i in range(batch.num_columns)]
+            for vals in zip(*cols, strict=True):
+                row += 1
+                yield row, line(["" if v is None else repr(v) if isinstance(v, float) else str(v) for v in vals])
 
 
 def read_table(path: str | os.PathLike[str], columns: Sequence[str] | None = None) -> tuple[list[str], FloatArray]:

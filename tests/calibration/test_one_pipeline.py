@@ -397,3 +397,39 @@ def test_evaluate_numbers_rows_by_their_file_line_everywhere(tables, capsys, tmp
     assert printed == lines
     x = drawn["fig"].axes[0].lines[0].get_xdata()
     assert list(map(int, x)) == lines
+
+
+@pytest.mark.parametrize("kind", ["poses", "markers", "distances"])
+def test_parquet_and_arrow_tables_calibrate_as_their_csv(tables, capsys, tmp_path, kind):
+    """A Parquet or Arrow copy of a table (pyarrow's own CSV reading and writing: numbers,
+    text ids, empty fields as nulls) goes through the one reader to the same calibration."""
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.csv as pcsv
+    import pyarrow.feather as feather
+    import pyarrow.parquet as pq
+
+    robot, files = tables
+    f = files[kind][0]
+    table = pcsv.read_csv(f, convert_options=pcsv.ConvertOptions(strings_can_be_null=False))
+    pq.write_table(table, tmp_path / "t.parquet")
+    feather.write_feather(table, tmp_path / "t.arrow")
+    ds = tmp_path / "ds"
+    ds.mkdir()
+    half = table.num_rows // 2 // 2 * 2  # distance pairs stay together
+    pq.write_table(table.slice(0, half), ds / "part-0.parquet")
+    pq.write_table(table.slice(half), ds / "part-1.parquet")
+    assert isinstance(table.schema, pa.Schema)
+
+    def fit(path):
+        code, out, err = run_cli(capsys, "calibrate", robot, path, "--level", "offsets", "-q", "--json", "-")
+        assert code in (0, 3), err
+        return _estimates(json.loads(out))
+
+    ref = fit(f)
+    for path in (tmp_path / "t.parquet", tmp_path / "t.arrow", ds):
+        np.testing.assert_allclose(fit(path), ref, atol=1e-12, err_msg=str(path))
+    # a bad value names its row
+    bad = table.set_column(0, table.schema.names[0], pa.array([float("nan")] + [0.0] * (table.num_rows - 1)))
+    pq.write_table(bad, tmp_path / "bad.parquet")
+    code, _, err = run_cli(capsys, "calibrate", robot, tmp_path / "bad.parquet", "-q")
+    assert code == 2 and "line 1" in err and "finite" in err, err

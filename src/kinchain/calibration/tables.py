@@ -165,7 +165,9 @@ def read_table(
     Parameters
     ----------
     path : path
-        The file; comma, semicolon, tab or white-space separated, UTF-8 with or without BOM.
+        The file: a text table (comma, semicolon, tab or white-space separated, UTF-8 with or
+        without BOM), or Parquet / Arrow IPC (``.parquet``, ``.arrow``, ``.feather``; a
+        directory of Parquet files is one table), whose data row k is "line k" in messages.
     robot : Chain, DHRobot or KinematicModel, optional
         Gives the joint names (the joint columns may carry them, in any order, or be
         ``q1..qn``) and the joint types (for the units of joint values).
@@ -194,15 +196,21 @@ def read_table(
     Raises `MeasurementError` naming the file and the line of every bad row.
     """
     p = str(path)
+    options = dict(robot=robot, n_joints=n_joints, columns=columns, length_unit=length_unit, angle_unit=angle_unit,
+                   joint_length_unit=joint_length_unit, planes=planes, fixed_points=fixed_points, sigma=sigma,
+                   unknown_scale=unknown_scale)
+    from kinchain._columnar import is_columnar, text_lines
+
+    if is_columnar(p):
+        # Parquet/Arrow (a file or a dataset directory): its rows as a text table's lines, the
+        # header line 0 and data row k line k
+        with _as_measurement_error():
+            return _parse(text_lines(p), p, **options)
     with _as_measurement_error():
         fh = open_table(p)
     try:
         with _as_measurement_error():
-            return _parse(
-                table_lines(fh, p), p, robot=robot, n_joints=n_joints, columns=columns,
-                length_unit=length_unit, angle_unit=angle_unit, joint_length_unit=joint_length_unit,
-                planes=planes, fixed_points=fixed_points, sigma=sigma, unknown_scale=unknown_scale,
-            )
+            return _parse(table_lines(fh, p), p, **options)
     finally:
         fh.close()
 
