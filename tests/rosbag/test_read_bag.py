@@ -13,8 +13,7 @@ from bag_streams import Session, write_bag
 pytest.importorskip("rosbags")
 
 from kinchain import KinchainError
-from kinchain.calibration.measurements import parse_measurements
-from kinchain.calibration.observations import read_observations
+from kinchain.calibration.tables import parse_measurements, read_observations
 from kinchain.rosbag import PostureOptions, bag_kind, is_bag, read_bag, robot_description
 
 STORAGES = ["sqlite3", "mcap", "ros1"]
