@@ -1,12 +1,17 @@
 """kinchain on torch tensors against pytorch_kinematics, side by side in one run.
 
 For each robot, dtype (float32, float64) and batch (1, 1e3, 1e5): FK of the tip, the tip's
-Jacobian, and FK + backward of a loss on the tip pose (``(T * W).sum()``, W fixed), for
+world-aligned Jacobian (``[ω; ṗ]``, pytorch_kinematics' own ``jacobian``: like for like), the
+space Jacobian (``[ω_s; v_s]``; for pytorch_kinematics its world-aligned Jacobian and tip pose,
+shifted to the origin ``v_s = ṗ + p × ω``), and FK + backward of a loss on the tip pose
+(``(T * W).sum()``, W fixed), for
 
 - kinchain, default path (CPU tensors through the compiled kernels, analytic backward),
 - kinchain, ``backend="numpy"`` (the pure array-API torch code: what runs on a GPU, under
   ``torch.compile`` and ``torch.func``),
-- pytorch_kinematics (built from a URDF of the same kinematics, as in bench_fk.py).
+- pytorch_kinematics (built from a URDF of the same kinematics, as in bench_fk.py),
+- and beside them kinchain on JAX arrays under ``jax.jit`` (single-call latency of the
+  compiled function, the array-API path; the gradient by ``jax.grad``).
 
 Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
 (kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
@@ -81,7 +86,11 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
 
                 def k_jac(backend=None, chain=chain, q=q):
                     with torch.no_grad():
-                        chain.jacobian(q, backend=backend)
+                        chain.jacobian(q, kind="world", backend=backend)
+
+                def k_jac_s(backend=None, chain=chain, q=q):
+                    with torch.no_grad():
+                        chain.jacobian(q, kind="space", backend=backend)
 
                 def k_bwd(backend=None, chain=chain, q=q, W=W):
                     x = q.detach().requires_grad_(True)
@@ -95,6 +104,18 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
                     with torch.no_grad():
                         pkc.jacobian(q)
 
+                def p_jac_s(pkc=pkc, q=q):
+                    with torch.no_grad():
+                        J, T = pkc.jacobian(q, ret_eef_pose=True)
+                        p = T[:, :3, 3]
+                        torch.cat([J[:, 3:], J[:, :3] + torch.linalg.cross(p[:, :, None].expand_as(J[:, 3:]),
+                                                                          J[:, 3:], dim=1)], dim=1)
+
+                with torch.no_grad():  # the same Jacobians, or the comparison means nothing
+                    Jk = chain.jacobian(q, kind="world").cpu().double().numpy()
+                    Jp = pkc.jacobian(q).cpu().double().numpy()
+                    assert np.abs(Jk - np.concatenate([Jp[:, 3:], Jp[:, :3]], axis=1)).max() < 10 * tol, name
+
                 def p_bwd(pkc=pkc, q=q, W=W):
                     x = q.detach().requires_grad_(True)
                     (pkc.forward_kinematics(x).get_matrix() * W).sum().backward()
@@ -105,16 +126,42 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
                     x = T0.detach().requires_grad_(True)
                     (x * W).sum().backward()
 
-                for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian", k_jac, p_jac), ("FK+backward", k_bwd, p_bwd)):
+                jx = jax_calls(chain, q.cpu().numpy(), W.cpu().numpy()) if device == "cpu" else {}
+                for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian (world-aligned)", k_jac, p_jac),
+                                   ("Jacobian (space)", k_jac_s, p_jac_s), ("FK+backward", k_bwd, p_bwd)):
                     tk = best_time(kf, sync)
                     tx = best_time(lambda kf=kf: kf("numpy"), sync)
                     tp = best_time(pf, sync)
                     tf = best_time(floor, sync) if op == "FK+backward" else float("nan")
-                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf))
+                    tj = best_time(jx[op], lambda: None) if op in jx else float("nan")
+                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj))
                     print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
                           f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
                           flush=True)
     return machine(), rows
+
+
+def jax_calls(chain, q: np.ndarray, W: np.ndarray) -> dict:
+    """The four operations on JAX arrays, each a `jax.jit`-compiled function (compiled here,
+    so that the timing is a call's latency), keyed as the table's rows; {} without JAX."""
+    try:
+        import jax
+        import jax.numpy as jnp
+    except ImportError:
+        return {}
+    jax.config.update("jax_enable_x64", True)
+    qj, Wj = jnp.asarray(q), jnp.asarray(W)
+    fns = {
+        "FK": jax.jit(lambda x: chain.fk(x)),
+        "Jacobian (world-aligned)": jax.jit(lambda x: chain.jacobian(x, kind="world")),
+        "Jacobian (space)": jax.jit(lambda x: chain.jacobian(x, kind="space")),
+        "FK+backward": jax.jit(jax.grad(lambda x: (chain.fk(x) * Wj).sum())),
+    }
+    out = {}
+    for op, f in fns.items():
+        f(qj).block_until_ready()  # compile outside the timing
+        out[op] = lambda f=f: f(qj).block_until_ready()
+    return out
 
 
 def derivative_rows(robots: list[str]) -> list[tuple]:
@@ -164,13 +211,17 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
     out += [f"- {x}" for x in info]
     out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
             "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
-            "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain.", "",
+            "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain. *JAX jit*: kinchain "
+            "on JAX arrays, one call of the `jax.jit`-compiled function (compiled beforehand; FK+backward is "
+            "`jax.grad` of the loss).", "",
             "| robot | dtype | batch | operation | kinchain µs | array API µs | pytorch_kinematics µs | ratio "
-            "| torch's loss + backward alone µs |",
-            "|---|---|---:|---|---:|---:|---:|---:|---:|"]
-    for name, dt, B, op, tk, tx, tp, tf in rows:
+            "| torch's loss + backward alone µs | JAX jit µs |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for name, dt, B, op, tk, tx, tp, tf, tj in rows:
         fl = "" if tf != tf else f"{tf:,.1f}"
-        out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x | {fl} |")
+        jl = "" if tj != tj else f"{tj:,.1f}"
+        out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x "
+                   f"| {fl} | {jl} |")
     ratios = [r[6] / r[4] for r in rows]
     if drows:
         out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; the compiled space Jacobian "

@@ -442,3 +442,28 @@ def test_batched_calls_equal_the_loop_bit_for_bit() -> None:
             np.testing.assert_array_equal(Js[i], chain.jacobian(Q[i]))
             np.testing.assert_array_equal(Jb[i], chain.jacobian(Q[i], kind="body"))
             np.testing.assert_array_equal(F32[i], chain.fk(Q[i].astype(np.float32)))
+
+
+@pytest.mark.parametrize("name", robots.names())
+def test_world_aligned_jacobian_in_one_pass_equals_the_reference(name: str) -> None:
+    """The world-aligned Jacobian from the one-pass kernel (``fkgrad``: FK and Jacobian
+    together) equals the numpy reference (space Jacobian shifted to the frame) for every
+    frame, batch shape and float dtype; a batch beyond its row bound takes the other route."""
+    chain = kinchain.load(name)
+    rng = np.random.default_rng(3)
+    for shape in ((chain.dof,), (1, chain.dof), (2, 3, chain.dof)):
+        q = rng.uniform(-2.0, 2.0, shape)
+        for frame in {1, len(chain.frame_names) // 2, len(chain.frame_names) - 1}:
+            ref = chain.jacobian(q, frame=frame, kind="world", backend="numpy")
+            got = _fast.world_jacobian(chain, None, frame, q)
+            assert got is not None and got.shape == ref.shape
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(chain.jacobian(q, frame=frame, kind="world"), ref, rtol=0, atol=1e-12)
+        g32 = chain.jacobian(q.astype(np.float32), kind="world")
+        assert g32.dtype == np.float32
+    big = rng.uniform(-2.0, 2.0, (_fast.WORLD_ROWS + 1, chain.dof))
+    assert _fast.world_jacobian(chain, None, len(chain.frame_names) - 1, big) is None
+    np.testing.assert_allclose(chain.jacobian(big, kind="world"),
+                               chain.jacobian(big, kind="world", backend="numpy"), rtol=0, atol=1e-12)
+    with pytest.raises(KinchainError, match="finite"):
+        chain.jacobian(np.full(chain.dof, np.nan), kind="world")

@@ -121,6 +121,40 @@ def compiled(chain: Chain, backend: str | None, mode: int, frame: int, q: Any) -
     return out if out is not None else kern.run(mode, frame, q)
 
 
+#: Most configurations for which `world_jacobian` takes the one-pass kernel (``fkgrad``: scalar,
+#: one thread); larger batches take the threaded space Jacobian and its shift.
+WORLD_ROWS = 4096
+
+
+def world_jacobian(chain: Chain, backend: str | None, frame: int, q: Any) -> FloatArray | None:
+    """The world-aligned Jacobian ``[ω; ∂p/∂q]`` (..., 6, dof) of frame index `frame` from the
+    compiled ``fkgrad`` (one pass per configuration: FK and the Jacobian together, no shift of
+    the space Jacobian in numpy), or None where another path serves the call (no kernels,
+    `backend` 'numpy', a coupled chain, more than `WORLD_ROWS` rows, q not a float64/float32
+    ndarray (..., dof))."""
+    if _ck is None or not hasattr(_ck, "fkgrad") or chain.coupling is not None:
+        return None
+    if backend is None:
+        if not ENABLED:
+            return None
+    else:
+        check_backend(backend)
+        if backend == "numpy":
+            return None
+    if not isinstance(q, np.ndarray) or q.dtype not in (np.float64, np.float32) or q.ndim < 1:
+        return None
+    kern = chain._cache.get("fast") or kernels(chain)
+    dof = kern.dof
+    if dof < 1 or dof > 64 or kern.n > 64 or q.shape[-1] != dof or q.size > WORLD_ROWS * dof:
+        return None
+    qc = np.ascontiguousarray(q)
+    res = _ck.fkgrad(kern.cap, frame, qc.ctypes.data, qc.shape, qc.dtype == np.float32)
+    if type(res) is int:
+        raise not_finite("q", qc, res)
+    J = res[1][:, 9:].reshape(*qc.shape[:-1], 6, dof)
+    return J.astype(np.float32) if qc.dtype == np.float32 else J
+
+
 # ---------------------------------------------------------------------- chain factoring
 def _axis_frame(z: FloatArray, origin: FloatArray) -> FloatArray:
     """A frame with unit z axis `z` and the given origin (x, y completed deterministically)."""

@@ -452,6 +452,10 @@ class Chain:
 
     def _jacobian_np(self, q: Any, j: int, kind: str, backend: str | None) -> FloatArray:
         """`jacobian` of frame index j on numpy-like q (the numpy and compiled paths)."""
+        if kind == "world":
+            J = _fast.world_jacobian(self, backend, j, q)
+            if J is not None:
+                return J
         if j == len(self.frame_names) - 1 and kind != "world":
             J = _fast.compiled(self, backend, _fast.MODE_JS if kind == "space" else _fast.MODE_JB, 0, q)
             if J is not None:
