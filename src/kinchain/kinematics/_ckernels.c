@@ -1207,6 +1207,8 @@ static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t
     return out;
 }
 
+#include "_ckernels_closed.h"
+
 static PyMethodDef methods[] = {
     {"prepare", (PyCFunction)py_prepare, METH_O, "prepare(params) -> chain capsule"},
     {"run", (PyCFunction)(void (*)(void))py_run, METH_FASTCALL,
@@ -1226,6 +1228,12 @@ static PyMethodDef methods[] = {
      "poses and the record of their backward"},
     {"fkgrad_vjp", (PyCFunction)(void (*)(void))py_fkgrad_vjp, METH_FASTCALL,
      "fkgrad_vjp(S, g_ptr, f32, shape) -> dL/dq of q's shape: the backward of fkgrad's poses for dL/dT = G"},
+    {"closed6", (PyCFunction)(void (*)(void))py_closed6, METH_FASTCALL,
+     "closed6(geom, targets, chain or None, frame, iters, rtol, tol, dup, q_out, keep_out, marg_out, pe_out, "
+     "re_out, i0, i1) -> None (closed-form 6R IK candidates per row, refined and de-duplicated with a chain)"},
+    {"closed6_gather", (PyCFunction)(void (*)(void))py_closed6_gather, METH_FASTCALL,
+     "closed6_gather(q, keep, marg, pe, re, ref, lo, hi, sing_tol, count, kmax, Q, F, Br, PE, RE, i0, i1) -> None "
+     "(closed6's kept solutions wrapped into the limits, sorted and padded; kmax 0: the counts only)"},
     {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
      "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},

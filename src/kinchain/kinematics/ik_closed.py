@@ -916,7 +916,6 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
     B, K, dof = q.shape
     rev = _ik._revolute(chain)
-    lo, hi = _ik._bounds(chain)
     flat = q.reshape(B * K, dof)
     okf = ok.reshape(-1) & np.all(np.isfinite(flat), axis=1)
     rows = np.flatnonzero(okf)
@@ -935,13 +934,23 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
     good = okf & (pe_all <= tol) & (re_all <= tol)
     qc = flat.reshape(B, K, dof)
     keep = _dedupe(qc, good.reshape(B, K), rev)
+    return _gather(chain, qc, keep, marg, pe_all.reshape(B, K), re_all.reshape(B, K), ref, slots)
+
+
+def _gather(chain: Chain, qc: FloatArray, keep: np.ndarray, marg: FloatArray | None, pe_all: FloatArray,
+            re_all: FloatArray, ref: FloatArray, slots: int) -> _Assembled:
+    """The kept refined candidates qc (B, K, dof) (keep (B, K), residuals (B, K)) wrapped into
+    the limits, sorted and padded: the arrays of `IKAllResult`."""
+    B, K, dof = qc.shape
+    rev = _ik._revolute(chain)
+    lo, hi = _ik._bounds(chain)
     tid, slot = np.nonzero(keep)
     cand = qc[tid, slot]
     sing = (marg[tid, slot] < SINGULAR_TOL) if marg is not None else np.zeros((tid.size, 3), dtype=bool)
     out, src = _copies(cand, lo, hi, rev, ref[tid])
     tid, slot, sing = tid[src], slot[src], sing[src]
-    pe_o = pe_all.reshape(B, K)[tid, slot]
-    re_o = re_all.reshape(B, K)[tid, slot]
+    pe_o = pe_all[tid, slot]
+    re_o = re_all[tid, slot]
     dist = np.linalg.norm(out - ref[tid], axis=1)
     order = np.lexsort((dist, tid))
     out, tid, slot, sing, pe_o, re_o = out[order], tid[order], slot[order], sing[order], pe_o[order], re_o[order]
@@ -969,6 +978,9 @@ def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArra
         x0 = chain.home[:3, 3]
         q, ok, m1, m2 = _position3(W, P, cf.arm, x0, target, b)
         return q, ok, np.stack([m1, m2, np.ones_like(m1)], axis=-1)
+    if cf.kind in _KERNEL_KINDS and _kernel(chain):
+        qk, keep, mk, _, _ = _closed6(chain, cf2, target, refine=None)
+        return qk, keep, mk
     G = target @ _ik_inv_home(chain)
     if cf.kind == "spherical wrist":
         return _solve_wrist6(W, P, cf2, G)
@@ -976,6 +988,93 @@ def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArra
         return _solve_parallel6(W, P, cf2, G)
     assert psi is not None
     return _solve_srs(W, P, cf2, G, psi)
+
+
+
+# ------------------------------------------------------------------------------ compiled kernel
+#: The classes of the compiled kernel (`closed6` of _ckernels.c, _ckernels_closed.h): the same
+#: subproblem chain as `_solve_wrist6` / `_solve_parallel6`, then (exact chains) `_refine`'s two
+#: iterations and `_dedupe`, one target at a time in C, batches split over threads.
+_KERNEL_KINDS = {"spherical wrist": 0, "three parallel axes": 1}
+_KERNEL_ARMS = {"2 ∥ 3": 0, "1 ∥ 2": 1, "1 ∩ 2": 2, "2 ∩ 3": 3}
+
+
+def _kernel(chain: Chain) -> bool:
+    """Whether the compiled closed-form kernel serves `chain` (the compiled kernels enabled, as
+    for `Chain.ik`, and built with `closed6`; else the numpy path, the reference)."""
+    from kinchain.kinematics import _fast
+
+    return chain.dof == 6 and _ik._use_kernel(chain, None) and hasattr(_fast._ck, "closed6")
+
+
+def _closed6(chain: Chain, cf: ClosedForm, target: FloatArray, refine: tuple[int, float] | None,
+             ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """The compiled kernel on targets (B, 4, 4) for the geometry of `cf` (its W, P, point_a,
+    point_b as given, i.e. already idealised where they must be): q (B, 8, 6), keep (B, 8),
+    margins (B, 8, 3), residuals (B, 8) (inf unrefined). refine None: the raw candidates (keep:
+    ok and finite, as `_candidates`); (iters, tol): refined on the chain (`_refine`'s 1e-12),
+    filtered by tol and de-duplicated (keep: `_assemble`'s kept candidates)."""
+    from kinchain.kinematics import _fast
+
+    B = target.shape[0]
+    minv = _ik_inv_home(chain)
+    geom = np.concatenate([
+        np.asarray(cf.W, float).reshape(18), np.asarray(cf.P, float).reshape(18),
+        np.zeros(3) if cf.point_a is None else np.asarray(cf.point_a, float),
+        np.zeros(3) if cf.point_b is None else np.asarray(cf.point_b, float),
+        minv[:3, :3].reshape(9), minv[:3, 3],
+        [float(_KERNEL_KINDS[str(cf.kind)]), float(_KERNEL_ARMS.get(cf.arm, 0)), ROOT_SLACK],
+    ])
+    tg = _ik._pack(target, False)
+    q = np.empty((B, 8, 6))
+    keep = np.empty((B, 8))
+    marg = np.empty((B, 8, 3))
+    pe = np.empty((B, 8))
+    re = np.empty((B, 8))
+    if refine is None:
+        cap, iters, tol = None, 0, 0.0
+    else:
+        cap, (iters, tol) = _fast.kernels(chain).cap, refine
+    frame = len(chain.frame_names) - 1
+    _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6(
+        geom, tg, cap, frame, int(iters), 1e-12, float(tol), DUPLICATE_TOL, q, keep, marg, pe, re, i0, i1))
+    return q, keep > 0.5, marg, pe, re
+
+
+def _gather6(chain: Chain, q: FloatArray, keep: np.ndarray, marg: FloatArray, pe: FloatArray, re: FloatArray,
+             ref: FloatArray) -> _Assembled:
+    """`_gather` of `_closed6`'s refined solutions in the compiled kernel (two passes: the
+    counts, then the padded arrays); ranges of more than 60 turns (the kernel keeps 64 copies of
+    a joint) take `_gather`."""
+    from kinchain.kinematics import _fast
+
+    lo, hi = _ik._bounds(chain)
+    span = np.where(np.isfinite(lo) & np.isfinite(hi), hi - lo, 0.0)
+    if not hasattr(_fast._ck, "closed6_gather") or span.max(initial=0.0) > 60 * TWO_PI:
+        return _gather(chain, q, keep, marg, pe, re, ref, 8)
+    B = q.shape[0]
+    kp = np.ascontiguousarray(keep, dtype=np.float64)
+    lo_c, hi_c = np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64)
+    ref_c = np.ascontiguousarray(ref, dtype=np.float64)
+    cnt = np.zeros(B)
+    none = np.zeros(0)
+
+    def run(kmax: int, *out: FloatArray) -> None:
+        bufs = out or (none,) * 5
+        _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6_gather(
+            q, kp, marg, pe, re, ref_c, lo_c, hi_c, SINGULAR_TOL, cnt, kmax, *bufs, i0, i1))
+
+    run(0)
+    count = cnt.astype(np.int64)
+    Kmax = int(count.max()) if B else 0
+    Q = np.empty((B, Kmax, 6))
+    F = np.empty((B, Kmax, 3))
+    Br = np.empty((B, Kmax))
+    PE = np.empty((B, Kmax))
+    RE = np.empty((B, Kmax))
+    if Kmax:
+        run(Kmax, Q, F, Br, PE, RE)
+    return Q, count, F > 0.5, Br.astype(np.int64), PE, RE
 
 
 def _ik_inv_home(chain: Chain) -> FloatArray:
@@ -1065,6 +1164,12 @@ def ik_all(
             except ValueError:
                 raise KinchainError(f"expected `arm_angle` with a shape that broadcasts to {batch}, got {pa.shape}") \
                     from None
+        if cf.exact and cf.kind in _KERNEL_KINDS and _kernel(chain):
+            # candidates, refinement and de-duplication in the compiled kernel
+            qk, keep, mk, pk, rk = _closed6(chain, cf, flat, refine=(10, tol))
+            Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
+            return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, f"closed-form {cf.kind}",
+                           cf.reason, 0.0)
         q, ok, marg = _candidates(chain, cf, flat, psi)
         if not cf.exact:
             q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
@@ -1079,6 +1184,12 @@ def ik_all(
         method = "numerical fallback"
         reason = cf.reason if cf.kind is None else f"the class {cf.kind!r} does not take this kind of target"
         dev = math.nan
+    return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, reason, dev)
+
+
+def _result(chain: Chain, batch: tuple[int, ...], position_only: bool, Q: FloatArray, count: np.ndarray,
+            F: np.ndarray, Br: np.ndarray, PE: FloatArray, RE: FloatArray, method: str, reason: str,
+            dev: float) -> IKAllResult:
     K = Q.shape[1]
     return IKAllResult(
         q=Q.reshape(*batch, K, chain.dof),
