@@ -14,6 +14,8 @@ from hypothesis.extra.numpy import arrays
 
 import kinchain
 from kinchain import Chain, DHRobot, KinchainError
+from kinchain.kinematics import _fast
+from kinchain.kinematics import ik_closed as _ic
 from kinchain.kinematics.ik import seed_range
 from kinchain.kinematics.ik_closed import arm_angle, closed_form, sweep_arm_angle
 
@@ -398,3 +400,153 @@ def test_cli_all_and_info(capsys):
     assert main(["info", "panda", "--json"]) == 0
     cf = json.loads(capsys.readouterr().out)["closed_form_ik"]
     assert cf["class"] is None and "do not meet" in cf["reason"]
+
+
+# ------------------------------------------------------------------------------ compiled kernel
+# The 6R closed forms also run in the compiled kernel (_ckernels_closed.h): the same subproblem
+# chain, refinement, de-duplication, 2π copies and sorting, one target at a time in C. The numpy
+# path is the reference: "no kernel" below is that path (the kernel's attribute removed, the
+# rest of the compiled kernels kept), "numpy" the whole numpy backend on a fresh chain.
+_kernel_built = pytest.mark.skipif(not (_fast.available() and hasattr(_fast._ck, "closed6")),
+                                   reason="compiled kernels not built")
+_PM = np.tile([-PI, PI], (6, 1))
+
+
+def _ur5pi():
+    ur5 = kinchain.load("ur5")
+    return Chain.from_poe(ur5.screws, ur5.home, limits=_PM, name="ur5pi")
+
+
+def _arm(case):
+    # spherical wrists behind the other three sub-cases of the first joints
+    a, alpha, d = {
+        "1 ∩ 2": ([0, 0.4, 0.05], [PI / 2, PI / 2, -PI / 2], [0.4, 0.1, 0.05]),
+        "2 ∩ 3": ([0.1, 0, 0.05], [PI / 2, PI / 2, -PI / 2], [0.4, 0.1, 0.3]),
+        "1 ∥ 2": ([0.3, 0.25, 0.05], [0, PI / 2, -PI / 2], [0.4, 0.1, 0.05]),
+    }[case]
+    return _dh([*a, 0, 0, 0], [*alpha, PI / 2, -PI / 2, 0], [*d, 0.35, 0, 0.08], case, _PM)
+
+
+_KERNEL_CHAINS = {
+    "ur5": lambda: kinchain.load("ur5"), "ur5pi": _ur5pi, "ur10": ur10, "puma560": lambda: kinchain.load("puma560"),
+    "opw": opw, "tilted opw": lambda: tilted(opw()), "tilted ur10": lambda: tilted(ur10()),
+    "1 ∩ 2": lambda: _arm("1 ∩ 2"), "2 ∩ 3": lambda: _arm("2 ∩ 3"), "1 ∥ 2": lambda: _arm("1 ∥ 2"),
+    "calibrated ur5pi": lambda: perturbed(_ur5pi()), "calibrated opw": lambda: perturbed(opw(), 2),
+}
+
+
+def _targets(chain, n, seed=0):
+    """n random configurations, then wrist- (q5 = 0) and elbow-singular (q3 = 0) ones, their poses,
+    the home pose and an unreachable one."""
+    q = np.random.default_rng(seed).uniform(-2.5, 2.5, (n, 6))
+    sing = np.concatenate([q[:4], q[:4]])
+    sing[:4, 4] = 0.0
+    sing[4:, 2] = 0.0
+    T = chain.fk(np.concatenate([q, sing]))
+    far = chain.fk(np.zeros(6))
+    far[:3, 3] *= 10
+    return np.concatenate([T, chain.fk(np.zeros(6))[None], far[None]]), n
+
+
+def _no_kernel(monkeypatch, chain, T):
+    with monkeypatch.context() as m:
+        m.delattr(_fast._ck, "closed6")
+        assert not _ic._kernel(chain)
+        return chain.ik_all(T)
+
+
+def _assert_same(chain, T, a, b, generic):
+    """Same solutions of the targets [0, generic) (count, flags, branch, q to 1e-10 where the
+    Jacobian is well conditioned: a residual of ε moves q by ε/σ_min); at the singular targets
+    after them both sets are verified by FK and agree on their regular solutions."""
+    np.testing.assert_array_equal(a.count[:generic], b.count[:generic])
+    for i in range(a.count.shape[0]):
+        sa, sb = a.solutions((i,)), b.solutions((i,))
+        for s in (sa, sb):
+            np.testing.assert_allclose(chain.fk(s), np.broadcast_to(T[i], (len(s), 4, 4)), atol=1e-10)
+        tol = 1e-10 + 1e-15 / np.maximum(np.linalg.svd(chain.jacobian(sa), compute_uv=False)[:, -1], 1e-300) \
+            if sa.size else np.zeros(0)
+        if i < generic:
+            np.testing.assert_array_less(np.abs(sa - sb).max(axis=1), tol)
+            for k in _ic.FLAG_NAMES:
+                np.testing.assert_array_equal(a.flags[k][i, : len(sa)], b.flags[k][i, : len(sb)])
+            np.testing.assert_array_equal(a.branch[i, : len(sa)], b.branch[i, : len(sb)])
+        else:
+            for x, y, fx in ((sa, sb, a.singular[i, : len(sa)]), (sb, sa, b.singular[i, : len(sb)])):
+                for qq in x[~fx]:  # a singular solution stands for a continuum: its representative is free
+                    assert y.size and np.abs(_wrapped(y - qq)).max(axis=1).min() < 1e-6
+            assert a.singular[i, : len(sa)].any() == b.singular[i, : len(sb)].any()
+
+
+@_kernel_built
+@pytest.mark.parametrize("name", list(_KERNEL_CHAINS))
+def test_compiled_kernel_equals_the_numpy_path(name, monkeypatch):
+    chain = _KERNEL_CHAINS[name]()
+    cf = closed_form(chain)
+    assert cf.kind in ("spherical wrist", "three parallel axes") and _ic._kernel(chain)
+    T, generic = _targets(chain, 4 if name == "ur5" else 30)
+    calls = []
+    real = _fast._ck.closed6
+    monkeypatch.setattr(_fast._ck, "closed6", lambda *a: calls.append(a[2] is None) or real(*a))
+    fast = chain.ik_all(T)
+    assert calls and all(calls) != cf.exact  # the kernel ran: fused (exact) or the candidates only
+    monkeypatch.undo()
+    ref = _no_kernel(monkeypatch, chain, T)
+    assert fast.method == ref.method
+    _assert_same(chain, T, fast, ref, generic)
+    if cf.exact:  # the whole numpy backend (refinement and all) gives the same
+        before = kinchain.get_backend()
+        kinchain.set_backend("numpy")
+        try:
+            ref2 = Chain.from_poe(chain.screws, chain.home, limits=chain.limits).ik_all(T)
+        finally:
+            kinchain.set_backend(before)
+        _assert_same(chain, T, fast, ref2, generic)
+    # the unreachable target: no solution either way
+    assert fast.count[-1] == ref.count[-1] == 0
+
+
+@_kernel_built
+@pytest.mark.parametrize("name", ["ur10", "opw", "1 ∩ 2", "2 ∩ 3", "1 ∥ 2", "calibrated opw"])
+def test_compiled_candidates_equal_the_numpy_ones(name, monkeypatch):
+    # the raw candidates (before any refinement): same ok, margins and q on every slot
+    chain = _KERNEL_CHAINS[name]()
+    cf = closed_form(chain)
+    T, _ = _targets(chain, 50, seed=1)
+    qk, ok, mk = _ic._candidates(chain, cf, T, None)
+    with monkeypatch.context() as m:
+        m.delattr(_fast._ck, "closed6")
+        qn, okn, mn = _ic._candidates(chain, cf, T, None)
+    np.testing.assert_array_equal(ok, okn & np.all(np.isfinite(qn), axis=-1))
+    np.testing.assert_allclose(mk, mn, rtol=0, atol=1e-7)  # sqrt(1 - r²): 1e-14 in r is 1e-7 at r = 1
+    regular = ok & (mn.min(axis=-1) > 1e-3)
+    np.testing.assert_allclose(_wrapped(qk - qn)[regular], 0.0, atol=1e-10)
+    assert regular.sum() > 0.5 * ok.sum()
+
+
+@_kernel_built
+def test_compiled_kernel_batches_over_threads(monkeypatch):
+    # a batch split over threads (pieces of rows) equals the one-thread batch, and the loop
+    chain = opw()
+    T, _ = _targets(chain, 200, seed=2)
+    monkeypatch.setenv("KINCHAIN_NUM_THREADS", "1")
+    one = chain.ik_all(T)
+    monkeypatch.setenv("KINCHAIN_NUM_THREADS", "3")
+    many = chain.ik_all(T)
+    np.testing.assert_array_equal(one.count, many.count)
+    np.testing.assert_array_equal(one.q, many.q)
+    for i in (0, 7, 150):
+        np.testing.assert_array_equal(chain.ik_all(T[i]).solutions(), one.q[i, : int(one.count[i])])
+
+
+def test_without_the_kernel_the_numpy_path_serves(monkeypatch):
+    # the kernels not built (or the numpy backend): ik_all and ik(branch_of=) still answer, from numpy
+    chain = ur10()
+    q = np.array([0.3, -0.9, 0.6, 0.4, 0.7, 0.2])
+    T = chain.fk(q)
+    monkeypatch.setattr(_fast, "ENABLED", False)
+    assert not _ic._kernel(chain)
+    res = chain.ik_all(T)
+    assert int(res.count) == 8 and np.abs(res.solutions() - q).max(axis=1).min() < 1e-10
+    r = chain.ik(T, branch_of=q + 0.01)
+    assert r.success and np.abs(r.q - q).max() < 1e-10
