@@ -10,12 +10,19 @@ uniform within the limits; "own q found": the configuration a target came from i
 solutions (to 1e-6 rad: near a wrist singularity q4 and q6 are ill-conditioned). Time per
 target = wall time of the batch / targets (best of 3).
 
-    python bench/bench_ik_all.py [--n 1000] [--n-fallback 20]
+    python bench/bench_ik_all.py [--n 1000] [--n-fallback 20] [--kernel-sizes 1000 10000] [--kernel-only]
+
+The first table: the 6R classes with `ik_all` in the compiled kernel (candidates, refinement,
+de-duplication, 2π copies and sorting in C; the calibrated arm: its candidates only, the rest
+in numpy), the numpy path (the kernel's `closed6` removed, everything else as built) and the
+numerical `Chain.ik`, per target at each batch size (best of 3; threads: KINCHAIN_NUM_THREADS,
+default all usable cores).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import time
@@ -67,11 +74,82 @@ def per_target(f, n, repeat=3):
     return best / n * 1e6
 
 
+@contextlib.contextmanager
+def numpy_closed_forms():
+    """ik_all's numpy path: the compiled closed-form kernel hidden (as when it is not built)."""
+    from kinchain.kinematics import _fast
+
+    fn = getattr(_fast._ck, "closed6", None)
+    if fn is not None:
+        del _fast._ck.closed6
+    try:
+        yield
+    finally:
+        if fn is not None:
+            _fast._ck.closed6 = fn
+
+
+def kernel_table(sizes) -> None:
+    from kinchain.kinematics import _fast
+
+    if not (_fast.available() and hasattr(_fast._ck, "closed6")):
+        print("(the compiled closed-form kernel is not built: no kernel table)\n")
+        return
+    load0 = os.getloadavg()[0]
+    print("| robot | class | batch | solutions per target (mean) | `ik_all` compiled µs/target "
+          "| `ik_all` compiled, CPU µs/target (1 thread) | `ik_all` numpy µs/target | speed-up "
+          "| `ik` (numerical, 1 solution) µs/target |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for label, c in robots():
+        if c.dof != 6:
+            continue
+        lim = c.coordinate_limits
+        for n in sizes:
+            q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (n, c.dof))
+            T = c.fk(q)
+            res = c.ik_all(T)
+            tk = per_target(lambda c=c, T=T: c.ik_all(T), n)
+            tc = cpu_per_target(lambda c=c, T=T: c.ik_all(T), n)
+            with numpy_closed_forms():
+                tnp = per_target(lambda c=c, T=T: c.ik_all(T), n, 1 if n * res.count.mean() > 1e6 else 3)
+            tn = per_target(lambda c=c, T=T: c.ik(T), n)
+            print(f"| {label} | {res.method.replace('closed-form ', '')} | {n:,} | {res.count.mean():.1f} "
+                  f"| {tk:,.1f} | {tc:,.1f} | {tnp:,.1f} | {tnp / tk:.1f}x | {tn:,.1f} |", flush=True)
+    print(f"\nLoad average {load0:.1f} before the table, {os.getloadavg()[0]:.1f} after.\n")
+
+
+def cpu_per_target(f, n, repeat=3):
+    """CPU time of this process per target (µs), one kernel thread: what a target costs on a
+    core of its own, whatever the other processes on a shared machine take of the wall time."""
+    old = os.environ.get("KINCHAIN_NUM_THREADS")
+    os.environ["KINCHAIN_NUM_THREADS"] = "1"
+    try:
+        best = np.inf
+        for _ in range(repeat):
+            t0 = time.process_time()
+            f()
+            best = min(best, time.process_time() - t0)
+    finally:
+        if old is None:
+            del os.environ["KINCHAIN_NUM_THREADS"]
+        else:
+            os.environ["KINCHAIN_NUM_THREADS"] = old
+    return best / n * 1e6
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--n-fallback", type=int, default=20)
+    ap.add_argument("--kernel-sizes", type=int, nargs="*", default=[1000, 10000])
+    ap.add_argument("--kernel-only", action="store_true")
     args = ap.parse_args()
+    print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"numpy {np.__version__}, Python {platform.python_version()}, "
+          f"KINCHAIN_NUM_THREADS={os.environ.get('KINCHAIN_NUM_THREADS', '(all cores)')}.\n")
+    kernel_table(args.kernel_sizes)
+    if args.kernel_only:
+        return
     load0 = os.getloadavg()[0]
     t_start = time.perf_counter()
     rows = []
