@@ -7,6 +7,7 @@
  * rounding; included by _ckernels.c (kc_ik_one, kc_ik_eval and kc_chol_solve come from there). */
 
 #define CF_PI 3.14159265358979323846
+#define CF_WORK ((12 + 3 * IK_MAX + 6) * 8) /* kc_run's FK scratch for 8 configurations */
 #define CF_TWO_PI 6.28318530717958647692
 
 /* the constants of ik_closed.py (passed in by the caller where they are tunable) */
@@ -491,12 +492,28 @@ static void cf_one(const cf_geom *g, const ik_prob *Pr, const double *T, Py_ssiz
         keep[k] = ok[k] ? 1.0 : 0.0;
     }
     if (!Pr) return;
-    for (int k = 0; k < 8; k++) {
-        if (!ok[k]) continue;
-        double res[5], qo[IK_MAX], e[6];
-        /* an exact closed form's candidate is usually converged already: its residual alone
-         * (what kc_ik_one returns then, without the Jacobian) */
-        kc_ik_eval(Pr, T, q + 6 * k, e, NULL, pe + k, re + k);
+    /* an exact closed form's candidate is usually converged already: the poses of all the
+     * candidates at once by the vectorised FK kernel (the residuals that kc_ik_one would find
+     * first, without the Jacobian); the others are refined */
+    double qq[48], Tf[128], work[CF_WORK];
+    int rows[8], nr = 0;
+    for (int k = 0; k < 8; k++)
+        if (ok[k]) {
+            memcpy(qq + 6 * nr, q + 6 * k, sizeof(double) * 6);
+            rows[nr++] = k;
+        }
+    if (nr) kc_run(Pr->c, qq, 0, Tf, 0, nr, MODE_FK, Pr->f, work, nr);
+    for (int r = 0; r < nr; r++) {
+        const int k = rows[r];
+        double res[5], qo[IK_MAX], Rf[9], ew[3], ep[3];
+        const double *X = Tf + 16 * r;
+        for (int a = 0; a < 3; a++) {
+            Rf[3 * a] = X[4 * a]; Rf[3 * a + 1] = X[4 * a + 1]; Rf[3 * a + 2] = X[4 * a + 2];
+            ep[a] = T[9 + a] - X[4 * a + 3];
+        }
+        kc_rotvec(T, Rf, ew);
+        pe[k] = sqrt(ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2]);
+        re[k] = sqrt(ew[0] * ew[0] + ew[1] * ew[1] + ew[2] * ew[2]);
         if (pe[k] <= rtol && re[k] <= rtol) {
             keep[k] = pe[k] <= tol && re[k] <= tol ? 1.0 : 0.0;
             continue;
@@ -512,12 +529,9 @@ static void cf_one(const cf_geom *g, const ik_prob *Pr, const double *T, Py_ssiz
         if (keep[j] == 0.0) continue;
         for (int i = 0; i < j; i++) {
             if (keep[i] == 0.0) continue;
-            double d = 0.0;
-            for (int l = 0; l < 6; l++) {
-                const double v = fabs(cf_wrap(q[6 * i + l] - q[6 * j + l]));
-                d = v > d ? v : d;
-            }
-            if (d < dup) { keep[j] = 0.0; break; }
+            int same = 1; /* the largest wrapped difference below dup: every one below it */
+            for (int l = 0; l < 6 && same; l++) same = fabs(cf_wrap(q[6 * i + l] - q[6 * j + l])) < dup;
+            if (same) { keep[j] = 0.0; break; }
         }
     }
 }
