@@ -42,6 +42,14 @@ steps with the geometric Jacobian (as `kinchain.kinematics.ik`) until the residu
 1e-12, wrapped into the joint limits (each 2π copy within them a separate solution), filtered,
 de-duplicated and sorted by their distance to a reference configuration.
 
+The two 6R classes also run in the compiled kernel (``closed6`` of the C extension, when it is
+built and the compiled backend is on, as for `Chain.ik`): the same subproblem chain operation
+by operation, one target at a time, then for an exact class the refinement, filtering,
+de-duplication, 2π copies and sorting too, batches split over the kernels' threads. The numpy
+code here is the reference and the fallback (tests/test_ik_closed.py checks that both give the
+same solutions; at an exactly singular target, the representative of a singular continuum may
+differ, each verified by FK).
+
 A chain whose axes nearly but not exactly satisfy a class (a calibrated model: β, small
 offsets) is solved on its idealised geometry (the axes moved onto a common point or made
 parallel, the smallest change) and the solutions are refined on the true chain; the result
@@ -941,7 +949,7 @@ def _gather(chain: Chain, qc: FloatArray, keep: np.ndarray, marg: FloatArray | N
             re_all: FloatArray, ref: FloatArray, slots: int) -> _Assembled:
     """The kept refined candidates qc (B, K, dof) (keep (B, K), residuals (B, K)) wrapped into
     the limits, sorted and padded: the arrays of `IKAllResult`."""
-    B, K, dof = qc.shape
+    B, _K, dof = qc.shape
     rev = _ik._revolute(chain)
     lo, hi = _ik._bounds(chain)
     tid, slot = np.nonzero(keep)
@@ -1017,14 +1025,19 @@ def _closed6(chain: Chain, cf: ClosedForm, target: FloatArray, refine: tuple[int
     from kinchain.kinematics import _fast
 
     B = target.shape[0]
-    minv = _ik_inv_home(chain)
-    geom = np.concatenate([
-        np.asarray(cf.W, float).reshape(18), np.asarray(cf.P, float).reshape(18),
-        np.zeros(3) if cf.point_a is None else np.asarray(cf.point_a, float),
-        np.zeros(3) if cf.point_b is None else np.asarray(cf.point_b, float),
-        minv[:3, :3].reshape(9), minv[:3, 3],
-        [float(_KERNEL_KINDS[str(cf.kind)]), float(_KERNEL_ARMS.get(cf.arm, 0)), ROOT_SLACK],
-    ])
+    hit = chain._cache.get("closed6")  # (W, P of the geometry, its parameter vector)
+    if hit is not None and hit[0] is cf.W and hit[1] is cf.P:
+        geom = hit[2]
+    else:
+        minv = _ik_inv_home(chain)
+        geom = np.concatenate([
+            np.asarray(cf.W, float).reshape(18), np.asarray(cf.P, float).reshape(18),
+            np.zeros(3) if cf.point_a is None else np.asarray(cf.point_a, float),
+            np.zeros(3) if cf.point_b is None else np.asarray(cf.point_b, float),
+            minv[:3, :3].reshape(9), minv[:3, 3],
+            [float(_KERNEL_KINDS[str(cf.kind)]), float(_KERNEL_ARMS.get(cf.arm, 0)), ROOT_SLACK],
+        ])
+        chain._cache["closed6"] = (cf.W, cf.P, geom)
     tg = _ik._pack(target, False)
     q = np.empty((B, 8, 6))
     keep = np.empty((B, 8))
