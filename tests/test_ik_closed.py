@@ -427,11 +427,19 @@ def _arm(case):
     return _dh([*a, 0, 0, 0], [*alpha, PI / 2, -PI / 2, 0], [*d, 0.35, 0, 0.08], case, _PM)
 
 
+def _mixed_limits(chain):
+    # unbounded, narrow, one-sided and 3-turn ranges: every branch of the 2π-copy rules
+    lim = np.array([[-np.inf, np.inf], [0.0, 1.0], [-PI, np.inf], [-3 * PI, 3 * PI], [-np.inf, 2.0], [-PI, PI]])
+    return Chain.from_poe(chain.screws, chain.home, limits=lim, name=chain.name + "-mixed")
+
+
 _KERNEL_CHAINS = {
     "ur5": lambda: kinchain.load("ur5"), "ur5pi": _ur5pi, "ur10": ur10, "puma560": lambda: kinchain.load("puma560"),
     "opw": opw, "tilted opw": lambda: tilted(opw()), "tilted ur10": lambda: tilted(ur10()),
     "1 ∩ 2": lambda: _arm("1 ∩ 2"), "2 ∩ 3": lambda: _arm("2 ∩ 3"), "1 ∥ 2": lambda: _arm("1 ∥ 2"),
     "calibrated ur5pi": lambda: perturbed(_ur5pi()), "calibrated opw": lambda: perturbed(opw(), 2),
+    "mixed-limits ur5": lambda: _mixed_limits(kinchain.load("ur5")),
+    "mixed-limits puma560": lambda: _mixed_limits(kinchain.load("puma560")),
 }
 
 
@@ -448,23 +456,24 @@ def _targets(chain, n, seed=0):
     return np.concatenate([T, chain.fk(np.zeros(6))[None], far[None]]), n
 
 
-def _no_kernel(monkeypatch, chain, T):
+def _no_kernel(monkeypatch, chain, T, **options):
     with monkeypatch.context() as m:
         m.delattr(_fast._ck, "closed6")
         assert not _ic._kernel(chain)
-        return chain.ik_all(T)
+        return chain.ik_all(T, **options)
 
 
 def _assert_same(chain, T, a, b, generic):
     """Same solutions of the targets [0, generic) (count, flags, branch, q to 1e-10 where the
-    Jacobian is well conditioned: a residual of ε moves q by ε/σ_min); at the singular targets
+    Jacobian is well conditioned: FK's rounding, ~1e-14 here, moves q by that over σ_min of the
+    Jacobian, the refinement accepting any q within it); at the singular targets
     after them both sets are verified by FK and agree on their regular solutions."""
     np.testing.assert_array_equal(a.count[:generic], b.count[:generic])
     for i in range(a.count.shape[0]):
         sa, sb = a.solutions((i,)), b.solutions((i,))
         for s in (sa, sb):
             np.testing.assert_allclose(chain.fk(s), np.broadcast_to(T[i], (len(s), 4, 4)), atol=1e-10)
-        tol = 1e-10 + 1e-15 / np.maximum(np.linalg.svd(chain.jacobian(sa), compute_uv=False)[:, -1], 1e-300) \
+        tol = 1e-10 + 1e-13 / np.maximum(np.linalg.svd(chain.jacobian(sa), compute_uv=False)[:, -1], 1e-300) \
             if sa.size else np.zeros(0)
         if i < generic:
             np.testing.assert_array_less(np.abs(sa - sb).max(axis=1), tol)
@@ -485,20 +494,22 @@ def test_compiled_kernel_equals_the_numpy_path(name, monkeypatch):
     cf = closed_form(chain)
     assert cf.kind in ("spherical wrist", "three parallel axes") and _ic._kernel(chain)
     T, generic = _targets(chain, 4 if name == "ur5" else 30)
+    # the sorting reference: the middle of the range, or a random one per target
+    opts = {"q_ref": np.random.default_rng(9).uniform(-3, 3, (len(T), 6))} if "limits" in name else {}
     calls = []
     real = _fast._ck.closed6
     monkeypatch.setattr(_fast._ck, "closed6", lambda *a: calls.append(a[2] is None) or real(*a))
-    fast = chain.ik_all(T)
+    fast = chain.ik_all(T, **opts)
     assert calls and all(calls) != cf.exact  # the kernel ran: fused (exact) or the candidates only
     monkeypatch.undo()
-    ref = _no_kernel(monkeypatch, chain, T)
+    ref = _no_kernel(monkeypatch, chain, T, **opts)
     assert fast.method == ref.method
     _assert_same(chain, T, fast, ref, generic)
     if cf.exact:  # the whole numpy backend (refinement and all) gives the same
         before = kinchain.get_backend()
         kinchain.set_backend("numpy")
         try:
-            ref2 = Chain.from_poe(chain.screws, chain.home, limits=chain.limits).ik_all(T)
+            ref2 = Chain.from_poe(chain.screws, chain.home, limits=chain.limits).ik_all(T, **opts)
         finally:
             kinchain.set_backend(before)
         _assert_same(chain, T, fast, ref2, generic)
