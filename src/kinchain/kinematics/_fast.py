@@ -122,7 +122,8 @@ def compiled(chain: Chain, backend: str | None, mode: int, frame: int, q: Any) -
 
 
 #: Most configurations for which `world_jacobian` takes the one-pass kernel (``fkgrad``: scalar,
-#: one thread); larger batches take the threaded space Jacobian and its shift.
+#: one thread, ~0.25 µs a row); larger batches take the threaded space Jacobian and FK and the
+#: shift (`derivatives.shift_to_world`), which that many rows amortise.
 WORLD_ROWS = 4096
 
 

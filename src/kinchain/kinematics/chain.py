@@ -467,7 +467,9 @@ class Chain:
                 J = over_batch(lambda t: poe.jacobian_body(self.body_screws, t), theta, self.n_joints)
         else:
             J, _ = self._space_jacobian_theta(q, backend, self.frame_joints[j])
-            if kind != "space":
+            if kind == "world":
+                J = derivatives.shift_to_world(J, self.fk(q, frame=j, backend=backend)[..., :3, 3])
+            elif kind != "space":
                 J = derivatives.space_to_kind(J, self.fk(q, frame=j, backend=backend), kind)
         if self.coupling is not None:
             J = J @ self.coupling.astype(J.dtype)

@@ -67,6 +67,18 @@ def _rows(J: FloatArray) -> FloatArray:
     return np.swapaxes(J, -1, -2)
 
 
+def shift_to_world(J: FloatArray, p: FloatArray) -> FloatArray:
+    """The space Jacobian J (..., 6, n) turned, in place, into the world-aligned one of the
+    point p (..., 3): ``ṗ = v_s + ω × p`` (Lynch & Park, *Modern Robotics*, sec. 5.1.1); one
+    pass of elementwise products over the columns (no temporaries of the whole Jacobian)."""
+    w0, w1, w2 = J[..., 0, :], J[..., 1, :], J[..., 2, :]
+    px, py, pz = p[..., 0, None], p[..., 1, None], p[..., 2, None]
+    J[..., 3, :] += w1 * pz - w2 * py
+    J[..., 4, :] += w2 * px - w0 * pz
+    J[..., 5, :] += w0 * py - w1 * px
+    return J
+
+
 def space_to_kind(Js: FloatArray, T: FloatArray, kind: str) -> FloatArray:
     """The space Jacobian Js (..., 6, n) of a frame at pose T (..., 4, 4) as `kind`."""
     if kind == "space":
