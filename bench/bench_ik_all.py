@@ -137,6 +137,34 @@ def cpu_per_target(f, n, repeat=3):
     return best / n * 1e6
 
 
+def rtb_table(n: int = 200) -> None:
+    """Robotics Toolbox's analytic `ikine_a` of its DH Puma560 (one call per configuration
+    letter set, 8 for all solutions) against `ik_all` of kinchain's puma560 (the same arm; RTB's
+    table differs by ~3e-5 m), per target. Skipped without roboticstoolbox (bench extra)."""
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        print("(roboticstoolbox not installed: no RTB comparison)\n")
+        return
+    p560 = rtb.models.DH.Puma560()
+    chain = kinchain.load("puma560")
+    q = np.random.default_rng(2).uniform(-1.0, 1.0, (n, 6))
+    T = chain.fk(q)
+    configs = [a + b + c for a in "lr" for b in "ud" for c in "nf"]
+    sub = T[: max(5, n // 20)]
+    t0 = time.perf_counter()
+    found = [sum(bool(p560.ikine_a(Ti, config=c).success) for c in configs) for Ti in sub]
+    t_rtb = (time.perf_counter() - t0) / len(sub) * 1e6
+    t_k = per_target(lambda: chain.ik_all(T), n)
+    res = chain.ik_all(T)
+    print("| robot | RTB `ikine_a`, 8 configurations µs/target | RTB solutions (mean) | kinchain `ik_all` "
+          "µs/target (batch) | kinchain solutions (mean) | ratio |")
+    print("|---|---:|---:|---:|---:|---:|")
+    print(f"| puma560 | {t_rtb:,.0f} | {np.mean(found):.1f} | {t_k:,.1f} | {res.count.mean():.1f} | "
+          f"{t_rtb / t_k:,.0f}x |")
+    print(f"\nLoad average {os.getloadavg()[0]:.1f}.\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000)
@@ -148,6 +176,7 @@ def main() -> None:
           f"numpy {np.__version__}, Python {platform.python_version()}, "
           f"KINCHAIN_NUM_THREADS={os.environ.get('KINCHAIN_NUM_THREADS', '(all cores)')}.\n")
     kernel_table(args.kernel_sizes)
+    rtb_table()
     if args.kernel_only:
         return
     load0 = os.getloadavg()[0]
