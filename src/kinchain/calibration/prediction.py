@@ -50,11 +50,14 @@ def predicted_from_covariance(
         return nan, None
     Phi, _ = calibration_matrix(model, qf, r=6)
     P = Phi[:, :, idx]  # (l, 6, p)
-    C = np.einsum("lip,pq,ljq->lij", P, cov, P)
-    pos = np.sqrt(np.clip(np.trace(C[:, 3:, 3:], axis1=1, axis2=2), 0, None)).reshape(shape)
+    # only the diagonal of Φ Σ Φᵀ enters the traces: diag_i = (Φ Σ)_i · Φ_i, one matmul, not the
+    # full (l, 6, 6) product (the three-operand einsum without a contraction order was 20x slower,
+    # most of the time of `calibrate --level auto`, which calls this once per fold)
+    var = np.einsum("lip,lip->li", P @ cov, P)
+    pos = np.sqrt(np.clip(var[:, 3:].sum(axis=1), 0, None)).reshape(shape)
     rot = None
     if r == 6:
-        rot = np.sqrt(np.clip(np.trace(C[:, :3, :3], axis1=1, axis2=2), 0, None)).reshape(shape)
+        rot = np.sqrt(np.clip(var[:, :3].sum(axis=1), 0, None)).reshape(shape)
     return pos, rot
 
 
