@@ -8,6 +8,16 @@ so a skip there would hide a missing install step.
 from __future__ import annotations
 
 import os
+
+# One BLAS / OpenMP thread per test process, set before anything imports numpy (this file loads
+# before the test modules, in the main process and in every xdist worker, which also inherit it).
+# `-n auto` already runs one worker per core; OpenBLAS's own pool of a thread per core on top of
+# that oversubscribes the cores, and its threads spin: on the 2-core development machine a
+# 600 x 60 SVD took 1.8 ms with one thread and 24 ms with two while the other worker ran, and
+# the default TIAGo calibration 3.3 s against 21 s. A value the caller set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 from collections.abc import Generator
 from typing import Any
 
