@@ -8,6 +8,10 @@ so a skip there would hide a missing install step.
 from __future__ import annotations
 
 import os
+from collections.abc import Generator
+from typing import Any
+
+import pytest
 
 # One BLAS / OpenMP thread per test process, set before anything imports numpy (this file loads
 # before the test modules, in the main process and in every xdist worker, which also inherit it).
@@ -18,12 +22,7 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from collections.abc import Generator
-from typing import Any
-
-import pytest
-
-from kc_helpers import batch_shape, regime  # noqa: F401  (fixtures, re-exported for pytest)
+from kc_helpers import batch_shape, regime  # noqa: E402, F401  (fixtures, re-exported for pytest)
 
 REQUIRE_ALL = os.environ.get("KINCHAIN_REQUIRE_ALL", "") not in ("", "0")
 
