@@ -13,7 +13,16 @@ from typing import Any
 
 import pytest
 
-from kc_helpers import batch_shape, regime  # noqa: F401  (fixtures, re-exported for pytest)
+# One BLAS / OpenMP thread per test process, set before anything imports numpy (this file loads
+# before the test modules, in the main process and in every xdist worker, which also inherit it).
+# `-n auto` already runs one worker per core; OpenBLAS's own pool of a thread per core on top of
+# that oversubscribes the cores, and its threads spin: on the 2-core development machine a
+# 600 x 60 SVD took 1.8 ms with one thread and 24 ms with two while the other worker ran, and
+# the default TIAGo calibration 3.3 s against 21 s. A value the caller set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from kc_helpers import batch_shape, regime  # noqa: E402, F401  (fixtures, re-exported for pytest)
 
 REQUIRE_ALL = os.environ.get("KINCHAIN_REQUIRE_ALL", "") not in ("", "0")
 
