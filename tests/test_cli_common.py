@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -98,3 +99,22 @@ def test_json_ready_gives_plain_data_with_null_for_non_finite() -> None:
     assert out == {"1": None, "a": [0, 1], "t": [3, 0.5], "s": "x", "i": None}
     assert type(out["t"][0]) is int and type(out["t"][1]) is float
     assert json.loads(json.dumps(out, allow_nan=False)) == out
+
+
+def test_calibration_commands_run_with_one_blas_thread(monkeypatch):
+    """calibrate and the other linear-algebra commands limit BLAS to one thread (threadpoolctl)
+    unless the user set a thread count; fk and the others are left alone (start-up)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from kinchain.cli import blas_limit
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    import numpy as np
+
+    np.linalg.svd(np.ones((3, 3)))  # numpy's BLAS loaded
+    with blas_limit("calibrate"):
+        blas = [i for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+        assert blas and all(i["num_threads"] == 1 for i in blas)
+    assert isinstance(blas_limit("fk"), contextlib.nullcontext)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert isinstance(blas_limit("calibrate"), contextlib.nullcontext)

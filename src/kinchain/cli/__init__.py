@@ -176,12 +176,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = sys.stdout
     sys.stdout = _SafeStream(out)
     try:
-        with warnings.catch_warnings(), _signals_unwind():
+        with warnings.catch_warnings(), _signals_unwind(), blas_limit(words[0] if words else ""):
             warnings.simplefilter("default")
             warnings.showwarning = _show_warning
             return _run(args)
     finally:
         sys.stdout = out
+
+
+#: Commands whose work is dense linear algebra on small matrices (a calibration's are thousands
+#: by tens): there BLAS threads only spin against each other and the kernels' own threads. The
+#: TIAGo default calibration takes 3.2 s with one OpenBLAS thread and 4.3 s with the default two
+#: on an idle 2-core machine, 3.3 s against 21 s on a busy one.
+ONE_BLAS_THREAD = frozenset({"calibrate", "evaluate", "simulate", "plan-poses", "accuracy", "iso9283", "fleet"})
+
+
+def blas_limit(command: str) -> contextlib.AbstractContextManager[Any]:
+    """One BLAS thread (threadpoolctl) while a command of `ONE_BLAS_THREAD` runs, unless the
+    user chose a count (``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``) or
+    threadpoolctl is missing; no limit for the other commands (nothing to gain, start-up to lose)."""
+    if command not in ONE_BLAS_THREAD or any(
+        v in os.environ for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    ):
+        return contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _run(args: argparse.Namespace) -> int:
