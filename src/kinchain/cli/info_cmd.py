@@ -19,7 +19,7 @@ from kinchain.cli._common import (
 )
 from kinchain.kinematics.analysis import GEOM_TOL, Classification, RedundancyReport, classify, redundancy
 from kinchain.kinematics.chain import Chain
-from kinchain.kinematics.ik_closed import closed_form
+from kinchain.kinematics.ik_geometry import closed_form
 from kinchain.loader import DESCRIPTION_SUFFIXES
 
 if TYPE_CHECKING:
@@ -245,7 +245,7 @@ def _classification_dict(cls: Classification) -> dict[str, Any]:
 
 
 def _closed_form_dict(chain: Chain) -> dict[str, Any]:
-    """Which closed-form IK applies (`kinchain.kinematics.ik_closed.closed_form`)."""
+    """Which closed-form IK applies (`kinchain.kinematics.ik_geometry.closed_form`)."""
     cf = closed_form(chain)
     return {"class": cf.kind, "case": cf.arm or None, "reason": cf.reason, "deviation": _num(cf.deviation),
             "exact": cf.exact, "generic_solutions": cf.solutions, "per_arm_angle": cf.kind == "S-R-S",
