@@ -129,7 +129,9 @@ def cross_validate(
     k = int(k)
     if not 2 <= k <= n:
         raise KinchainError(f"expected 2 <= k <= {n} (the number of poses), got {k}")
-    options = {**options, "checks": False, "callback": None}  # (any calibrate keywords)
+    # (any calibrate keywords; a fold's fit needs no predicted-error summary: only its model
+    # and unknowns score the held-out rows)
+    options = {**options, "checks": False, "callback": None, "predict": False}
     sq_p: list[FloatArray] = []
     sq_r: list[FloatArray] = []
     folds = [idx for rep in range(int(repeats)) for idx in _folds(n, k, seed + rep)]
@@ -168,7 +170,7 @@ def estimated_noise(nominal: KinematicModel, meas: Any, options: dict[str, Any])
     want_rot = meas.rotation is not None and meas.sigma_rot is None and options.get("sigma_rot") is None
     if not (want_pos or want_rot):
         return {}
-    opts: dict[str, Any] = {**options, "level": "offsets", "checks": False, "callback": None}
+    opts: dict[str, Any] = {**options, "level": "offsets", "checks": False, "callback": None, "predict": False}
     res = calibrate(nominal, meas, **opts)
     n_est = sum(1 for p in res.parameters if p["status"] == "estimated")
     r = 3 if meas.rotation is None or options.get("position_only") else 6
