@@ -66,3 +66,13 @@ def read_measurement_file(args: argparse.Namespace, path: str, robot: Any) -> Me
             "(one tool pose or point per row)"
         )
     return data
+
+
+def frames_of_markers(data: Measurements | Observations) -> Measurements:
+    """--frame-from-points: full poses fitted to the markers of a table of marker rows only
+    (`kinchain.calibration.frames_from_points`), as calibrate and evaluate read it."""
+    from kinchain.calibration.observations import frames_from_points
+
+    if not isinstance(data, Observations) or data.points is None or data.kinds != ["points"]:
+        raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
+    return frames_from_points(data.points)

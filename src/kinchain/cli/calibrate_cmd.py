@@ -25,7 +25,7 @@ from kinchain.cli._common import (
     split_names,
     write_output,
 )
-from kinchain.cli._measure import add_measurement_options, read_table_file
+from kinchain.cli._measure import add_measurement_options, frames_of_markers, read_table_file
 
 
 def register(sub: Any) -> None:
@@ -213,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
     from kinchain.calibration import calibrate
     from kinchain.calibration.blocks import data_rows, data_subset
     from kinchain.calibration.model import as_model
-    from kinchain.calibration.observations import Observations, frames_from_points
+    from kinchain.calibration.observations import Observations
     from kinchain.calibration.report import report_dict, text_report
     from kinchain.calibration.solver import DEFAULT_SIGMA_ROT
     from kinchain.description import description_format, dumps_description
@@ -275,9 +275,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{flag} gives {absent}, which no row of {args.measurements} touches (its ids: {', '.join(rows.ids)})"
             )
     if args.frame_from_points:
-        if data.kinds != ["points"]:
-            raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
-        data = frames_from_points(data.points)
+        data = frames_of_markers(data)
     is_obs = isinstance(data, Observations)
     if is_obs:
         if args.position_only:

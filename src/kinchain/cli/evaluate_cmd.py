@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from kinchain.cli._common import add_robot_argument, check_outputs, dumps_json, load_robot_model, write_output
-from kinchain.cli._measure import add_measurement_options, read_table_file
+from kinchain.cli._measure import add_measurement_options, frames_of_markers, read_table_file
 
 
 def register(sub: Any) -> None:
@@ -91,15 +91,8 @@ def run(args: argparse.Namespace) -> int:
 def _read(args: argparse.Namespace, model: Any) -> Any:
     """The table as `calibrate` reads it: marker rows (every marker; frames with
     --frame-from-points) or one pose or point per row."""
-    from kinchain._validation import KinchainError
-    from kinchain.calibration.observations import Observations, frames_from_points
-
     data = read_table_file(args, args.measurements, model)
-    if not args.frame_from_points:
-        return data
-    if not isinstance(data, Observations) or data.points is None or data.kinds != ["points"]:
-        raise KinchainError("--frame-from-points needs a table of marker rows only (x1, y1, z1, x2, ...)")
-    return frames_from_points(data.points)
+    return frames_of_markers(data) if args.frame_from_points else data
 
 
 def _model(args: argparse.Namespace) -> Any:

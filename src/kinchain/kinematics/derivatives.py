@@ -83,14 +83,11 @@ def space_to_kind(Js: FloatArray, T: FloatArray, kind: str) -> FloatArray:
     """The space Jacobian Js (..., 6, n) of a frame at pose T (..., 4, 4) as `kind`."""
     if kind == "space":
         return Js
-    C = _rows(Js)
-    w = C[..., :3]
-    p = T[..., None, :3, 3]
-    vw = C[..., 3:] + np.cross(w, p)
+    Jw = shift_to_world(np.array(Js, dtype=np.result_type(Js, T), copy=True), T[..., :3, 3])
     if kind == "world":
-        return _rows(np.concatenate([w, vw], axis=-1))
+        return Jw
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    return np.concatenate([Rt @ Js[..., :3, :], Rt @ _rows(vw)], axis=-2)
+    return np.concatenate([Rt @ Jw[..., :3, :], Rt @ Jw[..., 3:, :]], axis=-2)
 
 
 def _kernel(backend: str | None) -> Any:
