@@ -497,10 +497,11 @@ def test_compiled_kernel_equals_the_numpy_path(name, monkeypatch):
     # the sorting reference: the middle of the range, or a random one per target
     opts = {"q_ref": np.random.default_rng(9).uniform(-3, 3, (len(T), 6))} if "limits" in name else {}
     calls = []
-    real = _fast._ck.closed6
-    monkeypatch.setattr(_fast._ck, "closed6", lambda *a: calls.append(a[2] is None) or real(*a))
+    fn = "closed6" if cf.exact else "closed6_cal"  # the fused exact kernel, or the near-class one
+    real = getattr(_fast._ck, fn)
+    monkeypatch.setattr(_fast._ck, fn, lambda *a: calls.append(a) or real(*a))
     fast = chain.ik_all(T, **opts)
-    assert calls and all(calls) != cf.exact  # the kernel ran: fused (exact) or the candidates only
+    assert calls  # the kernel ran
     monkeypatch.undo()
     ref = _no_kernel(monkeypatch, chain, T, **opts)
     assert fast.method == ref.method

@@ -1234,6 +1234,10 @@ static PyMethodDef methods[] = {
     {"closed6_gather", (PyCFunction)(void (*)(void))py_closed6_gather, METH_FASTCALL,
      "closed6_gather(q, keep, marg, pe, re, ref, lo, hi, sing_tol, count, kmax, Q, F, Br, PE, RE, i0, i1) -> None "
      "(closed6's kept solutions wrapped into the limits, sorted and padded; kmax 0: the counts only)"},
+    {"closed6_cal", (PyCFunction)(void (*)(void))py_closed6_cal, METH_FASTCALL,
+     "closed6_cal(geom, targets, chain, frame, params, seeds, shifts, ref, lo, hi, per, q_out, keep_out, marg_out, "
+     "pe_out, re_out, i0, i1) -> None (a near-class 6R: idealised candidates, self-motion and numerical seeds, "
+     "refined on the chain, filtered and de-duplicated per row)"},
     {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
      "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},

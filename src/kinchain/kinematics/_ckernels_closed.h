@@ -609,6 +609,187 @@ static PyObject *py_closed6(PyObject *self, PyObject *const *args, Py_ssize_t na
     Py_RETURN_NONE;
 }
 
+/* ------------------------------------------------------------------ calibrated (near-class) 6R */
+/* One target of a chain near a class (`ik_all`'s path for `not cf.exact`, numpy: `_candidates`
+ * on the idealised geometry, `_wrist_seeds`, `_numeric_seeds`, then `_assemble`'s refinement,
+ * filtering and de-duplication): the K = 8 + 8·nshift (spherical wrist) + nseed candidate
+ * columns in the numpy order, keep[k] the kept ones. Columns that are no candidate are not
+ * written (keep 0). Pr: the refinement on the true chain (unbounded, `_refine`'s tolerance);
+ * Pn: the numerical solver within the limits (`solve_ik`'s defaults, one seed per row). */
+#define CF_KMAX 1024 /* candidate columns per target */
+
+typedef struct {
+    Py_ssize_t iters, nmax, nseed, nshift;
+    double rtol, tol, dup, ntolp, ntolr, near_sing, near_num;
+    const double *seeds, *shifts, *lo, *hi;
+} cf_cal;
+
+static void cf_refine_col(const ik_prob *Pr, const double *T, Py_ssize_t iters, double rtol, double *q, double *pe,
+                          double *re) {
+    double qo[IK_MAX], res[5];
+    kc_ik_one(Pr, T, q, qo, res); /* `_refine`: the compiled damped iteration, unbounded */
+    memcpy(q, qo, sizeof(double) * 6);
+    *pe = res[1];
+    *re = res[2];
+    if (*pe > rtol || *re > rtol) cf_refine_np(Pr, T, q, iters, rtol, pe, re); /* then numpy's, no floor */
+}
+
+static void cf_cal_one(const cf_geom *g, const ik_prob *Pr, const ik_prob *Pn, const cf_cal *C, const double *T,
+                       const double *ref, Py_ssize_t K, double *q, double *keep, double *marg, double *pe,
+                       double *re) {
+    int ok8[8];
+    char ok[CF_KMAX];
+    memset(ok, 0, (size_t)K);
+    cf_candidates(g, T, q, ok8, marg);
+    int any = 0, near = 0;
+    for (int k = 0; k < 8; k++) {
+        int fin = 1;
+        for (int j = 0; j < 6; j++) fin &= isfinite(q[6 * k + j]) != 0;
+        ok[k] = (char)(ok8[k] && fin);
+        if (ok[k]) {
+            any = 1;
+            if (fmin(marg[3 * k], marg[3 * k + 1]) < C->near_num) near = 1;
+        }
+    }
+    Py_ssize_t col = 8;
+    if (g->kind == 0) { /* `_wrist_seeds`: along the wrist's self-motion (q4 + Δ, q6 ∓ Δ) */
+        for (int k = 0; k < 8; k++) {
+            if (ok[k] && marg[3 * k + 2] < C->near_sing) {
+                double R[9], p[3], J[36];
+                kc_fk_jac(Pr->c, Pr->f, q + 6 * k, R, p, J); /* rows ω: the axes' directions */
+                const double d = J[3] * J[5] + J[6 + 3] * J[6 + 5] + J[12 + 3] * J[12 + 5];
+                const double sg = d > 0 ? 1.0 : (d < 0 ? -1.0 : 0.0);
+                for (Py_ssize_t m = 0; m < C->nshift; m++) {
+                    const Py_ssize_t c = col + 8 * m + k; /* column % 8: its candidate's slot */
+                    memcpy(q + 6 * c, q + 6 * k, sizeof(double) * 6);
+                    q[6 * c + 3] += C->shifts[m];
+                    q[6 * c + 5] -= sg * C->shifts[m];
+                    memcpy(marg + 3 * c, marg + 3 * k, sizeof(double) * 3);
+                    ok[c] = 1;
+                }
+            }
+        }
+        col += 8 * C->nshift;
+    }
+    if (!any || near) { /* `_numeric_seeds`: q_ref (clipped), then the scrambled Halton seeds */
+        for (Py_ssize_t s = 0; s < C->nseed; s++) {
+            const Py_ssize_t c = col + s;
+            double q0[6], res[5];
+            for (int j = 0; j < 6; j++)
+                q0[j] = s == 0 ? fmin(fmax(ref[j], C->lo[j]), C->hi[j]) : C->seeds[6 * s + j];
+            kc_ik_one(Pn, T, q0, q + 6 * c, res);
+            ok[c] = res[0] > 0.5;
+            for (int a = 0; a < 3; a++) marg[3 * c + a] = INFINITY;
+        }
+    }
+    for (Py_ssize_t k = 0; k < K; k++) {
+        keep[k] = 0.0;
+        if (!ok[k]) continue;
+        cf_refine_col(Pr, T, C->iters, C->rtol, q + 6 * k, pe + k, re + k);
+        keep[k] = pe[k] <= C->tol && re[k] <= C->tol ? 1.0 : 0.0;
+    }
+    for (Py_ssize_t j = 1; j < K; j++) { /* `_dedupe` */
+        if (keep[j] == 0.0) continue;
+        for (Py_ssize_t i = 0; i < j; i++) {
+            if (keep[i] == 0.0) continue;
+            int same = 1;
+            for (int l = 0; l < 6 && same; l++) same = fabs(cf_wrap(q[6 * i + l] - q[6 * j + l])) < C->dup;
+            if (same) { keep[j] = 0.0; break; }
+        }
+    }
+}
+
+/* closed6_cal(geom, targets, chain, frame, params, seeds, shifts, ref, lo, hi, per, q_out (B x K x 6),
+ * keep_out (B x K), marg_out (B x K x 3), pe_out (B x K), re_out (B x K), i0, i1); params: iters,
+ * rtol, tol, dup, numerical tol_position, tol_rotation, max_iter, NEAR_SINGULAR, NUMERIC_NEAR;
+ * seeds (nseed x 6, row 0 replaced by each target's clipped ref), shifts (nshift); lo, hi, per (6):
+ * the limits and periods of the numerical solver. All float64. */
+static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 18) {
+        PyErr_SetString(PyExc_TypeError, "closed6_cal expects 18 arguments");
+        return NULL;
+    }
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[2], CAPSULE_NAME);
+    if (!c) return NULL;
+    const Py_ssize_t f = PyLong_AsSsize_t(args[3]);
+    const Py_ssize_t i0 = PyLong_AsSsize_t(args[16]), i1 = PyLong_AsSsize_t(args[17]);
+    if (PyErr_Occurred()) return NULL;
+    if (f < 0 || f >= c->k || c->dof != 6 || c->n != 6) {
+        PyErr_SetString(PyExc_ValueError, "closed6_cal: bad frame or not a 6-joint chain");
+        return NULL;
+    }
+    kc_buf b[14];
+    const int idx[14] = {0, 1, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
+    int got = 0, bad = 0;
+    for (; got < 14; got++) {
+        if (get_buf(args[idx[got]], &b[got], got >= 9) < 0) { bad = 1; break; }
+        if (b[got].f32) { bad = 2; got++; break; }
+    }
+    Py_ssize_t B = 0, K = 0, nseed = 0, nshift = 0;
+    if (!bad) {
+        B = b[1].len / 8 / 12;
+        nseed = b[3].len / 8 / 6;
+        nshift = b[4].len / 8;
+        const int kind = b[0].len / 8 == 57 ? (int)((const double *)b[0].buf)[54] : -1;
+        K = 8 + (kind == 0 ? 8 * nshift : 0) + nseed;
+        if (b[0].len / 8 != 57 || b[2].len / 8 != 9 || b[5].len / 8 != B * 6 || b[6].len / 8 != 6 ||
+            b[7].len / 8 != 6 || b[8].len / 8 != 6 || b[9].len / 8 != B * K * 6 || b[10].len / 8 != B * K ||
+            b[11].len / 8 != B * K * 3 || b[12].len / 8 != B * K || b[13].len / 8 != B * K || i0 < 0 ||
+            i1 < i0 || i1 > B || K > CF_KMAX)
+            bad = 2;
+    }
+    if (bad) {
+        for (int j = 0; j < got; j++) rel_buf(&b[j]);
+        if (bad == 2) PyErr_SetString(PyExc_ValueError, "closed6_cal: buffers do not match the range");
+        return NULL;
+    }
+    const double *gp = (const double *)b[0].buf, *pr = (const double *)b[2].buf;
+    cf_geom g;
+    memcpy(g.W, gp, sizeof g.W);
+    memcpy(g.P, gp + 18, sizeof g.P);
+    memcpy(g.a, gp + 36, sizeof g.a);
+    memcpy(g.b, gp + 39, sizeof g.b);
+    memcpy(g.Minv, gp + 42, sizeof g.Minv);
+    g.kind = (int)gp[54];
+    g.arm = (int)gp[55];
+    g.slack = gp[56];
+    cf_cal C;
+    C.iters = (Py_ssize_t)pr[0];
+    C.rtol = pr[1];
+    C.tol = pr[2];
+    C.dup = pr[3];
+    C.ntolp = pr[4];
+    C.ntolr = pr[5];
+    C.nmax = (Py_ssize_t)pr[6];
+    C.near_sing = pr[7];
+    C.near_num = pr[8];
+    C.nseed = nseed;
+    C.nshift = nshift;
+    C.seeds = (const double *)b[3].buf;
+    C.shifts = (const double *)b[4].buf;
+    C.lo = (const double *)b[6].buf;
+    C.hi = (const double *)b[7].buf;
+    static const double zeros[6] = {0, 0, 0, 0, 0, 0};
+    static const double ninf[6] = {-INFINITY, -INFINITY, -INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    static const double pinf[6] = {INFINITY, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY};
+    ik_prob Pr, Pn;
+    Pr.c = c; Pr.f = f; Pr.posonly = 0; Pr.S = 0; Pr.max_iter = C.iters;
+    Pr.lo = ninf; Pr.hi = pinf; Pr.per = zeros; Pr.restarts = zeros; Pr.tolp = C.rtol; Pr.tolr = C.rtol;
+    Pn = Pr;
+    Pn.max_iter = C.nmax; Pn.lo = C.lo; Pn.hi = C.hi; Pn.per = (const double *)b[8].buf;
+    Pn.tolp = C.ntolp; Pn.tolr = C.ntolr;
+    const double *T = (const double *)b[1].buf, *ref = (const double *)b[5].buf;
+    double *Q = (double *)b[9].buf, *KP = (double *)b[10].buf, *M = (double *)b[11].buf;
+    double *PE = (double *)b[12].buf, *RE = (double *)b[13].buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = i0; r < i1; r++)
+        cf_cal_one(&g, &Pr, &Pn, &C, T + 12 * r, ref + 6 * r, K, Q + 6 * K * r, KP + K * r, M + 3 * K * r,
+                   PE + K * r, RE + K * r);
+    Py_END_ALLOW_THREADS
+    for (int j = 0; j < 14; j++) rel_buf(&b[j]);
+    Py_RETURN_NONE;
+}
+
 /* ------------------------------------------------------------------ wrapping and sorting */
 static double cf_npmod(double a, double b) { /* numpy's float mod: the sign of the divisor */
     double m = fmod(a, b);
@@ -661,11 +842,11 @@ static int cf_cmp(const void *x, const void *y) {
 static Py_ssize_t cf_gather_one(const double *q, const double *keep, const double *marg, const double *pe,
                                 const double *re, const double *ref, const double *lo, const double *hi,
                                 double sing, Py_ssize_t kmax, double *Q, double *F, double *Br, double *PE,
-                                double *RE, cf_key *keys, double *rows, int *slots) {
+                                double *RE, cf_key *keys, double *rows, int *slots, Py_ssize_t K) {
     double vals[6][CF_MAXC];
     int n[6];
     Py_ssize_t total = 0;
-    for (int k = 0; k < 8; k++) {
+    for (Py_ssize_t k = 0; k < K; k++) {
         if (keep[k] == 0.0) continue;
         Py_ssize_t prod = 1;
         for (int j = 0; j < 6; j++) {
@@ -683,7 +864,7 @@ static Py_ssize_t cf_gather_one(const double *q, const double *keep, const doubl
                 }
                 keys[total + c].d = sqrt(d);
                 keys[total + c].i = total + c;
-                slots[total + c] = k;
+                slots[total + c] = (int)k;
                 for (int j = 5; j >= 0; j--) { /* joint 0 most significant */
                     if (++idx[j] < n[j]) break;
                     idx[j] = 0;
@@ -700,7 +881,7 @@ static Py_ssize_t cf_gather_one(const double *q, const double *keep, const doubl
             const int k = slots[i];
             memcpy(Q + 6 * p, rows + 6 * i, sizeof(double) * 6);
             for (int a = 0; a < 3; a++) F[3 * p + a] = marg[3 * k + a] < sing ? 1.0 : 0.0;
-            Br[p] = (double)k;
+            Br[p] = isfinite(marg[3 * k]) ? (double)(k % 8) : -1.0; /* numerical ones: no slot */
             PE[p] = pe[k];
             RE[p] = re[k];
         } else {
@@ -715,7 +896,8 @@ static Py_ssize_t cf_gather_one(const double *q, const double *keep, const doubl
 }
 
 /* closed6_gather(q, keep, marg, pe, re, ref, lo, hi, sing_tol, count (B, in/out), kmax, Q, F, Br, PE, RE,
- * i0, i1): the kept solutions of `closed6` wrapped into the limits, sorted and padded (as
+ * i0, i1): the kept solutions of `closed6` or `closed6_cal` (K candidate columns per target, B x K x
+ * ...; branch: the column modulo 8, -1 for a numerical one, whose margins are inf) wrapped into the limits, sorted and padded (as
  * `_gather`); kmax = 0: only the counts (B) are written, else the padded outputs (B x kmax x ...)
  * from the counts of the first pass. All float64. */
 static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
@@ -736,10 +918,11 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
         if (get_buf(args[idx[got]], &b[got], got >= 8) < 0) { bad = 1; break; }
         if (b[got].f32) { bad = 2; got++; break; }
     }
-    Py_ssize_t B = 0;
+    Py_ssize_t B = 0, K = 0;
     if (!bad) {
-        B = b[0].len / 8 / 48;
-        if (b[1].len / 8 != B * 8 || b[2].len / 8 != B * 24 || b[3].len / 8 != B * 8 || b[4].len / 8 != B * 8 ||
+        B = b[5].len / 8 / 6;
+        K = B ? b[1].len / 8 / B : 0;
+        if (b[0].len / 8 != B * K * 6 || b[2].len / 8 != B * K * 3 || b[3].len / 8 != B * K || b[4].len / 8 != B * K ||
             b[5].len / 8 != B * 6 || b[6].len / 8 != 6 || b[7].len / 8 != 6 || b[8].len / 8 != B || i0 < 0 ||
             i1 < i0 || i1 > B)
             bad = 2;
@@ -760,8 +943,9 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
     Py_BEGIN_ALLOW_THREADS
     if (kmax == 0) {
         for (Py_ssize_t r = i0; r < i1; r++)
-            cnt[r] = (double)cf_gather_one(q + 48 * r, keep + 8 * r, marg + 24 * r, pe + 8 * r, re + 8 * r, ref + 6 * r,
-                                           lo, hi, sing, 0, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL);
+            cnt[r] = (double)cf_gather_one(q + 6 * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r,
+                                           ref + 6 * r, lo, hi, sing, 0, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL,
+                                           K);
     } else {
         Py_ssize_t most = 1;
         for (Py_ssize_t r = i0; r < i1; r++) most = (Py_ssize_t)cnt[r] > most ? (Py_ssize_t)cnt[r] : most;
@@ -774,9 +958,9 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
             double *Q = (double *)b[9].buf, *F = (double *)b[10].buf, *Br = (double *)b[11].buf;
             double *PE = (double *)b[12].buf, *RE = (double *)b[13].buf;
             for (Py_ssize_t r = i0; r < i1; r++)
-                cf_gather_one(q + 48 * r, keep + 8 * r, marg + 24 * r, pe + 8 * r, re + 8 * r, ref + 6 * r, lo, hi,
-                              sing, kmax, Q + 6 * kmax * r, F + 3 * kmax * r, Br + kmax * r, PE + kmax * r, RE + kmax * r,
-                              keys, rows, slots);
+                cf_gather_one(q + 6 * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r, ref + 6 * r, lo,
+                              hi, sing, kmax, Q + 6 * kmax * r, F + 3 * kmax * r, Br + kmax * r, PE + kmax * r,
+                              RE + kmax * r, keys, rows, slots, K);
         }
         free(keys);
         free(rows);

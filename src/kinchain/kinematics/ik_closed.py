@@ -632,7 +632,8 @@ def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: Float
 def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
                  marg: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Candidates (B, K, dof) with the self-motion seeds of the near-singular ones appended
-    (columns of K · len(WRIST_SHIFTS) per singularity, ok only where used): the wrist of a
+    (K · len(WRIST_SHIFTS) columns per singularity, shift-major, so that each keeps its
+    candidate's slot modulo K = 8; ok only where used): the wrist of a
     spherical wrist (joints 4 and 6) and of an S-R-S chain (5 and 7), and the S-R-S shoulder
     (1 and 3), whose first and third axes line up there."""
     pairs = {"spherical wrist": ((2, 3, 5),), "S-R-S": ((2, 4, 6), (0, 0, 2))}.get(cf.kind or "", ())
@@ -645,15 +646,16 @@ def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
         b, k = np.nonzero(near)
         J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
         sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
-        extra = np.repeat(q[:, :, None, :], len(WRIST_SHIFTS), axis=2)  # (B, K, m, dof)
+        # (B, m, K, dof): column K + m K + k, whose slot (the column modulo 8) is its candidate's
+        extra = np.repeat(q[:, None], len(WRIST_SHIFTS), axis=1)
         for m, shift in enumerate(WRIST_SHIFTS):
-            extra[b, k, m, a] += shift
-            extra[b, k, m, c] -= sign * shift
-        okx = np.zeros((B, K, len(WRIST_SHIFTS)), dtype=bool)
-        okx[b, k] = True
+            extra[b, m, k, a] += shift
+            extra[b, m, k, c] -= sign * shift
+        okx = np.zeros((B, len(WRIST_SHIFTS), K), dtype=bool)
+        okx[b, :, k] = True
         qs.append(extra.reshape(B, -1, dof))
         oks.append(okx.reshape(B, -1))
-        ms.append(np.repeat(marg[:, :, None], len(WRIST_SHIFTS), axis=2).reshape(B, -1, 3))
+        ms.append(np.repeat(marg[:, None], len(WRIST_SHIFTS), axis=1).reshape(B, -1, 3))
     return np.concatenate(qs, axis=1), np.concatenate(oks, axis=1), np.concatenate(ms, axis=1)
 
 
@@ -795,19 +797,7 @@ def _closed6(chain: Chain, cf: ClosedForm, target: FloatArray, refine: tuple[int
     from kinchain.kinematics import _fast
 
     B = target.shape[0]
-    hit = chain._cache.get("closed6")  # (W, P of the geometry, its parameter vector)
-    if hit is not None and hit[0] is cf.W and hit[1] is cf.P:
-        geom = hit[2]
-    else:
-        minv = _ik_inv_home(chain)
-        geom = np.concatenate([
-            np.asarray(cf.W, float).reshape(18), np.asarray(cf.P, float).reshape(18),
-            np.zeros(3) if cf.point_a is None else np.asarray(cf.point_a, float),
-            np.zeros(3) if cf.point_b is None else np.asarray(cf.point_b, float),
-            minv[:3, :3].reshape(9), minv[:3, 3],
-            [float(_KERNEL_KINDS[str(cf.kind)]), float(_KERNEL_ARMS.get(cf.arm, 0)), ROOT_SLACK],
-        ])
-        chain._cache["closed6"] = (cf.W, cf.P, geom)
+    geom = _geom6(chain, cf)
     tg = _ik._pack(target, False)
     q = np.empty((B, 8, 6))
     keep = np.empty((B, 8))
@@ -821,6 +811,76 @@ def _closed6(chain: Chain, cf: ClosedForm, target: FloatArray, refine: tuple[int
     frame = len(chain.frame_names) - 1
     _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6(
         geom, tg, cap, frame, int(iters), 1e-12, float(tol), DUPLICATE_TOL, q, keep, marg, pe, re, i0, i1))
+    return q, keep > 0.5, marg, pe, re
+
+
+def _geom6(chain: Chain, cf: ClosedForm) -> FloatArray:
+    """The kernel's geometry vector of `cf` (its W, P, point_a, point_b as given), cached on the
+    chain for the same arrays."""
+    hit = chain._cache.get("closed6")  # (W, P of the geometry, its parameter vector)
+    if hit is not None and hit[0] is cf.W and hit[1] is cf.P:
+        return np.asarray(hit[2])
+    minv = _ik_inv_home(chain)
+    geom = np.concatenate([
+        np.asarray(cf.W, float).reshape(18), np.asarray(cf.P, float).reshape(18),
+        np.zeros(3) if cf.point_a is None else np.asarray(cf.point_a, float),
+        np.zeros(3) if cf.point_b is None else np.asarray(cf.point_b, float),
+        minv[:3, :3].reshape(9), minv[:3, 3],
+        [float(_KERNEL_KINDS[str(cf.kind)]), float(_KERNEL_ARMS.get(cf.arm, 0)), ROOT_SLACK],
+    ])
+    chain._cache["closed6"] = (cf.W, cf.P, geom)
+    return geom
+
+
+def _cal_kernel(chain: Chain) -> bool:
+    """Whether the compiled kernel serves a near-class (calibrated) 6R chain (`closed6_cal`)."""
+    from kinchain.kinematics import _fast
+
+    return _kernel(chain) and hasattr(_fast._ck, "closed6_cal")
+
+
+def _closed6_cal(chain: Chain, cf: ClosedForm, target: FloatArray, ref: FloatArray, tol: float,
+                 random_state: int | None) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """A near-class 6R chain in the compiled kernel (`closed6_cal`), the numpy path's steps
+    one target at a time: `_candidates` on the idealised geometry, `_wrist_seeds`,
+    `_numeric_seeds` (the targets that need them), `_assemble`'s refinement (40 iterations),
+    filtering by `tol` and `_dedupe`. Returns the candidate columns q (B, K, 6), keep (B, K),
+    margins (B, K, 3) and residuals (B, K) in the numpy path's column order, for `_gather6`."""
+    from kinchain.kinematics import _fast
+
+    B = target.shape[0]
+    hit = chain._cache.get("closed6_cal")  # (W of the class, the idealised one's geometry vector)
+    if hit is not None and hit[0] is cf.W:
+        geom = hit[1]
+    else:
+        W, P, a, b = _idealised(cf)
+        geom = _geom6(chain, ClosedForm(cf.kind, cf.arm, cf.reason, cf.deviation, cf.solutions, W, P, a, b))
+        chain._cache["closed6_cal"] = (cf.W, geom)
+    lo, hi = _ik._bounds(chain)
+    key = f"closed6_cal_seeds:{NUMERIC_SEEDS}:{random_state}"
+    S = chain._cache.get(key) if random_state is not None else None
+    if S is None:  # `_numeric_seeds`' sequence (its first row is each target's clipped q_ref)
+        s_lo, s_hi = _ik.seed_range(chain)
+        S = np.ascontiguousarray(np.clip(_ik._restart_seeds(s_lo, s_hi, NUMERIC_SEEDS, random_state), lo, hi))
+        if random_state is not None:
+            chain._cache[key] = S
+    shifts = np.asarray(WRIST_SHIFTS if cf.kind == "spherical wrist" else (), dtype=np.float64)
+    K = 8 + 8 * shifts.size + NUMERIC_SEEDS
+    params = np.array([40, 1e-12, tol, DUPLICATE_TOL, _ik.TOL_POSITION, _ik.TOL_ROTATION, 40, NEAR_SINGULAR,
+                       NUMERIC_NEAR], dtype=np.float64)
+    lo_c, hi_c = np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64)
+    per = np.ascontiguousarray(_ik._periods(chain, lo, hi), dtype=np.float64)
+    ref_c = np.ascontiguousarray(ref, dtype=np.float64)
+    tg = _ik._pack(target, False)
+    cap = _fast.kernels(chain).cap
+    frame = len(chain.frame_names) - 1
+    q = np.empty((B, K, 6))
+    keep = np.empty((B, K))
+    marg = np.empty((B, K, 3))
+    pe = np.empty((B, K))
+    re = np.empty((B, K))
+    _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6_cal(
+        geom, tg, cap, frame, params, S, shifts, ref_c, lo_c, hi_c, per, q, keep, marg, pe, re, i0, i1))
     return q, keep > 0.5, marg, pe, re
 
 
@@ -953,6 +1013,12 @@ def ik_all(
             Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
             return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, f"closed-form {cf.kind}",
                            cf.reason, 0.0)
+        if not cf.exact and cf.kind in _KERNEL_KINDS and _cal_kernel(chain):
+            # the near-class path (idealised candidates, seeds, refinement) in the compiled kernel
+            qk, keep, mk, pk, rk = _closed6_cal(chain, cf, flat, ref, tol, random_state)
+            Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
+            return _result(chain, batch, position_only, Q, count, F, Br, PE, RE,
+                           f"closed-form {cf.kind} (idealised geometry, refined)", cf.reason, cf.deviation)
         q, ok, marg = _candidates(chain, cf, flat, psi)
         if not cf.exact:
             q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
