@@ -562,3 +562,94 @@ def test_without_the_kernel_the_numpy_path_serves(monkeypatch):
     assert int(res.count) == 8 and np.abs(res.solutions() - q).max(axis=1).min() < 1e-10
     r = chain.ik(T, branch_of=q + 0.01)
     assert r.success and np.abs(r.q - q).max() < 1e-10
+
+
+# the near-class (calibrated) 6R arms and the S-R-S 7R in the compiled kernel (closed6_cal, srs7)
+_CAL_CHAINS = {
+    "calibrated ur10": lambda: perturbed(ur10(), 5), "calibrated puma560": lambda: perturbed(kinchain.load("puma560"), 6),
+    "calibrated tilted opw": lambda: perturbed(tilted(opw()), 7),
+}
+
+
+@_kernel_built
+@pytest.mark.parametrize("name", list(_CAL_CHAINS))
+def test_compiled_calibrated_kernel_equals_the_numpy_path(name, monkeypatch):
+    chain = _CAL_CHAINS[name]()
+    cf = closed_form(chain)
+    assert not cf.exact and _ic._cal_kernel(chain)
+    T, generic = _targets(chain, 30, seed=3)
+    calls = []
+    real = _fast._ck.closed6_cal
+    monkeypatch.setattr(_fast._ck, "closed6_cal", lambda *a: calls.append(a) or real(*a))
+    fast = chain.ik_all(T)
+    assert calls
+    monkeypatch.undo()
+    ref = _no_kernel(monkeypatch, chain, T)
+    assert fast.method == ref.method and "idealised" in fast.method and fast.deviation == ref.deviation
+    _assert_same(chain, T, fast, ref, generic)
+    # the numerical seeds' solutions (branch -1) are there too, where the numpy path has them
+    assert (fast.branch == -1).sum() == (ref.branch == -1).sum()
+
+
+@_kernel_built
+@pytest.mark.parametrize("make", [lambda: perturbed(_ur5pi(), 8), lambda: perturbed(opw(), 9)])
+def test_compiled_calibrated_kernel_finds_every_solution_near_singularities(make):
+    # wrist (q5 ~ 0) and elbow (q3 ~ 0) near-singular targets of calibrated arms: the kernel's
+    # answer holds every solution that a dense multi-seed search finds, each verified by FK
+    chain = make()
+    assert _ic._cal_kernel(chain)
+    q = np.array([[0.3, -0.9, 0.6, 0.4, 2e-3, 0.2], [-1.0, -1.5, 1e-3, -0.5, 1.1, 2.0],
+                  [0.8, 0.4, -0.7, 1.2, -0.9, -0.4]])
+    T = chain.fk(q)
+    res = chain.ik_all(T)
+    for i in range(len(q)):
+        sols, _ = _check_complete(chain, T[i], res, (i,))
+        # its own configuration (near the singularity q is determined to ~1e-13 / σ_min)
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-6
+
+
+def _srs_tol(chain, sols, psi):
+    # 1e-10, or FK's rounding over σ_min of the Jacobian with the arm angle's gradient as a 7th row
+    if not sols.size:
+        return np.zeros(0)
+    h = 1e-6
+    g = np.stack([_wrapped(arm_angle(chain, sols + h * d) - arm_angle(chain, sols - h * d)) / (2 * h)
+                  for d in np.eye(7)], axis=-1)
+    J = np.concatenate([chain.jacobian(sols), g[:, None, :]], axis=1)
+    return 1e-10 + 1e-13 / np.maximum(np.linalg.svd(J, compute_uv=False)[:, -1], 1e-300)
+
+
+@_kernel_built
+@pytest.mark.parametrize("make", [iiwa, lambda: perturbed(iiwa(), 1), lambda: tilted(iiwa())])
+def test_compiled_srs_equals_the_numpy_path(make, monkeypatch):
+    chain = make()
+    cf = closed_form(chain)
+    assert cf.kind == "S-R-S" and _ic._srs_kernel(chain)
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-2.5, 2.5, (40, 7))
+    # each target at its own arm angle, at another one (often out of reach), and one target swept
+    T = np.concatenate([chain.fk(q), chain.fk(q[:20]), np.broadcast_to(chain.fk(q[0]), (12, 4, 4))])
+    psi = np.concatenate([arm_angle(chain, q), rng.uniform(-PI, PI, 20), np.linspace(-PI, PI, 12, endpoint=False)])
+    calls = []
+    real = _fast._ck.srs7
+    monkeypatch.setattr(_fast._ck, "srs7", lambda *a: calls.append(a) or real(*a))
+    fast = chain.ik_all(T, arm_angle=psi)
+    assert calls
+    monkeypatch.undo()
+    with monkeypatch.context() as m:
+        m.delattr(_fast._ck, "srs7")
+        assert not _ic._srs_kernel(chain)
+        ref = chain.ik_all(T, arm_angle=psi)
+    assert fast.method == ref.method
+    np.testing.assert_array_equal(fast.count, ref.count)
+    assert fast.count[:40].min() > 0 and fast.count.sum() > 300
+    for i in range(len(T)):
+        sa, sb = fast.solutions((i,)), ref.solutions((i,))
+        np.testing.assert_allclose(chain.fk(sa), np.broadcast_to(T[i], (len(sa), 4, 4)), atol=1e-10)
+        np.testing.assert_allclose(_wrapped(arm_angle(chain, sa) - psi[i]), 0, atol=1e-9)
+        np.testing.assert_array_less(np.abs(sa - sb).max(axis=1), _srs_tol(chain, sa, psi[i]))
+        np.testing.assert_array_equal(fast.branch[i, : len(sa)], ref.branch[i, : len(sb)])
+        for k in _ic.FLAG_NAMES:
+            np.testing.assert_array_equal(fast.flags[k][i, : len(sa)], ref.flags[k][i, : len(sb)])
+    for i in range(40):  # the configuration each target came from, at its own arm angle
+        assert np.abs(fast.solutions((i,)) - q[i]).max(axis=1).min() < 1e-8

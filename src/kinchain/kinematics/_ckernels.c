@@ -1238,6 +1238,9 @@ static PyMethodDef methods[] = {
      "closed6_cal(geom, targets, chain, frame, params, seeds, shifts, ref, lo, hi, per, q_out, keep_out, marg_out, "
      "pe_out, re_out, i0, i1) -> None (a near-class 6R: idealised candidates, self-motion and numerical seeds, "
      "refined on the chain, filtered and de-duplicated per row)"},
+    {"srs7", (PyCFunction)(void (*)(void))py_srs7, METH_FASTCALL,
+     "srs7(geom, targets, psi, chain, frame, params, shifts, q_out, keep_out, marg_out, pe_out, re_out, i0, i1) "
+     "-> None (S-R-S 7R closed-form IK at an arm angle per row, refined, filtered and de-duplicated)"},
     {"jderiv", (PyCFunction)(void (*)(void))py_jderiv, METH_FASTCALL,
      "jderiv(J, T, qd or None, kind, out) -> None: kinematic Hessian or J̇ from the space Jacobian"},
     {NULL, NULL, 0, NULL},

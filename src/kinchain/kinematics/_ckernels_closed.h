@@ -12,9 +12,9 @@
 
 /* the constants of ik_closed.py (passed in by the caller where they are tunable) */
 typedef struct {
-    double W[18], P[18], a[3], b[3]; /* axis directions and points (idealised), point_a, point_b */
+    double W[21], P[21], a[3], b[3]; /* axis directions and points (idealised; 6 or 7), point_a, point_b */
     double Minv[12];                 /* the home pose's inverse: R (row-major), p */
-    int kind;                        /* 0: spherical wrist, 1: three parallel axes */
+    int kind;                        /* 0: spherical wrist, 1: three parallel axes, 2: S-R-S */
     int arm;                         /* 0 "2 ∥ 3", 1 "1 ∥ 2", 2 "1 ∩ 2", 3 "2 ∩ 3" */
     double slack;                    /* ROOT_SLACK */
 } cf_geom;
@@ -589,8 +589,8 @@ static PyObject *py_closed6(PyObject *self, PyObject *const *args, Py_ssize_t na
     }
     const double *gp = (const double *)b[0].buf;
     cf_geom g;
-    memcpy(g.W, gp, sizeof g.W);
-    memcpy(g.P, gp + 18, sizeof g.P);
+    memcpy(g.W, gp, sizeof(double) * 18);
+    memcpy(g.P, gp + 18, sizeof(double) * 18);
     memcpy(g.a, gp + 36, sizeof g.a);
     memcpy(g.b, gp + 39, sizeof g.b);
     memcpy(g.Minv, gp + 42, sizeof g.Minv);
@@ -612,7 +612,7 @@ static PyObject *py_closed6(PyObject *self, PyObject *const *args, Py_ssize_t na
 /* ------------------------------------------------------------------ calibrated (near-class) 6R */
 /* One target of a chain near a class (`ik_all`'s path for `not cf.exact`, numpy: `_candidates`
  * on the idealised geometry, `_wrist_seeds`, `_numeric_seeds`, then `_assemble`'s refinement,
- * filtering and de-duplication): the K = 8 + 8·nshift (spherical wrist) + nseed candidate
+ * filtering and de-duplication): the K = 8 + 8·nshift + nseed candidate
  * columns in the numpy order, keep[k] the kept ones. Columns that are no candidate are not
  * written (keep 0). Pr: the refinement on the true chain (unbounded, `_refine`'s tolerance);
  * Pn: the numerical solver within the limits (`solve_ik`'s defaults, one seed per row). */
@@ -632,6 +632,54 @@ static void cf_refine_col(const ik_prob *Pr, const double *T, Py_ssize_t iters, 
     *pe = res[1];
     *re = res[2];
     if (*pe > rtol || *re > rtol) cf_refine_np(Pr, T, q, iters, rtol, pe, re); /* then numpy's, no floor */
+}
+
+/* Three parallel axes near the wrist singularity (as `_parallel_wrist_seeds`): the seed of
+ * candidate qk (slot k) with q6 + shift and joints 2, 3, 4 re-solved on the geometry g. */
+static void cf_par_seed(const cf_geom *g, const double *GR, const double *Gp, const double *qk, int k, double shift,
+                        double *out) {
+    const double *W = g->W, *P = g->P, *h = W + 3;
+    memcpy(out, qk, sizeof(double) * 6);
+    out[5] += shift;
+    double HR[9], Hp[3], R[9], t[3];
+    cf_motion(W, P, -out[0], R, t); /* e1⁻¹ */
+    cf_mm(R, GR, HR);
+    cf_mv(R, Gp, Hp);
+    for (int i = 0; i < 3; i++) Hp[i] += t[i];
+    for (int j = 5; j >= 4; j--) { /* (HR, Hp) e6⁻¹ e5⁻¹ */
+        double HRt[9], v[3];
+        cf_motion(W + 3 * j, P + 3 * j, out[j], R, t);
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                HRt[3 * a + b] = HR[3 * a] * R[3 * b] + HR[3 * a + 1] * R[3 * b + 1] + HR[3 * a + 2] * R[3 * b + 2];
+        cf_mv(HRt, t, v);
+        for (int i = 0; i < 3; i++) Hp[i] -= v[i];
+        memcpy(HR, HRt, sizeof HR);
+    }
+    double x[3], c[3], dd[3], t3[2], m3, p43[3], y[3], yc[3], R2[9], R3[9], R23[9], M[9], v4[3], rv[3];
+    int ok3;
+    cf_mv(HR, P + 9, x);
+    for (int i = 0; i < 3; i++) x[i] += Hp[i];
+    cf_sub(x, P + 3, dd);
+    const double hd = cf_dot(dd, h);
+    for (int i = 0; i < 3; i++) c[i] = P[3 + i] + h[i] * hd;
+    cf_sub(x, c, dd);
+    cf_sp3(g, W + 6, P + 6, P + 9, c, sqrt(cf_dot(dd, dd)), 1, t3, &ok3, &m3);
+    const double th3 = t3[(k >> 1) & 1]; /* the candidate's elbow root (slot 4 s + 2 e + w) */
+    cf_sub(P + 9, P + 6, p43);
+    cf_rotate(W + 6, th3, p43, y);
+    for (int i = 0; i < 3; i++) y[i] += P[6 + i];
+    cf_sub(y, c, yc);
+    const double th2 = cf_sp1(W + 3, yc, dd);
+    cf_rotmat(W + 3, th2, R2);
+    cf_rotmat(W + 6, th3, R3);
+    cf_mm(R2, R3, R23);
+    cf_mtm(R23, HR, M);
+    cf_perp(W + 9, v4);
+    cf_mv(M, v4, rv);
+    out[1] = th2;
+    out[2] = th3;
+    out[3] = cf_sp1(W + 9, v4, rv);
 }
 
 static void cf_cal_one(const cf_geom *g, const ik_prob *Pr, const ik_prob *Pn, const cf_cal *C, const double *T,
@@ -667,6 +715,23 @@ static void cf_cal_one(const cf_geom *g, const ik_prob *Pr, const ik_prob *Pn, c
                     memcpy(marg + 3 * c, marg + 3 * k, sizeof(double) * 3);
                     ok[c] = 1;
                 }
+            }
+        }
+        col += 8 * C->nshift;
+    } else if (C->nshift) { /* three parallel axes: along the self-motion, every finite candidate */
+        double GR[9], Gp[3];
+        cf_target(g, T, GR, Gp);
+        for (int k = 0; k < 8; k++) {
+            int fin = 1;
+            for (int j = 0; j < 6; j++) fin &= isfinite(q[6 * k + j]) != 0;
+            if (!(fin && marg[3 * k + 2] < C->near_sing)) continue;
+            for (Py_ssize_t m = 0; m < C->nshift; m++) {
+                const Py_ssize_t c = col + 8 * m + k;
+                cf_par_seed(g, GR, Gp, q + 6 * k, k, C->shifts[m], q + 6 * c);
+                memcpy(marg + 3 * c, marg + 3 * k, sizeof(double) * 3);
+                fin = 1;
+                for (int j = 0; j < 6; j++) fin &= isfinite(q[6 * c + j]) != 0;
+                ok[c] = (char)fin;
             }
         }
         col += 8 * C->nshift;
@@ -730,8 +795,7 @@ static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_
         B = b[1].len / 8 / 12;
         nseed = b[3].len / 8 / 6;
         nshift = b[4].len / 8;
-        const int kind = b[0].len / 8 == 57 ? (int)((const double *)b[0].buf)[54] : -1;
-        K = 8 + (kind == 0 ? 8 * nshift : 0) + nseed;
+        K = 8 + 8 * nshift + nseed;
         if (b[0].len / 8 != 57 || b[2].len / 8 != 9 || b[5].len / 8 != B * 6 || b[6].len / 8 != 6 ||
             b[7].len / 8 != 6 || b[8].len / 8 != 6 || b[9].len / 8 != B * K * 6 || b[10].len / 8 != B * K ||
             b[11].len / 8 != B * K * 3 || b[12].len / 8 != B * K || b[13].len / 8 != B * K || i0 < 0 ||
@@ -745,8 +809,8 @@ static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_
     }
     const double *gp = (const double *)b[0].buf, *pr = (const double *)b[2].buf;
     cf_geom g;
-    memcpy(g.W, gp, sizeof g.W);
-    memcpy(g.P, gp + 18, sizeof g.P);
+    memcpy(g.W, gp, sizeof(double) * 18);
+    memcpy(g.P, gp + 18, sizeof(double) * 18);
     memcpy(g.a, gp + 36, sizeof g.a);
     memcpy(g.b, gp + 39, sizeof g.b);
     memcpy(g.Minv, gp + 42, sizeof g.Minv);
@@ -787,6 +851,300 @@ static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_
                    PE + K * r, RE + K * r);
     Py_END_ALLOW_THREADS
     for (int j = 0; j < 14; j++) rel_buf(&b[j]);
+    Py_RETURN_NONE;
+}
+
+/* ------------------------------------------------------------------ S-R-S 7R */
+/* `_srs_frame`: u = unit(W_t - S), v1 = axis 1 made perpendicular to u (another direction where
+ * u lies along axis 1) */
+static void cf_srs_frame(const double *W0, const double *s, const double *wt, double *u, double *v1) {
+    cf_sub(wt, s, u);
+    double n = sqrt(cf_dot(u, u));
+    for (int i = 0; i < 3; i++) u[i] /= n;
+    double d = cf_dot(W0, u);
+    for (int i = 0; i < 3; i++) v1[i] = W0[i] - d * u[i];
+    if (sqrt(cf_dot(v1, v1)) < 1e-9) {
+        double alt[3];
+        cf_perp(W0, alt);
+        d = cf_dot(alt, u);
+        for (int i = 0; i < 3; i++) v1[i] = alt[i] - d * u[i];
+    }
+    n = sqrt(cf_dot(v1, v1));
+    for (int i = 0; i < 3; i++) v1[i] /= n;
+}
+
+/* 7R S-R-S at arm angle psi (as _solve_srs): q[8][7], ok[8], marg[8][3], slots 4 s + 2 e + w */
+static void cf_srs(const cf_geom *g, const double *GR, const double *Gp, double psi, double *q, int *ok,
+                   double *marg) {
+    const double *W = g->W, *P = g->P, *w = g->a, *s = g->b;
+    double wt[3], d[3], t4[2], m4, E[3], e[3], u[3], v1[3], uv[3], nv[3], un[3], wP[3];
+    int ok4;
+    cf_mv(GR, w, wt);
+    for (int i = 0; i < 3; i++) wt[i] += Gp[i];
+    cf_sub(wt, s, d);
+    cf_sp3(g, W + 9, P + 9, w, s, sqrt(cf_dot(d, d)), 1, t4, &ok4, &m4);
+    cf_sub(s, P + 9, d);
+    const double sw = cf_dot(d, W + 9);
+    for (int i = 0; i < 3; i++) E[i] = P[9 + i] + W[9 + i] * sw; /* the foot of S on axis 4 */
+    cf_sub(E, s, e);
+    cf_srs_frame(W, s, wt, u, v1);
+    cf_cross(u, v1, uv);
+    const double cp = cos(psi), sp = sin(psi);
+    for (int i = 0; i < 3; i++) nv[i] = cp * v1[i] + sp * uv[i];
+    cf_cross(u, nv, un);
+    cf_sub(w, P + 9, wP);
+    for (int ei = 0; ei < 2; ei++) {
+        double wp[3], xh[3], ep[3], eh[3], xe[3], Rt[9], qs[6], ms;
+        int oks;
+        cf_rotate(W + 9, t4[ei], wP, wp);
+        for (int i = 0; i < 3; i++) wp[i] += P[9 + i];
+        cf_sub(wp, s, xh);
+        double n = sqrt(cf_dot(xh, xh));
+        for (int i = 0; i < 3; i++) xh[i] /= n;
+        double de = cf_dot(e, xh);
+        for (int i = 0; i < 3; i++) ep[i] = e[i] - de * xh[i];
+        if (sqrt(cf_dot(ep, ep)) < 1e-12) { /* elbow on the line S-W */
+            double alt[3];
+            cf_perp(W + 9, alt);
+            de = cf_dot(alt, xh);
+            for (int i = 0; i < 3; i++) ep[i] = alt[i] - de * xh[i];
+        }
+        n = sqrt(cf_dot(ep, ep));
+        for (int i = 0; i < 3; i++) eh[i] = ep[i] / n;
+        cf_cross(xh, eh, xe);
+        /* Rt = Ft Fhᵀ, columns of Ft (u, n, u × n) and of Fh (xh, eh, xh × eh) */
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) Rt[3 * i + j] = u[i] * xh[j] + nv[i] * eh[j] + un[i] * xe[j];
+        cf_orient3(g, W, Rt, qs, &oks, &ms);
+        for (int si = 0; si < 2; si++) {
+            double R0[9], R1[9], R2[9], R3[9], Rsh[9], Rw[9], qw[6], mw;
+            int okw;
+            cf_rotmat(W, qs[3 * si], R0);
+            cf_rotmat(W + 3, qs[3 * si + 1], R1);
+            cf_rotmat(W + 6, qs[3 * si + 2], R2);
+            cf_rotmat(W + 9, t4[ei], R3);
+            cf_mm(R0, R1, Rsh);
+            cf_mm(Rsh, R2, Rsh);
+            cf_mm(Rsh, R3, Rsh);
+            cf_mtm(Rsh, GR, Rw);
+            cf_orient3(g, W + 12, Rw, qw, &okw, &mw);
+            for (int wi = 0; wi < 2; wi++) {
+                const int k = 4 * si + 2 * ei + wi;
+                for (int j = 0; j < 3; j++) {
+                    q[7 * k + j] = qs[3 * si + j];
+                    q[7 * k + 4 + j] = qw[3 * wi + j];
+                }
+                q[7 * k + 3] = t4[ei];
+                ok[k] = ok4 && oks && okw;
+                marg[3 * k] = ms;
+                marg[3 * k + 1] = m4;
+                marg[3 * k + 2] = mw;
+            }
+        }
+    }
+}
+
+/* the arm angle of q (as `arm_angle`, on the geometry g) */
+static double cf_arm_angle(const cf_geom *g, const double *q) {
+    const double *W = g->W, *P = g->P, *w = g->a, *s = g->b;
+    double d[3], E[3], R0[9], R1[9], R2[9], Rs[9], et[3], wp[3], wt[3], u[3], v1[3], v2[3];
+    cf_sub(s, P + 9, d);
+    const double sw = cf_dot(d, W + 9);
+    for (int i = 0; i < 3; i++) E[i] = P[9 + i] + W[9 + i] * sw - s[i];
+    cf_rotmat(W, q[0], R0);
+    cf_rotmat(W + 3, q[1], R1);
+    cf_rotmat(W + 6, q[2], R2);
+    cf_mm(R0, R1, Rs);
+    cf_mm(Rs, R2, Rs);
+    cf_mv(Rs, E, et);
+    cf_sub(w, P + 9, d);
+    cf_rotate(W + 9, q[3], d, wp);
+    for (int i = 0; i < 3; i++) wp[i] += P[9 + i] - s[i];
+    cf_mv(Rs, wp, wt);
+    for (int i = 0; i < 3; i++) wt[i] += s[i];
+    cf_srs_frame(W, s, wt, u, v1);
+    cf_cross(u, v1, v2);
+    return atan2(cf_dot(et, v2), cf_dot(et, v1));
+}
+
+/* `_refine` with the arm angle as a seventh equation (psi NaN: none), on one row q (7): damped
+ * Gauss–Newton, Δq = Jᵀ(JJᵀ + λI)⁻¹e, λ = 0.1·½|e|² + 1e-15, the arm angle's gradient by central
+ * differences (h = 1e-6), every step taken, the best iterate kept; re: the rotation residual, or
+ * the arm angle's where it is above tol. */
+static void cf_refine_srs(const ik_prob *Pr, const cf_geom *g, const double *tgt, double *q, double psi,
+                          Py_ssize_t iters, double tol, double *pe_out, double *re_out) {
+    const int free_ = isnan(psi) != 0;
+    double e[7], J[7 * 7], G[49], t[7], qb[7], pe, re, ae;
+    kc_ik_eval(Pr, tgt, q, e, NULL, &pe, &re); /* an exact class's candidate is usually converged */
+    e[6] = free_ ? 0.0 : cf_wrap(psi - cf_arm_angle(g, q));
+    ae = fabs(e[6]);
+    double bp = pe, br = re, ba = ae;
+    memcpy(qb, q, sizeof qb);
+    if (iters > 0 && (pe > tol || re > tol || ae > tol)) kc_ik_eval(Pr, tgt, q, e, J, &pe, &re);
+    for (Py_ssize_t it = 0; it < iters && (pe > tol || re > tol || ae > tol); it++) {
+        const double h = 1e-6;
+        for (int j = 0; j < 7; j++) {
+            double qp[7], qm[7];
+            memcpy(qp, q, sizeof qp);
+            memcpy(qm, q, sizeof qm);
+            qp[j] += h;
+            qm[j] -= h;
+            J[42 + j] = free_ ? 0.0 : cf_wrap(cf_arm_angle(g, qp) - cf_arm_angle(g, qm)) / (2 * h);
+        }
+        double E2 = 0.0;
+        for (int a = 0; a < 7; a++) E2 += e[a] * e[a];
+        const double lam = 0.1 * 0.5 * E2 + 1e-15;
+        for (int a = 0; a < 7; a++) {
+            t[a] = e[a];
+            for (int b = 0; b <= a; b++) {
+                double v = 0.0;
+                for (int j = 0; j < 7; j++) v += J[a * 7 + j] * J[b * 7 + j];
+                G[a * 7 + b] = v + (a == b ? lam : 0.0);
+            }
+        }
+        kc_chol_solve(G, t, 7);
+        for (int j = 0; j < 7; j++) {
+            double v = 0.0;
+            for (int a = 0; a < 7; a++) v += J[a * 7 + j] * t[a];
+            q[j] += v;
+        }
+        kc_ik_eval(Pr, tgt, q, e, J, &pe, &re);
+        e[6] = free_ ? 0.0 : cf_wrap(psi - cf_arm_angle(g, q));
+        ae = fabs(e[6]);
+        if (pe + re + ae < bp + br + ba) {
+            bp = pe; br = re; ba = ae;
+            memcpy(qb, q, sizeof qb);
+        }
+    }
+    memcpy(q, qb, sizeof qb);
+    *pe_out = bp;
+    *re_out = fmax(br, ba > tol ? ba : 0.0);
+}
+
+/* One target of an S-R-S chain (`ik_all`'s numpy path: `_candidates`, for a near-class chain
+ * `_wrist_seeds` (the wrist's joints 5, 7, then the shoulder's 1, 3: columns 8 + 8 nshift b +
+ * 8 m + k), `_assemble`'s refinement with the arm angle, filtering and `_dedupe`). */
+static void cf_srs_one(const cf_geom *g, const ik_prob *Pr, const double *T, double psi, Py_ssize_t nshift,
+                       const double *shifts, Py_ssize_t iters, double rtol, double tol, double dup, double near_sing,
+                       double sing, Py_ssize_t K, double *q, double *keep, double *marg, double *pe, double *re) {
+    int ok8[8];
+    char ok[CF_KMAX];
+    memset(ok, 0, (size_t)K);
+    double GR[9], Gp[3];
+    cf_target(g, T, GR, Gp);
+    cf_srs(g, GR, Gp, psi, q, ok8, marg);
+    for (int k = 0; k < 8; k++) {
+        int fin = 1;
+        for (int j = 0; j < 7; j++) fin &= isfinite(q[7 * k + j]) != 0;
+        ok[k] = (char)(ok8[k] && fin);
+    }
+    if (nshift) {
+        static const int pairs[2][3] = {{2, 4, 6}, {0, 0, 2}}; /* (margin, joint a, joint c) */
+        for (int b = 0; b < 2; b++) {
+            const int mc = pairs[b][0], ja = pairs[b][1], jc = pairs[b][2];
+            for (int k = 0; k < 8; k++) {
+                if (!(ok[k] && marg[3 * k + mc] < near_sing)) continue;
+                double R[9], p[3], J[42];
+                kc_fk_jac(Pr->c, Pr->f, q + 7 * k, R, p, J); /* rows ω: the axes' directions */
+                const double d = J[ja] * J[jc] + J[7 + ja] * J[7 + jc] + J[14 + ja] * J[14 + jc];
+                const double sg = d > 0 ? 1.0 : (d < 0 ? -1.0 : 0.0);
+                for (Py_ssize_t m = 0; m < nshift; m++) {
+                    const Py_ssize_t c = 8 + 8 * nshift * b + 8 * m + k;
+                    memcpy(q + 7 * c, q + 7 * k, sizeof(double) * 7);
+                    q[7 * c + ja] += shifts[m];
+                    q[7 * c + jc] -= sg * shifts[m];
+                    memcpy(marg + 3 * c, marg + 3 * k, sizeof(double) * 3);
+                    ok[c] = 1;
+                }
+            }
+        }
+    }
+    for (Py_ssize_t k = 0; k < K; k++) {
+        keep[k] = 0.0;
+        if (!ok[k]) continue;
+        /* no arm angle where the elbow is straight (S, E, W on a line) */
+        cf_refine_srs(Pr, g, T, q + 7 * k, marg[3 * k + 1] < sing ? NAN : psi, iters, rtol, pe + k, re + k);
+        keep[k] = pe[k] <= tol && re[k] <= tol ? 1.0 : 0.0;
+    }
+    for (Py_ssize_t j = 1; j < K; j++) { /* `_dedupe` */
+        if (keep[j] == 0.0) continue;
+        for (Py_ssize_t i = 0; i < j; i++) {
+            if (keep[i] == 0.0) continue;
+            int same = 1;
+            for (int l = 0; l < 7 && same; l++) same = fabs(cf_wrap(q[7 * i + l] - q[7 * j + l])) < dup;
+            if (same) { keep[j] = 0.0; break; }
+        }
+    }
+}
+
+/* srs7(geom, targets, psi, chain, frame, params, shifts, q_out (B x K x 7), keep_out (B x K),
+ * marg_out (B x K x 3), pe_out (B x K), re_out (B x K), i0, i1); geom: W (21), P (21), point_a (the
+ * wrist point), point_b (the shoulder point), M⁻¹ (12), ROOT_SLACK (61); params: iters, rtol, tol,
+ * dup, NEAR_SINGULAR, SINGULAR_TOL; shifts: WRIST_SHIFTS (a near-class chain) or none; K = 8 + 16
+ * nshift. All float64. */
+static PyObject *py_srs7(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 14) {
+        PyErr_SetString(PyExc_TypeError, "srs7 expects 14 arguments");
+        return NULL;
+    }
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[3], CAPSULE_NAME);
+    if (!c) return NULL;
+    const Py_ssize_t f = PyLong_AsSsize_t(args[4]);
+    const Py_ssize_t i0 = PyLong_AsSsize_t(args[12]), i1 = PyLong_AsSsize_t(args[13]);
+    if (PyErr_Occurred()) return NULL;
+    if (f < 0 || f >= c->k || c->dof != 7 || c->n != 7) {
+        PyErr_SetString(PyExc_ValueError, "srs7: bad frame or not a 7-joint chain");
+        return NULL;
+    }
+    kc_buf b[11];
+    const int idx[11] = {0, 1, 2, 5, 6, 7, 8, 9, 10, 11};
+    int got = 0, bad = 0;
+    for (; got < 10; got++) {
+        if (get_buf(args[idx[got]], &b[got], got >= 5) < 0) { bad = 1; break; }
+        if (b[got].f32) { bad = 2; got++; break; }
+    }
+    Py_ssize_t B = 0, K = 0, nshift = 0;
+    if (!bad) {
+        B = b[1].len / 8 / 12;
+        nshift = b[4].len / 8;
+        K = 8 + 16 * nshift;
+        if (b[0].len / 8 != 61 || b[2].len / 8 != B || b[3].len / 8 != 6 || b[5].len / 8 != B * K * 7 ||
+            b[6].len / 8 != B * K || b[7].len / 8 != B * K * 3 || b[8].len / 8 != B * K || b[9].len / 8 != B * K ||
+            i0 < 0 || i1 < i0 || i1 > B || K > CF_KMAX)
+            bad = 2;
+    }
+    if (bad) {
+        for (int j = 0; j < got; j++) rel_buf(&b[j]);
+        if (bad == 2) PyErr_SetString(PyExc_ValueError, "srs7: buffers do not match the range");
+        return NULL;
+    }
+    const double *gp = (const double *)b[0].buf, *pr = (const double *)b[3].buf;
+    cf_geom g;
+    memcpy(g.W, gp, sizeof g.W);
+    memcpy(g.P, gp + 21, sizeof g.P);
+    memcpy(g.a, gp + 42, sizeof g.a);
+    memcpy(g.b, gp + 45, sizeof g.b);
+    memcpy(g.Minv, gp + 48, sizeof g.Minv);
+    g.kind = 2;
+    g.arm = 0;
+    g.slack = gp[60];
+    static const double zeros[7] = {0, 0, 0, 0, 0, 0, 0};
+    static const double ninf[7] = {-INFINITY, -INFINITY, -INFINITY, -INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    static const double pinf[7] = {INFINITY, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY};
+    ik_prob Pr;
+    Pr.c = c; Pr.f = f; Pr.posonly = 0; Pr.S = 0; Pr.max_iter = 0;
+    Pr.lo = ninf; Pr.hi = pinf; Pr.per = zeros; Pr.restarts = zeros; Pr.tolp = pr[1]; Pr.tolr = pr[1];
+    const Py_ssize_t iters = (Py_ssize_t)pr[0];
+    const double rtol = pr[1], tol = pr[2], dup = pr[3], near_sing = pr[4], sing = pr[5];
+    const double *T = (const double *)b[1].buf, *psi = (const double *)b[2].buf, *shifts = (const double *)b[4].buf;
+    double *Q = (double *)b[5].buf, *KP = (double *)b[6].buf, *M = (double *)b[7].buf;
+    double *PE = (double *)b[8].buf, *RE = (double *)b[9].buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = i0; r < i1; r++)
+        cf_srs_one(&g, &Pr, T + 12 * r, psi[r], nshift, shifts, iters, rtol, tol, dup, near_sing, sing, K,
+                   Q + 7 * K * r, KP + K * r, M + 3 * K * r, PE + K * r, RE + K * r);
+    Py_END_ALLOW_THREADS
+    for (int j = 0; j < 10; j++) rel_buf(&b[j]);
     Py_RETURN_NONE;
 }
 
@@ -842,30 +1200,30 @@ static int cf_cmp(const void *x, const void *y) {
 static Py_ssize_t cf_gather_one(const double *q, const double *keep, const double *marg, const double *pe,
                                 const double *re, const double *ref, const double *lo, const double *hi,
                                 double sing, Py_ssize_t kmax, double *Q, double *F, double *Br, double *PE,
-                                double *RE, cf_key *keys, double *rows, int *slots, Py_ssize_t K) {
-    double vals[6][CF_MAXC];
-    int n[6];
+                                double *RE, cf_key *keys, double *rows, int *slots, Py_ssize_t K, int dof) {
+    double vals[8][CF_MAXC];
+    int n[8];
     Py_ssize_t total = 0;
     for (Py_ssize_t k = 0; k < K; k++) {
         if (keep[k] == 0.0) continue;
         Py_ssize_t prod = 1;
-        for (int j = 0; j < 6; j++) {
-            n[j] = cf_joint_copies(q[6 * k + j], lo[j], hi[j], ref[j], vals[j], CF_MAXC);
+        for (int j = 0; j < dof; j++) {
+            n[j] = cf_joint_copies(q[dof * k + j], lo[j], hi[j], ref[j], vals[j], CF_MAXC);
             if (n[j] > CF_MAXC) n[j] = CF_MAXC;
             prod *= n[j];
         }
         if (Q && prod) {
-            int idx[6] = {0, 0, 0, 0, 0, 0};
+            int idx[8] = {0, 0, 0, 0, 0, 0, 0, 0};
             for (Py_ssize_t c = 0; c < prod; c++) {
-                double *row = rows + 6 * (total + c), d = 0.0;
-                for (int j = 0; j < 6; j++) {
+                double *row = rows + dof * (total + c), d = 0.0;
+                for (int j = 0; j < dof; j++) {
                     row[j] = vals[j][idx[j]];
                     d += (row[j] - ref[j]) * (row[j] - ref[j]);
                 }
                 keys[total + c].d = sqrt(d);
                 keys[total + c].i = total + c;
                 slots[total + c] = (int)k;
-                for (int j = 5; j >= 0; j--) { /* joint 0 most significant */
+                for (int j = dof - 1; j >= 0; j--) { /* joint 0 most significant */
                     if (++idx[j] < n[j]) break;
                     idx[j] = 0;
                 }
@@ -879,13 +1237,13 @@ static Py_ssize_t cf_gather_one(const double *q, const double *keep, const doubl
         if (p < total) {
             const Py_ssize_t i = keys[p].i;
             const int k = slots[i];
-            memcpy(Q + 6 * p, rows + 6 * i, sizeof(double) * 6);
+            memcpy(Q + dof * p, rows + dof * i, sizeof(double) * (size_t)dof);
             for (int a = 0; a < 3; a++) F[3 * p + a] = marg[3 * k + a] < sing ? 1.0 : 0.0;
             Br[p] = isfinite(marg[3 * k]) ? (double)(k % 8) : -1.0; /* numerical ones: no slot */
             PE[p] = pe[k];
             RE[p] = re[k];
         } else {
-            for (int a = 0; a < 6; a++) Q[6 * p + a] = NAN;
+            for (int a = 0; a < dof; a++) Q[dof * p + a] = NAN;
             for (int a = 0; a < 3; a++) F[3 * p + a] = 0.0;
             Br[p] = -1.0;
             PE[p] = NAN;
@@ -896,9 +1254,9 @@ static Py_ssize_t cf_gather_one(const double *q, const double *keep, const doubl
 }
 
 /* closed6_gather(q, keep, marg, pe, re, ref, lo, hi, sing_tol, count (B, in/out), kmax, Q, F, Br, PE, RE,
- * i0, i1): the kept solutions of `closed6` or `closed6_cal` (K candidate columns per target, B x K x
- * ...; branch: the column modulo 8, -1 for a numerical one, whose margins are inf) wrapped into the limits, sorted and padded (as
- * `_gather`); kmax = 0: only the counts (B) are written, else the padded outputs (B x kmax x ...)
+ * i0, i1): the kept solutions of `closed6`, `closed6_cal` or `srs7` (K candidate columns of dof
+ * joints per target, B x K x ...; branch: the column modulo 8, -1 for a numerical one, whose
+ * margins are inf) wrapped into the limits, sorted and padded (as `_gather`); kmax = 0: only the counts (B) are written, else the padded outputs (B x kmax x ...)
  * from the counts of the first pass. All float64. */
 static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 18) {
@@ -919,14 +1277,16 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
         if (b[got].f32) { bad = 2; got++; break; }
     }
     Py_ssize_t B = 0, K = 0;
+    int dof = 0;
     if (!bad) {
-        B = b[5].len / 8 / 6;
+        dof = (int)(b[6].len / 8);
+        B = dof ? b[5].len / 8 / dof : 0;
         K = B ? b[1].len / 8 / B : 0;
-        if (b[0].len / 8 != B * K * 6 || b[2].len / 8 != B * K * 3 || b[3].len / 8 != B * K || b[4].len / 8 != B * K ||
-            b[5].len / 8 != B * 6 || b[6].len / 8 != 6 || b[7].len / 8 != 6 || b[8].len / 8 != B || i0 < 0 ||
+        if (dof < 1 || dof > 8 || b[0].len / 8 != B * K * dof || b[2].len / 8 != B * K * 3 || b[3].len / 8 != B * K || b[4].len / 8 != B * K ||
+            b[5].len / 8 != B * dof || b[7].len / 8 != dof || b[8].len / 8 != B || i0 < 0 ||
             i1 < i0 || i1 > B)
             bad = 2;
-        if (kmax > 0 && (b[9].len / 8 != B * kmax * 6 || b[10].len / 8 != B * kmax * 3 ||
+        if (kmax > 0 && (b[9].len / 8 != B * kmax * dof || b[10].len / 8 != B * kmax * 3 ||
                          b[11].len / 8 != B * kmax || b[12].len / 8 != B * kmax || b[13].len / 8 != B * kmax))
             bad = 2;
     }
@@ -943,14 +1303,14 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
     Py_BEGIN_ALLOW_THREADS
     if (kmax == 0) {
         for (Py_ssize_t r = i0; r < i1; r++)
-            cnt[r] = (double)cf_gather_one(q + 6 * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r,
-                                           ref + 6 * r, lo, hi, sing, 0, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL,
-                                           K);
+            cnt[r] = (double)cf_gather_one(q + dof * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r,
+                                           ref + dof * r, lo, hi, sing, 0, NULL, NULL, NULL, NULL, NULL, NULL, NULL,
+                                           NULL, K, dof);
     } else {
         Py_ssize_t most = 1;
         for (Py_ssize_t r = i0; r < i1; r++) most = (Py_ssize_t)cnt[r] > most ? (Py_ssize_t)cnt[r] : most;
         cf_key *keys = (cf_key *)malloc(sizeof(cf_key) * (size_t)most);
-        double *rows = (double *)malloc(sizeof(double) * 6 * (size_t)most);
+        double *rows = (double *)malloc(sizeof(double) * (size_t)dof * (size_t)most);
         int *slots = (int *)malloc(sizeof(int) * (size_t)most);
         if (!keys || !rows || !slots) {
             nomem = 1;
@@ -958,9 +1318,9 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
             double *Q = (double *)b[9].buf, *F = (double *)b[10].buf, *Br = (double *)b[11].buf;
             double *PE = (double *)b[12].buf, *RE = (double *)b[13].buf;
             for (Py_ssize_t r = i0; r < i1; r++)
-                cf_gather_one(q + 6 * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r, ref + 6 * r, lo,
-                              hi, sing, kmax, Q + 6 * kmax * r, F + 3 * kmax * r, Br + kmax * r, PE + kmax * r,
-                              RE + kmax * r, keys, rows, slots, K);
+                cf_gather_one(q + dof * K * r, keep + K * r, marg + 3 * K * r, pe + K * r, re + K * r, ref + dof * r,
+                              lo, hi, sing, kmax, Q + dof * kmax * r, F + 3 * kmax * r, Br + kmax * r, PE + kmax * r,
+                              RE + kmax * r, keys, rows, slots, K, dof);
         }
         free(keys);
         free(rows);

@@ -609,7 +609,9 @@ def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: Float
     """Candidates with the numerical solutions of the targets near a shoulder or elbow
     singularity appended (NUMERIC_SEEDS columns, slot -1 after `_assemble`'s modulo: marked
     by a margin of 1 and found by `_branch_slots`)."""
-    need = ~ok.any(axis=1) | (ok & (marg[..., :2].min(axis=-1) < NUMERIC_NEAR)).any(axis=1)
+    # from the closed form's own candidates (the first 8 columns), not the self-motion seeds
+    ok8, m8 = ok[:, :8], marg[:, :8]
+    need = ~ok8.any(axis=1) | (ok8 & (m8[..., :2].min(axis=-1) < NUMERIC_NEAR)).any(axis=1)
     rows = np.flatnonzero(need)
     B, _, dof = q.shape
     if rows.size == 0:
@@ -629,21 +631,71 @@ def _numeric_seeds(chain: Chain, flat: FloatArray, position_only: bool, q: Float
             np.concatenate([marg, np.full((B, n, 3), np.inf)], axis=1))
 
 
+def _parallel_wrist_seeds(cf: ClosedForm, target: FloatArray, q: FloatArray, b: np.ndarray, k: np.ndarray,
+                          home_inv: FloatArray) -> FloatArray:
+    """Three parallel axes near the wrist singularity (axis 6 nearly parallel to axes 2-4): the
+    seeds (n, m, 6) of candidates (b, k) along the idealised geometry's self-motion, q6 + Δ for
+    each Δ of `WRIST_SHIFTS` with joints 2, 3, 4 re-solved as in `_solve_parallel6` (the planar
+    arm that puts P4 where e1⁻¹ G e6⁻¹ e5⁻¹ takes it, the candidate's elbow root)."""
+    W, P, _, _ = _idealised(cf)
+    h = W[1]
+    G = target[b] @ home_inv
+    qs = np.repeat(q[b, k][:, None, :], len(WRIST_SHIFTS), axis=1)  # (n, m, 6)
+    qs[..., 5] += np.asarray(WRIST_SHIFTS)
+    th = -qs[..., 0]
+    R1i, d1i = _motion(W[0], P[0], th)  # e1⁻¹
+    HR = R1i @ G[:, None, :3, :3]
+    Hp = np.einsum("...ij,...j->...i", R1i, np.broadcast_to(G[:, None, :3, 3], d1i.shape)) + d1i
+    for j in (5, 4):  # (HR, Hp) e6⁻¹ e5⁻¹, as _solve_parallel6's H
+        R, t = _motion(W[j], P[j], qs[..., j])
+        Rt = np.swapaxes(R, -1, -2)
+        Hp = Hp - np.einsum("...ij,...j->...i", HR @ Rt, t)
+        HR = HR @ Rt
+    x = HR @ P[3] + Hp
+    c = P[1] + h * _dot(x - P[1], h)[..., None]
+    t3, _, _ = _sp3(W[2], P[2], np.broadcast_to(P[3], x.shape), c, np.linalg.norm(x - c, axis=-1))
+    e = ((k >> 1) & 1)[:, None, None]  # the candidate's elbow root (slot 4 s + 2 e + w)
+    t3 = np.take_along_axis(t3, np.broadcast_to(e, (*t3.shape[:-1], 1)), axis=-1)[..., 0]
+    y = _rotate(W[2], t3, P[3] - P[2]) + P[2]
+    t2 = _sp1(W[1], y - c, x - c)
+    R23 = _rotmat(W[1], t2) @ _rotmat(W[2], t3)
+    v = _perp(W[3])
+    rv = np.einsum("...ji,...jk,k->...i", R23, HR, v)
+    qs[..., 1], qs[..., 2], qs[..., 3] = t2, t3, _sp1(W[3], np.broadcast_to(v, rv.shape), rv)
+    return qs
+
+
 def _wrist_seeds(chain: Chain, cf: ClosedForm, q: FloatArray, ok: np.ndarray,
-                 marg: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+                 marg: FloatArray, target: FloatArray | None = None) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Candidates (B, K, dof) with the self-motion seeds of the near-singular ones appended
     (K · len(WRIST_SHIFTS) columns per singularity, shift-major, so that each keeps its
     candidate's slot modulo K = 8; ok only where used): the wrist of a
     spherical wrist (joints 4 and 6) and of an S-R-S chain (5 and 7), and the S-R-S shoulder
     (1 and 3), whose first and third axes line up there."""
-    pairs = {"spherical wrist": ((2, 3, 5),), "S-R-S": ((2, 4, 6), (0, 0, 2))}.get(cf.kind or "", ())
+    pairs = {"spherical wrist": ((2, 3, 5),), "S-R-S": ((2, 4, 6), (0, 0, 2)),
+             "three parallel axes": ((2, 3, 5),)}.get(cf.kind or "", ())
     B, K, dof = q.shape
     qs, oks, ms = [q], [ok], [marg]
     for col, a, c in pairs:
         near = ok & (marg[..., col] < NEAR_SINGULAR)
+        if cf.kind == "three parallel axes":
+            # also the candidates whose planar arm does not reach: near this singularity q6 (from
+            # subproblem 1 about an axis nearly parallel to the vector) is ill-determined, and so
+            # is the point that arm must reach
+            near = np.all(np.isfinite(q), axis=-1) & (marg[..., col] < NEAR_SINGULAR)
         if not near.any():
             continue
         b, k = np.nonzero(near)
+        if cf.kind == "three parallel axes":
+            assert target is not None
+            extra = np.repeat(q[:, None], len(WRIST_SHIFTS), axis=1)
+            extra[b, :, k] = _parallel_wrist_seeds(cf, target, q, b, k, _ik_inv_home(chain))
+            okx = np.zeros((B, len(WRIST_SHIFTS), K), dtype=bool)
+            okx[b, :, k] = np.all(np.isfinite(extra[b, :, k]), axis=-1)
+            qs.append(extra.reshape(B, -1, dof))
+            oks.append(okx.reshape(B, -1))
+            ms.append(np.repeat(marg[:, None], len(WRIST_SHIFTS), axis=1).reshape(B, -1, 3))
+            continue
         J = chain.jacobian(q[b, k])  # the axes' current directions: the ω rows of the space Jacobian
         sign = np.sign(np.einsum("ni,ni->n", J[:, :3, a], J[:, :3, c]))
         # (B, m, K, dof): column K + m K + k, whose slot (the column modulo 8) is its candidate's
@@ -864,7 +916,7 @@ def _closed6_cal(chain: Chain, cf: ClosedForm, target: FloatArray, ref: FloatArr
         S = np.ascontiguousarray(np.clip(_ik._restart_seeds(s_lo, s_hi, NUMERIC_SEEDS, random_state), lo, hi))
         if random_state is not None:
             chain._cache[key] = S
-    shifts = np.asarray(WRIST_SHIFTS if cf.kind == "spherical wrist" else (), dtype=np.float64)
+    shifts = np.asarray(WRIST_SHIFTS, dtype=np.float64)
     K = 8 + 8 * shifts.size + NUMERIC_SEEDS
     params = np.array([40, 1e-12, tol, DUPLICATE_TOL, _ik.TOL_POSITION, _ik.TOL_ROTATION, 40, NEAR_SINGULAR,
                        NUMERIC_NEAR], dtype=np.float64)
@@ -884,9 +936,55 @@ def _closed6_cal(chain: Chain, cf: ClosedForm, target: FloatArray, ref: FloatArr
     return q, keep > 0.5, marg, pe, re
 
 
+def _srs_kernel(chain: Chain) -> bool:
+    """Whether the compiled kernel serves an S-R-S chain (`srs7`, with the 6R kernels)."""
+    from kinchain.kinematics import _fast
+
+    return (chain.dof == 7 and _ik._use_kernel(chain, None) and hasattr(_fast._ck, "closed6")
+            and hasattr(_fast._ck, "srs7"))
+
+
+def _srs7(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray, tol: float,
+          ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """An S-R-S chain in the compiled kernel (`srs7`), the numpy path's steps one target at a
+    time: `_solve_srs` (on the idealised geometry for a near-class chain, then `_wrist_seeds`),
+    `_assemble`'s refinement with the arm angle, filtering by `tol` and `_dedupe`. Returns the
+    candidate columns q (B, K, 7), keep (B, K), margins (B, K, 3) and residuals (B, K), for
+    `_gather6`."""
+    from kinchain.kinematics import _fast
+
+    B = target.shape[0]
+    hit = chain._cache.get("srs7")  # (W of the class, the (idealised) geometry's vector)
+    if hit is not None and hit[0] is cf.W:
+        geom = hit[1]
+    else:
+        W, P, a, b = _idealised(cf) if not cf.exact else (cf.W, cf.P, cf.point_a, cf.point_b)
+        assert a is not None and b is not None
+        minv = _ik_inv_home(chain)
+        geom = np.concatenate([np.asarray(W, float).reshape(21), np.asarray(P, float).reshape(21),
+                               np.asarray(a, float), np.asarray(b, float), minv[:3, :3].reshape(9), minv[:3, 3],
+                               [ROOT_SLACK]])
+        chain._cache["srs7"] = (cf.W, geom)
+    shifts = np.asarray(() if cf.exact else WRIST_SHIFTS, dtype=np.float64)
+    K = 8 + 16 * shifts.size
+    params = np.array([10 if cf.exact else 40, 1e-12, tol, DUPLICATE_TOL, NEAR_SINGULAR, SINGULAR_TOL])
+    tg = _ik._pack(target, False)
+    ps = np.ascontiguousarray(psi, dtype=np.float64)
+    cap = _fast.kernels(chain).cap
+    frame = len(chain.frame_names) - 1
+    q = np.empty((B, K, 7))
+    keep = np.empty((B, K))
+    marg = np.empty((B, K, 3))
+    pe = np.empty((B, K))
+    re = np.empty((B, K))
+    _ik._run_pieces(B, lambda i0, i1: _fast._ck.srs7(
+        geom, tg, ps, cap, frame, params, shifts, q, keep, marg, pe, re, i0, i1))
+    return q, keep > 0.5, marg, pe, re
+
+
 def _gather6(chain: Chain, q: FloatArray, keep: np.ndarray, marg: FloatArray, pe: FloatArray, re: FloatArray,
              ref: FloatArray) -> _Assembled:
-    """`_gather` of `_closed6`'s refined solutions in the compiled kernel (two passes: the
+    """`_gather` of the compiled kernel's refined solutions (`_closed6`, `_closed6_cal`, `_srs7`; two passes: the
     counts, then the padded arrays); ranges of more than 60 turns (the kernel keeps 64 copies of
     a joint) take `_gather`."""
     from kinchain.kinematics import _fast
@@ -895,7 +993,7 @@ def _gather6(chain: Chain, q: FloatArray, keep: np.ndarray, marg: FloatArray, pe
     span = np.where(np.isfinite(lo) & np.isfinite(hi), hi - lo, 0.0)
     if not hasattr(_fast._ck, "closed6_gather") or span.max(initial=0.0) > 60 * TWO_PI:
         return _gather(chain, q, keep, marg, pe, re, ref, 8)
-    B = q.shape[0]
+    B, dof = q.shape[0], q.shape[2]
     kp = np.ascontiguousarray(keep, dtype=np.float64)
     lo_c, hi_c = np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64)
     ref_c = np.ascontiguousarray(ref, dtype=np.float64)
@@ -910,7 +1008,7 @@ def _gather6(chain: Chain, q: FloatArray, keep: np.ndarray, marg: FloatArray, pe
     run(0)
     count = cnt.astype(np.int64)
     Kmax = int(count.max()) if B else 0
-    Q = np.empty((B, Kmax, 6))
+    Q = np.empty((B, Kmax, dof))
     F = np.empty((B, Kmax, 3))
     Br = np.empty((B, Kmax))
     PE = np.empty((B, Kmax))
@@ -1013,6 +1111,14 @@ def ik_all(
             Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
             return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, f"closed-form {cf.kind}",
                            cf.reason, 0.0)
+        if cf.kind == "S-R-S" and _srs_kernel(chain):
+            # candidates at the arm angle, seeds (near class), refinement and de-dup in the kernel
+            assert psi is not None
+            qk, keep, mk, pk, rk = _srs7(chain, cf, flat, psi, tol)
+            Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
+            method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
+            return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, cf.reason,
+                           0.0 if cf.exact else cf.deviation)
         if not cf.exact and cf.kind in _KERNEL_KINDS and _cal_kernel(chain):
             # the near-class path (idealised candidates, seeds, refinement) in the compiled kernel
             qk, keep, mk, pk, rk = _closed6_cal(chain, cf, flat, ref, tol, random_state)
@@ -1021,7 +1127,7 @@ def ik_all(
                            f"closed-form {cf.kind} (idealised geometry, refined)", cf.reason, cf.deviation)
         q, ok, marg = _candidates(chain, cf, flat, psi)
         if not cf.exact:
-            q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
+            q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg, flat)
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
