@@ -4,19 +4,21 @@ and the numerical fallback of `ik_all` (200 seeds, clustered).
 
 Robots: the built-in UR5 (limits ±2π: 64 copies of each solution) and the same screws with
 ±π limits, the UR10 and an OPW-type arm (standard DH, ±π), the PUMA 560 (its own limits), a
-calibrated-like OPW arm (every axis turned by ~1e-3 rad and moved by ~1 mm: idealised geometry
-then refinement) and a KUKA iiwa-like S-R-S 7R (arm angle 0). Targets: FK of configurations
+calibrated-like OPW arm and UR10 (every axis turned by ~1e-3 rad and moved by ~1 mm: idealised
+geometry then refinement) and a KUKA iiwa-like S-R-S 7R, exact and calibrated-like (each target
+at its own configuration's arm angle). Targets: FK of configurations
 uniform within the limits; "own q found": the configuration a target came from is among its
 solutions (to 1e-6 rad: near a wrist singularity q4 and q6 are ill-conditioned). Time per
 target = wall time of the batch / targets (best of 3).
 
     python bench/bench_ik_all.py [--n 1000] [--n-fallback 20] [--kernel-sizes 1000 10000] [--kernel-only]
 
-The first table: the 6R classes with `ik_all` in the compiled kernel (candidates, refinement,
-de-duplication, 2π copies and sorting in C; the calibrated arm: its candidates only, the rest
-in numpy), the numpy path (the kernel's `closed6` removed, everything else as built) and the
-numerical `Chain.ik`, per target at each batch size (best of 3; threads: KINCHAIN_NUM_THREADS,
-default all usable cores).
+The first table: the classes with `ik_all` in the compiled kernel (candidates, refinement,
+de-duplication, 2π copies and sorting in C: `closed6` for the exact 6R classes, `closed6_cal`
+for the calibrated 6R arms with their self-motion and numerical seeds, `srs7` for the S-R-S
+arms at each target's own arm angle), the numpy path (the kernel's `closed6` removed, which
+turns all three off, everything else as built) and the numerical `Chain.ik`, per target at each
+batch size (best of 3; threads: KINCHAIN_NUM_THREADS, default all usable cores).
 """
 
 from __future__ import annotations
@@ -46,23 +48,32 @@ def robots():
     ur5 = kinchain.load("ur5")
     opw = _dh([0.025, 0.455, 0.035, 0, 0, 0], [-PI / 2, 0, -PI / 2, PI / 2, -PI / 2, 0],
               [0.4, 0.03, 0, 0.42, 0, 0.08], "opw", pm)
-    rng = np.random.default_rng(0)
-    S = np.array(opw.screws)
-    w = S[:, :3] + rng.normal(0, 1e-3, (6, 3))
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    p = np.cross(S[:, :3], S[:, 3:]) + rng.normal(0, 1e-3, (6, 3))
-    cal = Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), opw.home, limits=pm, name="opw-calibrated")
+    ur10 = _dh([0, -0.612, -0.5723, 0, 0, 0], [PI / 2, 0, 0, PI / 2, -PI / 2, 0],
+               [0.1273, 0, 0, 0.163941, 0.1157, 0.0922], "ur10", pm)
+    iiwa = _dh([0] * 7, [-PI / 2, PI / 2, PI / 2, -PI / 2, -PI / 2, PI / 2, 0],
+               [0.36, 0, 0.42, 0, 0.4, 0, 0.126], "iiwa", np.tile([-2.9, 2.9], (7, 1)))
     return [
         ("ur5 (±2π)", ur5),
         ("ur5 (±π)", Chain.from_poe(ur5.screws, ur5.home, limits=pm, name="ur5pi")),
-        ("ur10", _dh([0, -0.612, -0.5723, 0, 0, 0], [PI / 2, 0, 0, PI / 2, -PI / 2, 0],
-                     [0.1273, 0, 0, 0.163941, 0.1157, 0.0922], "ur10", pm)),
+        ("ur10", ur10),
         ("puma560", kinchain.load("puma560")),
         ("opw", opw),
-        ("opw calibrated", cal),
-        ("iiwa S-R-S", _dh([0] * 7, [-PI / 2, PI / 2, PI / 2, -PI / 2, -PI / 2, PI / 2, 0],
-                           [0.36, 0, 0.42, 0, 0.4, 0, 0.126], "iiwa", np.tile([-2.9, 2.9], (7, 1)))),
+        ("opw calibrated", calibrated(opw, 0)),
+        ("ur10 calibrated", calibrated(ur10, 1)),
+        ("iiwa S-R-S", iiwa),
+        ("iiwa S-R-S calibrated", calibrated(iiwa, 2)),
     ]
+
+
+def calibrated(chain, seed):
+    """A calibrated-like copy: every axis turned by ~1e-3 rad and moved by ~1 mm."""
+    rng = np.random.default_rng(seed)
+    S = np.array(chain.screws)
+    w = S[:, :3] + rng.normal(0, 1e-3, (chain.dof, 3))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    p = np.cross(S[:, :3], S[:, 3:]) + rng.normal(0, 1e-3, (chain.dof, 3))
+    return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), chain.home, limits=chain.limits,
+                          name=chain.name + "-calibrated")
 
 
 def per_target(f, n, repeat=3):
@@ -101,17 +112,17 @@ def kernel_table(sizes) -> None:
           "| `ik` (numerical, 1 solution) µs/target |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for label, c in robots():
-        if c.dof != 6:
-            continue
         lim = c.coordinate_limits
         for n in sizes:
             q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (n, c.dof))
             T = c.fk(q)
-            res = c.ik_all(T)
-            tk = per_target(lambda c=c, T=T: c.ik_all(T), n)
-            tc = cpu_per_target(lambda c=c, T=T: c.ik_all(T), n)
+            o = {"arm_angle": arm_angle(c, q)} if c.dof == 7 else {}  # each target's own arm angle
+            res = c.ik_all(T, **o)
+            tk = per_target(lambda c=c, T=T, o=o: c.ik_all(T, **o), n)
+            tc = cpu_per_target(lambda c=c, T=T, o=o: c.ik_all(T, **o), n)
+            slow = n * res.count.mean() > 1e6 or ("calibrated" in label and n > 1000)
             with numpy_closed_forms():
-                tnp = per_target(lambda c=c, T=T: c.ik_all(T), n, 1 if n * res.count.mean() > 1e6 else 3)
+                tnp = per_target(lambda c=c, T=T, o=o: c.ik_all(T, **o), n, 1 if slow else 3)
             tn = per_target(lambda c=c, T=T: c.ik(T), n)
             print(f"| {label} | {res.method.replace('closed-form ', '')} | {n:,} | {res.count.mean():.1f} "
                   f"| {tk:,.1f} | {tc:,.1f} | {tnp:,.1f} | {tnp / tk:.1f}x | {tn:,.1f} |", flush=True)

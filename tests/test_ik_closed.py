@@ -566,7 +566,8 @@ def test_without_the_kernel_the_numpy_path_serves(monkeypatch):
 
 # the near-class (calibrated) 6R arms and the S-R-S 7R in the compiled kernel (closed6_cal, srs7)
 _CAL_CHAINS = {
-    "calibrated ur10": lambda: perturbed(ur10(), 5), "calibrated puma560": lambda: perturbed(kinchain.load("puma560"), 6),
+    "calibrated ur10": lambda: perturbed(ur10(), 5),
+    "calibrated puma560": lambda: perturbed(kinchain.load("puma560"), 6),
     "calibrated tilted opw": lambda: perturbed(tilted(opw()), 7),
 }
 
@@ -653,3 +654,35 @@ def test_compiled_srs_equals_the_numpy_path(make, monkeypatch):
             np.testing.assert_array_equal(fast.flags[k][i, : len(sa)], ref.flags[k][i, : len(sb)])
     for i in range(40):  # the configuration each target came from, at its own arm angle
         assert np.abs(fast.solutions((i,)) - q[i]).max(axis=1).min() < 1e-8
+
+
+def _dense_srs(chain, T, psi, seeds=300, seed=0):
+    """Distinct solutions at arm angle psi that the refinement with the arm angle as a 7th
+    equation reaches from many random seeds (a search independent of the closed form)."""
+    q0 = np.random.default_rng(seed).uniform(-PI, PI, (seeds, 7))
+    qr, pe, re = _ic._refine(chain, q0, np.repeat(T[None], seeds, 0), False, iters=80, psi=np.full(seeds, psi))
+    out: list[np.ndarray] = []
+    for q in _wrapped(qr[(pe < 1e-10) & (re < 1e-10)]):
+        if not any(np.abs(_wrapped(q - o)).max() < 1e-6 for o in out):
+            out.append(q)
+    return np.array(out).reshape(-1, 7)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_calibrated_srs_finds_every_solution_at_the_arm_angle(seed):
+    # random, elbow-near (q4 ~ 0.05: S, E, W nearly on a line, the idealised elbow often just out
+    # of reach), shoulder-near (q2 ~ 0) and wrist-near (q6 ~ 0) targets of calibrated iiwa arms
+    chain = perturbed(iiwa(), seed)
+    q = np.random.default_rng(seed).uniform(-2.5, 2.5, (5, 7))
+    q[1, 3], q[2, 3], q[3, 1], q[4, 5] = 0.05, -0.03, 0.02, -0.02
+    T, psi = chain.fk(q), arm_angle(chain, q)
+    res = chain.ik_all(T, arm_angle=psi)
+    for i in range(len(q)):
+        sols = res.solutions((i,))
+        np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T[i], (len(sols), 4, 4)), atol=1e-10)
+        np.testing.assert_allclose(_wrapped(arm_angle(chain, sols) - psi[i]), 0, atol=1e-9)
+        found = _dense_srs(chain, T[i], psi[i], seed=i)
+        assert found.shape[0] > 0
+        for f in found:  # none missing
+            assert np.abs(_wrapped(sols - f)).max(axis=1).min() < 1e-6, (i, f, sols)
+        assert np.abs(_wrapped(sols - q[i])).max(axis=1).min() < 1e-8

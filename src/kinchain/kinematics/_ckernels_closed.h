@@ -984,6 +984,10 @@ static void cf_refine_srs(const ik_prob *Pr, const cf_geom *g, const double *tgt
     for (Py_ssize_t it = 0; it < iters && (pe > tol || re > tol || ae > tol); it++) {
         const double h = 1e-6;
         for (int j = 0; j < 7; j++) {
+            if (j >= 4) { /* the arm angle depends on joints 1-4 only: numpy's differences are 0 */
+                J[42 + j] = 0.0;
+                continue;
+            }
             double qp[7], qm[7];
             memcpy(qp, q, sizeof qp);
             memcpy(qm, q, sizeof qm);

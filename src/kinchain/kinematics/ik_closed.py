@@ -743,9 +743,13 @@ def _copies(
 
 def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
               position_only: bool, ref: FloatArray, tol: float, iters: int = 10, slots: int = 8,
-              psi: FloatArray | None = None) -> _Assembled:
+              psi: FloatArray | None = None, exact: bool = True) -> _Assembled:
     """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
-    arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
+    arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error).
+    S-R-S (`psi`): an exact chain's candidate with a straight elbow (margin below
+    `SINGULAR_TOL`) is refined without the arm angle; a near-class chain's is not (its margin
+    is 0 also where the target lies just beyond the idealised reach, which the true chain may
+    reach with a bent elbow, at a defined arm angle)."""
     B, K, dof = q.shape
     rev = _ik._revolute(chain)
     flat = q.reshape(B * K, dof)
@@ -758,7 +762,7 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
         ang = None
         if psi is not None:  # no arm angle where the elbow is straight (S, E, W on a line)
             ang = np.repeat(psi, K)[rows]
-            if marg is not None:
+            if marg is not None and exact:
                 ang = np.where(marg.reshape(B * K, 3)[rows, 1] < SINGULAR_TOL, np.nan, ang)
         qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters, psi=ang)
         flat = flat.copy()
@@ -967,7 +971,9 @@ def _srs7(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray, tol
         chain._cache["srs7"] = (cf.W, geom)
     shifts = np.asarray(() if cf.exact else WRIST_SHIFTS, dtype=np.float64)
     K = 8 + 16 * shifts.size
-    params = np.array([10 if cf.exact else 40, 1e-12, tol, DUPLICATE_TOL, NEAR_SINGULAR, SINGULAR_TOL])
+    # (a near-class chain's straight-elbow candidates keep the arm angle: `_assemble`)
+    params = np.array([10 if cf.exact else 40, 1e-12, tol, DUPLICATE_TOL, NEAR_SINGULAR,
+                       SINGULAR_TOL if cf.exact else -1.0])
     tg = _ik._pack(target, False)
     ps = np.ascontiguousarray(psi, dtype=np.float64)
     cap = _fast.kernels(chain).cap
@@ -1131,7 +1137,7 @@ def ik_all(
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40, cf.solutions, psi)
+                                            10 if cf.exact else 40, cf.solutions, psi, cf.exact)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
