@@ -537,18 +537,25 @@ def test_compiled_candidates_equal_the_numpy_ones(name, monkeypatch):
 
 
 @_kernel_built
-def test_compiled_kernel_batches_over_threads(monkeypatch):
+@pytest.mark.parametrize("name", ["opw", "calibrated opw", "calibrated ur5pi", "iiwa", "calibrated iiwa"])
+def test_compiled_kernel_batches_over_threads(name, monkeypatch):
     # a batch split over threads (pieces of rows) equals the one-thread batch, and the loop
-    chain = opw()
-    T, _ = _targets(chain, 200, seed=2)
+    srs = "iiwa" in name
+    chain = {"iiwa": iiwa, "calibrated iiwa": lambda: perturbed(iiwa(), 1)}[name]() if srs else _KERNEL_CHAINS[name]()
+    if srs:
+        q = np.random.default_rng(2).uniform(-2.5, 2.5, (100, 7))
+        T, opts = chain.fk(q), {"arm_angle": arm_angle(chain, q)}
+    else:
+        T, opts = _targets(chain, 200 if name == "opw" else 100, seed=2)[0], {}
     monkeypatch.setenv("KINCHAIN_NUM_THREADS", "1")
-    one = chain.ik_all(T)
+    one = chain.ik_all(T, **opts)
     monkeypatch.setenv("KINCHAIN_NUM_THREADS", "3")
-    many = chain.ik_all(T)
+    many = chain.ik_all(T, **opts)
     np.testing.assert_array_equal(one.count, many.count)
     np.testing.assert_array_equal(one.q, many.q)
-    for i in (0, 7, 150):
-        np.testing.assert_array_equal(chain.ik_all(T[i]).solutions(), one.q[i, : int(one.count[i])])
+    for i in (0, 7, 90):
+        o = {"arm_angle": opts["arm_angle"][i]} if srs else {}
+        np.testing.assert_array_equal(chain.ik_all(T[i], **o).solutions(), one.q[i, : int(one.count[i])])
 
 
 def test_without_the_kernel_the_numpy_path_serves(monkeypatch):
