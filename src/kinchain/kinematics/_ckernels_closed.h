@@ -1,10 +1,13 @@
-/* Closed-form inverse kinematics of the two 6R classes of kinchain/kinematics/ik_closed.py
- * (spherical wrist, three parallel axes), one target at a time: the Paden–Kahan subproblem
- * chain of `_solve_wrist6` / `_solve_parallel6` (the numpy reference, whose docstrings give the
- * method and its sources), then optionally the refinement of `_refine` and the de-duplication of
- * `_dedupe` on each target's 8 candidates. Every step follows the numpy code operation by
- * operation (same formulas, same order of the roots and slots), so that the two agree to
- * rounding; included by _ckernels.c (kc_ik_one, kc_ik_eval and kc_chol_solve come from there). */
+/* Closed-form inverse kinematics of the pose classes of kinchain/kinematics/ik_closed.py, one
+ * target at a time: the Paden–Kahan subproblem chain of `_solve_wrist6` / `_solve_parallel6` /
+ * `_solve_srs` (the numpy reference, whose docstrings give the method and its sources), then
+ * the refinement of `_refine` and the de-duplication of `_dedupe` (`closed6`: exact 6R classes;
+ * `closed6_cal`: 6R chains near a class, with `_wrist_seeds` and `_numeric_seeds` first; `srs7`:
+ * S-R-S chains, the arm angle a seventh equation of the refinement), and the 2π copies and
+ * sorting of `_gather` (`closed6_gather`). Every step follows the numpy code operation by
+ * operation (same formulas, same order of the roots, slots and candidate columns), so that the
+ * two agree to rounding; included by _ckernels.c (kc_ik_one, kc_ik_eval, kc_fk_jac and
+ * kc_chol_solve come from there). */
 
 #define CF_PI 3.14159265358979323846
 #define CF_WORK ((12 + 3 * IK_MAX + 6) * 8) /* kc_run's FK scratch for 8 configurations */

@@ -42,22 +42,26 @@ steps with the geometric Jacobian (as `kinchain.kinematics.ik`) until the residu
 1e-12, wrapped into the joint limits (each 2π copy within them a separate solution), filtered,
 de-duplicated and sorted by their distance to a reference configuration.
 
-The two 6R classes also run in the compiled kernel (``closed6`` of the C extension, when it is
-built and the compiled backend is on, as for `Chain.ik`): the same subproblem chain operation
-by operation, one target at a time, then for an exact class the refinement, filtering,
-de-duplication, 2π copies and sorting too, batches split over the kernels' threads. The numpy
-code here is the reference and the fallback (tests/test_ik_closed.py checks that both give the
-same solutions; at an exactly singular target, the representative of a singular continuum may
-differ, each verified by FK).
+The classes of pose targets also run in the compiled kernel (the C extension, when it is built
+and the compiled backend is on, as for `Chain.ik`): the same subproblem chain operation by
+operation, one target at a time, then the seeds, refinement, filtering, de-duplication, 2π
+copies and sorting too, batches split over the kernels' threads: ``closed6`` (the exact 6R
+classes), ``closed6_cal`` (6R chains near a class: the self-motion and numerical seeds below)
+and ``srs7`` (S-R-S chains, exact or near the class, with the arm angle in the refinement).
+The numpy code here is the reference and the fallback (tests/test_ik_closed.py checks that
+both give the same solutions; at an exactly singular target, the representative of a
+singular continuum may differ, each verified by FK).
 
 A chain whose axes nearly but not exactly satisfy a class (a calibrated model: β, small
 offsets) is solved on its idealised geometry (the axes moved onto a common point or made
 parallel, the smallest change) and the solutions are refined on the true chain; the result
 says how far the geometry is from the class. Near a singularity the true chain's roots move
 much more than the geometry, so there the candidates are completed by seeds along the singular
-self-motion (`WRIST_SHIFTS`) and, for 6R targets near a shoulder or elbow singularity, by the
+self-motion (`WRIST_SHIFTS`; for three parallel axes q6 + Δ with the planar arm re-solved,
+`_parallel_wrist_seeds`) and, for 6R targets near a shoulder or elbow singularity, by the
 numerical solver from `NUMERIC_SEEDS` seeds. For S-R-S chains the arm angle is a seventh
-equation of the refinement, so that the refined solutions keep it. A chain in no class is
+equation of the refinement, so that the refined solutions keep it (dropped only where an
+exact chain's elbow is straight: there the arm angle has no meaning). A chain in no class is
 solved by the numerical solver from many seeds, the converged solutions clustered, and the
 result says why.
 """
@@ -828,9 +832,10 @@ def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArra
 
 
 # ------------------------------------------------------------------------------ compiled kernel
-#: The classes of the compiled kernel (`closed6` of _ckernels.c, _ckernels_closed.h): the same
-#: subproblem chain as `_solve_wrist6` / `_solve_parallel6`, then (exact chains) `_refine`'s two
-#: iterations and `_dedupe`, one target at a time in C, batches split over threads.
+#: The 6R classes of the compiled kernel (`closed6` and `closed6_cal` of _ckernels.c,
+#: _ckernels_closed.h): the same subproblem chain as `_solve_wrist6` / `_solve_parallel6`, then
+#: the seeds (near a class), `_refine` and `_dedupe`, one target at a time in C, batches split
+#: over threads; S-R-S chains: `srs7` (`_srs7`).
 _KERNEL_KINDS = {"spherical wrist": 0, "three parallel axes": 1}
 _KERNEL_ARMS = {"2 ∥ 3": 0, "1 ∥ 2": 1, "1 ∩ 2": 2, "2 ∩ 3": 3}
 
