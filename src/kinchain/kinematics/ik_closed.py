@@ -1142,7 +1142,7 @@ def ik_all(
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40, cf.solutions, psi, cf.exact)
+                                            10 if cf.exact else 40, cf.solutions, psi=psi, exact=cf.exact)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
