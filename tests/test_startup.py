@@ -19,11 +19,12 @@ from kinchain import cli
 
 #: Modules none of the quick commands on a built-in robot needs: the calibration, description
 #: readers and plotting subpackages, and the heavy or optional libraries (scipy.spatial and
-#: scipy.stats alone take 0.2-1 s to import).
+#: scipy.stats alone take 0.2-1 s to import; numpy.random ~45 ms, which the sampled checks of
+#: ``info`` and ``dh`` do without).
 HEAVY = (
     "kinchain.calibration", "kinchain.plot", "kinchain.urdf", "kinchain.mjcf", "kinchain.deploy",
     "scipy", "matplotlib", "torch", "jax", "array_api_compat", "pinocchio", "mujoco",
-    "kinchain.scale", "pyarrow", "dask", "distributed",
+    "kinchain.scale", "pyarrow", "dask", "distributed", "numpy.random",
 )  # fmt: skip
 
 

@@ -26,6 +26,7 @@ after dividing the linear rows by the robot's size L (m) so that all rows have u
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -35,7 +36,7 @@ from numpy.typing import ArrayLike
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.kinematics.chain import Chain
-from kinchain.kinematics.derive import _chain_scale, _check_sampling, _joint_lines, _sample_box
+from kinchain.kinematics.derive import _chain_scale, _check_sampling, _joint_lines, _sample_box, _uniform
 
 __all__ = [
     "TASK_COMPONENTS",
@@ -212,13 +213,14 @@ def _sample_coords(chain: Chain, samples: int, seed: int, L: float) -> FloatArra
     index = {n: k for k, n in enumerate(chain.joint_names)}  # one pass: chains of 1e5 joints
     rev = np.array([chain.joint_types[index[c]] == "revolute" for c in names], dtype=bool)
     lo, hi = _sample_box(rev, chain.coordinate_limits, L)
-    rng = np.random.default_rng(seed)
+    rng = random.Random(seed)  # not numpy.random: see `_uniform`
     # a quarter on the grid {0, ±π/2} (revolute) / {0, ±L/2} (prismatic), clipped to the limits,
     # where singular sets such as a straight elbow or aligned wrist axes lie; the rest uniform
     g = samples // 4
     step = np.where(rev, np.pi / 2, L / 2)
-    grid = np.clip(rng.integers(-1, 2, size=(g, dof)) * step, lo, hi)
-    q = rng.uniform(lo, hi, size=(samples - g, dof))
+    steps = np.array([rng.randint(-1, 1) for _ in range(g * dof)], dtype=float).reshape(g, dof)
+    grid = np.clip(steps * step, lo, hi)
+    q = _uniform(rng, lo, hi, samples - g)
     return np.concatenate([np.zeros((1, dof)), grid, q], axis=0)
 
 

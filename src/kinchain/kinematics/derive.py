@@ -49,6 +49,7 @@ on axis 1 with d_1 = θ_1 offset = 0, frame {n} = the modified frame {n}. Units:
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -569,12 +570,22 @@ def _sample_box(
     return lo, hi
 
 
+def _uniform(rng: random.Random, lo: FloatArray, hi: FloatArray, k: int) -> FloatArray:
+    """k uniform draws (k, len(lo)) in the box [lo, hi).
+
+    Driven by the stdlib's ``random.Random`` (whose sequence for a seed Python keeps across
+    versions): the checks of ``kinchain dh`` and ``kinchain info`` sample a few hundred
+    configurations, and ``numpy.random`` costs ~45 ms to import at start-up, more than the draws.
+    """
+    u = np.array([rng.random() for _ in range(k * lo.shape[0])]).reshape(k, lo.shape[0])
+    return lo + (hi - lo) * u
+
+
 def _sample_q(chain: Chain, samples: int, seed: int, L: float) -> FloatArray:
     """θ = 0 plus `samples` uniform draws within the limits (±π, or ±L m, where unbounded)."""
     n = chain.n_joints
     lo, hi = _sample_box([t == "revolute" for t in chain.joint_types], chain.limits, L)
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(lo, hi, size=(samples, n))
+    q = _uniform(random.Random(seed), lo, hi, samples)
     return np.concatenate([np.zeros((1, n)), q], axis=0)
 
 
