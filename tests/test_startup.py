@@ -154,6 +154,21 @@ def test_analysis_and_dh_derivation_are_imported_on_first_use():
     assert out["names"] == ["kinchain.kinematics.analysis"] * 2 + ["kinchain.kinematics.derive"] * 3
 
 
+@pytest.mark.parametrize("argv", [None, ["fk", "ur5", "--q", "0", "0", "0", "0", "0", "0"]])
+def test_the_description_reader_is_imported_on_first_use(argv):
+    # ``import kinchain`` and FK on a built-in robot read no description file: no tomllib, no
+    # description module, no temporary-file machinery; kinchain.load_description still works
+    code = "import kinchain\n" if argv is None else (
+        "import contextlib, io\nfrom kinchain.cli import main\n"
+        f"with contextlib.redirect_stdout(io.StringIO()):\n    out['rc'] = main({argv!r})\n")
+    out = _imported(
+        code + "out['before'] = sorted(m for m in sys.modules if m in ('kinchain.description', 'tomllib', 'tempfile'))\n"
+        "import kinchain\nout['names'] = [f.__module__ for f in (kinchain.load_description, kinchain.save_description)]"
+    )
+    assert out["before"] == [] and out.get("rc", 0) == 0
+    assert out["names"] == ["kinchain.description"] * 2
+
+
 def test_unknown_attribute_still_raises():
     with pytest.raises(AttributeError, match="no attribute 'mjfc'"):
         kinchain.mjfc  # noqa: B018

@@ -6,9 +6,10 @@ a chain's screws are an ``(n, 6)`` array; quaternions are ``(w, x, y, z)`` unles
 ``xyzw``; arrays carry any leading batch dimensions.
 
 Subpackages: `kinchain.kinematics`, `kinchain.lie` (with `kinchain.so3`, `kinchain.se3` and
-`kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.description`,
-`kinchain.loader`, `kinchain.robots`, and, imported on first use so that ``import kinchain``
-stays fast (PEP 562), `kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`,
+`kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.loader`,
+`kinchain.robots`, and, imported on first use so that ``import kinchain`` stays fast (PEP 562),
+`kinchain.description` (``kinchain.load_description`` and ``save_description`` work after a
+plain ``import kinchain``), `kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`,
 `kinchain.urdf`, `kinchain.plot` and `kinchain.cli` (``kinchain.mjcf.parse_mjcf`` works after a
 plain ``import kinchain``).
 """
@@ -20,8 +21,6 @@ from typing import Any as _Any
 
 from kinchain import robots as robots
 from kinchain._validation import KinchainError as KinchainError
-from kinchain.description import load_description as load_description
-from kinchain.description import save_description as save_description
 from kinchain.kinematics import JOINT_TYPES as JOINT_TYPES
 from kinchain.kinematics import Chain as Chain
 from kinchain.kinematics import DHRobot as DHRobot
@@ -40,6 +39,8 @@ from kinchain.loader import load as load
 from kinchain.loader import load_model as load_model
 
 if _TYPE_CHECKING:
+    from kinchain.description import load_description as load_description
+    from kinchain.description import save_description as save_description
     from kinchain.kinematics import classify as classify
     from kinchain.kinematics import derive_dh as derive_dh
     from kinchain.kinematics import redundancy as redundancy
@@ -58,12 +59,18 @@ _LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "rosbag", "scale", "urd
 #: Functions of `kinchain.kinematics` that it imports on first use (see there).
 _LAZY_KINEMATICS = ("classify", "derive_dh", "redundancy")
 
+#: Functions of `kinchain.description` (its TOML/YAML/JSON reader and writer, ~20 ms to import
+#: with tomllib and the atomic writer): FK on a built-in robot does not read a description.
+_LAZY_DESCRIPTION = ("load_description", "save_description")
+
 
 def __getattr__(name: str) -> _Any:
     if name in _LAZY:
         value = _importlib.import_module(f"kinchain.{name}")
     elif name in _LAZY_KINEMATICS:
         value = getattr(_importlib.import_module("kinchain.kinematics"), name)
+    elif name in _LAZY_DESCRIPTION:
+        value = getattr(_importlib.import_module("kinchain.description"), name)
     else:
         raise AttributeError(f"module 'kinchain' has no attribute {name!r}")
     globals()[name] = value
@@ -71,7 +78,7 @@ def __getattr__(name: str) -> _Any:
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY, *_LAZY_KINEMATICS})
+    return sorted({*globals(), *_LAZY, *_LAZY_KINEMATICS, *_LAZY_DESCRIPTION})
 
 
 __all__ = [

@@ -23,9 +23,7 @@ What "goes to the target" means depends on what the target is:
 from __future__ import annotations
 
 import os
-import shutil
 import stat
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -93,6 +91,11 @@ def atomic_output(path: str | os.PathLike[str], *, overwrite: bool = True, suffi
     `suffix` ends the temporary name (e.g. ``".tmp.png"`` for writers that pick a format by
     suffix). OS errors become a `KinchainError` naming the target.
     """
+    # imported here: tempfile and shutil (with bz2, lzma, random) cost ~7 ms at the start-up of
+    # every command that can write a file, most of which print to the terminal instead
+    import shutil
+    import tempfile
+
     target = Path(path)
     real, st, through = check_writable(target, overwrite=overwrite)
     # written through: the temporary file goes to the system's temporary folder (never create

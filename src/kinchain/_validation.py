@@ -7,12 +7,19 @@ the argument, what was expected and what came, in the style of scipy's `Rotation
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+#: Length units a user may state (a description's ``length_unit``, a table's ``--length-unit``
+#: or ``col:mm``, ``fk --length-unit``) and their size in metres.
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
+#: Angle units a user may state and their size in radians.
+ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 
 FloatArray = NDArray[np.floating[Any]]
 

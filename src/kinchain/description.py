@@ -71,7 +71,7 @@ import numpy as np
 
 from kinchain._atomic import write_atomic
 from kinchain._optional import require
-from kinchain._validation import KinchainError
+from kinchain._validation import ANGLE_UNITS, LENGTH_UNITS, KinchainError
 from kinchain.kinematics.chain import JOINT_TYPES, Chain
 from kinchain.kinematics.dh import CONVENTIONS, DHRobot
 from kinchain.kinematics.gravity import combine_masses
@@ -107,10 +107,6 @@ _TOP = {"kind", "name", "convention", "base", "tool", "M", "joints", "format", "
 #: robot's geometry (`kinchain.kinematics.hayati.HayatiRobot.robot_frame`): 4x4 transforms.
 _SETUP_FIELDS = ("measurement_frame", "marker_frame")
 
-#: Length units a description may state (``length_unit``) and their size in metres.
-LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
-#: Angle units a description may state (``angle_unit``) and their size in radians.
-ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: Which joint fields are lengths and which angles (limits: by the joint type; pitch: length
 #: per angle; base, tool, M, link_home: their translation column).
 UNIT_FIELDS = {"length": ("a", "d", "point", "com"), "angle": ("alpha", "theta", "beta")}

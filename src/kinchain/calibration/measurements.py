@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -218,9 +217,6 @@ class Measurements:
         )
 
 
-#: Length and angle units a table can be read in, with their factor to SI.
-LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
-ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: Measured quantities (roles) a column can be mapped to, besides the joints.
 LENGTH_ROLES = ("x", "y", "z", "sigma_pos", *CMD_POS)
 ANGLE_ROLES = ("sigma_rot",)

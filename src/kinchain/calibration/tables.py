@@ -45,14 +45,12 @@ from kinchain._table import (
     split_fields,
     table_lines,
 )
-from kinchain._validation import FloatArray, KinchainError
+from kinchain._validation import ANGLE_UNITS, LENGTH_UNITS, FloatArray, KinchainError
 from kinchain.calibration.measurements import (
     ANGLE_ROLES,
-    ANGLE_UNITS,
     CMD_POS,
     CMD_QUAT,
     LENGTH_ROLES,
-    LENGTH_UNITS,
     MAX_ROWS,
     QUAT_COLS,
     ROLES,

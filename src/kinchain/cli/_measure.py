@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from kinchain._validation import KinchainError
-from kinchain.calibration.measurements import ANGLE_UNITS, LENGTH_UNITS, Measurements
+from kinchain._validation import ANGLE_UNITS, LENGTH_UNITS, KinchainError
+from kinchain.calibration.measurements import Measurements
 from kinchain.calibration.observations import Observations
 from kinchain.calibration.tables import read_table
 

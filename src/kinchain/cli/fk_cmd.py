@@ -38,7 +38,7 @@ from kinchain._table import (
     parse_float,
     split_fields,
 )
-from kinchain._validation import KinchainError
+from kinchain._validation import LENGTH_UNITS, KinchainError
 from kinchain.cli._common import (
     add_robot_argument,
     check_outputs,
@@ -50,7 +50,6 @@ from kinchain.cli._common import (
     stdout_when_done,
     to_radians,
 )
-from kinchain.description import LENGTH_UNITS
 from kinchain.kinematics.chain import Chain
 from kinchain.kinematics.dh import DHRobot
 from kinchain.lie import coords

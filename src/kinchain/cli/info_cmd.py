@@ -78,7 +78,7 @@ def _fmt_vec(v: np.ndarray) -> str:
 def joints_table(chain: Chain, units: tuple[str, str] | None = None) -> str:
     """The joints of a chain: name, type, axis and a point on it (in {s}, q = 0), limits (also
     in the file's `units` where those are not m and rad)."""
-    from kinchain.description import ANGLE_UNITS, LENGTH_UNITS
+    from kinchain._validation import ANGLE_UNITS, LENGTH_UNITS
 
     head = ["#", "name", "type", "axis in {s}", "point on axis [m]", "limits"]
     rows = []
