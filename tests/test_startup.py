@@ -162,7 +162,7 @@ def test_the_description_reader_is_imported_on_first_use(argv):
         "import contextlib, io\nfrom kinchain.cli import main\n"
         f"with contextlib.redirect_stdout(io.StringIO()):\n    out['rc'] = main({argv!r})\n")
     out = _imported(
-        code + "out['before'] = sorted(m for m in sys.modules if m in ('kinchain.description', 'tomllib', 'tempfile'))\n"
+        code + "out['before'] = sorted(set(sys.modules) & {'kinchain.description', 'tomllib', 'tempfile'})\n"
         "import kinchain\nout['names'] = [f.__module__ for f in (kinchain.load_description, kinchain.save_description)]"
     )
     assert out["before"] == [] and out.get("rc", 0) == 0

@@ -6,12 +6,12 @@ a chain's screws are an ``(n, 6)`` array; quaternions are ``(w, x, y, z)`` unles
 ``xyzw``; arrays carry any leading batch dimensions.
 
 Subpackages: `kinchain.kinematics`, `kinchain.lie` (with `kinchain.so3`, `kinchain.se3` and
-`kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.loader`,
-`kinchain.robots`, and, imported on first use so that ``import kinchain`` stays fast (PEP 562),
-`kinchain.description` (``kinchain.load_description`` and ``save_description`` work after a
-plain ``import kinchain``), `kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`,
-`kinchain.urdf`, `kinchain.plot` and `kinchain.cli` (``kinchain.mjcf.parse_mjcf`` works after a
-plain ``import kinchain``).
+`kinchain.coords` as short names: ``import kinchain.coords`` works), `kinchain.loader`, and,
+imported on first use so that ``import kinchain`` stays fast (PEP 562), `kinchain.robots` (the
+built-in tables; ``kinchain.load("ur5")`` loads it), `kinchain.description`
+(``kinchain.load_description`` and ``save_description`` work after a plain ``import kinchain``),
+`kinchain.calibration`, `kinchain.deploy`, `kinchain.mjcf`, `kinchain.urdf`, `kinchain.plot`
+and `kinchain.cli` (``kinchain.mjcf.parse_mjcf`` works after a plain ``import kinchain``).
 """
 
 import importlib as _importlib
@@ -19,7 +19,6 @@ import sys as _sys
 from typing import TYPE_CHECKING as _TYPE_CHECKING
 from typing import Any as _Any
 
-from kinchain import robots as robots
 from kinchain._validation import KinchainError as KinchainError
 from kinchain.kinematics import JOINT_TYPES as JOINT_TYPES
 from kinchain.kinematics import Chain as Chain
@@ -39,6 +38,7 @@ from kinchain.loader import load as load
 from kinchain.loader import load_model as load_model
 
 if _TYPE_CHECKING:
+    from kinchain import robots as robots
     from kinchain.description import load_description as load_description
     from kinchain.description import save_description as save_description
     from kinchain.kinematics import classify as classify
@@ -53,8 +53,9 @@ for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
     _sys.modules.setdefault(f"kinchain.{_name}", _module)
 
 #: Public submodules imported on first attribute access (calibration, plot and urdf take
-#: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions).
-_LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "rosbag", "scale", "urdf")
+#: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions; robots, the
+#: built-in tables, only by the calls that load one).
+_LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "robots", "rosbag", "scale", "urdf")
 
 #: Functions of `kinchain.kinematics` that it imports on first use (see there).
 _LAZY_KINEMATICS = ("classify", "derive_dh", "redundancy")
