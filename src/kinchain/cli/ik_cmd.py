@@ -94,6 +94,10 @@ def register(sub: Any) -> None:
                    "to --q0 (default: the middle of the range); see docs/deploy.md")
     p.add_argument("--arm-angle", type=float, default=0.0, metavar="RAD",
                    help="with --all on an S-R-S 7R arm: the arm angle of the solutions (rad, default 0)")
+    p.add_argument("--free", nargs="+", metavar="RAD",
+                   help="with --all and a position target (x y z) on a 4R/5R arm of a position family: the "
+                   "values of its free parameters (the tool pitch, free joints; rad, as `kinchain info` "
+                   "names them; default: their values at --q0, or the middle of the range)")
     p.add_argument("-o", "--out", metavar="FILE",
                    help="output file for --poses-file (default: stdout): CSV, or Parquet/Arrow by its extension")
     _add_solver_options(p, 10)
@@ -330,6 +334,8 @@ def run_ik(args: argparse.Namespace) -> int:
         opts["q0"] = q0
     if args.frame:
         opts["frame"] = args.frame
+    if args.free is not None and not args.all:
+        raise KinchainError("--free goes with --all (the free parameters of a 4R/5R position family)")
     if args.all and (args.pose is None or args.frame):
         raise KinchainError("--all is for one --pose target of the end-effector (no --poses-file, no --frame)")
     if args.pose is not None:
@@ -374,8 +380,11 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
 def _ik_all(args: argparse.Namespace, chain: Chain, target: np.ndarray, q0: Any) -> int:
     """``ik --all``: every solution of one target, with the method, reason and singular flags."""
     seeds = args.seeds if args.seeds != 10 else 200  # the default of ik_all's fallback
-    res = chain.ik_all(target, q_ref=q0, arm_angle=args.arm_angle, tol=args.tol, seeds=seeds,
+    free = None if args.free is None else [parse_float(v, f"--free value {i + 1}") for i, v in enumerate(args.free)]
+    res = chain.ik_all(target, q_ref=q0, arm_angle=args.arm_angle, free=free, tol=args.tol, seeds=seeds,
                        random_state=args.random_state)
+    # a position family's free parameters (as given, or from the reference)
+    fv = {} if res.free is None else dict(zip(res.free_names, res.free.tolist(), strict=True))
     n = int(res.count)
     sols = res.solutions()
     flags = [[f for f in ("shoulder", "elbow", "wrist") if res.flags[f][k]] for k in range(n)]
@@ -392,10 +401,13 @@ def _ik_all(args: argparse.Namespace, chain: Chain, target: np.ndarray, q0: Any)
             "branch": res.branch[:n].tolist(),
             "position_error": res.position_error[:n].tolist(),
             "rotation_error": res.rotation_error[:n].tolist(),
+            **({"free": fv} if fv else {}),
         }, indent=2, ensure_ascii=False))
     else:
         print(f"robot: {chain.name} ({chain.dof} DOF): {n} solution{'s' * (n != 1)}, {res.method}")
         print(f"geometry: {res.reason}")
+        if fv:
+            print("free parameters [rad]: " + ", ".join(f"{k} = {v:.10g}" for k, v in fv.items()))
         unit = "deg for revolute, m" if args.degrees else "rad, m"
         print(f"q [{unit}] ({', '.join(chain.coordinate_names)}), sorted by the distance to the reference:")
         for k in range(n):

@@ -83,7 +83,8 @@ from kinchain.kinematics.ik_geometry import (
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
 
-__all__ = ["ClosedForm", "IKAllResult", "arm_angle", "closed_form", "ik_all", "ik_branch", "sweep_arm_angle"]
+__all__ = ["ClosedForm", "IKAllResult", "arm_angle", "closed_form", "ik_all", "ik_branch", "sweep_arm_angle",
+           "sweep_free"]
 
 #: A root margin (|sin| of the distance between the two roots of a subproblem) below this
 #: flags the configuration as singular for that subproblem.
@@ -134,6 +135,12 @@ class IKAllResult:
         How far the chain's axes are from the class: the largest angle (rad) of a direction
         or distance (relative to the robot's size, the largest distance of a home frame from
         {s}) of a line; 0 for an exact class, NaN for the fallback.
+    free : ndarray (*batch, k) or None
+        A position family's free parameters of each target (`ClosedForm.free_rows`: the tool
+        pitch of a pitch core, the joints outside the core), as given or from q_ref; None
+        for the other classes.
+    free_names : tuple of str
+        Their names (``"pitch q2+q3+q4"``, ``"q5"``).
     """
 
     q: FloatArray
@@ -145,6 +152,8 @@ class IKAllResult:
     method: str
     reason: str
     deviation: float
+    free: FloatArray | None = None
+    free_names: tuple[str, ...] = ()
 
     @property
     def singular(self) -> np.ndarray:
@@ -257,13 +266,19 @@ def _idealised(cf: ClosedForm) -> tuple[FloatArray, FloatArray, FloatArray | Non
     elif cf.kind == "S-R-S":
         P[:3] = b
         P[4:] = a
-    if cf.kind in ("spherical wrist", "3R position"):
-        if cf.arm in ("2 ∥ 3", "1 ∥ 2"):
-            ij = [1, 2] if cf.arm == "2 ∥ 3" else [0, 1]
+    if cf.core_case.startswith("pitch"):  # a position family's pitch core: its parallel axes
+        assert cf.free_rows is not None
+        par = np.flatnonzero(cf.free_rows[0])
+        h, _ = _parallel_dev(W[par])
+        W[par] = h * np.sign(W[par] @ h)[:, None]
+    elif cf.kind in ("spherical wrist", "3R position") or cf.core:
+        case, o = (cf.core_case, cf.core[0]) if cf.core else (cf.arm, 0)  # a family's 3R core: its joints
+        if case in ("2 ∥ 3", "1 ∥ 2"):
+            ij = [o + 1, o + 2] if case == "2 ∥ 3" else [o, o + 1]
             h, _ = _parallel_dev(W[ij])
             W[ij] = h * np.sign(W[ij] @ h)[:, None]
         else:
-            ij = [0, 1] if cf.arm == "1 ∩ 2" else [1, 2]
+            ij = [o, o + 1] if case == "1 ∩ 2" else [o + 1, o + 2]
             P[ij] = b
     return W, P, a, b
 
@@ -271,20 +286,22 @@ def _idealised(cf: ClosedForm) -> tuple[FloatArray, FloatArray, FloatArray | Non
 # ------------------------------------------------------------------------------ solvers
 def _position3(W: FloatArray, P: FloatArray, arm: str, x0: FloatArray, pt: FloatArray,
                c12: FloatArray | None) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
-    """Joints 1-3 that move the point x0 (3,) (home) to the targets pt (B, 3): q (B, 4, 3),
+    """Joints 1-3 that move the point x0 (3,) or (B, 3) (home) to the targets pt (B, 3): q (B, 4, 3),
     ok (B, 4) and the margins (B, 4) of the first (shoulder) and second (elbow) root; slot
     ``2 s + e``."""
     B = pt.shape[0]
     full = (B, 2, 2)
+    x0 = np.broadcast_to(x0, pt.shape)
+    x1 = x0[:, None, :]  # against the (B, 2, 3) of one root
     if arm == "2 ∥ 3":
         h = W[1]
         # h·(x - P2) is kept by joints 2 and 3: joint 1 must bring the target to it; R(ω1, θ)
         # with θ = -q1 is e1⁻¹ on vectors
-        th, ok1, m1 = _cos_eq(h, W[0], pt - P[0], np.full(B, h @ (x0 - P[0])))
+        th, ok1, m1 = _cos_eq(h, W[0], pt - P[0], np.full(B, (x0 - P[0]) @ h))
         x = _rotate(W[0], th, (pt - P[0])[:, None, :]) + P[0]  # e1⁻¹ pt, (B, 2, 3)
         c = P[1] + h * _dot(x - P[1], h)[..., None]  # its foot on axis 2
-        t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(x0, x.shape), c, np.linalg.norm(x - c, axis=-1))
-        y = _rotate(W[2], t3, x0 - P[2]) + P[2]  # (B, 2, 2, 3)
+        t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(x1, x.shape), c, np.linalg.norm(x - c, axis=-1))
+        y = _rotate(W[2], t3, x1[:, None] - P[2]) + P[2]  # (B, 2, 2, 3)
         t2 = _sp1(W[1], y - c[:, :, None], np.broadcast_to((x - c)[:, :, None], y.shape))
         q = np.stack([np.broadcast_to(-th[:, :, None], full), t2, t3], axis=-1)
         ok = ok1[:, None, None] & ok3[:, :, None]
@@ -293,7 +310,7 @@ def _position3(W: FloatArray, P: FloatArray, arm: str, x0: FloatArray, pt: Float
         h = W[0]
         # h·x is kept by joints 1 and 2: joint 3 must give the target's
         t3, ok3, m3 = _cos_eq(h, W[2], np.broadcast_to(x0 - P[2], pt.shape), _dot(pt - P[2], h))
-        y = _rotate(W[2], t3, (x0 - P[2])) + P[2]  # (B, 2, 3)
+        y = _rotate(W[2], t3, x1 - P[2]) + P[2]  # (B, 2, 3)
         c = P[0] + h * _dot(pt - P[0], h)[:, None]
         t2, ok2, m2 = _sp3(W[1], P[1], y, c[:, None, :], np.linalg.norm(pt - c, axis=-1)[:, None])
         z = _rotate(W[1], t2, (y - P[1])[:, :, None, :]) + P[1]
@@ -306,20 +323,127 @@ def _position3(W: FloatArray, P: FloatArray, arm: str, x0: FloatArray, pt: Float
         # |x - c| is kept by joints 1 and 2 (rotations about lines through c): joint 3 gives it
         t3, ok3, m3 = _sp3(W[2], P[2], np.broadcast_to(x0, pt.shape), np.broadcast_to(c12, pt.shape),
                            np.linalg.norm(pt - c12, axis=-1))
-        y = _rotate(W[2], t3, x0 - P[2]) + P[2]  # (B, 2[e], 3)
+        y = _rotate(W[2], t3, x1 - P[2]) + P[2]  # (B, 2[e], 3)
         t1, t2, ok2, m2 = _sp2(W[0], W[1], y - c12, (pt - c12)[:, None, :])  # (B, 2[e], 2[s])
         q = np.stack([t1.swapaxes(1, 2), t2.swapaxes(1, 2), np.broadcast_to(t3[:, None, :], full)], axis=-1)
         ok = ok3[:, None, None] & ok2[:, None, :]
         ms, me = np.broadcast_to(m2[:, None, :], full), np.broadcast_to(m3[:, None, None], full)
     else:  # "2 ∩ 3": |e1⁻¹ x - c| = |x0 - c|, then joints 2 and 3 about c
         assert c12 is not None
-        th, ok1, m1 = _sp3(W[0], P[0], pt, np.broadcast_to(c12, pt.shape), np.full(B, np.linalg.norm(x0 - c12)))
+        th, ok1, m1 = _sp3(W[0], P[0], pt, np.broadcast_to(c12, pt.shape),
+                           np.full(B, np.linalg.norm(x0 - c12, axis=-1)))
         x = _rotate(W[0], th, (pt - P[0])[:, None, :]) + P[0]
-        t2, t3, ok2, m2 = _sp2(W[1], W[2], np.broadcast_to(x0 - c12, x.shape), x - c12)
+        t2, t3, ok2, m2 = _sp2(W[1], W[2], np.broadcast_to(x1 - c12, x.shape), x - c12)
         q = np.stack([np.broadcast_to(-th[:, :, None], full), t2, t3], axis=-1)
         ok = ok1[:, None, None] & ok2[:, :, None]
         ms, me = np.broadcast_to(m1[:, None, None], full), np.broadcast_to(m2[:, :, None], full)
     return q.reshape(B, 4, 3), np.broadcast_to(ok, full).reshape(B, 4), ms.reshape(B, 4), me.reshape(B, 4)
+
+
+def _planar2(wb: FloatArray, pb: FloatArray, wc: FloatArray, pc: FloatArray, x: FloatArray,
+             y: FloatArray) -> _Roots2:
+    """Two joints b, c with parallel axes (lines (wb, pb), (wc, pc)) that move the point x (3,)
+    to the points y (..., 3) (with x's component along the axes): subproblem 3 about axis c
+    for the distance from axis b, then subproblem 1 about axis b; (θb, θc) (..., 2), ok and
+    margin of θc's roots (...)."""
+    c = pb + wb * _dot(y - pb, wb)[..., None]  # the foot of y on axis b
+    tc, ok, m = _sp3(wc, pc, np.broadcast_to(x, y.shape), c, np.linalg.norm(y - c, axis=-1))
+    z = _rotate(wc, tc, x - pc) + pc  # (..., 2, 3)
+    tb = _sp1(wb, z - c[..., None, :], np.broadcast_to((y - c)[..., None, :], z.shape))
+    return tb, tc, ok, m
+
+
+def _pitch4(W: FloatArray, P: FloatArray, last: bool, x: FloatArray, pt: FloatArray,
+            phi: FloatArray) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
+    """A pitch core of four joints (W, P (4, 3)): a joint a, then three parallel ones b, c, d
+    (`last`: the parallel ones first, then a), that move the point x (B, 3) to pt (B, 3) at the
+    pitch ``φ = s_b q_b + s_c q_c + s_d q_d`` (B,) (s: the signs of the axes along b's). The
+    parallel joints keep the component along their direction h, which fixes q_a (the cosine
+    equation, two roots); they then form a planar motion of rotation R(h, φ) that takes x to
+    its target, hence P_d (on axis d) to a known point: joints b, c by `_planar2` (two roots),
+    and q_d from φ. q (B, 4, 4), ok (B, 4), margins of q_a's and q_c's roots; slot ``2 s + e``."""
+    B = pt.shape[0]
+    par = [1, 2, 3] if not last else [0, 1, 2]
+    h = W[par[0]]
+    sg = np.sign(W[par] @ h)
+    if not last:
+        th, ok1, m1 = _cos_eq(h, W[0], pt - P[0], (x - P[0]) @ h)  # θ = -q_a
+        X = _rotate(W[0], th, (pt - P[0])[:, None, :]) + P[0]  # e_a⁻¹ pt, (B, 2, 3)
+        y = _rotate(h, phi[:, None], (P[3] - x)[:, None, :]) + X  # where e_b e_c e_d puts P_d
+        qa = -th
+    else:
+        qa, ok1, m1 = _cos_eq(h, W[3], x - P[3], (pt - P[3]) @ h)
+        Y = _rotate(W[3], qa, (x - P[3])[:, None, :]) + P[3]  # e_a x, (B, 2, 3)
+        y = _rotate(h, phi[:, None], P[2] - Y) + pt[:, None, :]
+    tb, tc, okc, mc = _planar2(W[par[0]], P[par[0]], W[par[1]], P[par[1]], P[par[2]], y)  # (B, 2, 2)
+    td = sg[2] * (phi[:, None, None] - sg[0] * tb - sg[1] * tc)
+    full = (B, 2, 2)
+    qa = np.broadcast_to(qa[:, :, None], full)
+    q = np.stack([qa, tb, tc, td] if not last else [tb, tc, td, qa], axis=-1)
+    ok = np.broadcast_to(ok1[:, None, None] & okc[:, :, None], full)
+    return (q.reshape(B, 4, 4), ok.reshape(B, 4), np.broadcast_to(m1[:, None, None], full).reshape(B, 4),
+            np.broadcast_to(mc[:, :, None], full).reshape(B, 4))
+
+
+def _solve_family(W: FloatArray, P: FloatArray, cf: ClosedForm, x0: FloatArray, pt: FloatArray,
+                  free: FloatArray) -> _Roots:
+    """A position family (4R, 5R): the free joints at their values (free (B, k), the rows of
+    `cf.free_rows`), the joints before the core moving the targets pt (B, 3) back and those
+    after it moving the point x0 (3,) (home), then the core in closed form (`_pitch4` at the
+    pitch free[:, 0], or `_position3`). q (B, 4, n), ok (B, 4), margins (B, 4, 3)."""
+    B, n = pt.shape[0], W.shape[0]
+    core = list(cf.core)
+    pitch = cf.core_case.startswith("pitch")
+    fj = [j for j in range(n) if j not in core]
+    vals = free[:, int(pitch):]
+    x = np.broadcast_to(x0, pt.shape)
+    p = pt
+    for i in reversed(range(len(fj))):  # e_t1 ... e_tk x0, the last first
+        j = fj[i]
+        if j > core[-1]:
+            x = _rotate(W[j], vals[:, i], x - P[j]) + P[j]
+    for i, j in enumerate(fj):  # e_lk⁻¹ ... e_l1⁻¹ pt, the first first
+        if j < core[0]:
+            p = _rotate(W[j], -vals[:, i], p - P[j]) + P[j]
+    if pitch:
+        qc, ok, ms, me = _pitch4(W[core], P[core], cf.core_case == "pitch last", x, p, free[:, 0])
+    else:
+        qc, ok, ms, me = _position3(W[core], P[core], cf.core_case, x, p, cf.point_b)
+    q = np.empty((B, 4, n))
+    q[..., core] = qc
+    q[..., fj] = vals[:, None, :]
+    return q, ok, np.stack([ms, me, np.ones_like(ms)], axis=-1)
+
+
+def _null_basis(C: FloatArray) -> FloatArray:
+    """An orthonormal basis (n, n - k) of the joint motions that keep the free parameters
+    ``C q`` (C (k, n), full rank)."""
+    return np.linalg.svd(C)[2][C.shape[0]:].T
+
+
+def _family_seeds(chain: Chain, cf: ClosedForm, flat: FloatArray, q: FloatArray, ok: np.ndarray,
+                  marg: FloatArray, free: FloatArray, random_state: int | None) -> _Roots:
+    """`_numeric_seeds` of a position family near its class: for targets with no candidate or
+    one near a shoulder or elbow singularity, `NUMERIC_SEEDS` seeds over the limits moved onto
+    the free parameters' values (the smallest change), for the refinement that keeps them."""
+    need = ~ok.any(axis=1) | (ok & (marg[..., :2].min(axis=-1) < NUMERIC_NEAR)).any(axis=1)
+    rows = np.flatnonzero(need)
+    B, _, dof = q.shape
+    if rows.size == 0:
+        return q, ok, marg
+    assert cf.free_rows is not None
+    C = cf.free_rows
+    n = NUMERIC_SEEDS
+    lo, hi = _ik._bounds(chain)
+    s_lo, s_hi = _ik.seed_range(chain)
+    S = np.clip(_ik._restart_seeds(s_lo, s_hi, n, random_state), lo, hi)  # (n, dof)
+    corr = np.linalg.solve(C @ C.T, free[rows][:, None, :].swapaxes(1, 2) - (C @ S.T)[None])  # (r, k, n)
+    qx = np.full((B, n, dof), np.nan)
+    qx[rows] = S[None] + np.einsum("kd,rkn->rnd", C, corr)
+    okx = np.zeros((B, n), dtype=bool)
+    okx[rows] = True
+    return (np.concatenate([q, qx], axis=1), np.concatenate([ok, okx], axis=1),
+            np.concatenate([marg, np.full((B, n, 3), np.inf)], axis=1))
 
 
 def _orient3(W: FloatArray, R: FloatArray) -> _Roots:
@@ -500,15 +624,17 @@ def arm_angle(chain: Chain, q: Any) -> FloatArray:
 # ------------------------------------------------------------------------------ refinement
 def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool, iters: int = 10,
             tol: float = 1e-12, psi: FloatArray | None = None,
-            compiled: bool = True) -> tuple[FloatArray, FloatArray, FloatArray]:
+            compiled: bool = True, basis: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Damped Gauss–Newton steps on the true chain, ``Δq = Jᵀ(JJᵀ + λI)⁻¹e`` with
     ``λ = 0.1·½|e|² + 1e-15`` (the damping of `kinchain.kinematics.ik`: vanishing at the
     solution, so that the last steps are Newton's and converge quadratically), every step
     taken, until the residuals are below `tol`; the best iterate of each row is kept. `psi`
     (N,): the arm angle of each row (S-R-S chains) is a seventh equation, its gradient by
     central differences (the arm angle is a smooth function of q away from the elbow's
-    straight line), so that the refined solutions keep the arm angle asked for."""
-    if compiled and psi is None and _ik._use_kernel(chain, None):
+    straight line), so that the refined solutions keep the arm angle asked for. `basis` (dof, r):
+    the steps are taken in its span (a position family: the motions that keep the free
+    parameters, `_null_basis`), so that the refined solutions keep their values."""
+    if compiled and psi is None and basis is None and _ik._use_kernel(chain, None):
         # the damped iteration of the compiled IK kernel (one candidate at a time, threads),
         # unbounded: the limits are applied to the refined solutions afterwards. Its damping
         # floor (1e-9) slows the last steps near a singularity (σ² below it): the rows it
@@ -552,9 +678,13 @@ def _refine(chain: Chain, q: FloatArray, target: FloatArray, position_only: bool
             rows = [(arm_angle(chain, qa + h * d) - arm_angle(chain, qa - h * d)) for d in np.eye(chain.dof)]
             g = np.where(free[active][:, None], 0.0, _wrapped_delta(np.stack(rows, axis=-1), _ALL) / (2 * h))
             J = np.concatenate([J, g[:, None, :]], axis=1)
+        if basis is not None:
+            J = J @ basis
         Jt = np.swapaxes(J, 1, 2)
         lam = 0.1 * 0.5 * np.einsum("bi,bi->b", ea, ea) + 1e-15
         step = (Jt @ np.linalg.solve(J @ Jt + lam[:, None, None] * eye, ea[:, :, None]))[:, :, 0]
+        if basis is not None:
+            step = step @ basis.T
         qn = qa + step
         Tn = task.fk(qn)
         en = residual(qn, Tn, active)
@@ -689,7 +819,7 @@ def _copies(
 
 def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | None, target: FloatArray,
               position_only: bool, ref: FloatArray, tol: float, iters: int = 10, slots: int = 8,
-              psi: FloatArray | None = None) -> _Assembled:
+              psi: FloatArray | None = None, basis: FloatArray | None = None) -> _Assembled:
     """Refine, filter, wrap, de-duplicate and sort candidates q (B, K, dof); returns the padded
     arrays of `IKAllResult` (q, count, flags (B, K, 3), branch, position_error, rotation_error)."""
     B, K, dof = q.shape
@@ -706,7 +836,7 @@ def _assemble(chain: Chain, q: FloatArray, ok: np.ndarray, marg: FloatArray | No
             ang = np.repeat(psi, K)[rows]
             if marg is not None:
                 ang = np.where(marg.reshape(B * K, 3)[rows, 1] < SINGULAR_TOL, np.nan, ang)
-        qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters, psi=ang)
+        qr, pe, re = _refine(chain, flat[rows], tgt, position_only, iters=iters, psi=ang, basis=basis)
         flat = flat.copy()
         flat[rows], pe_all[rows], re_all[rows] = qr, pe, re
     good = okf & (pe_all <= tol) & (re_all <= tol)
@@ -748,10 +878,15 @@ def _gather(chain: Chain, qc: FloatArray, keep: np.ndarray, marg: FloatArray | N
     return Q, count, F, Br, PE, RE
 
 
-def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray | None) -> _Roots:
-    """Raw closed-form candidates (B, 8 or 4, dof) on the (idealised) geometry."""
+def _candidates(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray | None,
+                free: FloatArray | None = None) -> _Roots:
+    """Raw closed-form candidates (B, 8 or 4, dof) on the (idealised) geometry (`free` (B, k):
+    a position family's free parameters)."""
     W, P, a, b = _idealised(cf) if not cf.exact else (cf.W, cf.P, cf.point_a, cf.point_b)
     cf2 = ClosedForm(cf.kind, cf.arm, cf.reason, cf.deviation, cf.solutions, W, P, a, b)
+    if cf.core:
+        assert free is not None
+        return _solve_family(W, P, cf, chain.home[:3, 3], target, free)
     if cf.kind == "3R position":
         x0 = chain.home[:3, 3]
         q, ok, m1, m2 = _position3(W, P, cf.arm, x0, target, b)
@@ -894,6 +1029,7 @@ def ik_all(
     *,
     q_ref: Any = None,
     arm_angle: Any = 0.0,
+    free: Any = None,
     tol: float = 1e-10,
     seeds: int = 200,
     random_state: int | None = 0,
@@ -912,6 +1048,10 @@ def ik_all(
         for unbounded joints); unbounded revolute joints are given within π of it.
     arm_angle : float or array_like (...)
         S-R-S chains: the arm angle ψ (rad) of the solutions (see `arm_angle`).
+    free : array_like (k,) or (..., k), optional
+        4R and 5R position families: the values of the family's free parameters
+        (`ClosedForm.free_names`: the tool pitch (rad) of a pitch core, the joints outside
+        the core; a number where k = 1); default: their values at q_ref. See `sweep_free`.
     tol : float
         A solution's residuals after the refinement must be below this (m, rad).
     seeds, random_state : int
@@ -937,7 +1077,8 @@ def ik_all(
     B = flat.shape[0]
     ref = _check_ref(chain, q_ref, batch, "q_ref")
     cf = closed_form(chain)
-    usable = cf.kind is not None and (cf.kind == "3R position") == position_only
+    usable = cf.kind is not None and cf.kind.endswith(" position") == position_only
+    fr = _check_free(cf, free, ref, batch, usable)
     if usable:
         psi = None
         if cf.kind == "S-R-S":
@@ -953,13 +1094,19 @@ def ik_all(
             Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
             return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, f"closed-form {cf.kind}",
                            cf.reason, 0.0)
-        q, ok, marg = _candidates(chain, cf, flat, psi)
-        if not cf.exact:
+        q, ok, marg = _candidates(chain, cf, flat, psi, fr)
+        basis = None
+        if fr is not None:  # a position family: candidates and refinement keep the free parameters
+            assert cf.free_rows is not None
+            basis = _null_basis(cf.free_rows)
+            if not cf.exact:
+                q, ok, marg = _family_seeds(chain, cf, flat, q, ok, marg, fr, random_state)
+        elif not cf.exact:
             q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40, cf.solutions, psi)
+                                            10 if cf.exact else 40, cf.solutions, psi, basis)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
@@ -967,12 +1114,70 @@ def ik_all(
         method = "numerical fallback"
         reason = cf.reason if cf.kind is None else f"the class {cf.kind!r} does not take this kind of target"
         dev = math.nan
-    return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, reason, dev)
+    return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, reason, dev, fr, cf.free_names)
+
+
+def _check_free(cf: ClosedForm, free: Any, ref: FloatArray, batch: tuple[int, ...], usable: bool,
+                name: str = "free") -> FloatArray | None:
+    """A position family's free parameters (B, k): `free` broadcast to the batch, or their
+    values at the references ref (B, dof); None for the other classes (where `free` must be
+    None)."""
+    C = cf.free_rows
+    if C is None or not usable:
+        if free is not None:
+            why = "has no free parameters" if C is None else "takes position targets (..., 3)"
+            raise KinchainError(f"expected no `{name}`: the closed form of the chain ({cf.kind or 'none'}) {why}")
+        return None
+    B, k = ref.shape[0], C.shape[0]
+    if free is None:
+        return ref @ C.T
+    fa = check_array(free, name, (), dtype=np.float64)
+    if fa.ndim == 0 or (k == 1 and fa.shape[-1] != 1):
+        fa = fa[..., None]  # a number, or (...) for a single free parameter
+    if fa.shape[-1] != k:
+        raise KinchainError(f"expected `{name}` with shape (..., {k}) ({', '.join(cf.free_names)}), got {fa.shape}")
+    try:
+        return np.broadcast_to(fa, (*batch, k)).reshape(B, k).copy()
+    except ValueError:
+        raise KinchainError(f"expected `{name}` with shape ({k},) or {(*batch, k)} ({', '.join(cf.free_names)}), "
+                            f"got {fa.shape}") from None
+
+
+def sweep_free(chain: Chain, T: Any, values: Any = 36, **options: Any) -> IKAllResult:
+    """`ik_all` of one position target T (3,) of a 4R or 5R position family over values of its
+    free parameters: `values` an array (m, k) (or (m,) where k = 1), or a number m of values of
+    each parameter (a pitch equally spaced over [-π, π), a joint over its limits, [-π, π)
+    without), all their combinations (m^k rows); the result has batch (m,) or (m^k,)."""
+    _ik._check_chain(chain)
+    cf = closed_form(chain)
+    if cf.free_rows is None:
+        raise KinchainError(f"expected a chain with a position family (4R, 5R) for `sweep_free`, got "
+                            f"{chain.name!r} ({cf.kind or cf.reason})")
+    p = check_array(T, "T", (3,), dtype=np.float64, batch=False)
+    k = cf.free_rows.shape[0]
+    if isinstance(values, (int, np.integer)) and not isinstance(values, bool):
+        if values < 1:
+            raise KinchainError(f"expected `values` to be a positive number of values or an array, got {values}")
+        m = int(values)
+        lo, hi = _ik._bounds(chain)
+        axes = []
+        for row in cf.free_rows:
+            j = int(np.argmax(np.abs(row)))
+            if np.count_nonzero(row) == 1 and np.isfinite(lo[j]) and np.isfinite(hi[j]):
+                axes.append(np.linspace(lo[j], hi[j], m))
+            else:
+                axes.append(-math.pi + TWO_PI * np.arange(m) / m)
+        grid = np.stack([g.reshape(-1) for g in np.meshgrid(*axes, indexing="ij")], axis=-1)
+    else:
+        va = np.asarray(values, dtype=float)
+        grid = check_array(va[:, None] if k == 1 and va.ndim == 1 else va, "values", (k,), dtype=np.float64)
+        grid = grid.reshape(-1, k)
+    return ik_all(chain, np.broadcast_to(p, (grid.shape[0], 3)), free=grid, **options)
 
 
 def _result(chain: Chain, batch: tuple[int, ...], position_only: bool, Q: FloatArray, count: np.ndarray,
             F: np.ndarray, Br: np.ndarray, PE: FloatArray, RE: FloatArray, method: str, reason: str,
-            dev: float) -> IKAllResult:
+            dev: float, free: FloatArray | None = None, free_names: tuple[str, ...] = ()) -> IKAllResult:
     K = Q.shape[1]
     return IKAllResult(
         q=Q.reshape(*batch, K, chain.dof),
@@ -984,6 +1189,8 @@ def _result(chain: Chain, batch: tuple[int, ...], position_only: bool, Q: FloatA
         method=method,
         reason=reason,
         deviation=dev,
+        free=None if free is None else free.reshape(*batch, free.shape[-1]),
+        free_names=free_names,
     )
 
 
@@ -1022,8 +1229,8 @@ def sweep_arm_angle(chain: Chain, T: Any, psi: Any = 36, **options: Any) -> IKAl
 def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _ik.IKResult:
     """The solution of targets T (..., 4, 4) on the same branch as `branch_of` (dof,) or
     (..., dof): the closed-form solution with the same shoulder, elbow and wrist roots (and,
-    for S-R-S chains, the same arm angle), its 2π copy nearest `branch_of` within the limits.
-    A chain in no class: the numerical solver seeded with `branch_of` (the nearest solution).
+    for S-R-S chains, the same arm angle; for 4R/5R position families, the same free
+    parameters), its 2π copy nearest `branch_of` within the limits. A chain in no class: the numerical solver seeded with `branch_of` (the nearest solution).
     Returns a `kinchain.kinematics.ik.IKResult` (success False where the branch does not reach
     the target within the limits; q is then `branch_of`)."""
     _ik._check_chain(chain)
@@ -1031,25 +1238,28 @@ def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _i
     B, dof = flat.shape[0], chain.dof
     qref = _check_ref(chain, branch_of, batch, "branch_of")
     cf = closed_form(chain)
-    if cf.kind is None or (cf.kind == "3R position") != position_only:
+    if cf.kind is None or cf.kind.endswith(" position") != position_only:
         lo, hi = _ik._bounds(chain)  # the seed within the limits (the solver refuses others)
         return _ik.solve_ik(chain, T, np.clip(qref, lo, hi).reshape(*batch, dof), seeds=1, tol_position=tol,
                             tol_rotation=tol)
     rev = _ik._revolute(chain)
     lo, hi = _ik._bounds(chain)
     psi = arm_angle(chain, qref) if cf.kind == "S-R-S" else None
+    # a position family: at the free parameters of the reference
+    fr = None if cf.free_rows is None else qref @ cf.free_rows.T
+    basis = None if cf.free_rows is None else _null_basis(cf.free_rows)
     # the slot of the reference: the candidate of its own pose nearest it
     Tref = chain.fk(qref)
     tref = Tref[:, :3, 3] if position_only else Tref
-    qc, okc, _ = _candidates(chain, cf, tref, psi)
+    qc, okc, _ = _candidates(chain, cf, tref, psi, fr)
     d = np.abs(_wrapped_delta(qc - qref[:, None, :], rev)).max(axis=-1)
     d = np.where(okc, d, np.inf)
     slot = np.argmin(d, axis=1)
-    q, ok, _ = _candidates(chain, cf, flat, psi)
+    q, ok, _ = _candidates(chain, cf, flat, psi, fr)
     rows = np.arange(B)
     qs, oks = q[rows, slot], ok[rows, slot] & np.all(np.isfinite(q[rows, slot]), axis=1)
     qs, pe, re = _refine(chain, np.where(oks[:, None], qs, qref), flat, position_only, iters=10 if cf.exact else 40,
-                         psi=psi)
+                         psi=psi, basis=basis)
     # the copy nearest the reference, then into the limits where a turn allows
     qs = np.where(rev, qref + _wrapped_delta(qs - qref, rev), qs)
     for sign in (1.0, -1.0):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -73,7 +73,7 @@ def _common_point(W: FloatArray, P: FloatArray) -> tuple[FloatArray | None, floa
 def _parallel_dev(W: FloatArray) -> tuple[FloatArray, float]:
     """A common direction of the lines (sign of the first) and the largest angle (rad) of any
     of them from it."""
-    signed = W * np.sign(W @ W[0])[:, None]
+    signed = W * np.where(W @ W[0] < 0, -1.0, 1.0)[:, None]  # (not np.sign: 0 for a perpendicular one)
     h = signed.sum(axis=0)
     h /= np.linalg.norm(h)
     return h, float(max(math.asin(min(1.0, float(np.linalg.norm(_cross(h, w))))) for w in signed))
@@ -98,8 +98,8 @@ class ClosedForm:
     Attributes
     ----------
     kind : str or None
-        ``"spherical wrist"``, ``"three parallel axes"``, ``"S-R-S"``, ``"3R position"``; None:
-        no class (`reason` says why).
+        ``"spherical wrist"``, ``"three parallel axes"``, ``"S-R-S"``, ``"3R position"``,
+        ``"4R position"``, ``"5R position"``; None: no class (`reason` says why).
     arm : str
         The sub-case of the first joints (``"2 ∥ 3"``, ``"1 ∩ 2"``, ...), '' where none.
     reason : str
@@ -108,7 +108,14 @@ class ClosedForm:
         Largest deviation from the class: an angle (rad) or a distance relative to the robot's
         size; 0 when exact (within `EXACT_TOL`).
     solutions : int
-        Solutions of a generic reachable target (per arm angle for S-R-S), 0 without a class.
+        Solutions of a generic reachable target (per arm angle for S-R-S, per value of the free
+        parameters for the position families), 0 without a class.
+    core, core_case, free_rows, free_names
+        Position families of 4R and 5R chains (``"4R position"``, ``"5R position"``): the
+        joints solved in closed form, their sub-case, and the free parameters of the family
+        (values ``free_rows @ q``, (k, n)): the tool pitch (the signed sum of three parallel
+        joints' angles, the rotation of the links after them about the common direction from
+        home) and the joints outside the core, each at a given value.
     """
 
     kind: str | None
@@ -120,6 +127,14 @@ class ClosedForm:
     P: FloatArray = field(repr=False)
     point_a: FloatArray | None = field(default=None, repr=False)  # W (wrist) or u (axes 5-6)
     point_b: FloatArray | None = field(default=None, repr=False)  # S (S-R-S shoulder) or 1∩2 / 2∩3
+    #: Position families ("4R position", "5R position"): the joints solved in closed form (3,
+    #: or 4 for a pitch core), the core's sub-case relative to it ("2 ∥ 3", ..., or "pitch":
+    #: a first joint then three parallel ones, "pitch last": three parallel then one), the
+    #: free parameters' rows (k, n) (their values are ``free_rows @ q``) and names.
+    core: tuple[int, ...] = ()
+    core_case: str = ""
+    free_rows: FloatArray | None = field(default=None, repr=False)
+    free_names: tuple[str, ...] = ()
 
     @property
     def exact(self) -> bool:
@@ -129,6 +144,8 @@ class ClosedForm:
         if self.kind is None:
             return f"closed-form IK: none ({self.reason}); ik_all uses the numerical solver from many seeds"
         per = " per arm angle" if self.kind == "S-R-S" else ""
+        if self.free_names:
+            per = f" per value of the free parameters ({', '.join(self.free_names)})"
         near = "" if self.exact else ", near the class: solved on the idealised geometry and refined"
         return f"closed-form IK: {self.kind}{' (' + self.arm + ')' if self.arm else ''}, " \
                f"up to {self.solutions} solutions{per} ({self.reason}{near})"
@@ -247,7 +264,102 @@ def _classify(chain: Chain) -> ClosedForm:
             f"axes 1-3 meet at ({s[0]:.4g}, {s[1]:.4g}, {s[2]:.4g}) m within {_mm(sdev)}, axes 5-7 at "
             f"({w[0]:.4g}, {w[1]:.4g}, {w[2]:.4g}) m within {_mm(wdev)}; {_dev(d)}",
             d, 8, W, P, w, s)
-    return none(f"{n} joints: the classes are 3R (position), 6R and 7R")
+    if n in (4, 5):
+        return _position_family(chain, W, P, L)
+    return none(f"{n} joints: the classes are 3R, 4R and 5R (position), 6R and 7R")
+
+
+def _position_family(chain: Chain, W: FloatArray, P: FloatArray, L: float) -> ClosedForm:
+    """4R and 5R chains and position targets: a core of consecutive joints solved in closed
+    form, every other joint a free parameter at a given value (the joints before the core move
+    the target back, those after it move the point), and for a core of a first joint and three
+    parallel ones (or three parallel and a last one) the tool pitch, the signed sum of the
+    parallel angles, as a free parameter too (base yaw + three pitch axes: OpenManipulator-X,
+    Dobot-like arms; with a wrist roll: WidowX/ReactorX 5-DOF, SO-100/Koch-style). The core
+    preferred: the fewest free joints that move the point (a trailing joint whose axis passes
+    through the point does not), then a pitch core, then the smallest deviation."""
+    n = W.shape[0]
+    x0 = np.asarray(chain.home)[:3, 3]
+    off = [float(np.linalg.norm(_cross(x0 - P[j], W[j]))) for j in range(n)]
+    m = n  # joints 0..m-1 move the point; the trailing ones after them have axes through it
+    while m > 0 and off[m - 1] <= NEAR_TOL * L:
+        m -= 1
+
+    def nums(js: Any) -> str:
+        return ", ".join(str(j + 1) for j in js)
+
+    def none(reason: str) -> ClosedForm:
+        return ClosedForm(None, "", f"{n}R: {reason}", math.nan, 0, W, P)
+
+    if m < 3:
+        return none(f"only joints {nums(range(m))} move the point (its reach is a surface, not a volume)"
+                    if m else "no joint moves the point")
+    best: tuple[tuple[Any, ...], ClosedForm] | None = None
+    fails: list[str] = []
+    for s in range(m - 3):  # pitch cores: s + 3 <= m - 1
+        for last in (False, True):
+            par = list(range(s, s + 3)) if last else list(range(s + 1, s + 4))
+            other = s + 3 if last else s
+            h, pdev = _parallel_dev(W[par])
+            if _angle(W[other], h) <= 1e-3:
+                fails.append(f"axes {nums(par)} are parallel to axis {other + 1} too")
+                continue
+            if pdev > NEAR_TOL:
+                fails.append(f"axes {nums(par)} not parallel ({pdev:.2g} rad)")
+                continue
+            signs = np.where(W[par] @ W[par[0]] < 0, -1.0, 1.0)
+            name = "pitch " + "".join(("" if i == 0 and sg > 0 else ("+" if sg > 0 else "-")) + f"q{j + 1}"
+                                      for i, (j, sg) in enumerate(zip(par, signs, strict=True)))
+            arm = (f"axes {nums(par)} parallel, then axis {other + 1}" if last
+                   else f"axis {other + 1}, then axes {nums(par)} parallel")
+            text = f"{arm} within {_rad(pdev)}"
+            cand = _family(n, m, tuple(range(s, s + 4)), "pitch last" if last else "pitch", arm, text, pdev,
+                           W, P, off, L, (par, signs, name), None)
+            key = (sum(1 for j in range(n) if j not in cand.core and j < m), 0, pdev > EXACT_TOL, pdev, s)
+            if best is None or key < best[0]:
+                best = (key, cand)
+    for s in range(m - 2):  # 3R cores: s + 2 <= m - 1
+        case, dev, text, pt = _arm3(W, P, L, (s, s + 1, s + 2))
+        if not case or dev > NEAR_TOL:
+            fails.append(f"of axes {nums(range(s, s + 3))} no two consecutive are parallel or intersect")
+            continue
+        core = (s, s + 1, s + 2)
+        a, b = (core[int(case[0]) - 1], core[int(case[-1]) - 1])
+        arm = f"axes {a + 1} {case[2]} {b + 1}"
+        cand = _family(n, m, core, case, arm, f"{arm}{text[len('axes ' + case):]}", dev, W, P, off, L, None, pt)
+        key = (sum(1 for j in range(n) if j not in core and j < m), 1, dev > EXACT_TOL, dev, s)
+        if best is None or key < best[0]:
+            best = (key, cand)
+    if best is None:
+        fails.append(f"axis {m} does not pass through the point ({_mm(off[m - 1])} away)")
+        return none("; ".join(dict.fromkeys(fails)))
+    return best[1]
+
+
+def _family(n: int, m: int, core: tuple[int, ...], case: str, arm: str, text: str, dev: float, W: FloatArray,
+            P: FloatArray, off: list[float], L: float, pitch: tuple[list[int], FloatArray, str] | None,
+            pt: FloatArray | None) -> ClosedForm:
+    """The `ClosedForm` of a position family with core joints `core`: free rows and names, the
+    reason (which free joints do not move the point)."""
+    rows, names = [], []
+    if pitch is not None:
+        par, signs, name = pitch
+        r = np.zeros(n)
+        r[par] = signs
+        rows.append(r)
+        names.append(name)
+    free = [j for j in range(n) if j not in core]
+    for j in free:
+        rows.append(np.eye(n)[j])
+        names.append(f"q{j + 1}")
+    still = [j for j in free if j >= m]
+    notes = [text, _dev(dev)]
+    if still:
+        notes.append("the axis of joint" + "s" * (len(still) > 1) + " " + ", ".join(str(j + 1) for j in still)
+                     + f" through the point (within {_mm(max(off[j] for j in still))}): "
+                     + ("they do not" if len(still) > 1 else "it does not") + " move it")
+    return ClosedForm(f"{n}R position", arm, "; ".join(notes), dev, 4, W, P, None, pt, core, case,
+                      np.array(rows).reshape(len(rows), n), tuple(names))
 
 
 def _mm(d: float) -> str:
