@@ -1230,9 +1230,10 @@ def ik_branch(chain: Chain, T: Any, branch_of: Any, *, tol: float = 1e-10) -> _i
     """The solution of targets T (..., 4, 4) on the same branch as `branch_of` (dof,) or
     (..., dof): the closed-form solution with the same shoulder, elbow and wrist roots (and,
     for S-R-S chains, the same arm angle; for 4R/5R position families, the same free
-    parameters), its 2π copy nearest `branch_of` within the limits. A chain in no class: the numerical solver seeded with `branch_of` (the nearest solution).
-    Returns a `kinchain.kinematics.ik.IKResult` (success False where the branch does not reach
-    the target within the limits; q is then `branch_of`)."""
+    parameters), its 2π copy nearest `branch_of` within the limits. A chain in no class: the
+    numerical solver seeded with `branch_of` (the nearest solution). Returns a
+    `kinchain.kinematics.ik.IKResult` (success False where the branch does not reach the target
+    within the limits; q is then `branch_of`)."""
     _ik._check_chain(chain)
     flat, batch, position_only = _check_target(chain, T)
     B, dof = flat.shape[0], chain.dof
