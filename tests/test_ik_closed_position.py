@@ -13,13 +13,15 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics.ik import seed_range
 from kinchain.kinematics.ik_closed import closed_form, sweep_free
 
 PI = np.pi
-_LIM = None
 
 
 def _dh(a, alpha, d, name, theta=None, limits=None, n=None):
@@ -226,6 +228,25 @@ def test_every_numerical_solution_is_found(make):
     for i in range(3):
         sols = _check(chain, p[i], res, v[i], (i,))
         assert np.abs(_wrapped(sols - q[i])).max(axis=1).min() < 1e-9  # the source configuration
+
+
+_WX, _SO = widowx(), offset_tool()
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(arrays(np.float64, 5, elements=st.floats(-3.0, 3.0)), st.booleans())
+def test_the_source_configuration_is_always_a_solution(q, roll_through):
+    # identity: q is among the solutions of its own point at its own free parameters (at a
+    # singular solution, which stands for a continuum, only FK and the free values are compared)
+    chain = _WX if roll_through else _SO
+    C = closed_form(chain).free_rows
+    p = _point(chain, q)
+    res = chain.ik_all(p, free=C @ q)
+    sols = res.solutions()
+    np.testing.assert_allclose(_point(chain, sols), np.broadcast_to(p, (sols.shape[0], 3)), atol=1e-10)
+    np.testing.assert_allclose(_wrapped(sols @ C.T - C @ q), 0, atol=1e-10)
+    if not res.singular[: sols.shape[0]].any():
+        assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
 
 
 @pytest.mark.parametrize("make", [omx, widowx, core_1x2, scara_tilt])

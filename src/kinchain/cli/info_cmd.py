@@ -249,6 +249,7 @@ def _closed_form_dict(chain: Chain) -> dict[str, Any]:
     cf = closed_form(chain)
     return {"class": cf.kind, "case": cf.arm or None, "reason": cf.reason, "deviation": _num(cf.deviation),
             "exact": cf.exact, "generic_solutions": cf.solutions, "per_arm_angle": cf.kind == "S-R-S",
+            "free_parameters": list(cf.free_names), "core_joints": [j + 1 for j in cf.core],
             "summary": cf.summary()}
 
 

@@ -711,9 +711,9 @@ class Chain:
 
     def ik_all(self, T: Any, **options: Any) -> Any:
         """Every inverse-kinematics solution of targets T (..., 4, 4) (positions (..., 3) for a
-        3R chain), in closed form where the geometry allows it, else from the numerical solver
-        from many seeds; returns a `kinchain.kinematics.ik_closed.IKAllResult`. Options
-        (q_ref, arm_angle, tol, seeds) and the method: `kinchain.kinematics.ik_closed.ik_all`."""
+        3R, 4R or 5R chain), in closed form where the geometry allows it, else from the numerical
+        solver from many seeds; returns a `kinchain.kinematics.ik_closed.IKAllResult`. Options
+        (q_ref, arm_angle, free, tol, seeds) and the method: `kinchain.kinematics.ik_closed.ik_all`."""
         from kinchain.kinematics.ik_closed import ik_all
 
         return ik_all(self, T, **options)

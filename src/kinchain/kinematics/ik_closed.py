@@ -1,7 +1,7 @@
 """Every inverse-kinematics solution, in closed form where the geometry allows it.
 
 Conventions as in `kinchain.kinematics.ik`: SI units and radians, targets ``T_sd`` (..., 4, 4)
-of the end-effector in {s} (or positions (..., 3) for a 3R chain). The geometry is read from the
+of the end-effector in {s} (or positions (..., 3) for a 3R, 4R or 5R chain). The geometry is read from the
 chain itself (its joint lines at home: direction ω_i and a point P_i of each screw
 ``S_i = [ω_i; -ω_i × P_i]``), never from a robot's name.
 
@@ -21,6 +21,20 @@ Classes (joints numbered from 1 in the text, from 0 in the code):
   and axis 1) up to 8 solutions.
 * ``3R position``: a 3R chain and a position target, by the first three joints' subproblems
   (up to 4 solutions).
+* ``4R position``, ``5R position``: a 4R or 5R chain and a position target, a family of
+  solutions (of dimension n - 3) with free parameters (`ClosedForm.free_names`, input `free`,
+  `sweep_free`): a core of consecutive joints is solved in closed form, every other joint is
+  a free parameter at a given value (those before the core move the target back, those after
+  it move the point; a trailing joint whose axis passes through the point does not move it).
+  The core: three joints of a 3R case, or a joint and three parallel ones (or three parallel
+  and a last one), whose tool pitch (the signed sum of the parallel angles: the rotation of
+  the link after them about their direction, from home) is a free parameter too: the base-yaw
+  + three-pitch arms (OpenManipulator-X, Dobot-like; with a wrist roll, WidowX/ReactorX
+  5-DOF, SO-100/Koch-like). The pitch core: q_a from the component along the parallel
+  direction (which they keep), then the planar motion of rotation R(h, φ) that takes the
+  point to its target fixes where a point of the last parallel axis goes: the two-link
+  subproblem (subproblem 3, then 1), and the last parallel joint from φ. Up to 4 solutions per
+  value of the free parameters; the refinement steps in the span that keeps them.
 
 The method (Paden–Kahan subproblems, as presented by Murray, Li & Sastry, *A Mathematical
 Introduction to Robotic Manipulation*, 1994, §3.2.2, and the subproblem 4 of Elias & Wen,
@@ -1034,8 +1048,8 @@ def ik_all(
     seeds: int = 200,
     random_state: int | None = 0,
 ) -> IKAllResult:
-    """Every inverse-kinematics solution of targets T (..., 4, 4) (positions (..., 3) for a 3R
-    chain), in closed form where `closed_form` finds a class, else from the numerical solver
+    """Every inverse-kinematics solution of targets T (..., 4, 4) (positions (..., 3) for a 3R,
+    4R or 5R chain), in closed form where `closed_form` finds a class, else from the numerical solver
     (see the module notes).
 
     Parameters
@@ -1147,7 +1161,19 @@ def sweep_free(chain: Chain, T: Any, values: Any = 36, **options: Any) -> IKAllR
     """`ik_all` of one position target T (3,) of a 4R or 5R position family over values of its
     free parameters: `values` an array (m, k) (or (m,) where k = 1), or a number m of values of
     each parameter (a pitch equally spaced over [-π, π), a joint over its limits, [-π, π)
-    without), all their combinations (m^k rows); the result has batch (m,) or (m^k,)."""
+    without), all their combinations (m^k rows); the result has batch (m,) or (m^k,).
+
+    Examples
+    --------
+    >>> import numpy as np, kinchain
+    >>> arm = kinchain.DHRobot("standard", a=[0, 0.13, 0.124, 0.126], alpha=[np.pi / 2, 0, 0, 0],
+    ...                        d=[0.077, 0, 0, 0], theta=[0, 0, 0, 0]).to_chain()  # yaw + 3 pitch
+    >>> arm.ik_all([0.2, 0.0, 0.1], free=-0.5).method  # position and tool pitch: 4 solutions at most
+    'closed-form 4R position'
+    >>> r = sweep_free(arm, [0.2, 0.0, 0.1], 12)  # over 12 pitches in [-π, π)
+    >>> r.free.shape, bool(np.allclose(arm.fk(r.solutions((6,)))[:, :3, 3], [0.2, 0.0, 0.1], atol=1e-12))
+    ((12, 1), True)
+    """
     _ik._check_chain(chain)
     cf = closed_form(chain)
     if cf.free_rows is None:
