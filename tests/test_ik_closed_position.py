@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from kc_helpers import example_robots_dir
 
+import kinchain
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics.ik import seed_range
 from kinchain.kinematics.ik_closed import closed_form, sweep_free
@@ -109,7 +112,12 @@ def dense_search(chain, p, C, v, seeds=300, seed=0):
         q = q - np.linalg.solve(A, (np.swapaxes(J, 1, 2) @ r[..., None]))[..., 0]
     r = np.abs(res(q)).max(axis=1)
     out: list[np.ndarray] = []
-    for x in _wrapped(q[r < 1e-10]):
+    lim = chain.coordinate_limits
+    q = q[r < 1e-10]
+    if lim is not None:  # a 2π copy within the limits (joints of a range under a turn)
+        q = lim[:, 0] + np.mod(q - lim[:, 0], 2 * PI)
+        q = q[np.all(q <= lim[:, 1], axis=1)]
+    for x in _wrapped(q):
         if not any(np.abs(_wrapped(x - o)).max() < 1e-6 for o in out):
             out.append(x)
     return np.array(out).reshape(-1, n)
@@ -176,6 +184,7 @@ def test_chains_in_no_class_say_why():
     # two moving joints (the last three axes through the point): its reach is a surface
     short = _dh([0, 0.3, 0, 0, 0], [PI / 2, PI / 2, -PI / 2, PI / 2, 0], [0.2, 0, 0, 0, 0], "short")
     assert "only joints 1, 2 move the point" in closed_form(short).reason
+    assert "all parallel (a planar arm" in closed_form(kinchain.load("planar4r")).reason
     # a prismatic joint: refused
     S = np.array([[0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1.0], [0, 1, 0, -0.3, 0, 0], [0, 1, 0, -0.3, 0, 0.2]])
     M = np.eye(4)
@@ -247,6 +256,30 @@ def test_the_source_configuration_is_always_a_solution(q, roll_through):
     np.testing.assert_allclose(_wrapped(sols @ C.T - C @ q), 0, atol=1e-10)
     if not res.singular[: sols.shape[0]].any():
         assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
+
+
+_ROBOTS = example_robots_dir()
+_SO_ARM = Path(_ROBOTS or "/nonexistent") / "so_arm_description" / "urdf"
+
+
+@pytest.mark.skipif(not _SO_ARM.is_dir(), reason="example-robot-data's SO-ARM URDFs not installed")
+@pytest.mark.parametrize(("urdf", "tip", "through"), [("so100.urdf", "gripper", True),
+                                                      ("so101.urdf", "gripper_frame_link", False)])
+def test_so_arm_urdfs(urdf, tip, through):
+    # the SO-100/SO-101 URDFs of example-robot-data (joint limits under a turn): yaw, three pitch
+    # axes and a roll, whose axis holds the gripper link's origin but not the SO-101's tool frame
+    arm = kinchain.load(str(_SO_ARM / urdf), tip=tip)
+    cf = closed_form(arm)
+    assert cf.kind == "5R position" and cf.free_names == ("pitch q2+q3+q4", "q5") and cf.exact
+    assert ("joint 5 through the point" in cf.reason) == through
+    lim = arm.coordinate_limits
+    q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (3, 5))
+    p = _point(arm, q)
+    v = q @ cf.free_rows.T
+    res = arm.ik_all(p, free=v)
+    for i in range(3):
+        sols = _check(arm, p[i], res, v[i], (i,))
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
 
 
 @pytest.mark.parametrize("make", [omx, widowx, core_1x2, scara_tilt])

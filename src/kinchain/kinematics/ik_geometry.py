@@ -294,6 +294,8 @@ def _position_family(chain: Chain, W: FloatArray, P: FloatArray, L: float) -> Cl
     if m < 3:
         return none(f"only joints {nums(range(m))} move the point (its reach is a surface, not a volume)"
                     if m else "no joint moves the point")
+    if _parallel_dev(W[:m])[1] <= 1e-3:
+        return none(f"axes {nums(range(m))} are all parallel (a planar arm: its reach is a plane, not a volume)")
     best: tuple[tuple[Any, ...], ClosedForm] | None = None
     fails: list[str] = []
     for s in range(m - 3):  # pitch cores: s + 3 <= m - 1
