@@ -17,9 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-from kc_helpers import example_robots_dir
 
 import kinchain
+from kc_helpers import example_robots_dir
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics.ik import seed_range
 from kinchain.kinematics.ik_closed import closed_form, sweep_free
