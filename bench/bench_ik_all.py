@@ -11,6 +11,7 @@ solutions (to 1e-6 rad: near a wrist singularity q4 and q6 are ill-conditioned).
 target = wall time of the batch / targets (best of 3).
 
     python bench/bench_ik_all.py [--n 1000] [--n-fallback 20] [--kernel-sizes 1000 10000] [--kernel-only]
+    python bench/bench_ik_all.py --position-only [--n 1000] [--n-fallback 10]   # 4R/5R position families
 
 The first table: the 6R classes with `ik_all` in the compiled kernel (candidates, refinement,
 de-duplication, 2π copies and sorting in C; the calibrated arm: its candidates only, the rest
@@ -23,9 +24,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.metadata
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -165,16 +168,95 @@ def rtb_table(n: int = 200) -> None:
     print(f"\nLoad average {os.getloadavg()[0]:.1f}.\n")
 
 
+def position_robots():
+    """4R/5R arms of the position families (standard DH, ±π; calibrated-like copies: every axis
+    turned by ~1e-3 rad and moved by ~1 mm) and example-robot-data's SO-100 where installed."""
+
+    def dh(a, alpha, d, name, theta=None):
+        k = len(a)
+        return DHRobot("standard", a=np.array(a, float), alpha=np.array(alpha, float), d=np.array(d, float),
+                       theta=np.zeros(k) if theta is None else np.array(theta, float),
+                       limits=np.tile([-PI, PI], (k, 1)), name=name).to_chain()
+
+    def calibrated(c):
+        rng = np.random.default_rng(2)
+        S = np.array(c.screws)
+        w = S[:, :3] + rng.normal(0, 1e-3, S[:, :3].shape)
+        w /= np.linalg.norm(w, axis=1, keepdims=True)
+        p = np.cross(S[:, :3], S[:, 3:]) + rng.normal(0, 1e-3, w.shape)
+        return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), c.home, limits=c.limits,
+                              name=c.name + "-calibrated")
+
+    off = np.arctan2(0.024, 0.128)
+    omx = dh([0, np.hypot(0.128, 0.024), 0.124, 0.126], [PI / 2, 0, 0, 0], [0.077, 0, 0, 0], "omx",
+             [0, -off, off, 0])
+    wx = dh([0, 0.2, 0.2, 0, 0], [PI / 2, 0, 0, PI / 2, 0], [0.11, 0, 0, 0, 0.15], "wx5")
+    out = [("OpenManipulator-X-like 4R", omx), ("WidowX-like 5R", wx),
+           ("5R, tool 30 mm off the roll axis", dh([0, 0.11, 0.13, 0, 0.03], [PI / 2, 0, 0, PI / 2, 0],
+                                                    [0.09, 0, 0, 0, 0.1], "so100ish", [0, 0.3, -0.3, PI / 2, 0])),
+           ("4R, axes 1 ∩ 2 (q4 free)", dh([0, 0.3, 0.1, 0.08], [PI / 2, 0.4, -PI / 2, 0.7], [0.2, 0.0, 0.1, 0.05],
+                                           "core12")),
+           ("OpenManipulator-X-like calibrated", calibrated(omx)), ("WidowX-like calibrated", calibrated(wx))]
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+        urdf = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))) / \
+            "so_arm_description" / "urdf" / "so100.urdf"
+        if urdf.is_file():
+            out.append(("SO-100 (example-robot-data URDF)", kinchain.load(str(urdf), tip="gripper")))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return out
+
+
+def position_table(n: int, n_fallback: int) -> None:
+    """Position targets of 4R/5R arms (the position families: a closed-form core, the free
+    parameters at the values of each target's own configuration) against the numerical solver's
+    one solution and the 200-seed fallback that such a chain took before (clustered: a sample of
+    the continuum, not the solutions at given free values)."""
+    from kinchain.kinematics import ik as _ikm
+    from kinchain.kinematics.ik_closed import _fallback, closed_form
+
+    load0 = os.getloadavg()[0]
+    print("| robot | class (core) | free parameters | solutions per target (mean) | own q found "
+          "| `ik_all` 1 target µs | `ik_all` batch µs/target | `ik` (numerical, 1 solution) µs/target "
+          "| fallback (200 seeds) µs/target |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|")
+    for label, c in position_robots():
+        cf = closed_form(c)
+        lim = c.coordinate_limits
+        q = np.random.default_rng(1).uniform(lim[:, 0], lim[:, 1], (n, c.dof))
+        p = c.fk(q)[:, :3, 3]
+        v = q @ cf.free_rows.T
+        res = c.ik_all(p, free=v)
+        found = np.mean([res.count[i] > 0 and np.abs(res.solutions((i,)) - q[i]).max(axis=1).min() < 1e-6
+                         for i in range(n)])
+        t1 = per_target(lambda c=c, p=p, v=v: c.ik_all(p[0], free=v[0]), 1, 20)
+        tb = per_target(lambda c=c, p=p, v=v: c.ik_all(p, free=v), n)
+        tn = per_target(lambda c=c, p=p: c.ik(p), n)
+        t0 = time.perf_counter()
+        _fallback(c, p[:n_fallback], True, np.tile(_ikm._mid(c), (n_fallback, 1)), 1e-10, 200, 0)
+        tf = (time.perf_counter() - t0) / n_fallback * 1e6
+        print(f"| {label} | {res.method.replace('closed-form ', '')} ({cf.core_case}) | {', '.join(cf.free_names)} "
+              f"| {res.count.mean():.1f} | {100 * found:.1f} % | {t1:,.0f} | {tb:,.1f} | {tn:,.1f} | {tf:,.0f} |",
+              flush=True)
+    print(f"\nLoad average {load0:.1f} before the table, {os.getloadavg()[0]:.1f} after; {n} targets per robot "
+          f"({n_fallback} for the fallback).\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--n-fallback", type=int, default=20)
     ap.add_argument("--kernel-sizes", type=int, nargs="*", default=[1000, 10000])
     ap.add_argument("--kernel-only", action="store_true")
+    ap.add_argument("--position-only", action="store_true", help="only the 4R/5R position families' table")
     args = ap.parse_args()
     print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"numpy {np.__version__}, Python {platform.python_version()}, "
           f"KINCHAIN_NUM_THREADS={os.environ.get('KINCHAIN_NUM_THREADS', '(all cores)')}.\n")
+    if args.position_only:
+        position_table(args.n, args.n_fallback)
+        return
     kernel_table(args.kernel_sizes)
     rtb_table()
     if args.kernel_only:
