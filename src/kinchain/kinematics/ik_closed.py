@@ -1093,6 +1093,8 @@ def ik_all(
     cf = closed_form(chain)
     usable = cf.kind is not None and cf.kind.endswith(" position") == position_only
     fr = _check_free(cf, free, ref, batch, usable)
+    if fr is not None:  # a position family (4R, 5R): its own path, which keeps the free parameters
+        return _family_all(chain, cf, flat, batch, ref, fr, tol, random_state)
     if usable:
         psi = None
         if cf.kind == "S-R-S":
@@ -1108,19 +1110,13 @@ def ik_all(
             Q, count, F, Br, PE, RE = _gather6(chain, qk, keep, mk, pk, rk, ref)
             return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, f"closed-form {cf.kind}",
                            cf.reason, 0.0)
-        q, ok, marg = _candidates(chain, cf, flat, psi, fr)
-        basis = None
-        if fr is not None:  # a position family: candidates and refinement keep the free parameters
-            assert cf.free_rows is not None
-            basis = _null_basis(cf.free_rows)
-            if not cf.exact:
-                q, ok, marg = _family_seeds(chain, cf, flat, q, ok, marg, fr, random_state)
-        elif not cf.exact:
+        q, ok, marg = _candidates(chain, cf, flat, psi)
+        if not cf.exact:
             q, ok, marg = _wrist_seeds(chain, cf, q, ok, marg)
             if cf.kind != "S-R-S":
                 q, ok, marg = _numeric_seeds(chain, flat, position_only, q, ok, marg, ref, random_state)
         Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, position_only, ref, tol,
-                                            10 if cf.exact else 40, cf.solutions, psi, basis)
+                                            10 if cf.exact else 40, cf.solutions, psi)
         method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
         reason, dev = cf.reason, (0.0 if cf.exact else cf.deviation)
     else:
@@ -1128,7 +1124,24 @@ def ik_all(
         method = "numerical fallback"
         reason = cf.reason if cf.kind is None else f"the class {cf.kind!r} does not take this kind of target"
         dev = math.nan
-    return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, reason, dev, fr, cf.free_names)
+    return _result(chain, batch, position_only, Q, count, F, Br, PE, RE, method, reason, dev)
+
+
+def _family_all(chain: Chain, cf: ClosedForm, flat: FloatArray, batch: tuple[int, ...], ref: FloatArray,
+                free: FloatArray, tol: float, random_state: int | None) -> IKAllResult:
+    """`ik_all` of position targets flat (B, 3) of a position family at its free parameters
+    free (B, k): the closed-form candidates, for a chain near the class also seeds near its
+    shoulder and elbow singularities (`_family_seeds`), refined within the motions that keep the
+    free parameters (`_null_basis`), then the machinery of every class (`_assemble`)."""
+    assert cf.free_rows is not None
+    q, ok, marg = _candidates(chain, cf, flat, None, free)
+    if not cf.exact:
+        q, ok, marg = _family_seeds(chain, cf, flat, q, ok, marg, free, random_state)
+    Q, count, F, Br, PE, RE = _assemble(chain, q, ok, marg, flat, True, ref, tol, 10 if cf.exact else 40,
+                                        cf.solutions, None, _null_basis(cf.free_rows))
+    method = f"closed-form {cf.kind}" + ("" if cf.exact else " (idealised geometry, refined)")
+    return _result(chain, batch, True, Q, count, F, Br, PE, RE, method, cf.reason, 0.0 if cf.exact else cf.deviation,
+                   free, cf.free_names)
 
 
 def _check_free(cf: ClosedForm, free: Any, ref: FloatArray, batch: tuple[int, ...], usable: bool,
