@@ -185,6 +185,13 @@ def test_chains_in_no_class_say_why():
     short = _dh([0, 0.3, 0, 0, 0], [PI / 2, PI / 2, -PI / 2, PI / 2, 0], [0.2, 0, 0, 0, 0], "short")
     assert "only joints 1, 2 move the point" in closed_form(short).reason
     assert "all parallel (a planar arm" in closed_form(kinchain.load("planar4r")).reason
+    # joints that move the point in fewer than three directions: refused (a continuum on a
+    # surface, not discrete solutions): the Panda's shoulder axes 1-3 meet in one point and
+    # axis 4 holds frame 4's origin; the spatial 3R of Modern Robotics Ex. 4.2 has its tool
+    # point on axis 3
+    cf = closed_form(kinchain.load("panda").subchain(tip="frame4"))
+    assert cf.kind is None and "joints 1, 2, 3 move the point in fewer than three directions" in cf.reason
+    assert "fewer than three directions" in closed_form(kinchain.load("spatial3r")).reason
     # a prismatic joint: refused
     S = np.array([[0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1.0], [0, 1, 0, -0.3, 0, 0], [0, 1, 0, -0.3, 0, 0.2]])
     M = np.eye(4)
@@ -256,6 +263,24 @@ def test_the_source_configuration_is_always_a_solution(q, roll_through):
     np.testing.assert_allclose(_wrapped(sols @ C.T - C @ q), 0, atol=1e-10)
     if not res.singular[: sols.shape[0]].any():
         assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
+
+
+@pytest.mark.parametrize(("robot", "tip", "free"), [("puma560", "frame4", ("q4",)), ("puma560", "frame5", ("q4", "q5")),
+                                                   ("ur5", "link4", ("q4",)), ("panda", "frame5", ("q1", "q5"))])
+def test_sub_chains_of_6r_and_7r_arms(robot, tip, free):
+    # position targets of the first 4 or 5 joints of an arm (the wrist point of the PUMA, the
+    # UR5's link 4, the Panda's frame 5): their sub-chains are position families
+    sub = kinchain.load(robot).subchain(tip=tip)
+    cf = closed_form(sub)
+    assert cf.kind == f"{sub.dof}R position" and cf.free_names == free and cf.exact
+    lim = sub.coordinate_limits
+    q = np.random.default_rng(7).uniform(0.9 * lim[:, 0], 0.9 * lim[:, 1], (2, sub.dof))
+    p = _point(sub, q)
+    v = q @ cf.free_rows.T
+    res = sub.ik_all(p, free=v)
+    for i in range(2):
+        sols = _check(sub, p[i], res, v[i], (i,))
+        assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
 
 
 _ROBOTS = example_robots_dir()

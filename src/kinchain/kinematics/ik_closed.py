@@ -89,6 +89,7 @@ from kinchain.kinematics import ik as _ik
 from kinchain.kinematics.ik_geometry import (
     ClosedForm,
     _cross,
+    _null_basis,
     _parallel_dev,
     _perp,
     closed_form,
@@ -427,12 +428,6 @@ def _solve_family(W: FloatArray, P: FloatArray, cf: ClosedForm, x0: FloatArray, 
     q[..., core] = qc
     q[..., fj] = vals[:, None, :]
     return q, ok, np.stack([ms, me, np.ones_like(ms)], axis=-1)
-
-
-def _null_basis(C: FloatArray) -> FloatArray:
-    """An orthonormal basis (n, n - k) of the joint motions that keep the free parameters
-    ``C q`` (C (k, n), full rank)."""
-    return np.linalg.svd(C)[2][C.shape[0]:].T
 
 
 def _family_seeds(chain: Chain, cf: ClosedForm, flat: FloatArray, q: FloatArray, ok: np.ndarray,

@@ -84,6 +84,23 @@ def _angle(a: FloatArray, b: FloatArray) -> float:
     return float(math.asin(min(1.0, float(np.linalg.norm(_cross(a, b))))))
 
 
+def _null_basis(C: FloatArray) -> FloatArray:
+    """An orthonormal basis (n, n - k) of the joint motions that keep the free parameters
+    ``C q`` (C (k, n), full rank)."""
+    return np.linalg.svd(C)[2][C.shape[0]:].T
+
+
+def _moves_point(chain: Chain, N: FloatArray) -> bool:
+    """Whether the joint motions N (n, r) move the end-effector's point in three independent
+    directions at a generic configuration (any of 5 seeded random ones): else the point's
+    reach within them is a surface (three axes through one point, all axes parallel) and its
+    solutions a continuum, not the discrete ones of a closed form."""
+    q = np.random.default_rng(0).uniform(-math.pi, math.pi, (5, chain.dof))
+    J = np.asarray(chain.jacobian(q, kind="world"))[:, 3:, :] @ N  # the point's velocity rows
+    sv = np.linalg.svd(J, compute_uv=False)
+    return bool((sv[:, -1] > 1e-6 * sv[:, 0]).any()) if sv.shape[-1] >= 3 else False
+
+
 def _line_distance(w1: FloatArray, p1: FloatArray, w2: FloatArray, p2: FloatArray) -> float:
     c = _cross(w1, w2)
     if np.linalg.norm(c) < 1e-9:
@@ -209,6 +226,9 @@ def _classify(chain: Chain) -> ClosedForm:
         return none("the chain has prismatic joints (the classes are all-revolute)")
     if n == 3:
         case, dev, text, pt = _arm3(W, P, L, (0, 1, 2))
+        if not _moves_point(chain, np.eye(3)):
+            return none("3R: the joints move the point in fewer than three directions (its reach is a surface: "
+                        "the axes meet in one point, or all are parallel)")
         if case and dev <= NEAR_TOL:
             return ClosedForm("3R position", case, f"{text}, {_dev(dev)}", dev, 4, W, P, None, pt)
         return none("3R: no two consecutive axes parallel or intersecting (a quartic, not solved in closed form)")
@@ -318,7 +338,7 @@ def _position_family(chain: Chain, W: FloatArray, P: FloatArray, L: float) -> Cl
             cand = _family(n, m, tuple(range(s, s + 4)), "pitch last" if last else "pitch", arm, text, pdev,
                            W, P, off, L, (par, signs, name), None)
             key = (sum(1 for j in range(n) if j not in cand.core and j < m), 0, pdev > EXACT_TOL, pdev, s)
-            if best is None or key < best[0]:
+            if (best is None or key < best[0]) and _keep_core(chain, cand, fails):
                 best = (key, cand)
     for s in range(m - 2):  # 3R cores: s + 2 <= m - 1
         case, dev, text, pt = _arm3(W, P, L, (s, s + 1, s + 2))
@@ -330,12 +350,23 @@ def _position_family(chain: Chain, W: FloatArray, P: FloatArray, L: float) -> Cl
         arm = f"axes {a + 1} {case[2]} {b + 1}"
         cand = _family(n, m, core, case, arm, f"{arm}{text[len('axes ' + case):]}", dev, W, P, off, L, None, pt)
         key = (sum(1 for j in range(n) if j not in core and j < m), 1, dev > EXACT_TOL, dev, s)
-        if best is None or key < best[0]:
+        if (best is None or key < best[0]) and _keep_core(chain, cand, fails):
             best = (key, cand)
     if best is None:
         fails.append(f"axis {m} does not pass through the point ({_mm(off[m - 1])} away)")
         return none("; ".join(dict.fromkeys(fails)))
     return best[1]
+
+
+def _keep_core(chain: Chain, cand: ClosedForm, fails: list[str]) -> bool:
+    """Whether a candidate core moves the point in three directions with its free parameters
+    held (`_moves_point`); else its reason joins `fails`."""
+    assert cand.free_rows is not None
+    if _moves_point(chain, _null_basis(cand.free_rows)):
+        return True
+    fails.append(f"joints {', '.join(str(j + 1) for j in cand.core)} move the point in fewer than three directions "
+                 "(their axes meet in one point: its reach is a surface)")
+    return False
 
 
 def _family(n: int, m: int, core: tuple[int, ...], case: str, arm: str, text: str, dev: float, W: FloatArray,
