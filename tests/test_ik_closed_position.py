@@ -427,3 +427,7 @@ def test_cli_all_and_info(tmp_path, capsys):
     assert main(["info", str(path)]) == 0
     assert "closed-form IK: 5R position (axis 1, then axes 2, 3, 4 parallel), up to 4 solutions per value of " \
            "the free parameters (pitch q2+q3+q4, q5)" in capsys.readouterr().out
+    assert main(["info", str(path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)["closed_form_ik"]
+    assert (info["class"], info["free_parameters"], info["core_joints"], info["generic_solutions"]) == \
+        ("5R position", ["pitch q2+q3+q4", "q5"], [1, 2, 3, 4], 4)
