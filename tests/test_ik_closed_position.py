@@ -422,6 +422,16 @@ def test_cli_all_and_info(tmp_path, capsys):
     assert main(["ik", str(path), "--pose", *map(repr, p.tolist()), "--all"]) == 0
     text = capsys.readouterr().out
     assert "free parameters [rad]: pitch q2+q3+q4 = 0, q5 = 0" in text
+    # with --degrees the free parameters are angles in degrees, given and printed, as the joints
+    assert main(["ik", str(path), "--pose", *map(repr, p.tolist()), "--all", "--degrees", "--free",
+                 *map(repr, np.degrees(free).tolist())]) == 0
+    text = capsys.readouterr().out
+    shown = ", ".join(f"{k} = {v:.10g}" for k, v in zip(["pitch q2+q3+q4", "q5"], np.degrees(free), strict=True))
+    assert f"free parameters [deg]: {shown}" in text
+    assert main(["ik", str(path), "--pose", *map(repr, p.tolist()), "--all", "--degrees", "--free",
+                 *map(repr, np.degrees(free).tolist()), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["free"] == pytest.approx(
+        dict(zip(["pitch q2+q3+q4", "q5"], free.tolist(), strict=True)), abs=1e-12)  # JSON in SI, as q
     assert main(["ik", str(path), "--pose", *map(repr, p.tolist()), "--free", "0.1"]) == 2
     assert "--free goes with --all" in capsys.readouterr().err
     assert main(["info", str(path)]) == 0

@@ -93,11 +93,12 @@ def register(sub: Any) -> None:
                    "else the numerical solver from --seeds seeds, default 200 then), sorted by the distance "
                    "to --q0 (default: the middle of the range); see docs/deploy.md")
     p.add_argument("--arm-angle", type=float, default=0.0, metavar="RAD",
-                   help="with --all on an S-R-S 7R arm: the arm angle of the solutions (rad, default 0)")
+                   help="with --all on an S-R-S 7R arm: the arm angle of the solutions (rad, deg with "
+                   "--degrees; default 0)")
     p.add_argument("--free", nargs="+", metavar="RAD",
                    help="with --all and a position target (x y z) on a 4R/5R arm of a position family: the "
-                   "values of its free parameters (the tool pitch, free joints; rad, as `kinchain info` "
-                   "names them; default: their values at --q0, or the middle of the range)")
+                   "values of its free parameters (the tool pitch, free joints, as `kinchain info` names them; "
+                   "rad, deg with --degrees; default: their values at --q0, or the middle of the range)")
     p.add_argument("-o", "--out", metavar="FILE",
                    help="output file for --poses-file (default: stdout): CSV, or Parquet/Arrow by its extension")
     _add_solver_options(p, 10)
@@ -380,8 +381,11 @@ def _ik_single(args: argparse.Namespace, chain: Chain, target: np.ndarray, opts:
 def _ik_all(args: argparse.Namespace, chain: Chain, target: np.ndarray, q0: Any) -> int:
     """``ik --all``: every solution of one target, with the method, reason and singular flags."""
     seeds = args.seeds if args.seeds != 10 else 200  # the default of ik_all's fallback
-    free = None if args.free is None else [parse_float(v, f"--free value {i + 1}") for i, v in enumerate(args.free)]
-    res = chain.ik_all(target, q_ref=q0, arm_angle=args.arm_angle, free=free, tol=args.tol, seeds=seeds,
+    # the arm angle and the free parameters are angles: in degrees with --degrees, as the joints
+    to_rad = math.radians if args.degrees else float
+    free = None if args.free is None else [
+        to_rad(parse_float(v, f"--free value {i + 1}")) for i, v in enumerate(args.free)]
+    res = chain.ik_all(target, q_ref=q0, arm_angle=to_rad(args.arm_angle), free=free, tol=args.tol, seeds=seeds,
                        random_state=args.random_state)
     # a position family's free parameters (as given, or from the reference)
     fv = {} if res.free is None else dict(zip(res.free_names, res.free.tolist(), strict=True))
@@ -407,7 +411,8 @@ def _ik_all(args: argparse.Namespace, chain: Chain, target: np.ndarray, q0: Any)
         print(f"robot: {chain.name} ({chain.dof} DOF): {n} solution{'s' * (n != 1)}, {res.method}")
         print(f"geometry: {res.reason}")
         if fv:
-            print("free parameters [rad]: " + ", ".join(f"{k} = {v:.10g}" for k, v in fv.items()))
+            print(f"free parameters [{'deg' if args.degrees else 'rad'}]: "
+                  + ", ".join(f"{k} = {math.degrees(v) if args.degrees else v:.10g}" for k, v in fv.items()))
         unit = "deg for revolute, m" if args.degrees else "rad, m"
         print(f"q [{unit}] ({', '.join(chain.coordinate_names)}), sorted by the distance to the reference:")
         for k in range(n):
