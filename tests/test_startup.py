@@ -19,11 +19,12 @@ from kinchain import cli
 
 #: Modules none of the quick commands on a built-in robot needs: the calibration, description
 #: readers and plotting subpackages, and the heavy or optional libraries (scipy.spatial and
-#: scipy.stats alone take 0.2-1 s to import).
+#: scipy.stats alone take 0.2-1 s to import; numpy.random ~45 ms, which the sampled checks of
+#: ``info`` and ``dh`` do without).
 HEAVY = (
     "kinchain.calibration", "kinchain.plot", "kinchain.urdf", "kinchain.mjcf", "kinchain.deploy",
     "scipy", "matplotlib", "torch", "jax", "array_api_compat", "pinocchio", "mujoco",
-    "kinchain.scale", "pyarrow", "dask", "distributed",
+    "kinchain.scale", "pyarrow", "dask", "distributed", "numpy.random",
 )  # fmt: skip
 
 
@@ -151,6 +152,21 @@ def test_analysis_and_dh_derivation_are_imported_on_first_use():
     )
     assert out["before"] == []
     assert out["names"] == ["kinchain.kinematics.analysis"] * 2 + ["kinchain.kinematics.derive"] * 3
+
+
+@pytest.mark.parametrize("argv", [None, ["fk", "ur5", "--q", "0", "0", "0", "0", "0", "0"]])
+def test_the_description_reader_is_imported_on_first_use(argv):
+    # ``import kinchain`` and FK on a built-in robot read no description file: no tomllib, no
+    # description module, no temporary-file machinery; kinchain.load_description still works
+    code = "import kinchain\n" if argv is None else (
+        "import contextlib, io\nfrom kinchain.cli import main\n"
+        f"with contextlib.redirect_stdout(io.StringIO()):\n    out['rc'] = main({argv!r})\n")
+    out = _imported(
+        code + "out['before'] = sorted(set(sys.modules) & {'kinchain.description', 'tomllib', 'tempfile'})\n"
+        "import kinchain\nout['names'] = [f.__module__ for f in (kinchain.load_description, kinchain.save_description)]"
+    )
+    assert out["before"] == [] and out.get("rc", 0) == 0
+    assert out["names"] == ["kinchain.description"] * 2
 
 
 def test_unknown_attribute_still_raises():
