@@ -576,6 +576,8 @@ _CAL_CHAINS = {
     "calibrated ur10": lambda: perturbed(ur10(), 5),
     "calibrated puma560": lambda: perturbed(kinchain.load("puma560"), 6),
     "calibrated tilted opw": lambda: perturbed(tilted(opw()), 7),
+    "calibrated mixed-limits ur5": lambda: _mixed_limits(perturbed(kinchain.load("ur5"), 8)),
+    "calibrated mixed-limits puma560": lambda: _mixed_limits(perturbed(kinchain.load("puma560"), 9)),
 }
 
 
@@ -586,13 +588,15 @@ def test_compiled_calibrated_kernel_equals_the_numpy_path(name, monkeypatch):
     cf = closed_form(chain)
     assert not cf.exact and _ic._cal_kernel(chain)
     T, generic = _targets(chain, 30, seed=3)
+    # the sorting reference: the middle of the range, or a random one per target
+    opts = {"q_ref": np.random.default_rng(9).uniform(-3, 3, (len(T), 6))} if "limits" in name else {}
     calls = []
     real = _fast._ck.closed6_cal
     monkeypatch.setattr(_fast._ck, "closed6_cal", lambda *a: calls.append(a) or real(*a))
-    fast = chain.ik_all(T)
+    fast = chain.ik_all(T, **opts)
     assert calls
     monkeypatch.undo()
-    ref = _no_kernel(monkeypatch, chain, T)
+    ref = _no_kernel(monkeypatch, chain, T, **opts)
     assert fast.method == ref.method and "idealised" in fast.method and fast.deviation == ref.deviation
     _assert_same(chain, T, fast, ref, generic)
     # the numerical seeds' solutions (branch -1) are there too, where the numpy path has them
