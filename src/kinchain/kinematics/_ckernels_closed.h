@@ -479,6 +479,20 @@ static double cf_wrap(double d) { /* as _wrapped_delta: mod(d + π, 2π) - π */
     return r - CF_PI;
 }
 
+/* `_dedupe`: of the kept columns (K x n joint vectors q), drop each that equals an earlier kept
+ * one, every wrapped joint difference below dup. */
+static void cf_dedupe(const double *q, double *keep, Py_ssize_t K, int n, double dup) {
+    for (Py_ssize_t j = 1; j < K; j++) {
+        if (keep[j] == 0.0) continue;
+        for (Py_ssize_t i = 0; i < j; i++) {
+            if (keep[i] == 0.0) continue;
+            int same = 1; /* the largest wrapped difference below dup: every one below it */
+            for (int l = 0; l < n && same; l++) same = fabs(cf_wrap(q[n * i + l] - q[n * j + l])) < dup;
+            if (same) { keep[j] = 0.0; break; }
+        }
+    }
+}
+
 /* One target: candidates; with a chain (Pr) also refined (`_refine`: the compiled damped
  * iteration, then the numpy one for the rows left above `rtol`), filtered by `tol` and
  * de-duplicated (`_dedupe`). keep[k]: candidates only: ok and finite; else a kept solution. */
@@ -528,15 +542,7 @@ static void cf_one(const cf_geom *g, const ik_prob *Pr, const double *T, Py_ssiz
         if (pe[k] > rtol || re[k] > rtol) cf_refine_np(Pr, T, q + 6 * k, iters, rtol, pe + k, re + k);
         keep[k] = pe[k] <= tol && re[k] <= tol ? 1.0 : 0.0;
     }
-    for (int j = 1; j < 8; j++) {
-        if (keep[j] == 0.0) continue;
-        for (int i = 0; i < j; i++) {
-            if (keep[i] == 0.0) continue;
-            int same = 1; /* the largest wrapped difference below dup: every one below it */
-            for (int l = 0; l < 6 && same; l++) same = fabs(cf_wrap(q[6 * i + l] - q[6 * j + l])) < dup;
-            if (same) { keep[j] = 0.0; break; }
-        }
-    }
+    cf_dedupe(q, keep, 8, 6, dup);
 }
 
 /* closed6(geom, targets, cap or None, frame, iters, rtol, tol, dup, q_out (B x 48), keep_out (B x 8),
@@ -756,15 +762,7 @@ static void cf_cal_one(const cf_geom *g, const ik_prob *Pr, const ik_prob *Pn, c
         cf_refine_col(Pr, T, C->iters, C->rtol, q + 6 * k, pe + k, re + k);
         keep[k] = pe[k] <= C->tol && re[k] <= C->tol ? 1.0 : 0.0;
     }
-    for (Py_ssize_t j = 1; j < K; j++) { /* `_dedupe` */
-        if (keep[j] == 0.0) continue;
-        for (Py_ssize_t i = 0; i < j; i++) {
-            if (keep[i] == 0.0) continue;
-            int same = 1;
-            for (int l = 0; l < 6 && same; l++) same = fabs(cf_wrap(q[6 * i + l] - q[6 * j + l])) < C->dup;
-            if (same) { keep[j] = 0.0; break; }
-        }
-    }
+    cf_dedupe(q, keep, K, 6, C->dup);
 }
 
 /* closed6_cal(geom, targets, chain, frame, params, seeds, shifts, ref, lo, hi, per, q_out (B x K x 6),
@@ -1073,15 +1071,7 @@ static void cf_srs_one(const cf_geom *g, const ik_prob *Pr, const double *T, dou
         cf_refine_srs(Pr, g, T, q + 7 * k, marg[3 * k + 1] < sing ? NAN : psi, iters, rtol, pe + k, re + k);
         keep[k] = pe[k] <= tol && re[k] <= tol ? 1.0 : 0.0;
     }
-    for (Py_ssize_t j = 1; j < K; j++) { /* `_dedupe` */
-        if (keep[j] == 0.0) continue;
-        for (Py_ssize_t i = 0; i < j; i++) {
-            if (keep[i] == 0.0) continue;
-            int same = 1;
-            for (int l = 0; l < 7 && same; l++) same = fabs(cf_wrap(q[7 * i + l] - q[7 * j + l])) < dup;
-            if (same) { keep[j] = 0.0; break; }
-        }
-    }
+    cf_dedupe(q, keep, K, 7, dup);
 }
 
 /* srs7(geom, targets, psi, chain, frame, params, shifts, q_out (B x K x 7), keep_out (B x K),
