@@ -46,12 +46,15 @@ def _random_q(
 
 
 def _assert_all_routes(chain: Chain, q: np.ndarray, tol: float = TOL) -> None:
-    """fk (tip and every frame), fk_all, space and body Jacobians: fast == numpy."""
+    """fk (tip and every frame), fk_all, space and body Jacobians, the world-aligned Jacobian
+    of every frame: fast == numpy."""
     np.testing.assert_allclose(chain.fk(q), chain.fk(q, backend="numpy"), rtol=0, atol=tol)
     for f in chain.frame_names:
         np.testing.assert_allclose(
             chain.fk(q, frame=f), chain.fk(q, frame=f, backend="numpy"), rtol=0, atol=tol
         )
+        np.testing.assert_allclose(chain.jacobian(q, f, kind="world"),
+                                   chain.jacobian(q, f, kind="world", backend="numpy"), rtol=0, atol=tol)
     np.testing.assert_allclose(chain.fk_all(q), chain.fk_all(q, backend="numpy"), rtol=0, atol=tol)
     for frame in ("space", "body"):
         np.testing.assert_allclose(
@@ -445,25 +448,28 @@ def test_batched_calls_equal_the_loop_bit_for_bit() -> None:
 
 
 @pytest.mark.parametrize("name", robots.names())
-def test_world_aligned_jacobian_in_one_pass_equals_the_reference(name: str) -> None:
-    """The world-aligned Jacobian from the one-pass kernel (``fkgrad``: FK and Jacobian
-    together) equals the numpy reference (space Jacobian shifted to the frame) for every
-    frame, batch shape and float dtype; a batch beyond its row bound takes the other route."""
+def test_world_aligned_jacobian_kernel_equals_the_reference(name: str) -> None:
+    """The world-aligned Jacobian of the compiled kernel (``MODE_JW``: the space columns moved
+    to the frame's origin in the same pass) equals the numpy reference (the space Jacobian
+    shifted by `derivatives.shift_to_world`) for every frame (those fixed to the base and those
+    before the last joint included), batch shape, float dtype and a threaded batch."""
     chain = kinchain.load(name)
     rng = np.random.default_rng(3)
-    for shape in ((chain.dof,), (1, chain.dof), (2, 3, chain.dof)):
+    kern = _fast.kernels(chain)
+    for shape in ((chain.dof,), (1, chain.dof), (2, 3, chain.dof), (70, chain.dof)):
         q = rng.uniform(-2.0, 2.0, shape)
-        for frame in {1, len(chain.frame_names) // 2, len(chain.frame_names) - 1}:
+        for frame in {0, 1, len(chain.frame_names) // 2, len(chain.frame_names) - 1}:
             ref = chain.jacobian(q, frame=frame, kind="world", backend="numpy")
-            got = _fast.world_jacobian(chain, None, frame, q)
+            got = kern.run(_fast.MODE_JW, frame, q)
             assert got is not None and got.shape == ref.shape
             np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
             np.testing.assert_allclose(chain.jacobian(q, frame=frame, kind="world"), ref, rtol=0, atol=1e-12)
         g32 = chain.jacobian(q.astype(np.float32), kind="world")
         assert g32.dtype == np.float32
-    big = rng.uniform(-2.0, 2.0, (_fast.WORLD_ROWS + 1, chain.dof))
-    assert _fast.world_jacobian(chain, None, len(chain.frame_names) - 1, big) is None
-    np.testing.assert_allclose(chain.jacobian(big, kind="world"),
-                               chain.jacobian(big, kind="world", backend="numpy"), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(g32, chain.jacobian(q, kind="world"), rtol=0, atol=2e-5)
+    big = rng.uniform(-2.0, 2.0, (_fast.PARALLEL_MIN + 77, chain.dof))
+    J = chain.jacobian(big, kind="world")
+    np.testing.assert_allclose(J, chain.jacobian(big, kind="world", backend="numpy"), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(J[5], chain.jacobian(big[5], kind="world"))  # every path rounds alike
     with pytest.raises(KinchainError, match="finite"):
         chain.jacobian(np.full(chain.dof, np.nan), kind="world")

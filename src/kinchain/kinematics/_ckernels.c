@@ -53,11 +53,11 @@ static const double PIO2_3 = 2.02226624871116645580e-21;
 static const double TWO_OVER_PI = 6.36619772367581382433e-01;
 static const double ROUND_MAGIC = 6755399441055744.0; /* 1.5 * 2^52 */
 
-enum { MODE_FK = 0, MODE_ALL = 1, MODE_JS = 2, MODE_JB = 3 };
+enum { MODE_FK = 0, MODE_ALL = 1, MODE_JS = 2, MODE_JB = 3, MODE_JW = 4 };
 
 static Py_ssize_t kc_scratch_doubles(const chain_t *c, int mode, Py_ssize_t CH) {
     Py_ssize_t per = 12 + 3 * c->n + 6; /* A, θ/sin/cos, one Jacobian column */
-    if (mode == MODE_JB || (mode == MODE_JS && c->coupled)) per += 12 + 6 * c->n;
+    if (mode == MODE_JB || mode == MODE_JW || (mode == MODE_JS && c->coupled)) per += 12 + 6 * c->n;
     return per * CH;
 }
 
@@ -721,7 +721,7 @@ static PyObject *py_run(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_ssize_t frame = PyLong_AsSsize_t(args[2]);
     Py_ssize_t i0 = PyLong_AsSsize_t(args[5]), i1 = PyLong_AsSsize_t(args[6]);
     if (PyErr_Occurred()) return NULL;
-    if (mode < 0 || mode > 3 || frame < 0 || frame >= c->k) {
+    if (mode < 0 || mode > MODE_JW || frame < 0 || frame >= c->k) {
         PyErr_SetString(PyExc_ValueError, "run: bad mode or frame");
         return NULL;
     }
@@ -781,7 +781,7 @@ static PyObject *py_one(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     const long mode = PyLong_AsLong(args[1]);
     const Py_ssize_t frame = PyLong_AsSsize_t(args[2]);
     if (PyErr_Occurred()) return NULL;
-    if (mode < 0 || mode > 3 || frame < 0 || frame >= c->k) {
+    if (mode < 0 || mode > MODE_JW || frame < 0 || frame >= c->k) {
         PyErr_SetString(PyExc_ValueError, "one: bad mode or frame");
         return NULL;
     }
@@ -1090,11 +1090,11 @@ static int kc_batch_shape(PyObject *shape, Py_ssize_t last, npy_intp *dims, int 
     return 0;
 }
 
-/* fkgrad(cap, frame, q_ptr, shape, f32) -> (T, S), or the flat index (an int) of the first
+/* fkgrad(cap, frame, q_ptr, shape, f32) -> (T, rec), or the flat index (an int) of the first
  * non-finite entry of q (..., dof) = `shape`: poses T (..., 4, 4) of frame f as an ndarray of
- * q's dtype, and the private float64 record S (rows, 9 + 6 dof) that `fkgrad_vjp` contracts:
- * per configuration R_sf (row-major) and the world-aligned Jacobian J = [ω_i; ∂p/∂q_i]
- * (6 x dof, row-major) of kc_fk_jac, in one pass. */
+ * q's dtype, and the private record rec = (S, f32, shape) that `fkgrad_vjp` contracts, S the
+ * float64 array (rows, 9 + 6 dof) of, per configuration, R_sf (row-major) and the
+ * world-aligned Jacobian J = [ω_i; ∂p/∂q_i] (6 x dof, row-major) of kc_fk_jac, in one pass. */
 static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 5) {
         PyErr_SetString(PyExc_TypeError, "fkgrad expects 5 arguments");
@@ -1148,24 +1148,33 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
             memcpy((double *)tv + 16 * r, t, sizeof t);
         }
     }
-    PyObject *res = PyTuple_Pack(2, T, S);
-    Py_DECREF(T);
+    PyObject *rec = PyTuple_Pack(3, S, f32 ? Py_True : Py_False, args[3]);
     Py_DECREF(S);
+    if (!rec) {
+        Py_DECREF(T);
+        return NULL;
+    }
+    PyObject *res = PyTuple_Pack(2, T, rec);
+    Py_DECREF(T);
+    Py_DECREF(rec);
     return res;
 }
 
-/* fkgrad_vjp(S, g_ptr, f32, shape) -> ∂L/∂q as an ndarray of `shape` (q's, (..., dof)) and
- * G's dtype, for ∂L/∂T = G (rows x 4 x 4 at g_ptr) and the record S of `fkgrad`. With
- * Ṙ = [ω_i] R and ṗ = ∂p/∂q_i: ∂L/∂q_i = J_iᵀ g, g = (A_21 - A_12, A_02 - A_20, A_10 - A_01,
- * G_03, G_13, G_23), A = G_R Rᵀ (G_R: the rotation block of G); accumulated in double. */
+/* fkgrad_vjp(rec, g_ptr) -> ∂L/∂q as an ndarray of q's shape (..., dof) and dtype (G's), for
+ * ∂L/∂T = G (rows x 4 x 4, C-contiguous, at g_ptr) and the record rec = (S, f32, shape) of
+ * `fkgrad`. With Ṙ = [ω_i] R and ṗ = ∂p/∂q_i: ∂L/∂q_i = J_iᵀ g, g = (A_21 - A_12,
+ * A_02 - A_20, A_10 - A_01, G_03, G_13, G_23), A = G_R Rᵀ (G_R: the rotation block of G);
+ * accumulated in double. */
 static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 4 || !PyArray_Check(args[0])) {
-        PyErr_SetString(PyExc_TypeError, "fkgrad_vjp expects (S, g_ptr, f32, shape)");
+    if (nargs != 2 || !PyTuple_CheckExact(args[0]) || PyTuple_GET_SIZE(args[0]) != 3 ||
+        !PyArray_Check(PyTuple_GET_ITEM(args[0], 0))) {
+        PyErr_SetString(PyExc_TypeError, "fkgrad_vjp expects (record, g_ptr)");
         return NULL;
     }
-    PyArrayObject *Sa = (PyArrayObject *)args[0];
+    PyArrayObject *Sa = (PyArrayObject *)PyTuple_GET_ITEM(args[0], 0);
+    PyObject *shape = PyTuple_GET_ITEM(args[0], 2);
     const void *gv = PyLong_AsVoidPtr(args[1]);
-    const int f32 = PyObject_IsTrue(args[2]);
+    const int f32 = PyObject_IsTrue(PyTuple_GET_ITEM(args[0], 1));
     if (PyErr_Occurred() || f32 < 0) return NULL;
     if (PyArray_TYPE(Sa) != NPY_DOUBLE || PyArray_NDIM(Sa) != 2 || !PyArray_IS_C_CONTIGUOUS(Sa)) {
         PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: bad record");
@@ -1179,7 +1188,7 @@ static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t
         PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: bad record or data");
         return NULL;
     }
-    if (kc_batch_shape(args[3], dof, dims, &nd, &qrows) < 0) return NULL;
+    if (kc_batch_shape(shape, dof, dims, &nd, &qrows) < 0) return NULL;
     if (qrows != rows) {
         PyErr_SetString(PyExc_ValueError, "fkgrad_vjp: shape does not match the record");
         return NULL;
@@ -1224,10 +1233,10 @@ static PyMethodDef methods[] = {
     {"posevjp", (PyCFunction)(void (*)(void))py_posevjp, METH_FASTCALL,
      "posevjp(J, T, G, out) -> None: backward of poses, J_iᵀ g per configuration"},
     {"fkgrad", (PyCFunction)(void (*)(void))py_fkgrad, METH_FASTCALL,
-     "fkgrad(chain, frame, q_ptr, shape, f32) -> (T, S) or the flat index of a non-finite q entry: "
+     "fkgrad(chain, frame, q_ptr, shape, f32) -> (T, record) or the flat index of a non-finite q entry: "
      "poses and the record of their backward"},
     {"fkgrad_vjp", (PyCFunction)(void (*)(void))py_fkgrad_vjp, METH_FASTCALL,
-     "fkgrad_vjp(S, g_ptr, f32, shape) -> dL/dq of q's shape: the backward of fkgrad's poses for dL/dT = G"},
+     "fkgrad_vjp(record, g_ptr) -> dL/dq of q's shape: the backward of fkgrad's poses for dL/dT = G"},
     {"closed6", (PyCFunction)(void (*)(void))py_closed6, METH_FASTCALL,
      "closed6(geom, targets, chain or None, frame, iters, rtol, tol, dup, q_out, keep_out, marg_out, pe_out, "
      "re_out, i0, i1) -> None (closed-form 6R IK candidates per row, refined and de-duplicated with a chain)"},

@@ -165,12 +165,18 @@ KC_INLINE void KC(kc_emit32)(const double *restrict Am, const double *restrict d
 }
 
 /* Jacobian column i (6 x CH SoA in jc) into out (..., 6, n). For the body Jacobian the
- * column is first mapped by Ad(T⁻¹), T = (R, p) the end-effector pose in Tm (12 x CH). */
+ * column is first mapped by Ad(T⁻¹), T = (R, p) the frame's pose in Tm (12 x CH); for the
+ * world-aligned one (`world`) only its linear part is moved to the frame's origin p. */
 #define KC_JSTORE_BODY(T)                                                                   \
     for (Py_ssize_t b = 0; b < cb; b++) {                                                   \
         double w0 = jc[b], w1 = jc[CH + b], w2 = jc[2 * CH + b];                            \
         double v0 = jc[3 * CH + b], v1 = jc[4 * CH + b], v2 = jc[5 * CH + b];               \
-        if (Tm) {                                                                           \
+        if (Tm && world) { /* ṗ = v + ω × p: the velocity of the point at the origin */     \
+            double q0 = Tm[9 * CH + b], q1 = Tm[10 * CH + b], q2 = Tm[11 * CH + b];         \
+            v0 -= q1 * w2 - q2 * w1;                                                        \
+            v1 -= q2 * w0 - q0 * w2;                                                        \
+            v2 -= q0 * w1 - q1 * w0;                                                        \
+        } else if (Tm) {                                                                    \
             double t0 = Tm[b], t1 = Tm[CH + b], t2 = Tm[2 * CH + b], t3 = Tm[3 * CH + b],   \
                    t4 = Tm[4 * CH + b], t5 = Tm[5 * CH + b], t6 = Tm[6 * CH + b],           \
                    t7 = Tm[7 * CH + b], t8 = Tm[8 * CH + b];                                \
@@ -189,13 +195,13 @@ KC_INLINE void KC(kc_emit32)(const double *restrict Am, const double *restrict d
         o_[3 * n] = (T)v0; o_[4 * n] = (T)v1; o_[5 * n] = (T)v2;                            \
     }
 
-KC_INLINE void KC(kc_jstore64)(const double *restrict jc, const double *restrict Tm,
+KC_INLINE void KC(kc_jstore64)(const double *restrict jc, const double *restrict Tm, int world,
                         double *restrict out, Py_ssize_t n, Py_ssize_t i, Py_ssize_t cb,
                         Py_ssize_t CH) {
     KC_JSTORE_BODY(double)
 }
 
-KC_INLINE void KC(kc_jstore32)(const double *restrict jc, const double *restrict Tm,
+KC_INLINE void KC(kc_jstore32)(const double *restrict jc, const double *restrict Tm, int world,
                         float *restrict out, Py_ssize_t n, Py_ssize_t i, Py_ssize_t cb,
                         Py_ssize_t CH) {
     KC_JSTORE_BODY(float)
@@ -206,7 +212,7 @@ KC_INLINE void KC(kc_jstore32)(const double *restrict jc, const double *restrict
 KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, void *outv, Py_ssize_t i0,
                          Py_ssize_t i1, int mode, Py_ssize_t frame, double *work, Py_ssize_t CH) {
     const Py_ssize_t n = c->n, dof = c->dof, k = c->k;
-    const Py_ssize_t m = (mode == MODE_FK) ? c->fm[frame] : n;
+    const Py_ssize_t m = (mode == MODE_FK || mode == MODE_JW) ? c->fm[frame] : n;
     double *Am = work;
     double *th = Am + 12 * CH, *sn = th + n * CH, *cs = sn + n * CH, *jc = cs + n * CH;
     double *Tm = jc + 6 * CH, *Js = Tm + 12 * CH;
@@ -272,7 +278,7 @@ KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, 
         /* space Jacobian of an uncoupled chain: each column goes straight to the output;
          * otherwise the columns wait in Js for Ad(T⁻¹) and/or the coupling */
         const int direct = mode == MODE_JS && !c->coupled;
-        const int jac = mode == MODE_JS || mode == MODE_JB;
+        const int jac = mode == MODE_JS || mode == MODE_JB || mode == MODE_JW;
         const Py_ssize_t nc = c->coupled ? dof : n; /* output columns of a Jacobian */
         for (Py_ssize_t i = 0; i < m; i++) {
             double *col = direct ? jc : jac ? Js + 6 * i * CH : NULL;
@@ -289,8 +295,8 @@ KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, 
             }
 #undef KC_J
             if (direct) {
-                if (f32) KC(kc_jstore32)(jc, NULL, (float *)outv + b0 * 6 * n, n, i, cb, CH);
-                else KC(kc_jstore64)(jc, NULL, (double *)outv + b0 * 6 * n, n, i, cb, CH);
+                if (f32) KC(kc_jstore32)(jc, NULL, 0, (float *)outv + b0 * 6 * n, n, i, cb, CH);
+                else KC(kc_jstore64)(jc, NULL, 0, (double *)outv + b0 * 6 * n, n, i, cb, CH);
             }
             if (mode == MODE_ALL) {
                 for (; f < k && c->fm[f] == i + 1; f++) {
@@ -305,10 +311,15 @@ KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, 
             else KC(kc_emit64)(Am, d, (double *)outv, 16, b0 * 16, cb, CH);
         } else if (jac && !direct) {
             const double *Tp = NULL;
-            if (mode == MODE_JB) { /* end-effector pose (R, p) = A * D_tip into Tm, SoA */
-                const double *d = c->D + 12 * (k - 1);
+            if (mode == MODE_JB || mode == MODE_JW) { /* the frame's pose (R, p) = A * D into Tm, SoA */
+                const double *d = c->D + 12 * (mode == MODE_JB ? k - 1 : frame);
                 for (Py_ssize_t b = 0; b < cb; b++) {
                     for (int r = 0; r < 3; r++) {
+                        if (m == 0) { /* a frame fixed to the base: A is the identity */
+                            for (int cc = 0; cc < 3; cc++) Tm[(3 * r + cc) * CH + b] = d[3 * r + cc];
+                            Tm[(9 + r) * CH + b] = d[9 + r];
+                            continue;
+                        }
                         double a0 = Am[(3 * r) * CH + b], a1 = Am[(3 * r + 1) * CH + b],
                                a2 = Am[(3 * r + 2) * CH + b];
                         for (int cc = 0; cc < 3; cc++)
@@ -318,6 +329,8 @@ KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, 
                 }
                 Tp = Tm;
             }
+            for (Py_ssize_t i = m; i < n; i++) /* joints after the frame (world): zero columns */
+                for (Py_ssize_t e = 0; e < 6 * CH; e++) Js[6 * i * CH + e] = 0.0;
             for (Py_ssize_t cc = 0; cc < nc; cc++) {
                 const double *src = Js + 6 * cc * CH;
                 if (c->coupled) { /* column cc of J_θ @ coupling, joints in order */
@@ -332,8 +345,8 @@ KC_INLINE Py_ssize_t KC(kc_run_impl)(const chain_t *c, const void *qv, int f32, 
                     }
                     src = jc;
                 }
-                if (f32) KC(kc_jstore32)(src, Tp, (float *)outv + b0 * 6 * nc, nc, cc, cb, CH);
-                else KC(kc_jstore64)(src, Tp, (double *)outv + b0 * 6 * nc, nc, cc, cb, CH);
+                if (f32) KC(kc_jstore32)(src, Tp, mode == MODE_JW, (float *)outv + b0 * 6 * nc, nc, cc, cb, CH);
+                else KC(kc_jstore64)(src, Tp, mode == MODE_JW, (double *)outv + b0 * 6 * nc, nc, cc, cb, CH);
             }
         }
     }

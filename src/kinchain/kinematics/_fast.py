@@ -48,7 +48,9 @@ PARALLEL_MIN = 8192
 #: The smallest piece of a batch that one thread takes at a time.
 PIECE_MIN = 2048
 
-MODE_FK, MODE_ALL, MODE_JS, MODE_JB = 0, 1, 2, 3
+#: Kernel modes: poses of one frame, of every frame, the space, body (end-effector) and
+#: world-aligned (any frame: ``[ω; ṗ]`` at its origin) Jacobians.
+MODE_FK, MODE_ALL, MODE_JS, MODE_JB, MODE_JW = 0, 1, 2, 3, 4
 
 _backend = "auto"
 #: True when Chain methods called without `backend=` take the compiled path.
@@ -119,41 +121,6 @@ def compiled(chain: Chain, backend: str | None, mode: int, frame: int, q: Any) -
         q = np.require(q, requirements=["C", "A"])  # e.g. a view into a packed buffer
     out = _ck.one(kern.cap, mode, frame, q)  # one configuration: the hot case
     return out if out is not None else kern.run(mode, frame, q)
-
-
-#: Most configurations for which `world_jacobian` takes the one-pass kernel (``fkgrad``: scalar,
-#: one thread, ~0.25 µs a row); larger batches take the threaded space Jacobian and FK and the
-#: shift (`derivatives.shift_to_world`), which that many rows amortise.
-WORLD_ROWS = 4096
-
-
-def world_jacobian(chain: Chain, backend: str | None, frame: int, q: Any) -> FloatArray | None:
-    """The world-aligned Jacobian ``[ω; ∂p/∂q]`` (..., 6, dof) of frame index `frame` from the
-    compiled ``fkgrad`` (one pass per configuration: FK and the Jacobian together, no shift of
-    the space Jacobian in numpy), or None where another path serves the call (no kernels,
-    `backend` 'numpy', a coupled chain, more than `WORLD_ROWS` rows, q not a float64/float32
-    ndarray (..., dof))."""
-    if _ck is None or not hasattr(_ck, "fkgrad") or chain.coupling is not None:
-        return None
-    if backend is None:
-        if not ENABLED:
-            return None
-    else:
-        check_backend(backend)
-        if backend == "numpy":
-            return None
-    if not isinstance(q, np.ndarray) or q.dtype not in (np.float64, np.float32) or q.ndim < 1:
-        return None
-    kern = chain._cache.get("fast") or kernels(chain)
-    dof = kern.dof
-    if dof < 1 or dof > 64 or kern.n > 64 or q.shape[-1] != dof or q.size > WORLD_ROWS * dof:
-        return None
-    qc = np.ascontiguousarray(q)
-    res = _ck.fkgrad(kern.cap, frame, qc.ctypes.data, qc.shape, qc.dtype == np.float32)
-    if type(res) is int:
-        raise not_finite("q", qc, res)
-    J = res[1][:, 9:].reshape(*qc.shape[:-1], 6, dof)
-    return J.astype(np.float32) if qc.dtype == np.float32 else J
 
 
 # ---------------------------------------------------------------------- chain factoring

@@ -128,42 +128,64 @@ class _Pose(torch.autograd.Function):
 class _PoseOne(torch.autograd.Function):
     """`_Pose` for FK of a few configurations (the latency case): one pass of the compiled
     ``fkgrad`` gives the poses and a private record (R and the world-aligned Jacobian of each
-    configuration) that the backward, ``fkgrad_vjp``, contracts: two kernel calls in all, on
-    the tensors' memory (``data_ptr``; `forward` gets q contiguous, float64/float32, CPU)."""
+    configuration, with q's shape and dtype) that the backward, ``fkgrad_vjp``, contracts: two
+    kernel calls in all, on the tensors' memory (``data_ptr``; `forward` gets q contiguous,
+    float64/float32, CPU, and ``a = (chain capsule, frame, q.shape, q is float32)``)."""
+
+    # torch looks these up on the class at every call (by a fresh name string, which misses
+    # the type cache): found here, not four classes up the MRO. Their documented defaults.
+    setup_context = torch.autograd.function._SingleLevelFunction.__dict__["setup_context"]
+    clear_saved_tensors_on_access = False
+    boxed_grads_call = False
 
     @staticmethod
-    def forward(ctx: Any, q: torch.Tensor, cap: Any, j: int) -> torch.Tensor:
-        res = _ck.fkgrad(cap, j, q.data_ptr(), q.shape, q.dtype is _F32)
+    def forward(ctx: Any, q: torch.Tensor, a: tuple[Any, int, Any, bool]) -> torch.Tensor:
+        cap, j, shape, f32 = a
+        res = _ck.fkgrad(cap, j, q.data_ptr(), shape, f32)
         if type(res) is int:
             raise not_finite("q", q.detach().numpy(), res)
-        ctx.S, ctx.dtype, ctx.shape = res[1], q.dtype, q.shape
+        ctx.rec = res[1]  # (S, f32, shape): all that the backward needs
         return torch.from_numpy(res[0])
 
     @staticmethod
     def backward(ctx: Any, G: torch.Tensor) -> tuple[Any, ...]:
-        _first_order()
-        if not (G.dtype is ctx.dtype and G.is_contiguous() and G.is_cpu and G.layout is _STRIDED
-                and not G.is_neg()):
-            G = G.detach().resolve_neg().to(device="cpu", dtype=ctx.dtype)
+        if _grad_enabled():
+            _first_order()
+        if not (G.is_contiguous() and G.layout is _STRIDED and not G.is_neg() and G.is_cpu
+                and G.dtype is (_F32 if ctx.rec[1] else _F64)):
+            G = G.detach().resolve_neg().to(device="cpu", dtype=_F32 if ctx.rec[1] else _F64)
             G = G.to_dense().contiguous() if G.layout is not _STRIDED else G.contiguous()
-        out = _ck.fkgrad_vjp(ctx.S, G.data_ptr(), ctx.dtype is _F32, ctx.shape)  # G alive across the call
-        return torch.from_numpy(out), None, None
+        return torch.from_numpy(_ck.fkgrad_vjp(ctx.rec, G.data_ptr())), None  # G alive across the call
 
+
+def _direct_backward(cls: Any) -> None:
+    """Let the engine call ``cls.backward`` itself: `BackwardCFunction.apply`, which it calls
+    otherwise, only looks the method up again (two class look-ups, a ``getattr``, a frame:
+    ~1 µs a call). Left alone where torch's internals differ from those assumed here."""
+    bw = getattr(cls, "_backward_cls", None)
+    base = getattr(torch.autograd.function, "BackwardCFunction", None)
+    if bw is not None and base is not None and "apply" not in bw.__dict__ and bw.apply is base.apply:
+        bw.apply = cls.backward  # a plain function: bound to the ctx, called (ctx, *grads)
+
+
+_direct_backward(_PoseOne)
 
 # the C-level apply: `Function.apply` adds only what `call` has already settled here (no
 # torch.func transform active, no setup_context); a wrapper left by a finished transform
 # goes the public way, which unwraps it
 _apply_one = torch._C._FunctionBase.__dict__["apply"].__get__(None, _PoseOne)
 _is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda t: False)
+_grad_enabled = torch.is_grad_enabled
 _STRIDED = torch.strided
 _F64, _F32 = torch.float64, torch.float32
 
 
 def _setup(chain: Chain) -> tuple[Any, int, int]:
     """(kernels, dof, a bound on the elements of q that `_PoseOne` takes: q.numel() < it) of
-    `chain`, cached on it; (None, 0, 0) for a chain without joints (the array-API path)."""
-    kern = _fast.kernels(chain)
-    if kern.dof == 0:
+    `chain`, cached on it; (None, 0, 0) for a chain without joints (the array-API path) or
+    without the compiled kernels."""
+    kern = _fast.kernels(chain) if _ck is not None else None
+    if kern is None or kern.dof == 0:
         info: tuple[Any, int, int] = (None, 0, 0)
     else:
         one = _ONE_ROWS * kern.dof + 1 if kern.n <= 64 and kern.dof <= 64 else 0
@@ -178,6 +200,17 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
     strided CPU tensor, `backend` 'numpy', the kernels not built or disabled, or not eager
     mode (traced by `torch.compile`, a `torch.func` transform active). The latency of one
     configuration (FK + backward ~ torch's own cost of the loss) is the point of its shape."""
+    # the latency case first, in as few steps as its checks allow: FK with a gradient of a
+    # few configurations of a contiguous float CPU tensor, default backend, eager mode
+    if op == "fk" and backend is None and q.requires_grad and _grad_enabled() and _fast.ENABLED:
+        dt = q.dtype
+        if ((dt is _F64 or dt is _F32) and q.is_cpu and q.layout is _STRIDED and q.is_contiguous()
+                and not q.is_neg() and not _compiling() and not _transforms_active()):
+            kern, dof, one = chain._cache.get("torch") or _setup(chain)
+            shape = q.shape
+            if q.numel() < one and shape and shape[-1] == dof:
+                a = (kern.cap, j, shape, dt is _F32)
+                return _PoseOne.apply(q, a) if _is_wrapped(q) else _apply_one(q, a)
     dt = q.dtype
     if (dt is not _F64 and dt is not _F32) or not q.is_cpu or q.layout is not _STRIDED:
         return None
@@ -197,7 +230,8 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
         if op == "fk" and q.numel() < one:
             if not q.is_contiguous():
                 q = q.contiguous()
-            return _PoseOne.apply(q, kern.cap, j) if _is_wrapped(q) else _apply_one(q, kern.cap, j)
+            a = (kern.cap, j, q.shape, dt is _F32)
+            return _PoseOne.apply(q, a) if _is_wrapped(q) else _apply_one(q, a)
         if op == "jacobian":
             return _Jac.apply(q, chain, j, kind)
         return _Pose.apply(q, chain, _fast.MODE_FK if op == "fk" else _fast.MODE_ALL, j)

@@ -63,12 +63,22 @@ __all__ = [
 _FOREIGN = ("torch", "jax", "jaxlib")
 
 
+_LIBRARY: dict[type, str] = {}  # type -> its library ("torch", "jax", "jaxlib") or "", by first use
+
+
+def _library(t: type) -> str:
+    lib = _LIBRARY.get(t)
+    if lib is None:
+        lib = t.__module__.split(".", 1)[0]
+        lib = _LIBRARY[t] = lib if lib in _FOREIGN else ""
+    return lib
+
+
 def is_tensor(*xs: Any) -> bool:
     """True when any argument is a torch tensor or a JAX array (or tracer): the arrays served
-    here. Cheap (a look at the type's module; nothing is imported)."""
+    here. Cheap (the type's module, looked at once per type; nothing is imported)."""
     for x in xs:
-        mod = type(x).__module__
-        if mod.startswith(_FOREIGN) and mod.split(".", 1)[0] in _FOREIGN:
+        if _LIBRARY.get(type(x)) or _library(type(x)):
             return True
     return False
 
@@ -606,7 +616,7 @@ def chain_call(chain: Chain, op: str, q: Any, j: int, kind: str, backend: str | 
     else through the array-API code above."""
     if backend is not None:
         _fast.check_backend(backend)
-    if type(q).__module__.startswith("torch"):
+    if (_LIBRARY.get(type(q)) or _library(type(q))) == "torch":
         _torch: Any = _NS.get("_torch")
         if _torch is None:
             from kinchain.kinematics import _torch as _torch_module

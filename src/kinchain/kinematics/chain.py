@@ -452,8 +452,8 @@ class Chain:
 
     def _jacobian_np(self, q: Any, j: int, kind: str, backend: str | None) -> FloatArray:
         """`jacobian` of frame index j on numpy-like q (the numpy and compiled paths)."""
-        if kind == "world":
-            J = _fast.world_jacobian(self, backend, j, q)
+        if kind == "world":  # any frame, in one kernel pass (the coupling included)
+            J = _fast.compiled(self, backend, _fast.MODE_JW, j, q)
             if J is not None:
                 return J
         if j == len(self.frame_names) - 1 and kind != "world":
