@@ -13,17 +13,26 @@ shifted to the origin ``v_s = ṗ + p × ω``), and FK + backward of a loss on t
 - and beside them kinchain on JAX arrays under ``jax.jit`` (single-call latency of the
   compiled function, the array-API path; the gradient by ``jax.grad``).
 
+Robots: built-in names (their kinematics written out as a URDF for pytorch_kinematics), and
+``kinova`` (default third robot): the Kinova Jaco 2 arm (j2s6s200, 6 DOF) of the
+``example-robot-data`` package, a URDF arm that is not a built-in, read by kinchain's URDF
+reader and by pytorch_kinematics' ``build_serial_chain_from_urdf`` from the same file, base
+to ``j2s6s200_end_effector`` (a stand-in for an arbitrary user URDF).
+
 Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
 (kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
 between the ``bench_autodiff`` markers (replacing an earlier run's section).
 
-    python bench/bench_autodiff.py [--robots ur5 panda] [--device cpu] [--write]
+    python bench/bench_autodiff.py [--robots ur5 panda kinova] [--device cpu] [--write]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import importlib.metadata
+import io
 import os
 import sys
 import time
@@ -39,6 +48,24 @@ import kinchain
 
 BATCHES = (1, 1000, 100_000)
 BUDGET_S = 0.4  # per measurement
+#: URDF arms of the example-robot-data package: name -> (file under its robots/ folder, tip link)
+URDF_ARMS = {"kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector")}
+
+
+def robot(name: str) -> tuple[kinchain.Chain, bytes, str]:
+    """(kinchain's chain, the URDF text for pytorch_kinematics, its tip link) of `name`."""
+    if name not in URDF_ARMS:
+        chain = kinchain.load(name)
+        return chain, urdf_text(chain).encode(), "tool"
+    rel, tip = URDF_ARMS[name]
+    dist = importlib.metadata.distribution("example-robot-data")
+    path = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))) / rel
+    return kinchain.load(path, tip=tip), path.read_bytes(), tip
+
+
+def pk_chain(pk, text: bytes, tip: str, dtype, device):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return pk.build_serial_chain_from_urdf(text, tip).to(dtype=dtype, device=device)  # it prints unknown tags
 
 
 def best_time(f, sync) -> float:
@@ -58,18 +85,17 @@ def best_time(f, sync) -> float:
     return best * 1e6
 
 
-def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
+def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> tuple[list[str], list[tuple]]:
     import pytorch_kinematics as pk
 
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     rows = []
     for name in robots:
-        chain = kinchain.load(name)
-        text = urdf_text(chain).encode()
+        chain, text, tip = robot(name)
         for dtype in (torch.float32, torch.float64):
-            pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            pkc = pk_chain(pk, text, tip, dtype, device)
             rng = np.random.default_rng(0)
-            for B in BATCHES:
+            for B in batches:
                 q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (B, chain.dof)), dtype=dtype, device=device)
                 W = torch.as_tensor(rng.normal(size=(B, 4, 4)), dtype=dtype, device=device)
                 # the same poses, or the comparison means nothing
@@ -164,7 +190,7 @@ def jax_calls(chain, q: np.ndarray, W: np.ndarray) -> dict:
     return out
 
 
-def derivative_rows(robots: list[str]) -> list[tuple]:
+def derivative_rows(robots: list[str], batches: tuple[int, ...] = BATCHES) -> list[tuple]:
     """Hessian and J̇ of the tip (numpy on the compiled space Jacobian) against a pinocchio
     loop (computeJointKinematicHessians / computeJointJacobiansTimeVariation per configuration),
     float64; pinocchio's time is per configuration times the batch."""
@@ -172,13 +198,13 @@ def derivative_rows(robots: list[str]) -> list[tuple]:
 
     out = []
     for name in robots:
-        chain = kinchain.load(name)
-        model = pin.buildModelFromXML(urdf_text(chain))
+        chain = robot(name)[0]
+        model = pin.buildModelFromXML(urdf_text(chain))  # the same kinematics, tip frame "tool"
         data = model.createData()
         fid = model.getFrameId("tool")
         jid = model.frames[fid].parentJoint
         rng = np.random.default_rng(1)
-        for B in BATCHES:
+        for B in batches:
             Q = rng.uniform(-np.pi, np.pi, (B, chain.dof))
             Qd = rng.normal(size=(B, chain.dof))
             sub = min(B, 200)
@@ -238,9 +264,10 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    ap.add_argument("--robots", nargs="+", default=["ur5", "panda", "kinova"])
     ap.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     ap.add_argument("--write", action="store_true", help="append the tables to bench/RESULTS.md")
+    ap.add_argument("--batches", nargs="+", type=int, default=list(BATCHES), help="batch sizes (default 1 1000 100000)")
     ap.add_argument("--threads", type=int, default=1,
                     help="threads for torch's intra-op pool and for kinchain's kernels alike (default 1: "
                          "on a shared 2-core machine torch's pool spins against other work, 5x slower)")
@@ -251,9 +278,9 @@ def main() -> None:
         raise SystemExit("bench_autodiff: --device cuda, but torch sees no CUDA device")
     l0 = os.getloadavg()[0]
     t0 = time.time()
-    info, rows = run(args.robots, args.device)
+    info, rows = run(args.robots, args.device, tuple(args.batches))
     info.append(f"threads: torch.set_num_threads({args.threads}), KINCHAIN_NUM_THREADS={args.threads}")
-    drows = derivative_rows(args.robots) if args.device == "cpu" else None
+    drows = derivative_rows(args.robots, tuple(args.batches)) if args.device == "cpu" else None
     text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
     print(text)
     if args.write:
