@@ -75,7 +75,8 @@ def best_time(f, sync) -> float:
     f()
     sync()
     first = time.perf_counter() - t0
-    reps = int(max(3, min(300, BUDGET_S / max(first, 1e-7))))
+    # many tries of the fast calls: the stalls of a shared machine drop out of the best
+    reps = int(max(3, min(2000, BUDGET_S / max(first, 1e-7))))
     best = first
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -229,12 +230,29 @@ def derivative_rows(robots: list[str], batches: tuple[int, ...] = BATCHES) -> li
     return out
 
 
+ROBOTS_LINE = ("Robots: the built-ins written out as a URDF of the same kinematics for pytorch_kinematics, "
+               "and *kinova*, the Kinova Jaco 2 URDF (j2s6s200) of example-robot-data, not a built-in, read by "
+               "kinchain's URDF reader and by pytorch_kinematics' `build_serial_chain_from_urdf` from the same file.")
+NOTES = (
+    "*FK+backward at batch 1* is bounded by torch, not by the kernels. Counted with callgrind "
+    "(instructions per call, UR5, float64, 2026-12-20): torch's loss and backward on a fixed pose (the "
+    "column beside) 180k; the same with one `torch.autograd.Function` node that does nothing 237k; "
+    "a single native op instead (`torch.mm` of q with a constant) 229k; kinchain 262k (was 275k); "
+    "pytorch_kinematics 2,610k. Any custom autograd node therefore stays below ~11x here, and "
+    "kinchain reaches ~10x; its own share (two kernel calls, two tensor wrappers, the checks) is "
+    "~25k. The world-aligned Jacobian of a tensor is one pass of the vectorised kernel at every "
+    "batch size (the space columns moved to the frame's origin in the kernel); before, up to 4,096 "
+    "rows took a scalar one-thread pass and more the space Jacobian shifted in numpy."
+)
+
+
 def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple,
              drows: list[tuple] | None = None) -> str:
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     out = ["<!-- bench_autodiff:start -->", "", "## kinchain on torch tensors vs pytorch_kinematics "
            "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
     out += [f"- {x}" for x in info]
+    out += ["", f"Command: `python bench/bench_autodiff.py {' '.join(sys.argv[1:])}`. {ROBOTS_LINE}"]
     out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
             "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
             "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain. *JAX jit*: kinchain "
@@ -249,6 +267,7 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
         out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x "
                    f"| {fl} | {jl} |")
     ratios = [r[6] / r[4] for r in rows]
+    out += ["", NOTES]
     if drows:
         out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; the compiled space Jacobian "
                 "and FK, then the compiled `jderiv` loop, from Python) against a pinocchio loop "

@@ -13,8 +13,12 @@ Two routes for the FK of one frame with a gradient:
   ``_ckernels.fkgrad`` gives the poses and a private record (R and the world-aligned Jacobian
   ``[ω_i; ∂p/∂q_i]`` of each configuration, for which ``Ṙ = [ω_i] R``); the backward,
   ``fkgrad_vjp``, contracts it. Two kernel calls in all, reading the tensors through
-  ``data_ptr``: at batch 1 the whole cost is then torch's own (the loss, the engine, the
-  `autograd.Function` dispatch) plus ~5 µs;
+  ``data_ptr``. At batch 1 the cost is then mostly torch's (callgrind, UR5, one FK + backward
+  of ``(T * W).sum()``: 262k instructions, of which the loss and its backward on a fixed pose
+  take 180k and one `autograd.Function` node that does nothing 57k), so that path is kept
+  short: the checks of `call` in one run, the record carrying q's shape and dtype, the
+  attributes that torch looks up on the class at every call defined on it, and the engine
+  calling `backward` directly (`_direct_backward`);
 - more (`_Pose`): the vectorised, threaded FK and space-Jacobian kernels, and
   ``_ckernels.posevjp`` in the backward.
 
