@@ -391,6 +391,25 @@ def test_compiled_routes_take_any_memory_layout(rows):
     np.testing.assert_allclose(g.numpy(), ref, atol=1e-12, rtol=0)
 
 
+@pytest.mark.parametrize("rows", [2, 300])  # the one-pass and the vectorised route
+def test_compiled_routes_take_expanded_inputs_and_gradients(rows):
+    """A q broadcast along the batch (stride 0) and an expanded incoming gradient (the
+    backward of ``T.sum()``): the gradient of the broadcast row is the sum over the rows."""
+    chain = CHAINS["mimic"]
+    q0 = _q(chain, (), seed=27)
+    base = torch.tensor(q0, requires_grad=True)
+    q = base.expand(rows, chain.dof)
+    assert q.stride(0) == 0
+    T = chain.fk(q)
+    np.testing.assert_allclose(T.detach().numpy(), np.broadcast_to(chain.fk(q0), (rows, 4, 4)), atol=1e-13)
+    (g,) = torch.autograd.grad(T.sum(), base)  # the incoming gradient: ones, expanded
+    ref = rows * _dT_from_jacobian(chain, q0).sum(axis=(-2, -1))
+    np.testing.assert_allclose(g.numpy(), ref, atol=1e-11, rtol=0)
+    (g32,) = torch.autograd.grad(chain.fk(base.float().expand(rows, chain.dof)).sum(), base)
+    assert g32.dtype == torch.float64  # through the differentiable cast
+    np.testing.assert_allclose(g32.numpy(), ref, atol=2e-3 * rows, rtol=0)
+
+
 @pytest.mark.parametrize("rows", [2, 300])
 def test_changing_the_pose_in_place_does_not_corrupt_the_gradient(rows):
     """The backward needs the poses: the one-pass route keeps a private copy (the gradient
