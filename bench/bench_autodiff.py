@@ -19,9 +19,11 @@ Robots: built-in names (their kinematics written out as a URDF for pytorch_kinem
 reader and by pytorch_kinematics' ``build_serial_chain_from_urdf`` from the same file, base
 to ``j2s6s200_end_effector`` (a stand-in for an arbitrary user URDF).
 
-Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
-(kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
-between the ``bench_autodiff`` markers (replacing an earlier run's section).
+Times are the best of several repeats (µs per call), kinchain's, pytorch_kinematics', torch's
+own loss + backward and JAX's taken in interleaved rounds (the same machine state for all).
+``--device cuda`` runs the same on a GPU (kinchain then takes its array-API path). ``--write``
+appends the tables to bench/RESULTS.md between the ``bench_autodiff`` markers (replacing an
+earlier run's section).
 
     python bench/bench_autodiff.py [--robots ur5 panda kinova] [--device cpu] [--write]
 """
@@ -68,15 +70,16 @@ def pk_chain(pk, text: bytes, tip: str, dtype, device):
         return pk.build_serial_chain_from_urdf(text, tip).to(dtype=dtype, device=device)  # it prints unknown tags
 
 
-def best_time(f, sync) -> float:
-    f()
-    sync()
+def best_time(f, sync, budget: float = BUDGET_S, min_reps: int = 3, warm: bool = True) -> float:
+    if warm:
+        f()
+        sync()
     t0 = time.perf_counter()
     f()
     sync()
     first = time.perf_counter() - t0
     # many tries of the fast calls: the stalls of a shared machine drop out of the best
-    reps = int(max(3, min(2000, BUDGET_S / max(first, 1e-7))))
+    reps = int(max(min_reps, min(2000, budget / max(first, 1e-7))))
     best = first
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -84,6 +87,21 @@ def best_time(f, sync) -> float:
         sync()
         best = min(best, time.perf_counter() - t0)
     return best * 1e6
+
+
+ROUNDS = 4
+
+
+def best_times(fs: list, syncs: list) -> list[float]:
+    """`best_time` of each function, their repeats taken in `ROUNDS` interleaved rounds
+    (A B C A B C ...), so that the load of a shared machine falls on all of them alike and
+    the ratios compare like with like; None entries give NaN."""
+    best = [float("inf") if f is not None else float("nan") for f in fs]
+    for r in range(ROUNDS):
+        for i, (f, sync) in enumerate(zip(fs, syncs, strict=True)):
+            if f is not None:  # the slow calls (1e5 rows) once a round: as many as before in all
+                best[i] = min(best[i], best_time(f, sync, BUDGET_S / ROUNDS, 0, warm=r == 0))
+    return best
 
 
 def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> tuple[list[str], list[tuple]]:
@@ -156,11 +174,10 @@ def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> t
                 jx = jax_calls(chain, q.cpu().numpy(), W.cpu().numpy()) if device == "cpu" else {}
                 for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian (world-aligned)", k_jac, p_jac),
                                    ("Jacobian (space)", k_jac_s, p_jac_s), ("FK+backward", k_bwd, p_bwd)):
-                    tk = best_time(kf, sync)
-                    tx = best_time(lambda kf=kf: kf("numpy"), sync)
-                    tp = best_time(pf, sync)
-                    tf = best_time(floor, sync) if op == "FK+backward" else float("nan")
-                    tj = best_time(jx[op], lambda: None) if op in jx else float("nan")
+                    tk, tp, tf, tj = best_times(
+                        [kf, pf, floor if op == "FK+backward" else None, jx.get(op)],
+                        [sync, sync, sync, lambda: None])
+                    tx = best_time(lambda kf=kf: kf("numpy"), sync)  # far slower: apart, once
                     rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj))
                     print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
                           f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
@@ -253,7 +270,8 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
            "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
     out += [f"- {x}" for x in info]
     out += ["", f"Command: `python bench/bench_autodiff.py {' '.join(sys.argv[1:])}`. {ROBOTS_LINE}"]
-    out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
+    out += ["", "µs per call, best of several repeats (kinchain, pytorch_kinematics, torch's loss + backward and "
+            "JAX in interleaved rounds). *kinchain*: the default path (compiled kernels on "
             "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
             "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain. *JAX jit*: kinchain "
             "on JAX arrays, one call of the `jax.jit`-compiled function (compiled beforehand; FK+backward is "
