@@ -13,17 +13,28 @@ shifted to the origin ``v_s = ṗ + p × ω``), and FK + backward of a loss on t
 - and beside them kinchain on JAX arrays under ``jax.jit`` (single-call latency of the
   compiled function, the array-API path; the gradient by ``jax.grad``).
 
-Times are the best of several repeats (µs per call). ``--device cuda`` runs the same on a GPU
-(kinchain then takes its array-API path). ``--write`` appends the tables to bench/RESULTS.md
-between the ``bench_autodiff`` markers (replacing an earlier run's section).
+Robots: built-in names (their kinematics written out as a URDF for pytorch_kinematics), and
+``kinova`` (default third robot): the Kinova Jaco 2 arm (j2s6s200, 6 DOF) of the
+``example-robot-data`` package, a URDF arm that is not a built-in, read by kinchain's URDF
+reader and by pytorch_kinematics' ``build_serial_chain_from_urdf`` from the same file, base
+to ``j2s6s200_end_effector`` (a stand-in for an arbitrary user URDF).
 
-    python bench/bench_autodiff.py [--robots ur5 panda] [--device cpu] [--write]
+Times are the best of several repeats (µs per call), kinchain's, pytorch_kinematics', torch's
+own loss + backward and JAX's taken in interleaved rounds (the same machine state for all).
+``--device cuda`` runs the same on a GPU (kinchain then takes its array-API path). ``--write``
+appends the tables to bench/RESULTS.md between the ``bench_autodiff`` markers (replacing an
+earlier run's section).
+
+    python bench/bench_autodiff.py [--robots ur5 panda kinova] [--device cpu] [--write]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import importlib.metadata
+import io
 import os
 import sys
 import time
@@ -39,16 +50,36 @@ import kinchain
 
 BATCHES = (1, 1000, 100_000)
 BUDGET_S = 0.4  # per measurement
+#: URDF arms of the example-robot-data package: name -> (file under its robots/ folder, tip link)
+URDF_ARMS = {"kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector")}
 
 
-def best_time(f, sync) -> float:
-    f()
-    sync()
+def robot(name: str) -> tuple[kinchain.Chain, bytes, str]:
+    """(kinchain's chain, the URDF text for pytorch_kinematics, its tip link) of `name`."""
+    if name not in URDF_ARMS:
+        chain = kinchain.load(name)
+        return chain, urdf_text(chain).encode(), "tool"
+    rel, tip = URDF_ARMS[name]
+    dist = importlib.metadata.distribution("example-robot-data")
+    path = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))) / rel
+    return kinchain.load(path, tip=tip), path.read_bytes(), tip
+
+
+def pk_chain(pk, text: bytes, tip: str, dtype, device):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return pk.build_serial_chain_from_urdf(text, tip).to(dtype=dtype, device=device)  # it prints unknown tags
+
+
+def best_time(f, sync, budget: float = BUDGET_S, min_reps: int = 3, warm: bool = True) -> float:
+    if warm:
+        f()
+        sync()
     t0 = time.perf_counter()
     f()
     sync()
     first = time.perf_counter() - t0
-    reps = int(max(3, min(300, BUDGET_S / max(first, 1e-7))))
+    # many tries of the fast calls: the stalls of a shared machine drop out of the best
+    reps = int(max(min_reps, min(2000, budget / max(first, 1e-7))))
     best = first
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -58,18 +89,32 @@ def best_time(f, sync) -> float:
     return best * 1e6
 
 
-def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
+ROUNDS = 4
+
+
+def best_times(fs: list, syncs: list) -> list[float]:
+    """`best_time` of each function, their repeats taken in `ROUNDS` interleaved rounds
+    (A B C A B C ...), so that the load of a shared machine falls on all of them alike and
+    the ratios compare like with like; None entries give NaN."""
+    best = [float("inf") if f is not None else float("nan") for f in fs]
+    for r in range(ROUNDS):
+        for i, (f, sync) in enumerate(zip(fs, syncs, strict=True)):
+            if f is not None:  # the slow calls (1e5 rows) once a round: as many as before in all
+                best[i] = min(best[i], best_time(f, sync, BUDGET_S / ROUNDS, 0, warm=r == 0))
+    return best
+
+
+def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> tuple[list[str], list[tuple]]:
     import pytorch_kinematics as pk
 
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     rows = []
     for name in robots:
-        chain = kinchain.load(name)
-        text = urdf_text(chain).encode()
+        chain, text, tip = robot(name)
         for dtype in (torch.float32, torch.float64):
-            pkc = pk.build_serial_chain_from_urdf(text, "tool").to(dtype=dtype, device=device)
+            pkc = pk_chain(pk, text, tip, dtype, device)
             rng = np.random.default_rng(0)
-            for B in BATCHES:
+            for B in batches:
                 q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (B, chain.dof)), dtype=dtype, device=device)
                 W = torch.as_tensor(rng.normal(size=(B, 4, 4)), dtype=dtype, device=device)
                 # the same poses, or the comparison means nothing
@@ -129,11 +174,10 @@ def run(robots: list[str], device: str) -> tuple[list[str], list[tuple]]:
                 jx = jax_calls(chain, q.cpu().numpy(), W.cpu().numpy()) if device == "cpu" else {}
                 for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian (world-aligned)", k_jac, p_jac),
                                    ("Jacobian (space)", k_jac_s, p_jac_s), ("FK+backward", k_bwd, p_bwd)):
-                    tk = best_time(kf, sync)
-                    tx = best_time(lambda kf=kf: kf("numpy"), sync)
-                    tp = best_time(pf, sync)
-                    tf = best_time(floor, sync) if op == "FK+backward" else float("nan")
-                    tj = best_time(jx[op], lambda: None) if op in jx else float("nan")
+                    tk, tp, tf, tj = best_times(
+                        [kf, pf, floor if op == "FK+backward" else None, jx.get(op)],
+                        [sync, sync, sync, lambda: None])
+                    tx = best_time(lambda kf=kf: kf("numpy"), sync)  # far slower: apart, once
                     rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj))
                     print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
                           f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
@@ -164,7 +208,7 @@ def jax_calls(chain, q: np.ndarray, W: np.ndarray) -> dict:
     return out
 
 
-def derivative_rows(robots: list[str]) -> list[tuple]:
+def derivative_rows(robots: list[str], batches: tuple[int, ...] = BATCHES) -> list[tuple]:
     """Hessian and J̇ of the tip (numpy on the compiled space Jacobian) against a pinocchio
     loop (computeJointKinematicHessians / computeJointJacobiansTimeVariation per configuration),
     float64; pinocchio's time is per configuration times the batch."""
@@ -172,13 +216,13 @@ def derivative_rows(robots: list[str]) -> list[tuple]:
 
     out = []
     for name in robots:
-        chain = kinchain.load(name)
-        model = pin.buildModelFromXML(urdf_text(chain))
+        chain = robot(name)[0]
+        model = pin.buildModelFromXML(urdf_text(chain))  # the same kinematics, tip frame "tool"
         data = model.createData()
         fid = model.getFrameId("tool")
         jid = model.frames[fid].parentJoint
         rng = np.random.default_rng(1)
-        for B in BATCHES:
+        for B in batches:
             Q = rng.uniform(-np.pi, np.pi, (B, chain.dof))
             Qd = rng.normal(size=(B, chain.dof))
             sub = min(B, 200)
@@ -203,13 +247,33 @@ def derivative_rows(robots: list[str]) -> list[tuple]:
     return out
 
 
+ROBOTS_LINE = ("Robots: the built-ins written out as a URDF of the same kinematics for pytorch_kinematics, "
+               "and *kinova*, the Kinova Jaco 2 URDF (j2s6s200) of example-robot-data, not a built-in, read by "
+               "kinchain's URDF reader and by pytorch_kinematics' `build_serial_chain_from_urdf` from the same file.")
+NOTES = (
+    "*FK+backward at batch 1* is bounded by torch, not by the kernels. Counted with callgrind "
+    "(instructions per call, UR5, float64, 2026-12-20): torch's loss and backward on a fixed pose (the "
+    "column beside) 180k; the same with one `torch.autograd.Function` node that does nothing 237k; "
+    "a single native op instead (`torch.mm` of q with a constant) 229k; kinchain 262k (was 275k); "
+    "pytorch_kinematics 2,610k. A Python-defined autograd node therefore stays below ~11x here "
+    "(by instructions; the times give a little more), and kinchain reaches ~10x; its own share (two "
+    "kernel calls, two tensor wrappers, the checks) is ~25k. A C++ custom autograd node (a prototype, "
+    "not shipped: torch's headers and a compiler on the user's machine) costs 222k before any "
+    "kinematics, ~11.8x at best. The world-aligned Jacobian of a tensor is one pass of the vectorised kernel at every "
+    "batch size (the space columns moved to the frame's origin in the kernel); before, up to 4,096 "
+    "rows took a scalar one-thread pass and more the space Jacobian shifted in numpy."
+)
+
+
 def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load: tuple,
              drows: list[tuple] | None = None) -> str:
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     out = ["<!-- bench_autodiff:start -->", "", "## kinchain on torch tensors vs pytorch_kinematics "
            "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
     out += [f"- {x}" for x in info]
-    out += ["", "µs per call, best of several repeats. *kinchain*: the default path (compiled kernels on "
+    out += ["", f"Command: `python bench/bench_autodiff.py {' '.join(sys.argv[1:])}`. {ROBOTS_LINE}"]
+    out += ["", "µs per call, best of several repeats (kinchain, pytorch_kinematics, torch's loss + backward and "
+            "JAX in interleaved rounds). *kinchain*: the default path (compiled kernels on "
             "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
             "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain. *JAX jit*: kinchain "
             "on JAX arrays, one call of the `jax.jit`-compiled function (compiled beforehand; FK+backward is "
@@ -223,6 +287,7 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
         out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x "
                    f"| {fl} | {jl} |")
     ratios = [r[6] / r[4] for r in rows]
+    out += ["", NOTES]
     if drows:
         out += ["", "Kinematic Hessian and J̇ of the tip (space form, float64; the compiled space Jacobian "
                 "and FK, then the compiled `jderiv` loop, from Python) against a pinocchio loop "
@@ -238,9 +303,10 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    ap.add_argument("--robots", nargs="+", default=["ur5", "panda", "kinova"])
     ap.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     ap.add_argument("--write", action="store_true", help="append the tables to bench/RESULTS.md")
+    ap.add_argument("--batches", nargs="+", type=int, default=list(BATCHES), help="batch sizes (default 1 1000 100000)")
     ap.add_argument("--threads", type=int, default=1,
                     help="threads for torch's intra-op pool and for kinchain's kernels alike (default 1: "
                          "on a shared 2-core machine torch's pool spins against other work, 5x slower)")
@@ -251,9 +317,9 @@ def main() -> None:
         raise SystemExit("bench_autodiff: --device cuda, but torch sees no CUDA device")
     l0 = os.getloadavg()[0]
     t0 = time.time()
-    info, rows = run(args.robots, args.device)
+    info, rows = run(args.robots, args.device, tuple(args.batches))
     info.append(f"threads: torch.set_num_threads({args.threads}), KINCHAIN_NUM_THREADS={args.threads}")
-    drows = derivative_rows(args.robots) if args.device == "cpu" else None
+    drows = derivative_rows(args.robots, tuple(args.batches)) if args.device == "cpu" else None
     text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
     print(text)
     if args.write:
