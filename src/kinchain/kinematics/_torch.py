@@ -177,7 +177,9 @@ _direct_backward(_PoseOne)
 # the C-level apply: `Function.apply` adds only what `call` has already settled here (no
 # torch.func transform active, no setup_context); a wrapper left by a finished transform
 # goes the public way, which unwraps it
-_apply_one = torch._C._FunctionBase.__dict__["apply"].__get__(None, _PoseOne)
+_c_apply = getattr(getattr(torch._C, "_FunctionBase", None), "__dict__", {}).get("apply")
+# (the public `_PoseOne.apply` where a torch release has no such C-level method)
+_apply_one = _PoseOne.apply if _c_apply is None else _c_apply.__get__(None, _PoseOne)
 _is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda t: False)
 _grad_enabled = torch.is_grad_enabled
 _STRIDED = torch.strided
