@@ -207,3 +207,29 @@ def run_cli(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err
+
+
+# ------------------------------------------------------------------------------ IK test chains
+def tilted(chain):
+    """`chain` on a base turned 0.4 rad about x and moved to (0.1, 0.2, 0.3) m."""
+    c, s = np.cos(0.4), np.sin(0.4)
+    return chain.with_base(np.array([[1, 0, 0, 0.1], [0, c, -s, 0.2], [0, s, c, 0.3], [0, 0, 0, 1.0]]))
+
+
+def perturbed(chain, seed=0, angle=1e-3, offset=1e-3):
+    """A calibrated-like copy: every axis turned by ~angle rad and moved by ~offset m."""
+    from kinchain import Chain
+
+    rng = np.random.default_rng(seed)
+    S = np.array(chain.screws)
+    w, p = S[:, :3], np.cross(S[:, :3], S[:, 3:])
+    w = w + rng.normal(0, angle, w.shape)
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    p = p + rng.normal(0, offset, p.shape)
+    return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), chain.home, limits=chain.limits,
+                          name=chain.name + "-cal")
+
+
+def wrapped(d):
+    """Angle differences wrapped into [-π, π)."""
+    return np.mod(d + np.pi, 2 * np.pi) - np.pi

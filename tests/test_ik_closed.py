@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import kinchain
+from kc_helpers import perturbed, tilted, wrapped
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics import _fast
 from kinchain.kinematics import ik_closed as _ic
@@ -41,32 +42,10 @@ def opw():
                [0.4, 0.03, 0, 0.42, 0, 0.08], "opw", np.tile([-PI, PI], (6, 1)))
 
 
-def tilted(chain):
-    c, s = np.cos(0.4), np.sin(0.4)
-    T = np.array([[1, 0, 0, 0.1], [0, c, -s, 0.2], [0, s, c, 0.3], [0, 0, 0, 1.0]])
-    return chain.with_base(T)
-
-
 def iiwa():
     # KUKA LBR iiwa 14 R820: standard DH with zero link lengths (shoulder, elbow, wrist points)
     return _dh([0] * 7, [-PI / 2, PI / 2, PI / 2, -PI / 2, -PI / 2, PI / 2, 0],
                [0.36, 0, 0.42, 0, 0.4, 0, 0.126], "iiwa")
-
-
-def perturbed(chain, seed=0, angle=1e-3, offset=1e-3):
-    """A calibrated-like copy: every axis turned by ~angle rad and moved by ~offset m."""
-    rng = np.random.default_rng(seed)
-    S = np.array(chain.screws)
-    w, p = S[:, :3], np.cross(S[:, :3], S[:, 3:])
-    w = w + rng.normal(0, angle, w.shape)
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    p = p + rng.normal(0, offset, p.shape)
-    return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), chain.home, limits=chain.limits,
-                          name=chain.name + "-cal")
-
-
-def _wrapped(d):
-    return np.mod(d + PI, 2 * PI) - PI
 
 
 def dense_search(chain, T, seeds=400, seed=0):
@@ -127,7 +106,7 @@ def test_the_source_configuration_is_always_a_solution(q, ur):
     sols = res.solutions()
     np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T, (sols.shape[0], 4, 4)), atol=1e-10)
     if not res.singular[: sols.shape[0]].any():
-        assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
+        assert np.abs(wrapped(sols - q)).max(axis=1).min() < 1e-6
 
 
 def test_classes_from_the_geometry():
@@ -184,8 +163,8 @@ def test_wrist_singularity_is_flagged():
         res = chain.ik_all(chain.fk(q))
         n = int(res.count)
         sols = res.solutions()
-        near = np.argmin(np.abs(_wrapped(sols[:, arm] - q[arm])).max(axis=1))
-        assert np.abs(_wrapped(sols[near, arm] - q[arm])).max() < 1e-9 and res.flags["wrist"][near]
+        near = np.argmin(np.abs(wrapped(sols[:, arm] - q[arm])).max(axis=1))
+        assert np.abs(wrapped(sols[near, arm] - q[arm])).max() < 1e-9 and res.flags["wrist"][near]
         # flagged: exactly the solutions whose q5 is 0 or π (the wrist axes 4 and 6 line up)
         np.testing.assert_array_equal(res.flags["wrist"][:n], np.abs(np.sin(sols[:, 4])) < 1e-6)
         assert not res.flags["shoulder"][near] and not res.flags["elbow"][near]
@@ -199,7 +178,7 @@ def test_two_pi_copies_within_the_limits():
     q = np.array([0.3, -1.2, 1.0, -0.5, 0.8, 0.1])
     res = ur5.ik_all(ur5.fk(q))
     sols = res.solutions()
-    distinct = np.unique(np.round(_wrapped(sols), 7), axis=0)
+    distinct = np.unique(np.round(wrapped(sols), 7), axis=0)
     assert sols.shape[0] == 64 * distinct.shape[0]
     for shift in ([-2 * PI, 0, 0, 0, 0, 0], [0, 2 * PI, 0, 0, 0, -2 * PI]):
         assert np.abs(sols - (q + shift)).max(axis=1).min() < 1e-9
@@ -307,7 +286,7 @@ def test_srs_arm_angle():
     assert res.method == "closed-form S-R-S" and int(res.count) == 8
     sols = res.solutions()
     np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T, (8, 4, 4)), atol=1e-10)
-    np.testing.assert_allclose(_wrapped(arm_angle(chain, sols) - psi), 0, atol=1e-9)
+    np.testing.assert_allclose(wrapped(arm_angle(chain, sols) - psi), 0, atol=1e-9)
     assert np.abs(sols - q).max(axis=1).min() < 1e-9
     sweep = sweep_arm_angle(chain, T, 12)
     assert sweep.q.shape[0] == 12 and np.all(sweep.count > 0)
@@ -330,7 +309,7 @@ def test_calibrated_srs_keeps_the_arm_angle():
     for i in range(4):
         sols = res.solutions((i,))
         np.testing.assert_allclose(cal.fk(sols), np.broadcast_to(T[i], (sols.shape[0], 4, 4)), atol=1e-10)
-        np.testing.assert_allclose(_wrapped(arm_angle(cal, sols) - psi[i]), 0, atol=1e-10)
+        np.testing.assert_allclose(wrapped(arm_angle(cal, sols) - psi[i]), 0, atol=1e-10)
         assert np.abs(sols - q[i]).max(axis=1).min() < 1e-9
     r = cal.ik(T, branch_of=q)
     assert r.success.all() and np.abs(r.q - q).max() < 1e-9
@@ -347,7 +326,7 @@ def test_position_of_a_3r_arm():
     assert sols.shape[0] == 4
     np.testing.assert_allclose(arm.fk(sols)[:, :3, 3], np.broadcast_to(p, (4, 3)), atol=1e-10)
     for qf in dense_search(arm, p):
-        assert np.abs(_wrapped(sols - qf)).max(axis=1).min() < 1e-6
+        assert np.abs(wrapped(sols - qf)).max(axis=1).min() < 1e-6
 
 
 def test_unreachable_and_empty():
@@ -483,7 +462,7 @@ def _assert_same(chain, T, a, b, generic):
         else:
             for x, y, fx in ((sa, sb, a.singular[i, : len(sa)]), (sb, sa, b.singular[i, : len(sb)])):
                 for qq in x[~fx]:  # a singular solution stands for a continuum: its representative is free
-                    assert y.size and np.abs(_wrapped(y - qq)).max(axis=1).min() < 1e-6
+                    assert y.size and np.abs(wrapped(y - qq)).max(axis=1).min() < 1e-6
             assert a.singular[i, : len(sa)].any() == b.singular[i, : len(sb)].any()
 
 
@@ -532,7 +511,7 @@ def test_compiled_candidates_equal_the_numpy_ones(name, monkeypatch):
     np.testing.assert_array_equal(ok, okn & np.all(np.isfinite(qn), axis=-1))
     np.testing.assert_allclose(mk, mn, rtol=0, atol=1e-7)  # sqrt(1 - r²): 1e-14 in r is 1e-7 at r = 1
     regular = ok & (mn.min(axis=-1) > 1e-3)
-    np.testing.assert_allclose(_wrapped(qk - qn)[regular], 0.0, atol=1e-10)
+    np.testing.assert_allclose(wrapped(qk - qn)[regular], 0.0, atol=1e-10)
     assert regular.sum() > 0.5 * ok.sum()
 
 
@@ -625,7 +604,7 @@ def _srs_tol(chain, sols, psi):
     if not sols.size:
         return np.zeros(0)
     h = 1e-6
-    g = np.stack([_wrapped(arm_angle(chain, sols + h * d) - arm_angle(chain, sols - h * d)) / (2 * h)
+    g = np.stack([wrapped(arm_angle(chain, sols + h * d) - arm_angle(chain, sols - h * d)) / (2 * h)
                   for d in np.eye(7)], axis=-1)
     J = np.concatenate([chain.jacobian(sols), g[:, None, :]], axis=1)
     return 1e-10 + 1e-13 / np.maximum(np.linalg.svd(J, compute_uv=False)[:, -1], 1e-300)
@@ -658,7 +637,7 @@ def test_compiled_srs_equals_the_numpy_path(make, monkeypatch):
     for i in range(len(T)):
         sa, sb = fast.solutions((i,)), ref.solutions((i,))
         np.testing.assert_allclose(chain.fk(sa), np.broadcast_to(T[i], (len(sa), 4, 4)), atol=1e-10)
-        np.testing.assert_allclose(_wrapped(arm_angle(chain, sa) - psi[i]), 0, atol=1e-9)
+        np.testing.assert_allclose(wrapped(arm_angle(chain, sa) - psi[i]), 0, atol=1e-9)
         np.testing.assert_array_less(np.abs(sa - sb).max(axis=1), _srs_tol(chain, sa, psi[i]))
         np.testing.assert_array_equal(fast.branch[i, : len(sa)], ref.branch[i, : len(sb)])
         for k in _ic.FLAG_NAMES:
@@ -673,8 +652,8 @@ def _dense_srs(chain, T, psi, seeds=300, seed=0):
     q0 = np.random.default_rng(seed).uniform(-PI, PI, (seeds, 7))
     qr, pe, re = _ic._refine(chain, q0, np.repeat(T[None], seeds, 0), False, iters=80, psi=np.full(seeds, psi))
     out: list[np.ndarray] = []
-    for q in _wrapped(qr[(pe < 1e-10) & (re < 1e-10)]):
-        if not any(np.abs(_wrapped(q - o)).max() < 1e-6 for o in out):
+    for q in wrapped(qr[(pe < 1e-10) & (re < 1e-10)]):
+        if not any(np.abs(wrapped(q - o)).max() < 1e-6 for o in out):
             out.append(q)
     return np.array(out).reshape(-1, 7)
 
@@ -691,9 +670,9 @@ def test_calibrated_srs_finds_every_solution_at_the_arm_angle(seed):
     for i in range(len(q)):
         sols = res.solutions((i,))
         np.testing.assert_allclose(chain.fk(sols), np.broadcast_to(T[i], (len(sols), 4, 4)), atol=1e-10)
-        np.testing.assert_allclose(_wrapped(arm_angle(chain, sols) - psi[i]), 0, atol=1e-9)
+        np.testing.assert_allclose(wrapped(arm_angle(chain, sols) - psi[i]), 0, atol=1e-9)
         found = _dense_srs(chain, T[i], psi[i], seed=i)
         assert found.shape[0] > 0
         for f in found:  # none missing
-            assert np.abs(_wrapped(sols - f)).max(axis=1).min() < 1e-6, (i, f, sols)
-        assert np.abs(_wrapped(sols - q[i])).max(axis=1).min() < 1e-8
+            assert np.abs(wrapped(sols - f)).max(axis=1).min() < 1e-6, (i, f, sols)
+        assert np.abs(wrapped(sols - q[i])).max(axis=1).min() < 1e-8

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import kinchain
-from kc_helpers import example_robots_dir
+from kc_helpers import example_robots_dir, perturbed, tilted, wrapped
 from kinchain import Chain, DHRobot, KinchainError
 from kinchain.kinematics.ik import seed_range
 from kinchain.kinematics.ik_closed import closed_form, sweep_free
@@ -68,27 +68,6 @@ def arm3_wrist2():
     return _dh([0, 0.4, 0, 0, 0], [PI / 2, 0, PI / 2, -PI / 2, 0], [0.3, 0, 0, 0.35, 0], "3r+2")
 
 
-def tilted(chain):
-    c, s = np.cos(0.4), np.sin(0.4)
-    return chain.with_base(np.array([[1, 0, 0, 0.1], [0, c, -s, 0.2], [0, s, c, 0.3], [0, 0, 0, 1.0]]))
-
-
-def perturbed(chain, seed=0, angle=1e-3, offset=1e-3):
-    """A calibrated-like copy: every axis turned by ~angle rad and moved by ~offset m."""
-    rng = np.random.default_rng(seed)
-    S = np.array(chain.screws)
-    w, p = S[:, :3], np.cross(S[:, :3], S[:, 3:])
-    w = w + rng.normal(0, angle, w.shape)
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    p = p + rng.normal(0, offset, p.shape)
-    return Chain.from_poe(np.concatenate([w, -np.cross(w, p)], axis=1), chain.home, limits=chain.limits,
-                          name=chain.name + "-cal")
-
-
-def _wrapped(d):
-    return np.mod(d + PI, 2 * PI) - PI
-
-
 def _point(chain, q):
     return chain.fk(q)[..., :3, 3]
 
@@ -117,8 +96,8 @@ def dense_search(chain, p, C, v, seeds=300, seed=0):
     if lim is not None:  # a 2π copy within the limits (joints of a range under a turn)
         q = lim[:, 0] + np.mod(q - lim[:, 0], 2 * PI)
         q = q[np.all(q <= lim[:, 1], axis=1)]
-    for x in _wrapped(q):
-        if not any(np.abs(_wrapped(x - o)).max() < 1e-6 for o in out):
+    for x in wrapped(q):
+        if not any(np.abs(wrapped(x - o)).max() < 1e-6 for o in out):
             out.append(x)
     return np.array(out).reshape(-1, n)
 
@@ -130,12 +109,12 @@ def _check(chain, p, res, v, index=()):
     sols = res.solutions(index)
     assert sols.shape[0] == int(res.count[index])
     np.testing.assert_allclose(_point(chain, sols), np.broadcast_to(p, (sols.shape[0], 3)), atol=1e-10)
-    np.testing.assert_allclose(_wrapped(sols @ cf.free_rows.T - v), 0, atol=1e-10)
+    np.testing.assert_allclose(wrapped(sols @ cf.free_rows.T - v), 0, atol=1e-10)
     np.testing.assert_allclose(res.free[index], v)
     found = dense_search(chain, p, cf.free_rows, v)
     assert found.shape[0] > 0
     for q in found:
-        assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6, (q, sols)
+        assert np.abs(wrapped(sols - q)).max(axis=1).min() < 1e-6, (q, sols)
     return sols
 
 
@@ -219,12 +198,12 @@ def test_golden_planar_two_link_solutions():
         c3 = (wr**2 + wz**2 - L2**2 - L3**2) / (2 * L2 * L3)
         for q3 in (np.arccos(c3), -np.arccos(c3)):
             q2 = np.arctan2(wz, wr) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3))
-            gold.append(_wrapped(np.array([q1, q2, q3, phi - q2 - q3])))
+            gold.append(wrapped(np.array([q1, q2, q3, phi - q2 - q3])))
     res = arm.ik_all(p, free=phi)
     sols = res.solutions()
     assert res.method == "closed-form 4R position" and sols.shape == (4, 4)
     for g in gold:
-        assert np.abs(_wrapped(sols - g)).max(axis=1).min() < 1e-12
+        assert np.abs(wrapped(sols - g)).max(axis=1).min() < 1e-12
     assert set(res.branch[:4].tolist()) == {0, 1, 2, 3} and not res.singular[:4].any()
 
 
@@ -243,7 +222,7 @@ def test_every_numerical_solution_is_found(make):
     assert res.method == f"closed-form {chain.dof}R position" and res.free.shape == v.shape
     for i in range(3):
         sols = _check(chain, p[i], res, v[i], (i,))
-        assert np.abs(_wrapped(sols - q[i])).max(axis=1).min() < 1e-9  # the source configuration
+        assert np.abs(wrapped(sols - q[i])).max(axis=1).min() < 1e-9  # the source configuration
 
 
 _WX, _SO = widowx(), offset_tool()
@@ -260,9 +239,9 @@ def test_the_source_configuration_is_always_a_solution(q, roll_through):
     res = chain.ik_all(p, free=C @ q)
     sols = res.solutions()
     np.testing.assert_allclose(_point(chain, sols), np.broadcast_to(p, (sols.shape[0], 3)), atol=1e-10)
-    np.testing.assert_allclose(_wrapped(sols @ C.T - C @ q), 0, atol=1e-10)
+    np.testing.assert_allclose(wrapped(sols @ C.T - C @ q), 0, atol=1e-10)
     if not res.singular[: sols.shape[0]].any():
-        assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-6
+        assert np.abs(wrapped(sols - q)).max(axis=1).min() < 1e-6
 
 
 @pytest.mark.parametrize(("robot", "tip", "free"), [("puma560", "frame4", ("q4",)), ("puma560", "frame5", ("q4", "q5")),
@@ -319,7 +298,7 @@ def test_calibrated_like_chains(make):
     assert "idealised" in res.method and 0 < res.deviation <= 0.01
     for i in range(3):
         sols = _check(cal, p[i], res, v[i], (i,))
-        assert np.abs(_wrapped(sols - q[i])).max(axis=1).min() < 1e-9
+        assert np.abs(wrapped(sols - q[i])).max(axis=1).min() < 1e-9
 
 
 def test_default_free_parameters_are_the_references():
@@ -418,7 +397,7 @@ def test_cli_all_and_info(tmp_path, capsys):
     assert out["method"] == "closed-form 5R position" and out["count"] == sols.shape[0] >= 2
     assert out["free"] == dict(zip(["pitch q2+q3+q4", "q5"], free.tolist(), strict=True))
     np.testing.assert_allclose(_point(arm, sols), np.broadcast_to(p, (sols.shape[0], 3)), atol=1e-10)
-    assert np.abs(_wrapped(sols - q)).max(axis=1).min() < 1e-8
+    assert np.abs(wrapped(sols - q)).max(axis=1).min() < 1e-8
     assert main(["ik", str(path), "--pose", *map(repr, p.tolist()), "--all"]) == 0
     text = capsys.readouterr().out
     assert "free parameters [rad]: pitch q2+q3+q4 = 0, q5 = 0" in text
