@@ -43,3 +43,24 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
 def pytest_make_collect_report(collector: pytest.Collector) -> Generator[None, Any, None]:
     outcome = yield
     _fail_skip(outcome.get_result())
+
+
+#: Test files with tests of several seconds each (JAX compiling its ops, a headless browser,
+#: calibrations on the real sessions, the documented commands, the ROS bag of the real session).
+#: They go to the workers first, so that none of them starts when the rest of the suite is done
+#: (longest first: on 2 workers the suite's wall time is then about its sum / 2).
+_LONG_FIRST = (
+    "tests/test_autodiff.py", "tests/test_gravity.py", "tests/test_readme_commands.py", "_browser.py",
+    "tests/calibration/test_real_data.py", "tests/rosbag/test_tiago_bag.py", "tests/calibration/test_joint_terms.py",
+)
+#: The torch and JAX tests run on one worker (``--dist loadgroup``): JAX compiles every op for
+#: each shape once per process, and split over two workers the same ops were compiled twice
+#: (71 s in one process, 97 s of the workers' time split).
+_ONE_WORKER = ("tests/test_autodiff.py", "tests/test_gravity.py")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    items.sort(key=lambda item: not any(part in item.nodeid for part in _LONG_FIRST))  # stable
+    for item in items:
+        if item.nodeid.startswith(_ONE_WORKER):
+            item.add_marker(pytest.mark.xdist_group("autodiff"))

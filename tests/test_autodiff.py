@@ -150,9 +150,10 @@ def test_gradients_at_zero_are_finite_and_exact():
     chain = CHAINS["mixed"]
     z = np.zeros(chain.dof)
     ref = _dT_from_jacobian(chain, z)
-    dT = jax.jacfwd(lambda x: chain.fk(x))(jnp.zeros(chain.dof))
+    # under jit: one compile of each derivative instead of one per op (the same values at 0)
+    dT = jax.jit(jax.jacfwd(lambda x: chain.fk(x)))(jnp.zeros(chain.dof))
     np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), ref, atol=1e-15)
-    dT = jax.jacrev(lambda x: chain.fk(x))(jnp.zeros(chain.dof))
+    dT = jax.jit(jax.jacrev(lambda x: chain.fk(x)))(jnp.zeros(chain.dof))
     np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), ref, atol=1e-15)
     qt = torch.zeros(chain.dof, dtype=torch.float64)
     J = torch.autograd.functional.jacobian(lambda x: chain.fk(x, backend="numpy"), qt)
