@@ -11,6 +11,27 @@ except ImportError:  # only without build isolation; pyproject.toml asks for num
     numpy = None
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+class build_ext_and_bytecode(build_ext):
+    """The extension, then, for an editable (in-place) install, the package's bytecode.
+
+    pip byte-compiles a regular install's modules; an editable install leaves the sources in
+    src/ without any, and where ``PYTHONDONTWRITEBYTECODE`` is set (as on some shared machines and
+    containers) every ``kinchain`` command then compiles each module it imports, every time: about
+    a third of ``kinchain fk``'s start-up. Python still reads bytecode there, and recompiles a
+    module whose source has changed since (its timestamp is in the file).
+    """
+
+    def run(self) -> None:
+        super().run()
+        if self.inplace or getattr(self, "editable_mode", False):
+            import compileall
+            import os
+
+            compileall.compile_dir(os.path.join(os.path.dirname(os.path.abspath(__file__)), "src", "kinchain"),
+                                   quiet=1)
 
 # -fopenmp-simd honours the kernels' `omp simd` loops (no OpenMP runtime is linked);
 # -fno-trapping-math lets the branch-free sin/cos vectorise (no FP traps are ever enabled);
@@ -31,4 +52,4 @@ ext_modules = [] if numpy is None else [
         )
 ]
 
-setup(ext_modules=ext_modules)
+setup(ext_modules=ext_modules, cmdclass={"build_ext": build_ext_and_bytecode})

@@ -154,9 +154,9 @@ def test_analysis_and_dh_derivation_are_imported_on_first_use():
     assert out["names"] == ["kinchain.kinematics.analysis"] * 2 + ["kinchain.kinematics.derive"] * 3
 
 
-@pytest.mark.parametrize("argv", [None, ["fk", "ur5", "--q", "0", "0", "0", "0", "0", "0"]])
+@pytest.mark.parametrize("argv", [None, ["fk", "ur5", "--q", "0", "0", "0", "0", "0", "0"], ["dh", "ur5"]])
 def test_the_description_reader_is_imported_on_first_use(argv):
-    # ``import kinchain`` and FK on a built-in robot read no description file: no tomllib, no
+    # ``import kinchain``, FK and DH on a built-in robot read no description file: no tomllib, no
     # description module, no temporary-file machinery; kinchain.load_description still works
     code = "import kinchain\n" if argv is None else (
         "import contextlib, io\nfrom kinchain.cli import main\n"

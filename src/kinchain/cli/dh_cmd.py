@@ -12,7 +12,6 @@ import numpy as np
 
 from kinchain._validation import KinchainError
 from kinchain.cli._common import add_robot_argument, check_description_output, dumps_json, geom_tolerance, load_robot
-from kinchain.description import save_description
 from kinchain.kinematics.derive import GEOM_TOL, DerivedDH, derive_dh
 from kinchain.kinematics.dh import DHRobot
 from kinchain.kinematics.hayati import HayatiRobot
@@ -324,11 +323,12 @@ def _scalar(v: Any) -> str:
 def beta_model(args: argparse.Namespace) -> HayatiRobot | None:
     """The table of ROBOT when it is a DH description with a non-zero Hayati β (a calibrated
     table, printed as it is), else None (the usual derivation of `kinchain dh` serves)."""
-    from kinchain.description import load_description
     from kinchain.loader import DESCRIPTION_SUFFIXES
 
     if not str(args.robot).lower().endswith(DESCRIPTION_SUFFIXES) or args.base or args.tip:
         return None
+    from kinchain.description import load_description  # a description file: its reader
+
     try:
         table = load_description(args.robot, as_model=True)
     except KinchainError:
@@ -379,6 +379,8 @@ def _run_beta(args: argparse.Namespace, table: HayatiRobot) -> int:
 def _write(args: argparse.Namespace, table: DHRobot | HayatiRobot, text: str) -> None:
     """-o (in the asked units, which the file states), then the text."""
     if args.output:
+        from kinchain.description import save_description  # the writer only where a file is asked for
+
         save_description(table, args.output, length_unit="mm" if args.mm else "m",
                          angle_unit="deg" if args.degrees else "rad")
     print(text)
