@@ -55,7 +55,7 @@ for _name, _module in (("coords", coords), ("se3", se3), ("so3", so3)):
 #: Public submodules imported on first attribute access (calibration, plot and urdf take
 #: 0.1-0.6 s to import; none is needed by FK, Jacobians, IK or descriptions; robots, the
 #: built-in tables, only by the calls that load one).
-_LAZY = ("calibration", "cli", "deploy", "mjcf", "plot", "robots", "rosbag", "scale", "urdf")
+_LAZY = ("calibration", "cli", "deploy", "description", "mjcf", "plot", "robots", "rosbag", "scale", "urdf")
 
 #: Functions of `kinchain.kinematics` that it imports on first use (see there).
 _LAZY_KINEMATICS = ("classify", "derive_dh", "redundancy")
