@@ -239,9 +239,9 @@ def test_jit_vmap_and_torch_compile_on_batches():
     np.testing.assert_allclose(jax.jit(chain.fk_all)(jnp.asarray(q)), chain.fk_all(q), atol=1e-13)
     small = CHAINS["mixed"]
     qs = _q(small, (4,), seed=9)
-    exp = torch._dynamo.explain(lambda x: small.fk(x))(torch.from_numpy(qs))
-    assert exp.graph_break_count == 0 and exp.graph_count == 1
-    T = torch.compile(lambda x: small.fk(x), backend="inductor", dynamic=False)(torch.from_numpy(qs))
+    # fullgraph: one graph, no graph break, or torch.compile raises (what dynamo.explain counted,
+    # without tracing the function a second time)
+    T = torch.compile(lambda x: small.fk(x), backend="inductor", dynamic=False, fullgraph=True)(torch.from_numpy(qs))
     np.testing.assert_allclose(T.numpy(), small.fk(qs), atol=1e-13)  # generated C++ (gcc)
     compiled = torch.compile(lambda x: small.jacobian(x, kind="body"), backend="aot_eager")
     qt = torch.tensor(qs, requires_grad=True)
