@@ -4,6 +4,9 @@ geometric parameters (against finite differences), jit / vmap / torch.compile on
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -249,6 +252,20 @@ def test_jit_vmap_and_torch_compile_on_batches():
     np.testing.assert_allclose(J.detach().numpy(), small.jacobian(qs, kind="body"), atol=1e-13)
     (g,) = torch.autograd.grad(J.sum(), qt)
     np.testing.assert_allclose(g.numpy(), small.hessian(qs, kind="body").sum(axis=(-3, -2)), atol=1e-12)
+
+
+def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break():
+    # the array-API namespace is found on first use; inside a compiled function that first use
+    # must not call builtins.__import__ (a graph break that fullgraph=True refuses)
+    code = (
+        "import torch, kinchain\n"
+        "chain = kinchain.Chain.from_poe([[0, 0, 1, 0, 0, 0], [1, 0, 0, 0, 0.3, -0.2]], kinchain.se3.exp([0.1] * 6))\n"
+        "f = torch.compile(lambda x: chain.fk(x), backend='eager', fullgraph=True)\n"
+        "q = torch.tensor([[0.3, -0.2]], dtype=torch.float64)\n"
+        "assert torch.allclose(f(q), torch.from_numpy(chain.fk(q.numpy())), atol=1e-13)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
 
 
 def test_bad_tensor_inputs_are_refused():

@@ -93,13 +93,21 @@ def _compat() -> Any:
 def _lib_namespace(lib: str) -> Any:
     xp = _NS.get(lib)
     if xp is None:
-        _compat()
-        if lib == "torch":
-            from array_api_compat import torch as xp
-        elif lib == "jax":
-            import jax.numpy as xp
-        else:
-            from array_api_compat import numpy as xp
+        # import statements, which torch.compile traces (it runs them), where the first call
+        # of a process is inside a compiled function; `require`'s call of builtins.__import__
+        # it cannot trace (a graph break), so that is only for the message when one is missing
+        try:
+            import array_api_compat  # noqa: F401
+
+            if lib == "torch":
+                from array_api_compat import torch as xp
+            elif lib == "jax":
+                import jax.numpy as xp
+            else:
+                from array_api_compat import numpy as xp
+        except ImportError:
+            _compat()  # array_api_compat missing: the error that names the extra
+            raise
         _NS[lib] = xp
     return xp
 
