@@ -243,10 +243,12 @@ def test_jit_vmap_and_torch_compile_on_batches():
     small = CHAINS["mixed"]
     qs = _q(small, (4,), seed=9)
     # fullgraph: one graph, no graph break, or torch.compile raises (what dynamo.explain counted,
-    # without tracing the function a second time)
-    T = torch.compile(lambda x: small.fk(x), backend="inductor", dynamic=False, fullgraph=True)(torch.from_numpy(qs))
-    np.testing.assert_allclose(T.numpy(), small.fk(qs), atol=1e-13)  # generated C++ (gcc)
-    compiled = torch.compile(lambda x: small.jacobian(x, kind="body"), backend="aot_eager")
+    # without tracing the function a second time). The graph goes through AOT autograd
+    # (aot_eager), not inductor's C++ code generation: that is torch's, and with an empty
+    # inductor cache its gcc run alone took 35-45 s of the suite
+    T = torch.compile(lambda x: small.fk(x), backend="aot_eager", dynamic=False, fullgraph=True)(torch.from_numpy(qs))
+    np.testing.assert_allclose(T.numpy(), small.fk(qs), atol=1e-13)
+    compiled = torch.compile(lambda x: small.jacobian(x, kind="body"), backend="aot_eager", fullgraph=True)
     qt = torch.tensor(qs, requires_grad=True)
     J = compiled(qt)
     np.testing.assert_allclose(J.detach().numpy(), small.jacobian(qs, kind="body"), atol=1e-13)
