@@ -54,11 +54,13 @@ def _np(x):
 TORCH_BACKENDS = [None, "numpy"]  # compiled kernels + analytic backward / the array-API path
 
 
-# JAX compiles every op for every new shape on first use: every shape for the small chain,
-# the largest batch shape for the others
+# JAX compiles every op for every new shape and dtype on first use (~5 s a set): for JAX the
+# unbatched and the largest batch shape of the small chain, the largest for the others, and
+# float32 at the largest only; the array-API code they run is the same for every shape and
+# dtype, which torch-xp covers at all of them
 OUTPUT_CASES = [(name, shape, lib) for name in sorted(CHAINS) for shape in BATCH_SHAPES
                 for lib in ("torch-fast", "torch-xp", "jax")
-                if lib != "jax" or name == "mixed" or shape == BATCH_SHAPES[-1]]
+                if lib != "jax" or shape == BATCH_SHAPES[-1] or (name == "mixed" and shape == BATCH_SHAPES[0])]
 
 
 @pytest.mark.parametrize("name, shape, lib", OUTPUT_CASES)
@@ -67,7 +69,7 @@ def test_outputs_equal_the_numpy_path(name, shape, lib):
     q = _q(chain, shape)
     backend = "numpy" if lib == "torch-xp" else None
     dtypes = ((np.float64, 1e-13), (np.float32, 2e-6))
-    for dtype, tol in dtypes if lib != "jax" or name == "mixed" else dtypes[:1]:
+    for dtype, tol in dtypes if lib != "jax" or (name == "mixed" and shape == BATCH_SHAPES[-1]) else dtypes[:1]:
         x = q.astype(dtype)
         t = torch.from_numpy(x.copy()) if lib.startswith("torch") else jnp.asarray(x)
         calls = {
