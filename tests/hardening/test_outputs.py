@@ -163,8 +163,13 @@ def test_plot_output_checked_before_work(tmp_path, capsys):
     assert ro.read_bytes() == b"keep"
 
 
+# The child sets Python's own Ctrl-C handler (what a process started from a terminal has): one
+# started with SIGINT ignored (a shell's background job, or a parent that ignores it) inherits
+# that, Python then installs no handler, and the SIGINT case waited out the 60 s sleep (seen once
+# in a full run).
 SLOW_WRITER = """
-import argparse, sys, time
+import argparse, signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from kinchain import cli
 from kinchain._atomic import atomic_output
 
