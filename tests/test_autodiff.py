@@ -19,6 +19,11 @@ torch = pytest.importorskip("torch")
 jax = pytest.importorskip("jax")
 jnp = pytest.importorskip("jax.numpy")
 
+# XLA's optimisation passes are JAX's, not what these tests check (kinchain's values and
+# derivatives traced through JAX): without most of them a compile takes 0.6 s instead of 0.9-1.7
+# s here. bench/bench_autodiff.py times JAX with its default optimisations.
+jax.config.update("jax_disable_most_optimizations", True)
+
 
 @pytest.fixture(autouse=True)
 def _x64():
@@ -144,7 +149,7 @@ def test_jax_gradients_equal_the_analytic_jacobian(name):
     q = _q(chain, (4,), seed=4)
     dT = jax.jit(jax.vmap(jax.jacfwd(lambda x: chain.fk(x, frame=2))))(jnp.asarray(q))  # (4, 4, 4, dof)
     np.testing.assert_allclose(np.moveaxis(np.asarray(dT), -1, -3), _dT_from_jacobian(chain, q, 2), atol=1e-12)
-    g = jax.grad(lambda x: chain.fk(x)[..., :3, 3].sum())(jnp.asarray(q))
+    g = jax.jit(jax.grad(lambda x: chain.fk(x)[..., :3, 3].sum()))(jnp.asarray(q))
     np.testing.assert_allclose(np.asarray(g), chain.jacobian(q, kind="world")[..., 3:, :].sum(-2), atol=1e-12)
     H = jax.jit(jax.vmap(jax.jacfwd(lambda x: chain.jacobian(x, kind="body"))))(jnp.asarray(q))
     np.testing.assert_allclose(np.asarray(H), chain.hessian(q, kind="body"), atol=1e-12)
@@ -164,11 +169,11 @@ def test_gradients_at_zero_are_finite_and_exact():
     J = torch.autograd.functional.jacobian(lambda x: chain.fk(x, backend="numpy"), qt)
     np.testing.assert_allclose(np.moveaxis(J.numpy(), -1, -3), ref, atol=1e-15)
     # second derivatives at 0 too: the Hessian of the tip Jacobian
-    H = jax.jacfwd(lambda x: chain.jacobian(x))(jnp.zeros(chain.dof))
+    H = jax.jit(jax.jacfwd(lambda x: chain.jacobian(x)))(jnp.zeros(chain.dof))
     np.testing.assert_allclose(np.asarray(H), chain.hessian(z), atol=1e-15)
     # and a screw exponent of any size through the parameters: gradient w.r.t. S at q = 0
     S, M = chain.screws, chain.home
-    gS = jax.grad(lambda s: kinchain.fk_space(s, M, jnp.zeros(3))[:3, 3].sum())(jnp.asarray(S))
+    gS = jax.jit(jax.grad(lambda s: kinchain.fk_space(s, M, jnp.zeros(3))[:3, 3].sum()))(jnp.asarray(S))
     assert np.all(np.isfinite(np.asarray(gS)))
 
 
@@ -247,15 +252,19 @@ def test_jit_vmap_and_torch_compile_on_batches():
     # fullgraph: one graph, no graph break, or torch.compile raises (what dynamo.explain counted,
     # without tracing the function a second time). The graph goes through AOT autograd
     # (aot_eager), not inductor's C++ code generation: that is torch's, and with an empty
-    # inductor cache its gcc run alone took 35-45 s of the suite
-    T = torch.compile(lambda x: small.fk(x), backend="aot_eager", dynamic=False, fullgraph=True)(torch.from_numpy(qs))
-    np.testing.assert_allclose(T.numpy(), small.fk(qs), atol=1e-13)
-    compiled = torch.compile(lambda x: small.jacobian(x, kind="body"), backend="aot_eager", fullgraph=True)
+    # inductor cache its gcc run alone took 35-45 s of the suite. FK and the Jacobian in one
+    # graph (one compile), of a tensor that requires grad: FK's eager latency path must step
+    # aside under the compiler (its is_neg check was a graph break there)
+    compiled = torch.compile(lambda x: (small.fk(x), small.jacobian(x, kind="body")), backend="aot_eager",
+                             dynamic=False, fullgraph=True)
     qt = torch.tensor(qs, requires_grad=True)
-    J = compiled(qt)
+    T, J = compiled(qt)
+    np.testing.assert_allclose(T.detach().numpy(), small.fk(qs), atol=1e-13)
     np.testing.assert_allclose(J.detach().numpy(), small.jacobian(qs, kind="body"), atol=1e-13)
-    (g,) = torch.autograd.grad(J.sum(), qt)
+    (g,) = torch.autograd.grad(J.sum(), qt, retain_graph=True)
     np.testing.assert_allclose(g.numpy(), small.hessian(qs, kind="body").sum(axis=(-3, -2)), atol=1e-12)
+    (g,) = torch.autograd.grad(T.sum(), qt)
+    np.testing.assert_allclose(g.numpy(), np.einsum("...iab->...i", _dT_from_jacobian(small, qs)), atol=1e-12)
 
 
 def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break():

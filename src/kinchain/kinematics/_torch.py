@@ -207,11 +207,12 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
     mode (traced by `torch.compile`, a `torch.func` transform active). The latency of one
     configuration (FK + backward ~ torch's own cost of the loss) is the point of its shape."""
     # the latency case first, in as few steps as its checks allow: FK with a gradient of a
-    # few configurations of a contiguous float CPU tensor, default backend, eager mode
-    if op == "fk" and backend is None and q.requires_grad and _grad_enabled() and _fast.ENABLED:
+    # few configurations of a contiguous float CPU tensor, default backend, eager mode (under
+    # torch.compile first: dynamo cannot trace the bool of is_neg, a graph break)
+    if op == "fk" and backend is None and q.requires_grad and _grad_enabled() and _fast.ENABLED and not _compiling():
         dt = q.dtype
         if ((dt is _F64 or dt is _F32) and q.is_cpu and q.layout is _STRIDED and q.is_contiguous()
-                and not q.is_neg() and not _compiling() and not _transforms_active()):
+                and not q.is_neg() and not _transforms_active()):
             kern, dof, one = chain._cache.get("torch") or _setup(chain)
             shape = q.shape
             if q.numel() < one and shape and shape[-1] == dof:
