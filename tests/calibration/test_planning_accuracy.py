@@ -27,6 +27,46 @@ def test_planning_other_indices(index):
     assert plan.indices[index] >= plan.random_indices[index]
 
 
+def _greedy_by_eigenvalues(G, k, passes):
+    """The D-optimal greedy + exchange choice the slow way: the log-determinant of every
+    candidate sum from its eigenvalues (the planner uses the determinant lemma instead)."""
+    K, p = G.shape[:2]
+    eps = 1e-9 * np.trace(G.sum(0)) / p
+
+    def ld(M):
+        return np.sum(np.log(np.linalg.eigvalsh(M)), axis=-1)
+
+    chosen, M = [], eps * np.eye(p)
+    for _ in range(k):
+        avail = np.setdiff1d(np.arange(K), chosen)
+        j = int(avail[np.argmax(ld(M + G[avail]))])
+        chosen.append(j)
+        M = M + G[j]
+    for _ in range(passes):
+        improved = False
+        for pos in range(k):
+            Mi = M - G[chosen[pos]]
+            avail = np.setdiff1d(np.arange(K), chosen)
+            sc = ld(Mi + G[avail])
+            if sc.max() > ld(M) * (1 + 1e-9) + 1e-12:
+                chosen[pos] = int(avail[np.argmax(sc)])
+                M, improved = Mi + G[chosen[pos]], True
+        if not improved:
+            break
+    return chosen
+
+
+@pytest.mark.parametrize("rows", [1, 3, 9])  # rank-deficient units, and full-rank ones (9 > p)
+def test_determinant_lemma_choice_equals_the_eigenvalue_one(rows):
+    from kinchain.calibration.planning import choose_units
+
+    rng = np.random.default_rng(rows)
+    B = rng.normal(size=(60, rows, 8)) * rng.uniform(0.1, 3.0, size=(1, 1, 8))
+    G = np.swapaxes(B, 1, 2) @ B
+    k = 12 if rows > 1 else 10  # rows = 1: the first 7 choices are before full rank
+    assert choose_units(G, k, "O1", rows, 2) == _greedy_by_eigenvalues(G, k, 2)
+
+
 def test_planning_from_given_candidates_and_errors():
     cand = np.random.default_rng(0).uniform(-1, 1, (40, 6))
     plan = plan_poses(generic_6r(), 8, candidates=cand)

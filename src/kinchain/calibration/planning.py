@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.identifiability import (
@@ -122,10 +123,31 @@ def choose_units(
     poses (`plan_poses`) and every observation type (`plan_observations`)."""
     K, p = G.shape[0], G.shape[1]
     eps = 1e-9 * float(np.trace(G.sum(axis=0))) / max(p, 1)
+    # D-optimality (O1, and every choice before full rank) by the matrix determinant lemma: a
+    # unit's information has rank R <= its rows, G_u = F_u F_uᵀ (F_u from G_u's eigenvectors,
+    # once), so with M = L Lᵀ, log det(M + G_u) = log det M + log det(I_R + C_uᵀ C_u), C_u =
+    # L⁻¹ F_u: K p² R work per step instead of the K p³ of the eigenvalues of every M + G_u (the
+    # planner of a 7-joint arm, 1000 candidates, 40 poses: 120 such steps)
+    lam, V = np.linalg.eigh(G)
+    keep = lam > 1e-13 * np.maximum(lam[..., -1:], 1e-300)
+    R = max(int(keep.sum(axis=-1).max()), 1)
+    F = V[..., -R:] * np.sqrt(np.where(keep, lam, 0.0)[..., -R:])[..., None, :]  # (K, p, R)
+
+    def logdet(M: FloatArray) -> float:
+        return 2.0 * float(np.sum(np.log(np.diag(np.linalg.cholesky(M)))))
+
+    def d_scores(M: FloatArray, avail: FloatArray) -> FloatArray:
+        """Σ log s (the O1 score, ½ log det) of M + G_u for the units `avail`."""
+        L = np.linalg.cholesky(M)
+        C = solve_triangular(L, np.eye(p), lower=True, check_finite=False) @ F[avail]  # L⁻¹ F_u
+        S = np.swapaxes(C, 1, 2) @ C + np.eye(R)
+        return 0.5 * (logdet(M) + np.linalg.slogdet(S)[1])
 
     def best(M: FloatArray, avail: FloatArray, full_rank: bool) -> tuple[int, float]:
-        eig = np.linalg.eigvalsh(M[None] + G[avail])
-        sc = _score(eig, index if full_rank else "O1", k)
+        if index == "O1" or not full_rank:
+            sc = d_scores(M, avail)
+        else:
+            sc = _score(np.linalg.eigvalsh(M[None] + G[avail]), index, k)
         j = int(np.argmax(sc))
         return int(avail[j]), float(sc[j])
 
@@ -138,7 +160,10 @@ def choose_units(
         chosen.append(j)
         M = M + G[j]
     final_full = np.linalg.matrix_rank(M - eps * np.eye(p)) == p
-    cur = float(_score(np.linalg.eigvalsh(M)[None], index if final_full else "O1", k)[0])
+    if index == "O1" or not final_full:
+        cur = 0.5 * logdet(M)
+    else:
+        cur = float(_score(np.linalg.eigvalsh(M)[None], index, k)[0])
     for _ in range(max(int(exchange_passes), 0)):
         improved = False
         for pos in range(k):
