@@ -160,7 +160,9 @@ class _Solution:
     unit_weights: FloatArray
     threshold: float
     outlier_mask: Any
-    loo: float | None = None
+    #: the leave-one-out position error (`_leave_one_out`), computed when asked: only the last
+    #: solve of a calibration reports it (the stages before and the re-solves are discarded)
+    loo: Callable[[], float | None] = lambda: None
 
 
 def _analyse(
@@ -286,15 +288,17 @@ def _solve(
             b = np.concatenate([b, -prior_residual(m, sts, free)])
         return J, b
 
-    def stationary(J: FloatArray, b: FloatArray) -> bool:
+    def stationary(J: FloatArray, b: FloatArray, damped: Callable[[float], FloatArray] | None) -> bool:
         """The gradient at the noise level: the cost decrease that a full Gauss-Newton step
         still promises, ``½ ‖J J⁺ b‖²`` (in units of the weighted χ², i.e. of the stated σ²),
         is below `gtol` and below `gtol` times the cost: the parameters are then within about
         √(2 gtol) standard errors of the stationary point. (Noise-free data never meet the
-        relative part before the residual tolerance.)"""
-        if J.shape[1] == 0 or not np.any(b):
+        relative part before the residual tolerance.) `damped`: `damped_steps` of J, b (the
+        iteration's one SVD, which its damping search uses too; None where J has no column or
+        b is 0: stationary)."""
+        if damped is None:
             return True
-        gain = 0.5 * float(np.sum((J @ damped_steps(J, b)(0.0)) ** 2))
+        gain = 0.5 * float(np.sum((J @ damped(0.0)) ** 2))
         cost_now = 0.5 * float(b @ b)
         return gain <= gtol and gain <= gtol * cost_now
 
@@ -313,13 +317,14 @@ def _solve(
     while True:
         while not converged and it < max_iter:
             J, b = system(model, states, stack, w)
-            if stationary(J, b):
+            damped = damped_steps(J, b) if J.shape[1] and np.any(b) else None
+            if stationary(J, b, damped):
                 converged = True
                 reason = f"a Gauss-Newton step would lower the cost by less than {gtol:g} (a stationary point)"
                 break
             it += 1
             accepted, step, lam, cost_t, (trial, s_t, st_t) = damping_search(
-                damped_steps(J, b), lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
+                damped, lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
                 always=method == "gn",
             )
             if not accepted:
@@ -389,7 +394,9 @@ def _solve(
         cov = np.full((len(free), len(free)), np.nan)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     sw_rows = np.sqrt(w[stack.group]) * stack.w
-    loo = None if H_inv is None else _leave_one_out(problem, stack, Jd, b_all[:M], H_inv, sw_rows)
+    loo: Callable[[], float | None] = (
+        (lambda: None) if H_inv is None else partial(_leave_one_out, problem, stack, Jd, b_all[:M], H_inv, sw_rows)
+    )
     # Outliers: units far beyond the robust scale (and beyond the stated σ).
     d = stack.unit_norms()
     thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * max(robust_scale(d), 1.0)
@@ -984,7 +991,7 @@ def calibrate(
         errors=errors,
         states=sol.states,
         n_units=problem.n_units,
-        loo_pos_rms=sol.loo,
+        loo_pos_rms=sol.loo(),
         noise_scale=problem.noise_scale,
     )
     if not predict:
