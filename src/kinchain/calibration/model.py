@@ -131,44 +131,61 @@ class KinematicModel(HayatiRobot):
             if self.hayati[i] and abs(math.sin(float(self.alpha[i]))) < lim
         ]
 
+    def _layout(self) -> tuple[list[str], list[tuple[str, int]]]:
+        """The parameter names and, for each row parameter (after the 12 of base and tool), its
+        (field, row): fixed by the rows' Hayati flags, so computed once per model (the model is
+        immutable; `updated` hands it on to the models it makes)."""
+        got = self.__dict__.get("_param_layout")
+        if got is None:
+            names = [f"base.{c}" for c in FRAME_PARAMS] + [f"tool.{c}" for c in FRAME_PARAMS]
+            slots = []
+            for i in range(self.dof):
+                for p in _JOINT_PARAMS:
+                    if p == "beta" and not self.hayati[i]:
+                        continue
+                    names.append(f"{p}{i + 1}")
+                    slots.append((p, i))
+            got = (names, slots)
+            object.__setattr__(self, "_param_layout", got)
+        return got
+
     def param_names(self) -> list[str]:
         """Names of every parameter, in the order of `param_vector` (base, tool, rows)."""
-        names = [f"base.{c}" for c in FRAME_PARAMS] + [f"tool.{c}" for c in FRAME_PARAMS]
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                names.append(f"{p}{i + 1}")
-        return names
+        return list(self._layout()[0])
 
     def param_vector(self) -> FloatArray:
         """Current values: zeros for the base/tool corrections, then the row parameters."""
         vals = [0.0] * 12
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                vals.append(float(getattr(self, p)[i]))
+        for p, i in self._layout()[1]:
+            vals.append(float(getattr(self, p)[i]))
         return np.array(vals)
 
     def updated(self, delta: FloatArray) -> KinematicModel:
         """The model after a step `delta` (in `param_vector` order): rows add, base/tool compose."""
         delta = np.asarray(delta, dtype=float)
-        if delta.shape != (len(self.param_names()),):
+        names, slots = self._layout()
+        if delta.shape != (len(names),):
             raise KinchainError(
-                f"expected `delta` with shape ({len(self.param_names())},), got {delta.shape}"
+                f"expected `delta` with shape ({len(names)},), got {delta.shape}"
             )
         cols = {p: np.array(getattr(self, p), copy=True) for p in _JOINT_PARAMS}
-        k = 12
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                cols[p][i] += delta[k]
-                k += 1
+        for k, (p, i) in enumerate(slots, start=12):
+            cols[p][i] += delta[k]
         base = self.base @ _exp(delta[0:6])
         tool = self.tool @ _exp(delta[6:12])
-        return self.replace(base=base, tool=tool, **cols)
+        if not np.all(np.isfinite(delta)):
+            return self.replace(base=base, tool=tool, **cols)  # the checks name what is not finite
+        # A finite step of a checked model: every field keeps its shape and kind, the new
+        # arrays are this method's own, so the copy skips the constructor's checks (which cost
+        # more than a solver iteration's arithmetic; `replace` and the constructor still check).
+        new = object.__new__(KinematicModel)
+        for f in (*_GEOMETRY, "parallel_threshold"):
+            object.__setattr__(new, f, getattr(self, f))
+        for f, v in (("base", base), ("tool", tool), *cols.items()):
+            v.setflags(write=False)
+            object.__setattr__(new, f, v)
+        object.__setattr__(new, "_param_layout", (names, slots))
+        return new
 
     def replace(self, **changes: Any) -> KinematicModel:
         fields = {f: getattr(self, f) for f in (*_GEOMETRY, "parallel_threshold")}
