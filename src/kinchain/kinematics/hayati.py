@@ -295,29 +295,46 @@ class HayatiRobot:
         return bool(np.all(self.beta == 0.0))
 
     # ------------------------------------------------------------------ kinematics
+    def _row_constants(self) -> dict[str, Any]:
+        """What `link_transforms` needs of the table alone (the trigonometry of α and β and
+        their products), computed once: the table is immutable."""
+        got = self.__dict__.get("_rows")
+        if got is None:
+            prism = np.array([t == "prismatic" for t in self.joint_types])
+            ca, sa = np.cos(self.alpha), np.sin(self.alpha)
+            cb, sb = np.cos(self.beta), np.sin(self.beta)
+            got = {
+                "prism": prism, "any_prism": bool(prism.any()), "d0": self.d + 0.0,
+                "ca": ca, "sa": sa, "cb": cb, "sb": sb, "ncb": -cb, "sasb": sa * sb, "nsasb": -sa * sb,
+                "nsacb": -sa * cb, "ncasb": -ca * sb, "casb": ca * sb, "cacb": ca * cb,
+            }
+            object.__setattr__(self, "_rows", got)
+        return got
+
     def link_transforms(self, q: Any) -> FloatArray:
         """``T_{i-1,i}(q_i)`` of every row, shape (..., n, 4, 4)."""
         q = check_array(q, "q", (self.dof,))
-        prism = np.array([t == "prismatic" for t in self.joint_types])
-        phi = self.theta + np.where(prism, 0.0, q)
-        d = self.d + np.where(prism, q, 0.0)
-        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
-        cb, sb = np.cos(self.beta), np.sin(self.beta)
+        k = self._row_constants()
+        if k["any_prism"]:
+            phi = self.theta + np.where(k["prism"], 0.0, q)
+            d = self.d + np.where(k["prism"], q, 0.0)
+        else:  # (the same numbers: d + 0 is d0, θ + q is φ)
+            phi = self.theta + q
+            d = k["d0"]
         c, s = np.cos(phi), np.sin(phi)
-        shape = phi.shape
-        ca, sa, cb, sb = (np.broadcast_to(x, shape) for x in (ca, sa, cb, sb))
-        a = np.broadcast_to(self.a, shape)
-        # Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ), multiplied out.
-        T = np.zeros((*shape, 4, 4))
-        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = cb * c, -cb * s, sb, a + sb * d
-        T[..., 1, 0] = sa * sb * c + ca * s
-        T[..., 1, 1] = -sa * sb * s + ca * c
-        T[..., 1, 2] = -sa * cb
-        T[..., 1, 3] = -sa * cb * d
-        T[..., 2, 0] = -ca * sb * c + sa * s
-        T[..., 2, 1] = ca * sb * s + sa * c
-        T[..., 2, 2] = ca * cb
-        T[..., 2, 3] = ca * cb * d
+        ca, sa, sb = k["ca"], k["sa"], k["sb"]
+        # Rot(x, α) Trans(x, a) Rot(y, β) Trans(z, d) Rot(z, φ), multiplied out (the row
+        # constants, of shape (n,), broadcast over the batch).
+        T = np.zeros((*phi.shape, 4, 4))
+        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = k["cb"] * c, k["ncb"] * s, sb, self.a + sb * d
+        T[..., 1, 0] = k["sasb"] * c + ca * s
+        T[..., 1, 1] = k["nsasb"] * s + ca * c
+        T[..., 1, 2] = k["nsacb"]
+        T[..., 1, 3] = k["nsacb"] * d
+        T[..., 2, 0] = k["ncasb"] * c + sa * s
+        T[..., 2, 1] = k["casb"] * s + sa * c
+        T[..., 2, 2] = k["cacb"]
+        T[..., 2, 3] = k["cacb"] * d
         T[..., 3, 3] = 1.0
         return T
 
