@@ -48,7 +48,7 @@ from kinchain.calibration.observations import (
     PlaneRows,
     PointRows,
 )
-from kinchain.calibration.regressor import _columns, calibration_matrix, pose_error
+from kinchain.calibration.regressor import _columns, _matrix_of, pose_error
 from kinchain.lie.so3 import _exp as _so3_exp
 
 __all__ = [
@@ -219,24 +219,37 @@ class PoseBlock(Block):
         self.sp = meas.sigma_pos if meas.sigma_pos is not None else np.full(l, sigma_pos or DEFAULT_SIGMA_POS)
         self.sr = meas.sigma_rot if meas.sigma_rot is not None else np.full(l, sigma_rot or DEFAULT_SIGMA_ROT)
         self._T = meas.poses
+        self._rows: tuple[FloatArray, Any] | None = None
 
     def evaluate(self, model: KinematicModel, state: Any = None, jacobian: bool = True, dq: Any = None) -> BlockEval:
         m = self.meas
         q = m.q if dq is None else m.q + dq
-        T = model.fk(q)
+        cols = _columns(model, q) if jacobian else None  # its frames give the tool poses too
+        T = model.fk(q) if cols is None else cols[3]
         e = pose_error(self._T, m.position, T, self.r)  # (l, r)
         A = None
-        if jacobian:
-            Phi, _ = calibration_matrix(model, q, r=self.r, rot_err=e[:, :3] if self.r == 6 else None)
+        if cols is not None:
+            Phi = _matrix_of(cols, self.r, rot_err=e[:, :3] if self.r == 6 else None)
             A = Phi.reshape(-1, Phi.shape[-1])
+        w, group = self._rows_of()
         return BlockEval(
             e=e.reshape(-1),
-            w=whitening(self.r, self.sp, self.sr).reshape(-1),
+            w=w,
             A=A,
-            group=np.repeat(np.arange(m.n_poses), self.r),
+            group=group,
             pos=np.linalg.norm(e[:, -3:], axis=1),
             rot=np.linalg.norm(e[:, :3], axis=1) if self.r == 6 else None,
         )
+
+    def _rows_of(self) -> tuple[FloatArray, Any]:
+        """The weights and units of the rows (fixed by the data: computed once, read-only)."""
+        if self._rows is None:
+            w = whitening(self.r, self.sp, self.sr).reshape(-1)
+            group = np.repeat(np.arange(self.meas.n_poses), self.r)
+            w.setflags(write=False)
+            group.setflags(write=False)
+            self._rows = (w, group)
+        return self._rows
 
     @property
     def n_units(self) -> int:

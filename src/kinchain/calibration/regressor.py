@@ -20,6 +20,9 @@ finite differences in the tests).
 
 from __future__ import annotations
 
+from functools import lru_cache
+from typing import Any
+
 import numpy as np
 
 from kinchain._validation import FloatArray
@@ -29,46 +32,95 @@ from kinchain.lie.so3 import _hat, _log
 __all__ = ["calibration_matrix", "pose_error", "right_jacobian_inv"]
 
 
+@lru_cache(maxsize=64)
+def _layout(hayati: tuple[bool, ...]) -> dict[str, Any]:
+    """Where each parameter's screw comes from, for the rows' Hayati flags `hayati` (the order
+    of `KinematicModel.param_names`): per column the frame (0 = {0}, i + 1 = {i}, n + 1 = the
+    tool {b}) and the axis (x, y, z: 0, 1, 2) of its direction, the frame of its point and
+    whether it rotates; the Hayati β columns (direction and point combined from frame {i-1})."""
+    n = len(hayati)
+    uf, ua, cf, rot = [0, 0, 0, 0, 0, 0], [0, 1, 2, 0, 1, 2], [0] * 6, [True] * 3 + [False] * 3
+    uf += [n + 1] * 6
+    ua += [0, 1, 2, 0, 1, 2]
+    cf += [n + 1] * 6
+    rot += [True] * 3 + [False] * 3
+    beta_rows, beta_cols = [], []
+    for i in range(n):
+        # a: translation along x_{i-1}; alpha: rotation about x_{i-1} through o_{i-1}
+        uf += [i, i]
+        ua += [0, 0]
+        cf += [i, i]
+        rot += [False, True]
+        if hayati[i]:  # beta: about y of Rot(x, α_{i-1}) {i-1}, through o_{i-1} + a x_{i-1}
+            beta_rows.append(i)
+            beta_cols.append(len(uf))
+            uf.append(i)
+            ua.append(1)
+            cf.append(i)
+            rot.append(True)
+        # d: translation along z_i; theta: rotation about z_i through o_i
+        uf += [i + 1, i + 1]
+        ua += [2, 2]
+        cf += [i + 1, i + 1]
+        rot += [False, True]
+    rot_a = np.array(rot)
+    out = {
+        "uf": np.array(uf), "ua": np.array(ua), "cf": np.array(cf), "rot": rot_a, "trans": np.flatnonzero(~rot_a),
+        "beta_rows": np.array(beta_rows, dtype=int), "beta_cols": np.array(beta_cols, dtype=int),
+    }
+    for v in out.values():
+        v.setflags(write=False)  # shared by every call (cached)
+    return out
+
+
 def _columns(
     model: KinematicModel, q: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Axis directions U (l, N, 3), points C (l, N, 3) and rotation flags (N,) of every parameter,
     plus the tool poses; q is (l, n)."""
     frames = model.fk_all(q)  # (l, n + 2, 4, 4)
-    l = q.shape[0]
-    n = model.dof
-    names = model.param_names()
-    N = len(names)
-    U = np.empty((l, N, 3))
-    C = np.zeros((l, N, 3))
-    rot = np.zeros(N, dtype=bool)
-    R0, p0 = frames[:, 0, :3, :3], frames[:, 0, :3, 3]
-    Rb, pb = frames[:, -1, :3, :3], frames[:, -1, :3, 3]
-    for k in range(3):
-        U[:, k], C[:, k], rot[k] = R0[:, :, k], p0, True
-        U[:, 3 + k], rot[3 + k] = R0[:, :, k], False
-        U[:, 6 + k], C[:, 6 + k], rot[6 + k] = Rb[:, :, k], pb, True
-        U[:, 9 + k], rot[9 + k] = Rb[:, :, k], False
-    j = 12
-    ca, sa = np.cos(model.alpha), np.sin(model.alpha)
-    for i in range(n):
-        Rp, pp = frames[:, i, :3, :3], frames[:, i, :3, 3]  # frame {i-1}
-        Ri, pi = frames[:, i + 1, :3, :3], frames[:, i + 1, :3, 3]  # frame {i}
-        x_prev = Rp[:, :, 0]
-        # a: translation along x_{i-1}; alpha: rotation about x_{i-1} through o_{i-1}.
-        U[:, j], rot[j] = x_prev, False
-        U[:, j + 1], C[:, j + 1], rot[j + 1] = x_prev, pp, True
-        j += 2
-        if model.hayati[i]:
-            y_b = Rp[:, :, 1] * ca[i] + Rp[:, :, 2] * sa[i]
-            U[:, j], C[:, j], rot[j] = y_b, pp + model.a[i] * x_prev, True
-            j += 1
-        z_i = Ri[:, :, 2]
-        U[:, j], rot[j] = z_i, False  # d
-        U[:, j + 1], C[:, j + 1], rot[j + 1] = z_i, pi, True  # theta
-        j += 2
-    assert j == N
-    return U, C, rot, frames[:, -1]
+    lay = _layout(model.hayati)
+    # the columns of every frame as rows: F[:, f, k] is axis k (x, y, z) of frame f, F[:, f, 3]
+    # its origin
+    F = np.swapaxes(frames[:, :, :3, :], -1, -2)
+    U = F[:, lay["uf"], lay["ua"]]
+    C = F[:, lay["cf"], 3]
+    C[:, lay["trans"]] = 0.0
+    hr, hc = lay["beta_rows"], lay["beta_cols"]
+    if hc.size:
+        ca, sa = np.cos(model.alpha)[hr, None], np.sin(model.alpha)[hr, None]
+        Fp = F[:, hr]  # frames {i-1} of the Hayati rows
+        U[:, hc] = Fp[:, :, 1] * ca + Fp[:, :, 2] * sa
+        C[:, hc] = Fp[:, :, 3] + model.a[hr][:, None] * Fp[:, :, 0]
+    return U, C, lay["rot"], frames[:, -1]
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a × b`` over the last axis (3), the products and differences of `numpy.cross` in its
+    order (so the same numbers) without its argument handling."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
+def _matrix_of(
+    cols: tuple[FloatArray, FloatArray, FloatArray, FloatArray], r: int, rot_err: FloatArray | None = None
+) -> FloatArray:
+    """`calibration_matrix`'s Φ from the parameter screws `cols` of `_columns` (which a caller
+    that needs the tool poses too computes once)."""
+    U, C, rot, Tb = cols
+    pb = Tb[:, :3, 3]
+    vel = np.where(rot[None, :, None], _cross(U, pb[:, None, :] - C), U)  # (l, N, 3)
+    if r == 3:
+        return np.swapaxes(vel, 1, 2)
+    ang = np.where(rot[None, :, None], U, 0.0)
+    if rot_err is not None:
+        ang = ang @ np.swapaxes(right_jacobian_inv(rot_err), 1, 2)
+    return np.concatenate([np.swapaxes(ang, 1, 2), np.swapaxes(vel, 1, 2)], axis=1)
 
 
 def calibration_matrix(
@@ -81,16 +133,8 @@ def calibration_matrix(
     ``J_r⁻¹(rot_err)`` so that Φ = -∂e/∂ζ exactly.
     """
     q = np.asarray(q, dtype=float).reshape(-1, model.dof)
-    U, C, rot, Tb = _columns(model, q)
-    pb = Tb[:, :3, 3]
-    vel = np.where(rot[None, :, None], np.cross(U, pb[:, None, :] - C), U)  # (l, N, 3)
-    if r == 3:
-        return np.swapaxes(vel, 1, 2), Tb
-    ang = np.where(rot[None, :, None], U, 0.0)
-    if rot_err is not None:
-        ang = ang @ np.swapaxes(right_jacobian_inv(rot_err), 1, 2)
-    Phi = np.concatenate([np.swapaxes(ang, 1, 2), np.swapaxes(vel, 1, 2)], axis=1)
-    return Phi, Tb
+    cols = _columns(model, q)
+    return _matrix_of(cols, r, rot_err), cols[3]
 
 
 def right_jacobian_inv(phi: FloatArray) -> FloatArray:
