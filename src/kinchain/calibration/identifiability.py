@@ -21,10 +21,11 @@ expression in them), e.g. ``theta1 ≈ +1 base.rz``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from fnmatch import fnmatchcase
-from typing import Any
+from functools import partial
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -122,6 +123,24 @@ class Identifiability:
     rank_tol: float = DEFAULT_RANK_TOL
     warnings: list[str] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        # `analyse` hands over the explanations of the dropped parameters as a function: they
+        # are text for the reports, computed on first use (the solver analyses every stage and
+        # every cross-validation fold, whose explanations nobody reads)
+        if callable(self.unidentifiable):
+            object.__setattr__(self, "_explain", self.unidentifiable)
+            object.__delattr__(self, "unidentifiable")
+
+    if not TYPE_CHECKING:  # (to the type checker `unidentifiable` is the field it is)
+
+        def __getattr__(self, name: str) -> Any:
+            explain = self.__dict__.get("_explain") if name == "unidentifiable" else None
+            if explain is None:
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+            value = explain()
+            object.__setattr__(self, "unidentifiable", value)
+            return value
+
     def __repr__(self) -> str:
         return (
             f"<Identifiability: {self.n_identifiable} of {len(self.names)} parameters identifiable from "
@@ -134,7 +153,8 @@ class Identifiability:
 
     def mask(self) -> FloatArray:
         """Boolean mask over `names` of the identifiable parameters."""
-        return np.array([n in set(self.identifiable) for n in self.names])
+        ident = set(self.identifiable)
+        return np.array([n in ident for n in self.names])
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -284,13 +304,15 @@ def analyse(
     l = q.shape[0]
     free = [j for j, nm in enumerate(names) if nm not in fixed_by_user and nm not in fixed_by_model]
     warnings: list[str] = []
-    frozen = [i for i in range(model.dof) if l > 1 and np.ptp(q[:, i]) < 1e-9]
+    spread = np.ptp(q, axis=0) if l > 1 else None
+    frozen = [] if spread is None else [i for i in range(model.dof) if spread[i] < 1e-9]
     for i in frozen:
         warnings.append(
             f"joint {i + 1} ({model.joint_names[i]}) has the same value in every pose: "
             f"its axis cannot be located and its offset not calibrated from these poses"
         )
-    late = {j for j, nm in enumerate(names) if _row_of(nm) in {i + 1 for i in frozen}}
+    rows = {i + 1 for i in frozen}
+    late = {j for j, nm in enumerate(names) if _row_of(nm) in rows} if rows else set()
     kept, unident, s_all, s_id, rank, cond, scale, notes = analyse_columns(A, names, free, rank_tol, late)
     warnings += notes
     if cond > 1e4:
@@ -308,7 +330,7 @@ def analyse(
         fixed_by_user=list(fixed_by_user),
         fixed_by_model=dict(fixed_by_model),
         identifiable=[names[j] for j in kept],
-        unidentifiable=unident,
+        unidentifiable=unident,  # type: ignore[arg-type]  # (computed on first use: __post_init__)
         singular_values=s_all,
         singular_values_identifiable=s_id,
         rank=rank,
@@ -325,14 +347,15 @@ def analyse(
 
 def analyse_columns(
     A: FloatArray, names: list[str], free: list[int], rank_tol: float, late: set[int] | None = None
-) -> tuple[list[int], dict[str, str], FloatArray, FloatArray, int, float, FloatArray, list[str]]:
+) -> tuple[list[int], Callable[[], dict[str, str]], FloatArray, FloatArray, int, float, FloatArray, list[str]]:
     """The identifiability analysis of a stacked, weighted matrix A (rows, N) over its columns
     `free` (indices into `names`): unit-norm column scaling, the SVD rank, the greedy choice in
     priority order (the columns in `late` last; pivoted QR where it disagrees with the rank) and
     an explanation of every dropped column.
 
-    Returns kept indices, {dropped name: why}, singular values of the free and of the kept
-    columns, rank, condition number, the column norms (1 where a column is zero) and notes.
+    Returns kept indices, a function giving {dropped name: why} (text for the reports, computed
+    when asked), singular values of the free and of the kept columns, rank, condition number,
+    the column norms (1 where a column is zero) and notes.
     """
     late = late or set()
     scale = np.linalg.norm(A, axis=0)
@@ -354,15 +377,22 @@ def analyse_columns(
         kept = sorted(free[k] for k in piv[:rank])
         notes.append(f"greedy selection found {len(kept_local)} columns, SVD rank {rank}; used pivoted QR")
     dropped = [j for j in free if j not in kept]
-    coefs = np.linalg.lstsq(As[:, kept], As[:, dropped], rcond=None)[0] if dropped and kept else None
-    unident = {
-        names[j]: _explain(As, scale, j, kept, names, bool(tiny[j]), None if coefs is None else coefs[:, k])
-        for k, j in enumerate(dropped)
-    }
+    unident = partial(_explanations, As, scale, tiny, kept, dropped, names)
     Ak = As[:, kept]
     s_id = np.linalg.svd(Ak, compute_uv=False) if Ak.size else np.zeros(0)
     cond = float(s_id[0] / s_id[-1]) if s_id.size and s_id[-1] > 0 else float("inf")
     return kept, unident, s_all, s_id, rank, cond, np.where(tiny, 1.0, scale), notes
+
+
+def _explanations(
+    As: FloatArray, scale: FloatArray, tiny: Any, kept: list[int], dropped: list[int], names: list[str]
+) -> dict[str, str]:
+    """{dropped name: why} of `analyse_columns` (As: the unit-norm columns, `scale` their norms)."""
+    coefs = np.linalg.lstsq(As[:, kept], As[:, dropped], rcond=None)[0] if dropped and kept else None
+    return {
+        names[j]: _explain(As, scale, j, kept, names, bool(tiny[j]), None if coefs is None else coefs[:, k])
+        for k, j in enumerate(dropped)
+    }
 
 
 def _row_of(name: str) -> int | None:
