@@ -21,6 +21,7 @@ expression in them), e.g. ``theta1 ≈ +1 base.rz``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from fnmatch import fnmatchcase
@@ -214,7 +215,7 @@ def select_columns(A: FloatArray, tol: float) -> tuple[list[int], FloatArray]:
         B = Qt[: len(kept)]
         for _ in range(2):
             v -= B.T @ (B @ v)
-        nv = float(np.linalg.norm(v))
+        nv = math.sqrt(float(v.dot(v)))  # (numpy.linalg.norm's own sum, without its dispatch)
         if nv > tol:
             Qt[len(kept)] = v / nv
             kept.append(j)

@@ -131,7 +131,7 @@ class KinematicModel(HayatiRobot):
             if self.hayati[i] and abs(math.sin(float(self.alpha[i]))) < lim
         ]
 
-    def _layout(self) -> tuple[list[str], list[tuple[str, int]]]:
+    def _layout(self) -> tuple[list[str], list[tuple[str, int]], tuple[Any, Any]]:
         """The parameter names and, for each row parameter (after the 12 of base and tool), its
         (field, row): fixed by the rows' Hayati flags, so computed once per model (the model is
         immutable; `updated` hands it on to the models it makes)."""
@@ -145,7 +145,10 @@ class KinematicModel(HayatiRobot):
                         continue
                     names.append(f"{p}{i + 1}")
                     slots.append((p, i))
-            got = (names, slots)
+            # (and the slots as indices into the table stacked as _JOINT_PARAMS rows)
+            index = (np.array([_JOINT_PARAMS.index(p) for p, _ in slots], dtype=int),
+                     np.array([i for _, i in slots], dtype=int))
+            got = (names, slots, index)
             object.__setattr__(self, "_param_layout", got)
         return got
 
@@ -155,15 +158,15 @@ class KinematicModel(HayatiRobot):
 
     def param_vector(self) -> FloatArray:
         """Current values: zeros for the base/tool corrections, then the row parameters."""
-        vals = [0.0] * 12
-        for p, i in self._layout()[1]:
-            vals.append(float(getattr(self, p)[i]))
-        return np.array(vals)
+        rows, cols = self._layout()[2]
+        table = np.stack([getattr(self, p) for p in _JOINT_PARAMS])
+        return np.concatenate([np.zeros(12), table[rows, cols]])
 
     def updated(self, delta: FloatArray) -> KinematicModel:
         """The model after a step `delta` (in `param_vector` order): rows add, base/tool compose."""
         delta = np.asarray(delta, dtype=float)
-        names, slots = self._layout()
+        layout = self._layout()
+        names, slots = layout[0], layout[1]
         if delta.shape != (len(names),):
             raise KinchainError(
                 f"expected `delta` with shape ({len(names)},), got {delta.shape}"
@@ -184,7 +187,7 @@ class KinematicModel(HayatiRobot):
         for f, v in (("base", base), ("tool", tool), *cols.items()):
             v.setflags(write=False)
             object.__setattr__(new, f, v)
-        object.__setattr__(new, "_param_layout", (names, slots))
+        object.__setattr__(new, "_param_layout", layout)
         return new
 
     def replace(self, **changes: Any) -> KinematicModel:

@@ -129,7 +129,12 @@ def _chi2_ppf(p: float, k: Any) -> Any:
     """Quantile of χ²_k: ``2 P⁻¹(k/2, p)`` with the regularised incomplete gamma (no scipy.stats)."""
     from scipy.special import gammaincinv
 
-    return 2.0 * gammaincinv(np.asarray(k, dtype=float) / 2.0, p)
+    k = np.asarray(k, dtype=float)
+    if k.ndim != 1:
+        return 2.0 * gammaincinv(k / 2.0, p)
+    # once per distinct k (the units of a problem have a few sizes: 6, 3, 1)
+    ks, back = np.unique(k, return_inverse=True)
+    return (2.0 * gammaincinv(ks / 2.0, p))[back]
 
 
 def _loss_weights(loss: str, u: FloatArray, c: Any) -> FloatArray:
@@ -160,6 +165,11 @@ class _Solution:
     unit_weights: FloatArray
     threshold: float
     outlier_mask: Any
+    #: the evaluation (with Φ) at `model` and `states`, and the one without Φ where the solve
+    #: made it (the accepted trial step's; None otherwise): what `record` and the next stage
+    #: would compute again
+    stack: _Stack | None = None
+    plain: _Stack | None = None
     #: the leave-one-out position error (`_leave_one_out`), computed when asked: only the last
     #: solve of a calibration reports it (the stages before and the re-solves are discarded)
     loo: Callable[[], float | None] = lambda: None
@@ -194,8 +204,13 @@ def _solve(
     callback: Callable[[IterationRecord], None] | None,
     prior: FloatArray | None = None,
     prior_center: FloatArray | None = None,
+    start: _Stack | None = None,
 ) -> _Solution:
     """One Levenberg-Marquardt / Gauss-Newton solve of `problem` from `model` and `states`.
+
+    `start`: the problem's evaluation at `model` and `states` where the caller has it (the
+    previous stage's solution; used where the problem has no joint terms, whose columns
+    depend on the parameters a solve estimates).
 
     `prior` (len(names),) holds the standard deviation of a Gaussian prior on each parameter
     centred on `prior_center` (the model's ``param_vector`` values; inf: none); it adds the rows
@@ -213,8 +228,9 @@ def _solve(
     problem.active = not_held
     if problem.frozen is None:  # kept through the re-solves of one stage (see Problem.freeze)
         problem.freeze(model, states)
-    stack = problem.evaluate(model, states)
+    stack = start if start is not None and problem.terms is None else problem.evaluate(model, states)
     ident = _analyse(problem, model, stack, fixed, by_model, rank_tol)
+    plain: _Stack | None = None  # the evaluation without Φ at `model`, where a step made it
     free = np.flatnonzero(ident.mask())
     problem.active = free
     D = ident.scale[free]
@@ -230,6 +246,8 @@ def _solve(
 
     def weights(st: _Stack) -> FloatArray:
         d = st.unit_norms()
+        if loss == "linear":
+            return np.ones_like(d)  # (_loss_weights' own, whatever the scale)
         s = max(robust_scale(d), 1e-300)
         return _loss_weights(loss, d / s, c)
 
@@ -334,7 +352,7 @@ def _solve(
                 converged, reason = True, "no step reduces the cost further (damping above 1e10); at a minimum"
                 break
             old_cost = cost
-            model, states = trial, s_t
+            model, states, plain = trial, s_t, st_t
             stack = problem.evaluate(model, states) if st_t.A is None else st_t
             cost_same_w = cost_t
             w = weights(stack)
@@ -362,7 +380,9 @@ def _solve(
         # the parameters it keeps.
         problem.active = not_held
         problem.freeze(model, states)
-        again = _analyse(problem, model, problem.evaluate(model, states), ident.fixed_by_user, by_model, rank_tol)
+        # (without joint terms the evaluation does not depend on the estimated set: `stack` is it)
+        at = stack if problem.terms is None else problem.evaluate(model, states)
+        again = _analyse(problem, model, at, ident.fixed_by_user, by_model, rank_tol)
         problem.active = free
         if set(again.identifiable) == set(final_ident.identifiable):
             break
@@ -399,11 +419,12 @@ def _solve(
     )
     # Outliers: units far beyond the robust scale (and beyond the stated σ).
     d = stack.unit_norms()
-    thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * max(robust_scale(d), 1.0)
+    threshold = max(robust_scale(d), 1.0)
+    thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * threshold
     return _Solution(
         model=model, states=states, ident=ident, refined=refined, converged=converged, reason=reason, iterations=it,
         history=history, free=free, cov=cov, stderr=stderr, sigma_hat=None if s2 is None else float(np.sqrt(s2)),
-        unit_weights=w, threshold=max(robust_scale(d), 1.0), outlier_mask=d > thr_units, loo=loo,
+        unit_weights=w, threshold=threshold, outlier_mask=d > thr_units, loo=loo, stack=stack, plain=plain,
     )
 
 
@@ -780,7 +801,7 @@ def calibrate(
             IterationRecord(h.iteration + offset, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping, h.accepted)
             for h in (sol.history if not history else sol.history[1:])
         )
-        stack = problem.evaluate(sol.model, sol.states, jacobian=False)
+        stack = sol.plain if sol.plain is not None else problem.evaluate(sol.model, sol.states, jacobian=False)
         st = problem.stats(stack)
         row = {
             "iterations": sol.iterations, "converged": sol.converged, "reason": sol.reason,
@@ -803,7 +824,7 @@ def calibrate(
         problem.freeze(None)  # each stage starts from its own geometry
         sol = _solve(
             problem, m_cur, states, fixed=held, prior=psig if stage != "registration" else None,
-            prior_center=nom_vec, **common,
+            prior_center=nom_vec, start=None if sol is None else sol.stack, **common,
         )
         record(sol, stage)
         m_cur, states = sol.model, sol.states
