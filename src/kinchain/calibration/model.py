@@ -174,8 +174,9 @@ class KinematicModel(HayatiRobot):
         cols = {p: np.array(getattr(self, p), copy=True) for p in _JOINT_PARAMS}
         for k, (p, i) in enumerate(slots, start=12):
             cols[p][i] += delta[k]
-        base = self.base @ _exp(delta[0:6])
-        tool = self.tool @ _exp(delta[6:12])
+        E = _exp(delta[:12].reshape(2, 6))  # (the same numbers as one call each)
+        base = self.base @ E[0]
+        tool = self.tool @ E[1]
         if not np.all(np.isfinite(delta)):
             return self.replace(base=base, tool=tool, **cols)  # the checks name what is not finite
         # A finite step of a checked model: every field keeps its shape and kind, the new

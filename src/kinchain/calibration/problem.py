@@ -12,7 +12,7 @@ from kinchain._validation import FloatArray, KinchainError
 from kinchain.calibration.blocks import Block, BlockEval
 from kinchain.calibration.joints import JointTerms
 from kinchain.calibration.model import KinematicModel
-from kinchain.calibration.result import ErrorStats
+from kinchain.calibration.result import ErrorStats, rms
 
 __all__ = ["Problem", "states_for"]
 
@@ -206,6 +206,12 @@ class Problem:
         pos = np.concatenate([ev.pos for ev in stack.evals])
         rots = [ev.rot for ev in stack.evals]
         return ErrorStats.of(pos, None if any(r is None for r in rots) else np.concatenate(rots))  # type: ignore[arg-type]
+
+    def rms(self, stack: _Stack) -> tuple[float, float | None]:
+        """The position and rotation RMS of `stats` alone (what each solver iteration records)."""
+        rots = [ev.rot for ev in stack.evals]
+        rot = None if any(r is None for r in rots) else rms(np.concatenate(rots))  # type: ignore[arg-type]
+        return rms(np.concatenate([ev.pos for ev in stack.evals])), rot
 
     def errors_by_kind(self, stack: _Stack) -> dict[str, float]:
         return {b.kind: float(np.sqrt(np.mean(ev.pos**2))) for b, ev in zip(self.blocks, stack.evals, strict=True)}

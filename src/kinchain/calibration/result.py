@@ -17,6 +17,11 @@ from kinchain.calibration.regressor import pose_error
 __all__ = ["CalibrationResult", "ErrorStats", "GeneralResult", "IterationRecord", "error_stats", "pose_errors"]
 
 
+def rms(x: FloatArray) -> float:
+    """The root mean square of the errors `x` (`ErrorStats`' and the iteration records')."""
+    return float(np.sqrt(np.mean(x * x)))
+
+
 @dataclass(frozen=True)
 class ErrorStats:
     """Mean, RMS and max of the position (m) and orientation (rad) errors over a set of poses."""
@@ -37,7 +42,7 @@ class ErrorStats:
         """The statistics of position error norms `dp` (m) and rotation errors `dr` (rad)."""
 
         def s(x: FloatArray) -> tuple[float, float, float]:
-            return float(np.mean(x)), float(np.sqrt(np.mean(x * x))), float(np.max(x))
+            return float(np.mean(x)), rms(x), float(np.max(x))
 
         return cls(len(dp), *s(dp)) if dr is None else cls(len(dp), *s(dp), *s(dr))
 

@@ -291,8 +291,7 @@ def _solve(
         return data_cost(st_t, w) + prior_cost(m_t, s_t), (m_t, s_t, st_t)
 
     def pos_rot(st: _Stack) -> tuple[float, float | None]:
-        s = problem.stats(st)
-        return s.pos_rms, s.rot_rms
+        return problem.rms(st)
 
     def system(m: KinematicModel, sts: list[Any], st: _Stack, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         assert st.A is not None
