@@ -340,6 +340,7 @@ def _solve(
                 reason = f"a Gauss-Newton step would lower the cost by less than {gtol:g} (a stationary point)"
                 break
             it += 1
+            assert damped is not None  # (not stationary)
             accepted, step, lam, cost_t, (trial, s_t, st_t) = damping_search(
                 damped, lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
                 always=method == "gn",
