@@ -303,7 +303,8 @@ def analyse(
     ones reported unidentifiable. `n_units` poses (or rows) of `r` components each.
     """
     l = q.shape[0]
-    free = [j for j, nm in enumerate(names) if nm not in fixed_by_user and nm not in fixed_by_model]
+    held = set(fixed_by_user) | set(fixed_by_model)
+    free = [j for j, nm in enumerate(names) if nm not in held]
     warnings: list[str] = []
     spread = np.ptp(q, axis=0) if l > 1 else None
     frozen = [] if spread is None else [i for i in range(model.dof) if spread[i] < 1e-9]
@@ -377,7 +378,8 @@ def analyse_columns(
         _, _r, piv = qr(Af, mode="economic", pivoting=True)
         kept = sorted(free[k] for k in piv[:rank])
         notes.append(f"greedy selection found {len(kept_local)} columns, SVD rank {rank}; used pivoted QR")
-    dropped = [j for j in free if j not in kept]
+    kept_set = set(kept)
+    dropped = [j for j in free if j not in kept_set]
     unident = partial(_explanations, As, scale, tiny, kept, dropped, names)
     Ak = As[:, kept]
     s_id = np.linalg.svd(Ak, compute_uv=False) if Ak.size else np.zeros(0)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
-from functools import partial
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
@@ -127,14 +127,21 @@ def damping_search(
 
 def _chi2_ppf(p: float, k: Any) -> Any:
     """Quantile of χ²_k: ``2 P⁻¹(k/2, p)`` with the regularised incomplete gamma (no scipy.stats)."""
-    from scipy.special import gammaincinv
-
     k = np.asarray(k, dtype=float)
     if k.ndim != 1:
+        from scipy.special import gammaincinv
+
         return 2.0 * gammaincinv(k / 2.0, p)
-    # once per distinct k (the units of a problem have a few sizes: 6, 3, 1)
+    # once per distinct (p, k): a solve asks for three quantiles of the few unit sizes (6, 3, 1)
     ks, back = np.unique(k, return_inverse=True)
-    return (2.0 * gammaincinv(ks / 2.0, p))[back]
+    return np.array([_chi2_quantile(p, float(x)) for x in ks])[back]
+
+
+@lru_cache(maxsize=256)
+def _chi2_quantile(p: float, k: float) -> float:
+    from scipy.special import gammaincinv
+
+    return float(2.0 * gammaincinv(np.array([k]) / 2.0, p)[0])
 
 
 def _loss_weights(loss: str, u: FloatArray, c: Any) -> FloatArray:
@@ -224,7 +231,8 @@ def _solve(
     """
     N = problem.N
     n_all = len(problem.names)
-    not_held = [j for j, nm in enumerate(problem.names) if nm not in fixed and nm not in by_model]
+    held = set(fixed) | set(by_model)
+    not_held = [j for j, nm in enumerate(problem.names) if nm not in held]
     problem.active = not_held
     if problem.frozen is None:  # kept through the re-solves of one stage (see Problem.freeze)
         problem.freeze(model, states)
