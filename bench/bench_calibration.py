@@ -3,6 +3,15 @@ finite-difference Jacobian, on the same problem (6R arm with parallel axes 2-3-4
 1000 full-pose measurements, the same identifiable parameters, weights and starting point).
 
 Run: ``python bench/bench_calibration.py`` (pins BLAS to one thread: one core).
+
+``python bench/bench_calibration.py --latency [--repeats 3] [--src DIR ...]`` times instead the
+calibration a person waits for (issue 24): ``kinchain calibrate --level auto`` on the real TIAGo
+session (``../shared/data/tiago-mocap`` beside the project root, TIAGo's URDF from
+example-robot-data), the cross-validated model choice of ~330 small calibrations, in fresh
+processes; each ``--src`` is a ``src`` folder to run it from (e.g. an older checkout's, for a
+before/after on the same machine), default this project's. Runs alternate between the sources
+(a change of load hits them alike); it prints the best and median wall and CPU time of each,
+the load average, and whether every source's report and description are the same.
 """
 
 from __future__ import annotations
@@ -11,6 +20,7 @@ import os
 import sys
 from pathlib import Path
 
+_ENV = dict(os.environ)  # (the --latency runs take the caller's environment, not the pinned BLAS)
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
@@ -89,5 +99,62 @@ def fun_from_model(model, meas, T_meas, W):
     return (pose_error(T_meas, meas.position, model.fk(meas.q), 6) * W).ravel()
 
 
+def latency(srcs: list[str], repeats: int) -> None:
+    import importlib.metadata
+    import statistics
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parents[1]
+    data = root.parent / "shared" / "data" / "tiago-mocap" / "training_2021-11-30.csv"
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        sys.exit("--latency needs example-robot-data (the test extra)")
+    robots = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    urdf = robots / "tiago_description" / "robots" / "tiago.urdf"
+    if not data.exists() or not urdf.exists():
+        sys.exit(f"--latency needs {data} and {urdf}")
+    srcs = srcs or [str(root / "src")]
+    times: dict[str, list[tuple[float, float]]] = {s: [] for s in srcs}
+    outputs: dict[str, tuple[str, str]] = {}
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            for k, src in enumerate(srcs):
+                out = Path(tmp) / f"cal{k}.toml"
+                cmd = [sys.executable, "-m", "kinchain", "calibrate", str(urdf), "--tip", "wrist_ft_tool_link",
+                       str(data), "--level", "auto", "--holdout", "0", "--sigma-pos", "1e-3", "-o", str(out),
+                       "--force", "--columns", "x=x1,y=y1,z=z1", "--compliance", "none"]
+                env = {**_ENV, "PYTHONPATH": src}
+                t, c = time.perf_counter(), os.times()
+                run = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+                c2 = os.times()
+                times[src].append((time.perf_counter() - t,
+                                   c2.children_user - c.children_user + c2.children_system - c.children_system))
+                outputs[src] = (run.stdout.replace(str(out), "OUT"), out.read_text())
+    load1 = os.getloadavg()
+    print(f"kinchain calibrate --level auto, TIAGo session {data.name} (37 poses), {repeats} alternating runs; "
+          f"load average before {load0[0]:.2f}, after {load1[0]:.2f} ({os.cpu_count()} CPUs)")
+    for src, ts in times.items():
+        wall, cpu = [w for w, _ in ts], [c for _, c in ts]
+        print(f"  {src}: wall best {min(wall):.2f} s, median {statistics.median(wall):.2f} s; "
+              f"CPU best {min(cpu):.2f} s, median {statistics.median(cpu):.2f} s")
+    if len(srcs) > 1:
+        same = all(outputs[s] == outputs[srcs[0]] for s in srcs[1:])
+        print(f"  reports and written descriptions identical across sources: {same}")
+
+
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--latency", action="store_true",
+                    help="time `kinchain calibrate --level auto` on the TIAGo session")
+    ap.add_argument("--src", action="append", default=[], help="a src folder to run it from (repeatable)")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    if args.latency:
+        latency(args.src, args.repeats)
+    else:
+        main()

@@ -48,7 +48,7 @@ from kinchain.calibration.observations import (
     PlaneRows,
     PointRows,
 )
-from kinchain.calibration.regressor import _columns, _matrix_of, pose_error
+from kinchain.calibration.regressor import _columns, _columns_of, _matrix_of, pose_error
 from kinchain.lie.so3 import _exp as _so3_exp
 
 __all__ = [
@@ -220,12 +220,21 @@ class PoseBlock(Block):
         self.sr = meas.sigma_rot if meas.sigma_rot is not None else np.full(l, sigma_rot or DEFAULT_SIGMA_ROT)
         self._T = meas.poses
         self._rows: tuple[FloatArray, Any] | None = None
+        self._frames: tuple[KinematicModel, FloatArray] | None = None
 
     def evaluate(self, model: KinematicModel, state: Any = None, jacobian: bool = True, dq: Any = None) -> BlockEval:
         m = self.meas
         q = m.q if dq is None else m.q + dq
-        cols = _columns(model, q) if jacobian else None  # its frames give the tool poses too
-        T = model.fk(q) if cols is None else cols[3]
+        # The frames of every joint (the tool poses are the last): the solver evaluates a trial
+        # step without Φ and, where it takes the step, the same model with Φ, from the same
+        # frames (kept for the model of the last evaluation at the rows' own configurations)
+        if dq is None and self._frames is not None and self._frames[0] is model:
+            frames = self._frames[1]
+        else:
+            frames = model.fk_all(q)
+            self._frames = (model, frames) if dq is None else None
+        cols = _columns_of(model, frames) if jacobian else None
+        T = frames[:, -1]
         e = pose_error(self._T, m.position, T, self.r)  # (l, r)
         A = None
         if cols is not None:

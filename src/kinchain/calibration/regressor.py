@@ -78,7 +78,13 @@ def _columns(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Axis directions U (l, N, 3), points C (l, N, 3) and rotation flags (N,) of every parameter,
     plus the tool poses; q is (l, n)."""
-    frames = model.fk_all(q)  # (l, n + 2, 4, 4)
+    return _columns_of(model, model.fk_all(q))
+
+
+def _columns_of(
+    model: KinematicModel, frames: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """`_columns` from the frames ``model.fk_all(q)`` (l, n + 2, 4, 4)."""
     lay = _layout(model.hayati)
     # the columns of every frame as rows: F[:, f, k] is axis k (x, y, z) of frame f, F[:, f, 3]
     # its origin
