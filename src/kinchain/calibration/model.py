@@ -177,18 +177,26 @@ class KinematicModel(HayatiRobot):
         E = _exp(delta[:12].reshape(2, 6))  # (the same numbers as one call each)
         base = self.base @ E[0]
         tool = self.tool @ E[1]
-        if not np.all(np.isfinite(delta)):
-            return self.replace(base=base, tool=tool, **cols)  # the checks name what is not finite
-        # A finite step of a checked model: every field keeps its shape and kind, the new
-        # arrays are this method's own, so the copy skips the constructor's checks (which cost
-        # more than a solver iteration's arithmetic; `replace` and the constructor still check).
+        return self._made(base=base, tool=tool, **cols)
+
+    def _made(self, **changes: FloatArray) -> KinematicModel:
+        """A copy with new values of the table (``a, alpha, beta, d, theta``: float arrays (n,))
+        or of ``base`` and ``tool`` (rigid transforms (4, 4)) that the calibration computed
+        itself from this checked model (a step, a registration): every field keeps its shape
+        and kind, so the copy skips the constructor's checks (which cost more than a solver
+        iteration's arithmetic; `replace` and the constructor still check). The arrays must be
+        the caller's own (they become read-only); a non-finite one goes through `replace`,
+        whose checks name it."""
+        if not all(np.isfinite(v).all() for v in changes.values()):
+            return self.replace(**changes)
         new = object.__new__(KinematicModel)
         for f in (*_GEOMETRY, "parallel_threshold"):
             object.__setattr__(new, f, getattr(self, f))
-        for f, v in (("base", base), ("tool", tool), *cols.items()):
+        for f, v in changes.items():
+            assert f in ("a", "alpha", "beta", "d", "theta", "base", "tool") and v.dtype == np.float64
             v.setflags(write=False)
             object.__setattr__(new, f, v)
-        object.__setattr__(new, "_param_layout", layout)
+        object.__setattr__(new, "_param_layout", self._layout())  # (the same rows and Hayati flags)
         return new
 
     def replace(self, **changes: Any) -> KinematicModel:

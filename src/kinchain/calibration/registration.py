@@ -80,7 +80,9 @@ class Registration:
 
 def _chain_poses(model: KinematicModel, q: FloatArray) -> FloatArray:
     """``F(q) = T_0n(q)``: the chain without base and tool, (l, 4, 4)."""
-    return model.replace(base=np.eye(4), tool=np.eye(4)).fk(q)
+    bare = model._made(base=np.eye(4), tool=np.eye(4)) if isinstance(model, KinematicModel) else model.replace(
+        base=np.eye(4), tool=np.eye(4))
+    return bare.fk(q)
 
 
 def _kabsch(P: FloatArray, Q: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -224,7 +226,7 @@ def register(
         how = "least squares with the base held"
     else:
         how = "none (base and tool held)"
-    reg = model.replace(base=X, tool=Y)
+    reg = model._made(base=np.array(X, dtype=float), tool=np.array(Y, dtype=float))  # (X, Y: the result's own)
     T = reg.fk(meas.q)
     pos_rms = float(np.sqrt(np.mean(np.sum((T[:, :3, 3] - meas.position) ** 2, axis=1))))
     rot_rms = None
