@@ -209,15 +209,18 @@ def select_columns(A: FloatArray, tol: float) -> tuple[list[int], FloatArray]:
     """
     m, N = A.shape
     Qt = np.zeros((N, m))  # rows: the orthonormal basis built so far
+    At = A.T.copy()  # the columns as rows, each orthogonalised in place
     kept: list[int] = []
     for j in range(N):
-        v = A[:, j].copy()
-        B = Qt[: len(kept)]
-        for _ in range(2):
+        v = At[j]
+        k = len(kept)
+        if k:  # (against an empty basis the projection is 0)
+            B = Qt[:k]
+            v -= B.T @ (B @ v)
             v -= B.T @ (B @ v)
         nv = math.sqrt(float(v.dot(v)))  # (numpy.linalg.norm's own sum, without its dispatch)
         if nv > tol:
-            Qt[len(kept)] = v / nv
+            np.divide(v, nv, out=Qt[k])
             kept.append(j)
     return kept, Qt[: len(kept)].T
 

@@ -452,16 +452,28 @@ def _leave_one_out(
     """
     e = np.empty(len(r))
     order = np.argsort(stack.group, kind="stable")
-    bounds = np.cumsum(np.concatenate([[0], stack.dims]))
-    for g in range(len(stack.dims)):
-        idx = order[bounds[g] : bounds[g + 1]]
+    dims = stack.dims
+    if dims.size and dims[0] > 0 and np.all(dims == dims[0]):
+        # units of one size (poses, points): every unit's solve at once, the same numbers
+        idx = order.reshape(len(dims), int(dims[0]))
         Jg = J[idx]
-        Hgg = Jg @ H_inv @ Jg.T
+        Hgg = Jg @ H_inv @ np.swapaxes(Jg, 1, 2)
         try:
-            rg = np.linalg.solve(np.eye(len(idx)) - Hgg, r[idx])
+            rg = np.linalg.solve(np.eye(idx.shape[1]) - Hgg, r[idx][..., None])[..., 0]
         except np.linalg.LinAlgError:
             return None
         e[idx] = rg / sw[idx]
+    else:
+        bounds = np.cumsum(np.concatenate([[0], dims]))
+        for g in range(len(dims)):
+            idx = order[bounds[g] : bounds[g + 1]]
+            Jg = J[idx]
+            Hgg = Jg @ H_inv @ Jg.T
+            try:
+                rg = np.linalg.solve(np.eye(len(idx)) - Hgg, r[idx])
+            except np.linalg.LinAlgError:
+                return None
+            e[idx] = rg / sw[idx]
     if not np.all(np.isfinite(e)):
         return None
     # position rows and the number of measured points (a 3-vector or a 1-d distance/contact each)
