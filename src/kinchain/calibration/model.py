@@ -131,44 +131,73 @@ class KinematicModel(HayatiRobot):
             if self.hayati[i] and abs(math.sin(float(self.alpha[i]))) < lim
         ]
 
+    def _layout(self) -> tuple[list[str], list[tuple[str, int]], tuple[Any, Any]]:
+        """The parameter names and, for each row parameter (after the 12 of base and tool), its
+        (field, row): fixed by the rows' Hayati flags, so computed once per model (the model is
+        immutable; `updated` hands it on to the models it makes)."""
+        got = self.__dict__.get("_param_layout")
+        if got is None:
+            names = [f"base.{c}" for c in FRAME_PARAMS] + [f"tool.{c}" for c in FRAME_PARAMS]
+            slots = []
+            for i in range(self.dof):
+                for p in _JOINT_PARAMS:
+                    if p == "beta" and not self.hayati[i]:
+                        continue
+                    names.append(f"{p}{i + 1}")
+                    slots.append((p, i))
+            # (and the slots as indices into the table stacked as _JOINT_PARAMS rows)
+            index = (np.array([_JOINT_PARAMS.index(p) for p, _ in slots], dtype=int),
+                     np.array([i for _, i in slots], dtype=int))
+            got = (names, slots, index)
+            object.__setattr__(self, "_param_layout", got)
+        return got
+
     def param_names(self) -> list[str]:
         """Names of every parameter, in the order of `param_vector` (base, tool, rows)."""
-        names = [f"base.{c}" for c in FRAME_PARAMS] + [f"tool.{c}" for c in FRAME_PARAMS]
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                names.append(f"{p}{i + 1}")
-        return names
+        return list(self._layout()[0])
 
     def param_vector(self) -> FloatArray:
         """Current values: zeros for the base/tool corrections, then the row parameters."""
-        vals = [0.0] * 12
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                vals.append(float(getattr(self, p)[i]))
-        return np.array(vals)
+        rows, cols = self._layout()[2]
+        table = np.stack([getattr(self, p) for p in _JOINT_PARAMS])
+        return np.concatenate([np.zeros(12), table[rows, cols]])
 
     def updated(self, delta: FloatArray) -> KinematicModel:
         """The model after a step `delta` (in `param_vector` order): rows add, base/tool compose."""
         delta = np.asarray(delta, dtype=float)
-        if delta.shape != (len(self.param_names()),):
+        layout = self._layout()
+        names, slots = layout[0], layout[1]
+        if delta.shape != (len(names),):
             raise KinchainError(
-                f"expected `delta` with shape ({len(self.param_names())},), got {delta.shape}"
+                f"expected `delta` with shape ({len(names)},), got {delta.shape}"
             )
         cols = {p: np.array(getattr(self, p), copy=True) for p in _JOINT_PARAMS}
-        k = 12
-        for i in range(self.dof):
-            for p in _JOINT_PARAMS:
-                if p == "beta" and not self.hayati[i]:
-                    continue
-                cols[p][i] += delta[k]
-                k += 1
-        base = self.base @ _exp(delta[0:6])
-        tool = self.tool @ _exp(delta[6:12])
-        return self.replace(base=base, tool=tool, **cols)
+        for k, (p, i) in enumerate(slots, start=12):
+            cols[p][i] += delta[k]
+        E = _exp(delta[:12].reshape(2, 6))  # (the same numbers as one call each)
+        base = self.base @ E[0]
+        tool = self.tool @ E[1]
+        return self._made(base=base, tool=tool, **cols)
+
+    def _made(self, **changes: FloatArray) -> KinematicModel:
+        """A copy with new values of the table (``a, alpha, beta, d, theta``: float arrays (n,))
+        or of ``base`` and ``tool`` (rigid transforms (4, 4)) that the calibration computed
+        itself from this checked model (a step, a registration): every field keeps its shape
+        and kind, so the copy skips the constructor's checks (which cost more than a solver
+        iteration's arithmetic; `replace` and the constructor still check). The arrays must be
+        the caller's own (they become read-only); a non-finite one goes through `replace`,
+        whose checks name it."""
+        if not all(np.isfinite(v).all() for v in changes.values()):
+            return self.replace(**changes)
+        new = object.__new__(KinematicModel)
+        for f in (*_GEOMETRY, "parallel_threshold"):
+            object.__setattr__(new, f, getattr(self, f))
+        for f, v in changes.items():
+            assert f in ("a", "alpha", "beta", "d", "theta", "base", "tool") and v.dtype == np.float64
+            v.setflags(write=False)
+            object.__setattr__(new, f, v)
+        object.__setattr__(new, "_param_layout", self._layout())  # (the same rows and Hayati flags)
+        return new
 
     def replace(self, **changes: Any) -> KinematicModel:
         fields = {f: getattr(self, f) for f in (*_GEOMETRY, "parallel_threshold")}

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
-from functools import partial
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
@@ -127,9 +127,21 @@ def damping_search(
 
 def _chi2_ppf(p: float, k: Any) -> Any:
     """Quantile of χ²_k: ``2 P⁻¹(k/2, p)`` with the regularised incomplete gamma (no scipy.stats)."""
+    k = np.asarray(k, dtype=float)
+    if k.ndim != 1:
+        from scipy.special import gammaincinv
+
+        return 2.0 * gammaincinv(k / 2.0, p)
+    # once per distinct (p, k): a solve asks for three quantiles of the few unit sizes (6, 3, 1)
+    ks, back = np.unique(k, return_inverse=True)
+    return np.array([_chi2_quantile(p, float(x)) for x in ks])[back]
+
+
+@lru_cache(maxsize=256)
+def _chi2_quantile(p: float, k: float) -> float:
     from scipy.special import gammaincinv
 
-    return 2.0 * gammaincinv(np.asarray(k, dtype=float) / 2.0, p)
+    return float(2.0 * gammaincinv(np.array([k]) / 2.0, p)[0])
 
 
 def _loss_weights(loss: str, u: FloatArray, c: Any) -> FloatArray:
@@ -160,7 +172,14 @@ class _Solution:
     unit_weights: FloatArray
     threshold: float
     outlier_mask: Any
-    loo: float | None = None
+    #: the evaluation (with Φ) at `model` and `states`, and the one without Φ where the solve
+    #: made it (the accepted trial step's; None otherwise): what `record` and the next stage
+    #: would compute again
+    stack: _Stack | None = None
+    plain: _Stack | None = None
+    #: the leave-one-out position error (`_leave_one_out`), computed when asked: only the last
+    #: solve of a calibration reports it (the stages before and the re-solves are discarded)
+    loo: Callable[[], float | None] = lambda: None
 
 
 def _analyse(
@@ -192,8 +211,13 @@ def _solve(
     callback: Callable[[IterationRecord], None] | None,
     prior: FloatArray | None = None,
     prior_center: FloatArray | None = None,
+    start: _Stack | None = None,
 ) -> _Solution:
     """One Levenberg-Marquardt / Gauss-Newton solve of `problem` from `model` and `states`.
+
+    `start`: the problem's evaluation at `model` and `states` where the caller has it (the
+    previous stage's solution; used where the problem has no joint terms, whose columns
+    depend on the parameters a solve estimates).
 
     `prior` (len(names),) holds the standard deviation of a Gaussian prior on each parameter
     centred on `prior_center` (the model's ``param_vector`` values; inf: none); it adds the rows
@@ -207,12 +231,14 @@ def _solve(
     """
     N = problem.N
     n_all = len(problem.names)
-    not_held = [j for j, nm in enumerate(problem.names) if nm not in fixed and nm not in by_model]
+    held = set(fixed) | set(by_model)
+    not_held = [j for j, nm in enumerate(problem.names) if nm not in held]
     problem.active = not_held
     if problem.frozen is None:  # kept through the re-solves of one stage (see Problem.freeze)
         problem.freeze(model, states)
-    stack = problem.evaluate(model, states)
+    stack = start if start is not None and problem.terms is None else problem.evaluate(model, states)
     ident = _analyse(problem, model, stack, fixed, by_model, rank_tol)
+    plain: _Stack | None = None  # the evaluation without Φ at `model`, where a step made it
     free = np.flatnonzero(ident.mask())
     problem.active = free
     D = ident.scale[free]
@@ -228,6 +254,8 @@ def _solve(
 
     def weights(st: _Stack) -> FloatArray:
         d = st.unit_norms()
+        if loss == "linear":
+            return np.ones_like(d)  # (_loss_weights' own, whatever the scale)
         s = max(robust_scale(d), 1e-300)
         return _loss_weights(loss, d / s, c)
 
@@ -271,8 +299,7 @@ def _solve(
         return data_cost(st_t, w) + prior_cost(m_t, s_t), (m_t, s_t, st_t)
 
     def pos_rot(st: _Stack) -> tuple[float, float | None]:
-        s = problem.stats(st)
-        return s.pos_rms, s.rot_rms
+        return problem.rms(st)
 
     def system(m: KinematicModel, sts: list[Any], st: _Stack, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         assert st.A is not None
@@ -286,15 +313,17 @@ def _solve(
             b = np.concatenate([b, -prior_residual(m, sts, free)])
         return J, b
 
-    def stationary(J: FloatArray, b: FloatArray) -> bool:
+    def stationary(J: FloatArray, b: FloatArray, damped: Callable[[float], FloatArray] | None) -> bool:
         """The gradient at the noise level: the cost decrease that a full Gauss-Newton step
         still promises, ``½ ‖J J⁺ b‖²`` (in units of the weighted χ², i.e. of the stated σ²),
         is below `gtol` and below `gtol` times the cost: the parameters are then within about
         √(2 gtol) standard errors of the stationary point. (Noise-free data never meet the
-        relative part before the residual tolerance.)"""
-        if J.shape[1] == 0 or not np.any(b):
+        relative part before the residual tolerance.) `damped`: `damped_steps` of J, b (the
+        iteration's one SVD, which its damping search uses too; None where J has no column or
+        b is 0: stationary)."""
+        if damped is None:
             return True
-        gain = 0.5 * float(np.sum((J @ damped_steps(J, b)(0.0)) ** 2))
+        gain = 0.5 * float(np.sum((J @ damped(0.0)) ** 2))
         cost_now = 0.5 * float(b @ b)
         return gain <= gtol and gain <= gtol * cost_now
 
@@ -313,13 +342,15 @@ def _solve(
     while True:
         while not converged and it < max_iter:
             J, b = system(model, states, stack, w)
-            if stationary(J, b):
+            damped = damped_steps(J, b) if J.shape[1] and np.any(b) else None
+            if stationary(J, b, damped):
                 converged = True
                 reason = f"a Gauss-Newton step would lower the cost by less than {gtol:g} (a stationary point)"
                 break
             it += 1
+            assert damped is not None  # (not stationary)
             accepted, step, lam, cost_t, (trial, s_t, st_t) = damping_search(
-                damped_steps(J, b), lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
+                damped, lam, free, D, n_all, partial(trial_cost, model, states, w), cost, xtol,
                 always=method == "gn",
             )
             if not accepted:
@@ -329,7 +360,7 @@ def _solve(
                 converged, reason = True, "no step reduces the cost further (damping above 1e10); at a minimum"
                 break
             old_cost = cost
-            model, states = trial, s_t
+            model, states, plain = trial, s_t, st_t
             stack = problem.evaluate(model, states) if st_t.A is None else st_t
             cost_same_w = cost_t
             w = weights(stack)
@@ -357,7 +388,9 @@ def _solve(
         # the parameters it keeps.
         problem.active = not_held
         problem.freeze(model, states)
-        again = _analyse(problem, model, problem.evaluate(model, states), ident.fixed_by_user, by_model, rank_tol)
+        # (without joint terms the evaluation does not depend on the estimated set: `stack` is it)
+        at = stack if problem.terms is None else problem.evaluate(model, states)
+        again = _analyse(problem, model, at, ident.fixed_by_user, by_model, rank_tol)
         problem.active = free
         if set(again.identifiable) == set(final_ident.identifiable):
             break
@@ -389,14 +422,17 @@ def _solve(
         cov = np.full((len(free), len(free)), np.nan)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     sw_rows = np.sqrt(w[stack.group]) * stack.w
-    loo = None if H_inv is None else _leave_one_out(problem, stack, Jd, b_all[:M], H_inv, sw_rows)
+    loo: Callable[[], float | None] = (
+        (lambda: None) if H_inv is None else partial(_leave_one_out, problem, stack, Jd, b_all[:M], H_inv, sw_rows)
+    )
     # Outliers: units far beyond the robust scale (and beyond the stated σ).
     d = stack.unit_norms()
-    thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * max(robust_scale(d), 1.0)
+    threshold = max(robust_scale(d), 1.0)
+    thr_units = np.sqrt(_chi2_ppf(1.0 - 1e-5, np.maximum(dims, 1))) * threshold
     return _Solution(
         model=model, states=states, ident=ident, refined=refined, converged=converged, reason=reason, iterations=it,
         history=history, free=free, cov=cov, stderr=stderr, sigma_hat=None if s2 is None else float(np.sqrt(s2)),
-        unit_weights=w, threshold=max(robust_scale(d), 1.0), outlier_mask=d > thr_units, loo=loo,
+        unit_weights=w, threshold=threshold, outlier_mask=d > thr_units, loo=loo, stack=stack, plain=plain,
     )
 
 
@@ -416,16 +452,28 @@ def _leave_one_out(
     """
     e = np.empty(len(r))
     order = np.argsort(stack.group, kind="stable")
-    bounds = np.cumsum(np.concatenate([[0], stack.dims]))
-    for g in range(len(stack.dims)):
-        idx = order[bounds[g] : bounds[g + 1]]
+    dims = stack.dims
+    if dims.size and dims[0] > 0 and np.all(dims == dims[0]):
+        # units of one size (poses, points): every unit's solve at once, the same numbers
+        idx = order.reshape(len(dims), int(dims[0]))
         Jg = J[idx]
-        Hgg = Jg @ H_inv @ Jg.T
+        Hgg = Jg @ H_inv @ np.swapaxes(Jg, 1, 2)
         try:
-            rg = np.linalg.solve(np.eye(len(idx)) - Hgg, r[idx])
+            rg = np.linalg.solve(np.eye(idx.shape[1]) - Hgg, r[idx][..., None])[..., 0]
         except np.linalg.LinAlgError:
             return None
         e[idx] = rg / sw[idx]
+    else:
+        bounds = np.cumsum(np.concatenate([[0], dims]))
+        for g in range(len(dims)):
+            idx = order[bounds[g] : bounds[g + 1]]
+            Jg = J[idx]
+            Hgg = Jg @ H_inv @ Jg.T
+            try:
+                rg = np.linalg.solve(np.eye(len(idx)) - Hgg, r[idx])
+            except np.linalg.LinAlgError:
+                return None
+            e[idx] = rg / sw[idx]
     if not np.all(np.isfinite(e)):
         return None
     # position rows and the number of measured points (a 3-vector or a 1-d distance/contact each)
@@ -773,7 +821,7 @@ def calibrate(
             IterationRecord(h.iteration + offset, h.cost, h.pos_rms, h.rot_rms, h.step, h.damping, h.accepted)
             for h in (sol.history if not history else sol.history[1:])
         )
-        stack = problem.evaluate(sol.model, sol.states, jacobian=False)
+        stack = sol.plain if sol.plain is not None else problem.evaluate(sol.model, sol.states, jacobian=False)
         st = problem.stats(stack)
         row = {
             "iterations": sol.iterations, "converged": sol.converged, "reason": sol.reason,
@@ -796,7 +844,7 @@ def calibrate(
         problem.freeze(None)  # each stage starts from its own geometry
         sol = _solve(
             problem, m_cur, states, fixed=held, prior=psig if stage != "registration" else None,
-            prior_center=nom_vec, **common,
+            prior_center=nom_vec, start=None if sol is None else sol.stack, **common,
         )
         record(sol, stage)
         m_cur, states = sol.model, sol.states
@@ -984,7 +1032,7 @@ def calibrate(
         errors=errors,
         states=sol.states,
         n_units=problem.n_units,
-        loo_pos_rms=sol.loo,
+        loo_pos_rms=sol.loo(),
         noise_scale=problem.noise_scale,
     )
     if not predict:
