@@ -26,16 +26,18 @@ The rules (docs/rosbag.md, "How postures are found"):
   field is left empty, and the posture dropped only when every marker is missing).
 
 Memory: running sums per interval (`RunningStats`), plus the joint samples of the last
-``max_offset + velocity_span`` seconds; never the whole stream.
+``max_offset + velocity_span`` seconds and one block of samples (`StillFinder` takes the stream
+in blocks and works on each with array operations, to the same doubles as one sample at a
+time); never the whole stream.
 """
 
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
-from collections import deque
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,6 +47,7 @@ __all__ = [
     "MARKER_VELOCITY_SPAN",
     "PostureOptions",
     "RunningStats",
+    "StillFinder",
     "StillInterval",
     "WindowIndex",
     "estimate_offset",
@@ -55,6 +58,9 @@ __all__ = [
 #: Time base of a measured point's velocity (s): long enough that 1 mm of marker noise stays
 #: well below the still threshold (√2 σ / span = 6 mm/s).
 MARKER_VELOCITY_SPAN = 0.25
+
+#: Samples `find_still_intervals` hands to `StillFinder` at once.
+_BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,19 @@ class RunningStats:
         self.s2 += d * d
         self.n += 1
 
+    def add_many(self, x: np.ndarray) -> None:
+        """Add the rows of `x` (m, dim) in order: the same doubles as `add` row by row (the
+        sums are accumulated one row after the other, ``np.add.accumulate``, not pairwise)."""
+        x = np.asarray(x, dtype=float).reshape(-1, self.s1.shape[0])
+        if not len(x):
+            return
+        if self.n == 0:
+            self.ref = np.array(x[0], dtype=float)
+        d = x - self.ref
+        self.s1 = np.add.accumulate(np.vstack([self.s1, d]), axis=0)[-1]
+        self.s2 = np.add.accumulate(np.vstack([self.s2, d * d]), axis=0)[-1]
+        self.n += len(x)
+
     @property
     def mean(self) -> np.ndarray:
         return self.ref + self.s1 / self.n
@@ -171,11 +190,153 @@ class StillInterval:
 
 @dataclass
 class _Open:
+    """The still interval being read: its first and last still times, its still samples, and
+    those of the last `end_at` seconds not yet known to be in its averaging window."""
+
     t0: float
     t_last: float
     n: int
     stats: RunningStats
-    pending: deque[tuple[float, np.ndarray]] = field(default_factory=deque)
+    pending_t: np.ndarray
+    pending_q: np.ndarray
+
+
+class StillFinder:
+    """`find_still_intervals` fed block by block: `feed` each block of the stream in order,
+    then `finish` for the intervals.
+
+    A block is worked on with array operations, to the same intervals and the same doubles as
+    the rules applied one sample at a time (the module docstring): the velocity's time base of
+    a sample is the newest one at least `velocity_span` older in its run without a gap (or the
+    run's first, or the previous sample: a sorted search), its still test elementwise, the
+    intervals are the runs of still samples, and their sums are accumulated row after row
+    (`RunningStats.add_many`). What is kept between blocks: the samples of the last
+    `velocity_span` seconds (the time bases to come) and the open interval's samples of the
+    last ``max_offset + velocity_span`` seconds.
+
+    Parameters
+    ----------
+    opts : PostureOptions
+    counts : dict, optional
+        Filled with ``samples``, ``out_of_order``, ``non_finite`` (`find_still_intervals`).
+    """
+
+    def __init__(self, opts: PostureOptions, counts: dict[str, int] | None = None) -> None:
+        self.opts = opts
+        self.counts = counts if counts is not None else {}
+        for key in ("samples", "out_of_order", "non_finite"):
+            self.counts.setdefault(key, 0)
+        self._out: list[StillInterval] = []
+        self._t_prev = -math.inf
+        # the tail of the current run without a gap: the time bases of the samples to come
+        self._tail_t = np.empty(0)
+        self._tail_q: np.ndarray | None = None
+        self._cur: _Open | None = None
+        self._start_at = opts.settle + opts.max_offset  # window start after t0
+        # window end before t1: the clock offset, and the velocity's time base (a move that
+        # starts slowly is seen up to that much late)
+        self._end_at = opts.max_offset + opts.velocity_span
+
+    def feed(self, t: np.ndarray, q: np.ndarray) -> None:
+        """The next samples of the stream: times `t` (m,) (s) and positions `q` (m, n), in
+        stream order. A sample not later than the previous one is skipped (counted as
+        ``out_of_order``), a non-finite one too (``non_finite``)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        self.counts["samples"] += len(t)
+        if not len(t):
+            return
+        q = np.asarray(q, dtype=float).reshape(len(t), -1)
+        ok = np.isfinite(t) & np.isfinite(q).all(axis=1)
+        if not ok.all():
+            self.counts["non_finite"] += int(len(t) - np.count_nonzero(ok))
+            t, q = t[ok], q[ok]
+        # a sample is in order when later than every earlier one (a skipped sample is never
+        # later than the one before it, so the running maximum is the previous kept time)
+        before = np.maximum.accumulate(np.concatenate(([self._t_prev], t)))[:-1]
+        ok = t > before
+        if not ok.all():
+            self.counts["out_of_order"] += int(len(t) - np.count_nonzero(ok))
+            t, q = t[ok], q[ok]
+        if not len(t):
+            return
+        # a hole in the stream: nothing is known across it
+        gap = t - np.concatenate(([self._t_prev], t[:-1])) > self.opts.max_gap
+        self._t_prev = float(t[-1])
+        cuts = [0, *np.flatnonzero(gap).tolist(), len(t)]
+        for a, b in itertools.pairwise(cuts):
+            if a == b:
+                continue
+            if gap[a]:
+                self._close()
+                self._tail_t, self._tail_q = np.empty(0), None
+            self._run(t[a:b], q[a:b])
+
+    def finish(self) -> list[StillInterval]:
+        """Every still interval of the stream fed, in time order (short ones included)."""
+        self._close()
+        return self._out
+
+    def _run(self, t: np.ndarray, q: np.ndarray) -> None:
+        """Samples without a gap, continuing the tail kept."""
+        opts = self.opts
+        c0 = len(self._tail_t)
+        if c0:
+            assert self._tail_q is not None
+            tc, qc = np.concatenate((self._tail_t, t)), np.vstack((self._tail_q, q))
+        else:
+            tc, qc = t, q
+        # the newest sample at least velocity_span older, at most the previous one, at least
+        # the run's first
+        i = np.arange(c0, len(tc))
+        base = np.maximum(0, np.minimum(i - 1, np.searchsorted(tc, t - opts.velocity_span, side="right") - 1))
+        dt = t - tc[base]
+        # not yet a time base for the velocity (start of the stream or after a gap)
+        timed = ~(dt < 0.5 * opts.velocity_span)
+        still = timed & np.all(np.abs(q - qc[base]) < (opts.still_velocity * dt)[:, None], axis=1)
+        # the tail: from the newest sample at least velocity_span older than the last one
+        keep = max(0, int(np.searchsorted(tc, tc[-1] - opts.velocity_span, side="right")) - 1)
+        self._tail_t, self._tail_q = tc[keep:], qc[keep:]
+        moving = np.flatnonzero(timed & ~still)
+        stills = np.flatnonzero(still)
+        if not len(stills):
+            if len(moving):
+                self._close()
+            return
+        # still samples with the same number of moving ones before them: one interval
+        group = np.searchsorted(moving, stills)
+        cuts = [0, *(np.flatnonzero(np.diff(group)) + 1).tolist(), len(stills)]
+        for a, b in itertools.pairwise(cuts):
+            if group[a] > 0:  # a moving sample since the last still one
+                self._close()
+            self._extend(t[stills[a:b]], q[stills[a:b]])
+        if len(moving) and moving[-1] > stills[-1]:
+            self._close()
+
+    def _extend(self, t: np.ndarray, q: np.ndarray) -> None:
+        """Still samples of the open interval (one opened when none is)."""
+        cur = self._cur
+        if cur is None:
+            cur = self._cur = _Open(float(t[0]), float(t[0]), 0, RunningStats(q.shape[1]), t[:0], q[:0])
+        cur.t_last = float(t[-1])
+        cur.n += len(t)
+        pt, pq = np.concatenate((cur.pending_t, t)), np.vstack((cur.pending_q, q))
+        # a sample end_at older than the newest still one is inside [.., t1 - end_at]
+        done = int(np.searchsorted(pt, cur.t_last - self._end_at, side="right"))
+        if done:
+            use = pt[:done] >= cur.t0 + self._start_at
+            cur.stats.add_many(pq[:done][use])
+        cur.pending_t, cur.pending_q = pt[done:], pq[done:]
+
+    def _close(self) -> None:
+        c = self._cur
+        if c is None:
+            return
+        self._cur = None
+        w0, w1 = c.t0 + self._start_at, c.t_last - self._end_at
+        # the last end_at seconds: only those in the window
+        use = (w0 <= c.pending_t) & (c.pending_t <= w1)
+        c.stats.add_many(c.pending_q[use])
+        self._out.append(StillInterval(c.t0, c.t_last, w0, w1, c.stats, c.n))
 
 
 def find_still_intervals(
@@ -193,67 +354,17 @@ def find_still_intervals(
     opts : PostureOptions
     counts : dict, optional
         Filled with ``samples``, ``out_of_order``, ``non_finite``.
+
+    See Also
+    --------
+    StillFinder : the same, fed block by block (what this function does with the samples).
     """
-    counts = counts if counts is not None else {}
-    for key in ("samples", "out_of_order", "non_finite"):
-        counts.setdefault(key, 0)
-    out: list[StillInterval] = []
-    recent: deque[tuple[float, np.ndarray]] = deque()
-    cur: _Open | None = None
-    t_prev = -math.inf
-    start_at = opts.settle + opts.max_offset  # window start after t0
-    # window end before t1: the clock offset, and the velocity's time base (a move that starts
-    # slowly is seen up to that much late)
-    end_at = opts.max_offset + opts.velocity_span
-
-    def close(c: _Open) -> None:
-        w0, w1 = c.t0 + start_at, c.t_last - end_at
-        for t, q in c.pending:  # the last max_offset seconds: only those in the window
-            if w0 <= t <= w1:
-                c.stats.add(q)
-        out.append(StillInterval(c.t0, c.t_last, w0, w1, c.stats, c.n))
-
-    for t, q in samples:
-        counts["samples"] += 1
-        t = float(t)
-        q = np.asarray(q, dtype=float)
-        if not (math.isfinite(t) and np.all(np.isfinite(q))):
-            counts["non_finite"] += 1
-            continue
-        if t <= t_prev:
-            counts["out_of_order"] += 1
-            continue
-        if t - t_prev > opts.max_gap:  # a hole in the stream: nothing is known across it
-            if cur is not None:
-                close(cur)
-                cur = None
-            recent.clear()
-        t_prev = t
-        recent.append((t, q))
-        # the newest sample at least velocity_span older is recent[0]
-        while len(recent) > 2 and recent[1][0] <= t - opts.velocity_span:
-            recent.popleft()
-        t_old, q_old = recent[0]
-        if t - t_old < 0.5 * opts.velocity_span:
-            continue  # not yet a time base for the velocity (start of the stream or after a gap)
-        still = bool(np.all(np.abs(q - q_old) < opts.still_velocity * (t - t_old)))
-        if still:
-            if cur is None:
-                cur = _Open(t0=t, t_last=t, n=0, stats=RunningStats(q.shape[0]))
-            cur.t_last = t
-            cur.n += 1
-            cur.pending.append((t, q))
-            # a sample end_at older than the newest still one is inside [.., t1 - end_at]
-            while cur.pending and cur.pending[0][0] <= t - end_at:
-                tp, qp = cur.pending.popleft()
-                if tp >= cur.t0 + start_at:
-                    cur.stats.add(qp)
-        elif cur is not None:
-            close(cur)
-            cur = None
-    if cur is not None:
-        close(cur)
-    return out
+    finder = StillFinder(opts, counts)
+    it = iter(samples)
+    while block := list(itertools.islice(it, _BLOCK)):
+        t = np.array([float(s[0]) for s in block])
+        finder.feed(t, np.array([np.asarray(s[1], dtype=float) for s in block]))
+    return finder.finish()
 
 
 class WindowIndex:
@@ -268,6 +379,15 @@ class WindowIndex:
         if k >= 0 and t <= self._w1[k]:
             return k
         return None
+
+    def find_many(self, t: np.ndarray) -> np.ndarray:
+        """`find` of each time of `t` (m,): the window's index, -1 for none."""
+        t = np.asarray(t, dtype=float)
+        if not self._w0:
+            return np.full(t.shape, -1)
+        k = np.searchsorted(np.asarray(self._w0), t, side="right") - 1
+        inside = (k >= 0) & (t <= np.asarray(self._w1)[np.maximum(k, 0)])
+        return np.where(inside, k, -1)
 
 
 def marker_options(opts: PostureOptions) -> PostureOptions:

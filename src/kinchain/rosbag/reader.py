@@ -17,7 +17,7 @@ import dataclasses
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,9 +29,9 @@ from kinchain.lie import coords, so3
 from kinchain.rosbag.postures import (
     PostureOptions,
     RunningStats,
+    StillFinder,
     WindowIndex,
     estimate_offset,
-    find_still_intervals,
     marker_options,
 )
 from kinchain.rosbag.table import BagTable, DroppedPosture, Posture, PostureReport
@@ -246,33 +246,56 @@ class _Bag:
             )
         return short
 
-    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
-        """(bag time ns, message) of `topic`, deserialized, in bag order; each library error is
-        one `KinchainError` naming the bag and topic."""
-        conns = [c for c in self.reader.connections if c.topic == topic]
+    def messages(self, topics: Sequence[str], failed: dict[str, KinchainError] | None = None,
+                 defer: Collection[str] = ()) -> Iterator[tuple[int, int, Any]]:
+        """(index into `topics`, bag time ns, message) of every message of `topics`,
+        deserialized, in bag order: one pass over the bag for all of them.
+
+        Each library error is one `KinchainError` naming the bag and topic, raised; for a
+        topic of `defer` it is put in `failed` under the topic instead (the first one), and
+        that topic is read no further, nor one the caller has put in `failed` (so that the
+        caller can say what went wrong in the order of its own steps, not of the bag)."""
+        failed = failed if failed is not None else {}
+        index = {t: i for i, t in enumerate(topics)}
+        conns = [c for c in self.reader.connections if c.topic in index]
         it = self.reader.messages(connections=conns)
-        k = 0
+        counts = [0] * len(topics)
+        deserialize = self.reader.deserialize
         while True:
-            item = None
             try:
                 item = next(it, None)
-                if item is None:
-                    return
-                conn, t_ns, raw = item
-                k += 1
+            except Exception as exc:  # untrusted file: anything the library raises
+                if len(topics) == 1:
+                    where = f"topic {topics[0]}: cannot read message {counts[0] + 1}"
+                else:
+                    where = f"topics {', '.join(topics)}: cannot read message {sum(counts) + 1} of them"
+                raise KinchainError(f"{self.name}: {where}: {_describe(exc)}") from None
+            if item is None:
+                return
+            conn, t_ns, raw = item
+            topic = conn.topic
+            if topic in failed:
+                continue
+            i = index[topic]
+            counts[i] += 1
+            try:
                 if len(raw) > MAX_MESSAGE_BYTES:
                     raise KinchainError(
-                        f"{self.name}: topic {topic}: message {k} has {len(raw)} bytes (more than {MAX_MESSAGE_BYTES})"
+                        f"{self.name}: topic {topic}: message {counts[i]} has {len(raw)} bytes "
+                        f"(more than {MAX_MESSAGE_BYTES})"
                     )
-                msg = self.reader.deserialize(raw, conn.msgtype)
-            except KinchainError:
-                raise
-            except Exception as exc:  # untrusted file: anything the library raises
-                raise KinchainError(
-                    f"{self.name}: topic {topic}: cannot read message {k + 1 if item is None else k}: "
-                    f"{_describe(exc)}"
-                ) from None
-            yield int(t_ns), msg
+                try:
+                    msg = deserialize(raw, conn.msgtype)
+                except Exception as exc:  # untrusted file: anything the library raises
+                    raise KinchainError(
+                        f"{self.name}: topic {topic}: cannot read message {counts[i]}: {_describe(exc)}"
+                    ) from None
+            except KinchainError as exc:
+                if topic not in defer:
+                    raise
+                failed[topic] = exc
+                continue
+            yield i, int(t_ns), msg
 
 
 def _describe(exc: BaseException) -> str:
@@ -328,7 +351,7 @@ def robot_description(path: str | os.PathLike[str], topic: str = "/robot_descrip
     (robot_state_publisher's latched topic)."""
     with _open(path) as bag:
         bag.topic_type(topic, (STRING_TYPE,), "the robot description")
-        for _t, msg in bag.messages(topic):
+        for _i, _t, msg in bag.messages([topic]):
             text = getattr(msg, "data", None)
             if not isinstance(text, str) or not text.strip():
                 raise KinchainError(f"{bag.name}: topic {topic}: the robot description is empty")
@@ -348,22 +371,24 @@ def _stamp_ns(msg: Any) -> int | None:
     return ns or None
 
 
-def _vec(v: Any) -> np.ndarray:
-    return np.array([float(v.x), float(v.y), float(v.z)])
+# plain floats per message; the arrays are made per block of samples
+def _vec(v: Any) -> tuple[float, float, float]:
+    return (float(v.x), float(v.y), float(v.z))
 
 
-def _quat(o: Any) -> np.ndarray:
-    return np.array([float(o.w), float(o.x), float(o.y), float(o.z)])
+def _quat(o: Any) -> tuple[float, float, float, float]:
+    return (float(o.w), float(o.x), float(o.y), float(o.z))
 
 
-def _samples(msg: Any, typ: str, frame: str | None, counts: dict[str, int]) -> list[tuple[int | None, np.ndarray, Any]]:
+def _samples(msg: Any, typ: str, frame: str | None,
+             counts: dict[str, int]) -> list[tuple[int | None, tuple[float, ...], tuple[float, ...] | None]]:
     """(stamp ns or None, position, quaternion wxyz or None) of the measurement(s) in `msg`."""
     if typ == "geometry_msgs/PointStamped":
         return [(_stamp_ns(msg), _vec(msg.point), None)]
     if typ == "geometry_msgs/PoseStamped":
         return [(_stamp_ns(msg), _vec(msg.pose.position), _quat(msg.pose.orientation))]
     transforms = [msg] if typ == "geometry_msgs/TransformStamped" else list(msg.transforms)
-    out = []
+    out: list[tuple[int | None, tuple[float, ...], tuple[float, ...] | None]] = []
     for tf in transforms:
         if frame is not None and tf.child_frame_id.strip("/") != frame.strip("/"):
             counts["frame_not_named"] = counts.get("frame_not_named", 0) + 1
@@ -384,16 +409,16 @@ class _PoseStats:
         self.M = np.zeros((4, 4))
         self.R0: np.ndarray | None = None
 
-    def add(self, p: np.ndarray, q: np.ndarray | None) -> None:
-        self.pos.add(p)
-        if q is None:
-            return
-        q = q / np.linalg.norm(q)
-        self.M += np.outer(q, q)
-        R = coords.matrix_from_quat(q)
-        if self.R0 is None:
-            self.R0 = R
-        self.rot.add(so3.log(self.R0.T @ R))
+    def add_many(self, p: np.ndarray, q: np.ndarray | None) -> None:
+        """Samples in order: positions `p` (m, 3), quaternions `q` (m, 4) or None (points)."""
+        self.pos.add_many(p)
+        for qk in () if q is None else q:  # the orientation one sample after the other
+            qk = qk / np.linalg.norm(qk)
+            self.M += np.outer(qk, qk)
+            R = coords.matrix_from_quat(qk)
+            if self.R0 is None:
+                self.R0 = R
+            self.rot.add(so3.log(self.R0.T @ R))
 
     @property
     def n(self) -> int:
@@ -403,6 +428,100 @@ class _PoseStats:
         _w, v = np.linalg.eigh(self.M)
         q = v[:, -1]
         return q if q[0] >= 0 else -q
+
+
+#: Samples of a stream collected before they are handed over as arrays.
+_BLOCK = 4096
+
+
+class _JointStream:
+    """The joint states of a bag as samples (t, q) of the joints `want` (None: those of the
+    first complete joint state), handed to `sink` in blocks of arrays."""
+
+    def __init__(self, bag: _Bag, topic: str, want: list[str] | None, stamps: str, skipped: dict[str, int],
+                 sink: Callable[[np.ndarray, np.ndarray], None]) -> None:
+        self.bag, self.topic, self.want, self.stamps, self.skipped, self.sink = bag, topic, want, stamps, skipped, sink
+        self.names: list[str] | None = None  # the joints of the samples, once there is one
+        self.n_msgs = 0
+        self._t: list[float] = []
+        self._q: list[list[float]] = []
+
+    def add(self, t_ns: int, msg: Any) -> None:
+        self.n_msgs += 1
+        try:
+            names = [str(n) for n in msg.name]
+            pos = np.asarray(msg.position, dtype=float).reshape(-1)
+        except (AttributeError, TypeError, ValueError):
+            raise KinchainError(
+                f"{self.bag.name}: topic {self.topic}: message {self.n_msgs} is not a sensor_msgs/JointState"
+            ) from None
+        want = self.want
+        if want is None:
+            if not names or len(set(names)) != len(names) or len(pos) != len(names):
+                self.skipped["joints_incomplete"] = self.skipped.get("joints_incomplete", 0) + 1
+                return
+            want = self.want = names
+        idx = {n: i for i, n in enumerate(names)}
+        if len(pos) != len(names) or any(n not in idx for n in want):
+            self.skipped["joints_incomplete"] = self.skipped.get("joints_incomplete", 0) + 1
+            return
+        if self.names is None:
+            self.names = want
+        vals = pos.tolist()
+        ns = _stamp_ns(msg) if self.stamps == "header" else None
+        self._t.append(((ns if ns is not None else t_ns) - self.bag.start_ns) * 1e-9)
+        self._q.append([vals[idx[n]] for n in want])
+        if len(self._t) >= _BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._t:
+            self.sink(np.array(self._t), np.array(self._q))
+            self._t, self._q = [], []
+
+
+class _MeasuredStream:
+    """The finite measurements of one topic (`TopicSpec`) as samples: time on the bag's clock
+    less its start (s), position, quaternion (for `sink`: None where the topic has none),
+    handed to `sink` in blocks of arrays. A message that is not of the topic's type is kept as
+    `error` (the topic is read no further)."""
+
+    def __init__(self, bag: _Bag, spec: TopicSpec, typ: str, stamps: str, counts: dict[str, int],
+                 sink: Callable[[np.ndarray, np.ndarray, np.ndarray | None], None]) -> None:
+        self.bag, self.spec, self.typ, self.stamps, self.counts, self.sink = bag, spec, typ, stamps, counts, sink
+        self.count = 0
+        self.error: KinchainError | None = None
+        self._t: list[float] = []
+        self._p: list[tuple[float, ...]] = []
+        self._q: list[tuple[float, ...]] = []
+
+    def add(self, t_ns: int, msg: Any) -> None:
+        if self.error is not None:
+            return
+        try:
+            found = _samples(msg, self.typ, self.spec.frame, self.counts)
+        except AttributeError:
+            self.error = KinchainError(f"{self.bag.name}: topic {self.spec.topic}: a message is not a {self.typ}")
+            return
+        isfinite = math.isfinite
+        for ns, p, qt in found:
+            if not (isfinite(p[0]) and isfinite(p[1]) and isfinite(p[2]) and
+                    (qt is None or (np.all(np.isfinite(qt)) and np.linalg.norm(qt) > 0.5))):
+                self.counts["measurement_non_finite"] = self.counts.get("measurement_non_finite", 0) + 1
+                continue
+            use = ns if (ns is not None and self.stamps == "header") else t_ns
+            self.count += 1
+            self._t.append((use - self.bag.start_ns) * 1e-9)
+            self._p.append(p)
+            if qt is not None:
+                self._q.append(qt)
+        if len(self._t) >= _BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._t:
+            self.sink(np.array(self._t), np.array(self._p), np.array(self._q) if self._q else None)
+            self._t, self._p, self._q = [], [], []
 
 
 def _rms(std: np.ndarray) -> float:
@@ -491,45 +610,32 @@ def read_bag(
                     f"{s.topic}:FRAME"
                 )
             types.append(typ)
-        # pass 1: the joint stream -> still intervals (running sums only)
+        want = list(joint_names) if joint_names is not None else None
+        # pass 1, one read of the bag: the joint stream -> still intervals; with it, unless the
+        # clock offset is given, the first measurement stream -> where the point stands still
         skipped: dict[str, int] = {}
-        names_box: list[list[str]] = []
-        n_msgs = [0]
-
-        def joint_samples() -> Iterator[tuple[float, np.ndarray]]:
-            want: list[str] | None = list(joint_names) if joint_names is not None else None
-            for t_ns, msg in bag.messages(joints):
-                n_msgs[0] += 1
-                try:
-                    names = [str(n) for n in msg.name]
-                    pos = np.asarray(msg.position, dtype=float).reshape(-1)
-                except (AttributeError, TypeError, ValueError):
-                    raise KinchainError(
-                        f"{bag.name}: topic {joints}: message {n_msgs[0]} is not a sensor_msgs/JointState"
-                    ) from None
-                if want is None:
-                    if not names or len(set(names)) != len(names) or len(pos) != len(names):
-                        skipped["joints_incomplete"] = skipped.get("joints_incomplete", 0) + 1
-                        continue
-                    want = names
-                    names_box.append(want)
-                idx = {n: i for i, n in enumerate(names)}
-                if len(pos) != len(names) or any(n not in idx for n in want):
-                    skipped["joints_incomplete"] = skipped.get("joints_incomplete", 0) + 1
-                    continue
-                if not names_box:
-                    names_box.append(want)
-                q = pos[[idx[n] for n in want]]
-                ns = _stamp_ns(msg) if stamps == "header" else None
-                yield ((ns if ns is not None else t_ns) - bag.start_ns) * 1e-9, q
-
         jcounts: dict[str, int] = {}
-        intervals = find_still_intervals(joint_samples(), opts, jcounts)
+        jfinder = StillFinder(opts, jcounts)
+        jstream = _JointStream(bag, joints, want, stamps, skipped, jfinder.feed)
+        failed: dict[str, KinchainError] = {}
+        first = None
+        if opts.time_offset is None:
+            mfinder = StillFinder(marker_options(opts))
+            first = _MeasuredStream(bag, specs[0], types[0], stamps, {}, lambda t, p, _q: mfinder.feed(t, p))
+        topics = [joints] if first is None else [joints, specs[0].topic]
+        for i, t_ns, msg in bag.messages(topics, failed, defer=topics[1:]):
+            if i == 0:
+                jstream.add(t_ns, msg)
+            else:
+                assert first is not None
+                first.add(t_ns, msg)
+        jstream.flush()
+        intervals = jfinder.finish()
         for key in ("non_finite", "out_of_order"):
             if jcounts.get(key):
                 skipped[key] = skipped.get(key, 0) + jcounts[key]
-        if not names_box:
-            if n_msgs[0] == 0:
+        if jstream.names is None:
+            if jstream.n_msgs == 0:
                 raise KinchainError(f"{bag.name}: topic {joints} has no message")
             if joint_names is not None:
                 raise KinchainError(
@@ -537,50 +643,56 @@ def read_bag(
                     f"({', '.join(joint_names)})"
                 )
             raise KinchainError(f"{bag.name}: topic {joints}: no joint state with names and positions")
-        names_used = names_box[0]
-
-        def measured(s: TopicSpec, typ: str, counts: dict[str, int]) -> Iterator[tuple[float, Any, Any]]:
-            """(time on the bag's clock less its start (s), position, quaternion or None)."""
-            for t_ns, msg in bag.messages(s.topic):
-                try:
-                    found = _samples(msg, typ, s.frame, counts)
-                except AttributeError:
-                    raise KinchainError(f"{bag.name}: topic {s.topic}: a message is not a {typ}") from None
-                for ns, p, qt in found:
-                    if not (np.all(np.isfinite(p)) and (qt is None or (np.all(np.isfinite(qt)) and
-                                                                        np.linalg.norm(qt) > 0.5))):
-                        counts["measurement_non_finite"] = counts.get("measurement_non_finite", 0) + 1
-                        continue
-                    use = ns if (ns is not None and stamps == "header") else t_ns
-                    yield (use - bag.start_ns) * 1e-9, p, qt
+        names_used = jstream.names
 
         # the clock offset: where the first measured point stands still, against the joints
         offset, n_offset = opts.time_offset, None
-        if offset is None:
-            still = find_still_intervals(((t, p) for t, p, _ in measured(specs[0], types[0], {})),
-                                         marker_options(opts))
-            got = estimate_offset(intervals, still, opts)
+        if first is not None:
+            first.flush()
+            err = first.error or failed.get(specs[0].topic)
+            if err is not None:
+                raise err from None
+            got = estimate_offset(intervals, mfinder.finish(), opts)
             offset, n_offset = (0.0, 0) if got is None else got
-        # pass 2: each measurement stream -> sums per averaging window
+        assert offset is not None
+        # pass 2, one read of the bag: each measurement stream -> sums per averaging window
         index = WindowIndex(intervals)
         stats = [[_PoseStats() for _ in intervals] for _ in specs]
         span = [math.inf, -math.inf]  # of the measurement times (s), for the message below
+
+        def binned(k: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray | None], None]:
+            def add(t: np.ndarray, p: np.ndarray, qt: np.ndarray | None) -> None:
+                t = t + offset
+                span[0], span[1] = min(span[0], float(t.min())), max(span[1], float(t.max()))
+                where = index.find_many(t)
+                for j in np.unique(where[where >= 0]).tolist():
+                    sel = where == j
+                    stats[k][j].add_many(p[sel], qt[sel] if pose is not None and qt is not None else None)
+            return add
+
+        counts: list[dict[str, int]] = [{} for _ in specs]
+        streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], binned(k))
+                   for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
+        topics = list(dict.fromkeys(s.topic for s in specs))
+        of_topic = [[m for m in streams if m.spec.topic == topic] for topic in topics]
+        failed = {}
+        for i, t_ns, msg in bag.messages(topics, failed, defer=topics):
+            for m in of_topic[i]:
+                m.add(t_ns, msg)
         n_meas = []
-        for k, (s, typ) in enumerate(zip(specs, types, strict=True)):
-            count = 0
-            for t, p, qt in measured(s, typ, skipped):
-                count += 1
-                t += offset
-                span[0], span[1] = min(span[0], t), max(span[1], t)
-                j = index.find(t)
-                if j is not None:
-                    stats[k][j].add(p, qt if pose is not None else None)
-            if count == 0:
-                frame = f" for frame {s.frame}" if s.frame else ""
-                raise KinchainError(f"{bag.name}: topic {s.topic} has no measurement{frame}")
-            n_meas.append(count)
+        for k, m in enumerate(streams):
+            m.flush()
+            for key, n in counts[k].items():  # in the order of the topics, as read one by one
+                skipped[key] = skipped.get(key, 0) + n
+            err = m.error or failed.get(m.spec.topic)
+            if err is not None:
+                raise err from None
+            if m.count == 0:
+                frame = f" for frame {m.spec.frame}" if m.spec.frame else ""
+                raise KinchainError(f"{bag.name}: topic {m.spec.topic} has no measurement{frame}")
+            n_meas.append(m.count)
     try:
-        table = _assemble(bag.name, bag.kind, joints, specs, names_used, n_msgs[0], n_meas, intervals, stats,
+        table = _assemble(bag.name, bag.kind, joints, specs, names_used, jstream.n_msgs, n_meas, intervals, stats,
                           pose is not None, opts, skipped)
         report = dataclasses.replace(table.report, time_offset=offset, offset_postures=n_offset)
         return dataclasses.replace(table, report=report)
