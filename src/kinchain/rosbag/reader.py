@@ -39,6 +39,7 @@ from kinchain.rosbag.table import BagTable, DroppedPosture, Posture, PostureRepo
 __all__ = [
     "MAX_DECOMPRESSED_BYTES",
     "MAX_DECOMPRESSED_FILE_BYTES",
+    "MAX_KEPT_BYTES",
     "MAX_MESSAGE_BYTES",
     "TopicSpec",
     "bag_kind",
@@ -47,6 +48,11 @@ __all__ = [
     "robot_description",
 ]
 
+#: Most bytes of measurement samples kept while the bag is read (time, position and
+#: orientation, 32 or 64 bytes a sample: a million or two); a bag with more is read a second
+#: time for them, once the clock offset is known, so that the memory stays bounded by the
+#: postures (and a small, highly compressed bag cannot ask for more).
+MAX_KEPT_BYTES = 64 << 20
 #: Largest raw message read (bytes): joint states and markers are tiny, a URDF a few MB.
 MAX_MESSAGE_BYTES = 64 << 20
 #: Largest output of one decompression (a ROS 1 chunk, an MCAP chunk, a rosbag2 message or a
@@ -232,6 +238,13 @@ class _Bag:
         self.kind = kind
         self.start_ns = int(reader.start_time) if reader.message_count else 0
 
+    def message_count(self, topic: str) -> int:
+        """The number of messages of `topic` the bag's index gives (0 where it gives none)."""
+        try:
+            return max(0, int(self.reader.topics[topic].msgcount or 0))
+        except Exception:  # untrusted file: an index that does not say
+            return 0
+
     def topic_type(self, topic: str, accepted: Sequence[str], role: str) -> str:
         """The (short) message type of `topic`, refused unless one of `accepted`."""
         topics = self.reader.topics
@@ -247,14 +260,15 @@ class _Bag:
         return short
 
     def messages(self, topics: Sequence[str], failed: dict[str, KinchainError] | None = None,
-                 defer: Collection[str] = ()) -> Iterator[tuple[int, int, Any]]:
+                 defer: Collection[str] = (), skip: Collection[str] = ()) -> Iterator[tuple[int, int, Any]]:
         """(index into `topics`, bag time ns, message) of every message of `topics`,
         deserialized, in bag order: one pass over the bag for all of them.
 
         Each library error is one `KinchainError` naming the bag and topic, raised; for a
         topic of `defer` it is put in `failed` under the topic instead (the first one), and
         that topic is read no further, nor one the caller has put in `failed` (so that the
-        caller can say what went wrong in the order of its own steps, not of the bag)."""
+        caller can say what went wrong in the order of its own steps, not of the bag), nor one
+        the caller has put in `skip` (a collection it may add to while reading)."""
         failed = failed if failed is not None else {}
         index = {t: i for i, t in enumerate(topics)}
         conns = [c for c in self.reader.connections if c.topic in index]
@@ -274,7 +288,7 @@ class _Bag:
                 return
             conn, t_ns, raw = item
             topic = conn.topic
-            if topic in failed:
+            if topic in failed or topic in skip:
                 continue
             i = index[topic]
             counts[i] += 1
@@ -611,25 +625,61 @@ def read_bag(
                 )
             types.append(typ)
         want = list(joint_names) if joint_names is not None else None
-        # pass 1, one read of the bag: the joint stream -> still intervals; with it, unless the
-        # clock offset is given, the first measurement stream -> where the point stands still
+        # one read of the bag: the joint stream -> still intervals; the first measurement
+        # stream -> where the point stands still (unless the clock offset is given); every
+        # measurement stream kept as arrays, up to MAX_KEPT_BYTES (then only the first one is
+        # read on, and the measurements are read again once the offset is known)
         skipped: dict[str, int] = {}
         jcounts: dict[str, int] = {}
         jfinder = StillFinder(opts, jcounts)
         jstream = _JointStream(bag, joints, want, stamps, skipped, jfinder.feed)
+        mfinder = StillFinder(marker_options(opts)) if opts.time_offset is None else None
+        # what the bag's index says there is to keep (the limit is checked as it comes too)
+        expected = sum(bag.message_count(s.topic) * (32 if typ in POINT_TYPES else 64)
+                       for s, typ in zip(specs, types, strict=True))
+        kept: list[list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]] | None = None
+        kept_bytes = 0
+        if expected <= MAX_KEPT_BYTES:
+            kept = [[] for _ in specs]
+            topics = [joints, *dict.fromkeys(s.topic for s in specs)]
+        else:
+            topics = [joints, specs[0].topic] if mfinder is not None else [joints]
+        skip: set[str] = set()
+
+        def keep(k: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray | None], None]:
+            def add(t: np.ndarray, p: np.ndarray, qt: np.ndarray | None) -> None:
+                nonlocal kept, kept_bytes
+                if k == 0 and mfinder is not None:
+                    mfinder.feed(t, p)
+                if kept is None:
+                    return
+                kept_bytes += t.nbytes + p.nbytes + (0 if qt is None else qt.nbytes)
+                if kept_bytes <= MAX_KEPT_BYTES:
+                    kept[k].append((t, p, qt))
+                    return
+                # too many to keep: read on only what the offset needs
+                kept = None
+                need = {specs[0].topic} if mfinder is not None else set()
+                skip.update(set(topics[1:]) - need)
+                for i, topic in enumerate(topics[1:], 1):
+                    of_topic[i] = [m for m in streams if m.spec.topic == topic and m is streams[0]] if need else []
+            return add
+
+        counts: list[dict[str, int]] = [{} for _ in specs]
+        streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], keep(k))
+                   for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
+        of_topic = [[], *([m for m in streams if m.spec.topic == topic and (kept is not None or m is streams[0])]
+                          for topic in topics[1:])]
         failed: dict[str, KinchainError] = {}
-        first = None
-        if opts.time_offset is None:
-            mfinder = StillFinder(marker_options(opts))
-            first = _MeasuredStream(bag, specs[0], types[0], stamps, {}, lambda t, p, _q: mfinder.feed(t, p))
-        topics = [joints] if first is None else [joints, specs[0].topic]
-        for i, t_ns, msg in bag.messages(topics, failed, defer=topics[1:]):
+        for i, t_ns, msg in bag.messages(topics, failed, defer=topics[1:], skip=skip):
             if i == 0:
                 jstream.add(t_ns, msg)
             else:
-                assert first is not None
-                first.add(t_ns, msg)
+                for m in of_topic[i]:
+                    m.add(t_ns, msg)
         jstream.flush()
+        for m in streams:
+            m.flush()
         intervals = jfinder.finish()
         for key in ("non_finite", "out_of_order"):
             if jcounts.get(key):
@@ -647,15 +697,14 @@ def read_bag(
 
         # the clock offset: where the first measured point stands still, against the joints
         offset, n_offset = opts.time_offset, None
-        if first is not None:
-            first.flush()
-            err = first.error or failed.get(specs[0].topic)
+        if mfinder is not None:
+            err = streams[0].error or failed.get(specs[0].topic)
             if err is not None:
                 raise err from None
             got = estimate_offset(intervals, mfinder.finish(), opts)
             offset, n_offset = (0.0, 0) if got is None else got
         assert offset is not None
-        # pass 2, one read of the bag: each measurement stream -> sums per averaging window
+        # each measurement stream -> sums per averaging window
         index = WindowIndex(intervals)
         stats = [[_PoseStats() for _ in intervals] for _ in specs]
         span = [math.inf, -math.inf]  # of the measurement times (s), for the message below
@@ -670,18 +719,24 @@ def read_bag(
                     stats[k][j].add_many(p[sel], qt[sel] if pose is not None and qt is not None else None)
             return add
 
-        counts: list[dict[str, int]] = [{} for _ in specs]
-        streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], binned(k))
-                   for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
-        topics = list(dict.fromkeys(s.topic for s in specs))
-        of_topic = [[m for m in streams if m.spec.topic == topic] for topic in topics]
-        failed = {}
-        for i, t_ns, msg in bag.messages(topics, failed, defer=topics):
-            for m in of_topic[i]:
-                m.add(t_ns, msg)
+        if kept is not None:
+            for k, blocks in enumerate(kept):
+                for block in blocks:
+                    binned(k)(*block)
+        else:  # a second read of the bag, of the measurement topics
+            counts = [{} for _ in specs]
+            streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], binned(k))
+                       for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
+            topics = list(dict.fromkeys(s.topic for s in specs))
+            of_topic = [[m for m in streams if m.spec.topic == topic] for topic in topics]
+            failed = {}
+            for i, t_ns, msg in bag.messages(topics, failed, defer=topics):
+                for m in of_topic[i]:
+                    m.add(t_ns, msg)
+            for m in streams:
+                m.flush()
         n_meas = []
         for k, m in enumerate(streams):
-            m.flush()
             for key, n in counts[k].items():  # in the order of the topics, as read one by one
                 skipped[key] = skipped.get(key, 0) + n
             err = m.error or failed.get(m.spec.topic)
