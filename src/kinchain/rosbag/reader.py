@@ -12,6 +12,7 @@ filling the memory or the disk.
 
 from __future__ import annotations
 
+import array
 import contextlib
 import dataclasses
 import math
@@ -457,8 +458,10 @@ class _JointStream:
         self.bag, self.topic, self.want, self.stamps, self.skipped, self.sink = bag, topic, want, stamps, skipped, sink
         self.names: list[str] | None = None  # the joints of the samples, once there is one
         self.n_msgs = 0
-        self._t: list[float] = []
-        self._q: list[list[float]] = []
+        # flat arrays of doubles, not lists of tuples: no object per sample for the garbage
+        # collector to go through again and again while the block fills
+        self._t = array.array("d")
+        self._q = array.array("d")
 
     def add(self, t_ns: int, msg: Any) -> None:
         self.n_msgs += 1
@@ -484,14 +487,15 @@ class _JointStream:
         vals = pos.tolist()
         ns = _stamp_ns(msg) if self.stamps == "header" else None
         self._t.append(((ns if ns is not None else t_ns) - self.bag.start_ns) * 1e-9)
-        self._q.append([vals[idx[n]] for n in want])
+        self._q.extend([vals[idx[n]] for n in want])
         if len(self._t) >= _BLOCK:
             self.flush()
 
     def flush(self) -> None:
         if self._t:
-            self.sink(np.array(self._t), np.array(self._q))
-            self._t, self._q = [], []
+            assert self.names is not None
+            self.sink(np.array(self._t), np.array(self._q).reshape(len(self._t), len(self.names)))
+            self._t, self._q = array.array("d"), array.array("d")
 
 
 class _MeasuredStream:
@@ -505,9 +509,9 @@ class _MeasuredStream:
         self.bag, self.spec, self.typ, self.stamps, self.counts, self.sink = bag, spec, typ, stamps, counts, sink
         self.count = 0
         self.error: KinchainError | None = None
-        self._t: list[float] = []
-        self._p: list[tuple[float, ...]] = []
-        self._q: list[tuple[float, ...]] = []
+        self._t = array.array("d")  # flat arrays of doubles (`_JointStream`)
+        self._p = array.array("d")
+        self._q = array.array("d")
 
     def add(self, t_ns: int, msg: Any) -> None:
         if self.error is not None:
@@ -526,16 +530,18 @@ class _MeasuredStream:
             use = ns if (ns is not None and self.stamps == "header") else t_ns
             self.count += 1
             self._t.append((use - self.bag.start_ns) * 1e-9)
-            self._p.append(p)
+            self._p.extend(p)
             if qt is not None:
-                self._q.append(qt)
+                self._q.extend(qt)
         if len(self._t) >= _BLOCK:
             self.flush()
 
     def flush(self) -> None:
         if self._t:
-            self.sink(np.array(self._t), np.array(self._p), np.array(self._q) if self._q else None)
-            self._t, self._p, self._q = [], [], []
+            m = len(self._t)
+            self.sink(np.array(self._t), np.array(self._p).reshape(m, 3),
+                      np.array(self._q).reshape(m, 4) if self._q else None)
+            self._t, self._p, self._q = array.array("d"), array.array("d"), array.array("d")
 
 
 def _rms(std: np.ndarray) -> float:
