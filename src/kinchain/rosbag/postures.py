@@ -190,8 +190,9 @@ class StillInterval:
 
 @dataclass
 class _Open:
-    """The still interval being read: its first and last still times, its still samples, and
-    those of the last `end_at` seconds not yet known to be in its averaging window."""
+    """The still interval being read: its first and last still times, how many still samples,
+    the sums of those in its averaging window, and those of the last `end_at` seconds, not yet
+    known to be in it."""
 
     t0: float
     t_last: float

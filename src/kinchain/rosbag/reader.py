@@ -49,10 +49,10 @@ __all__ = [
     "robot_description",
 ]
 
-#: Most bytes of measurement samples kept while the bag is read (time, position and
-#: orientation, 32 or 64 bytes a sample: a million or two); a bag with more is read a second
-#: time for them, once the clock offset is known, so that the memory stays bounded by the
-#: postures (and a small, highly compressed bag cannot ask for more).
+#: Most bytes of measurement samples kept while the bag is read, until the clock offset is
+#: known (time, position and orientation: 32 or 64 bytes a sample, a million or two); a bag
+#: with more is read a second time for them, so that the memory stays bounded whatever the bag
+#: (a small, highly compressed bag of many messages cannot ask for more).
 MAX_KEPT_BYTES = 64 << 20
 #: Largest raw message read (bytes): joint states and markers are tiny, a URDF a few MB.
 MAX_MESSAGE_BYTES = 64 << 20
