@@ -51,7 +51,13 @@ import kinchain
 BATCHES = (1, 1000, 100_000)
 BUDGET_S = 0.4  # per measurement
 #: URDF arms of the example-robot-data package: name -> (file under its robots/ folder, tip link)
-URDF_ARMS = {"kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector")}
+URDF_ARMS = {
+    "kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    # (more stand-ins for a user's URDF, by --robots: none of them is a built-in)
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
+    "xarm7": ("xarm_description/urdf/xarm7.urdf", "link_eef"),
+    "z1": ("z1_description/urdf/z1.urdf", "link06"),
+}
 
 
 def robot(name: str) -> tuple[kinchain.Chain, bytes, str]:
