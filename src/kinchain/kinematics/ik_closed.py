@@ -1004,18 +1004,27 @@ def _closed6(chain: Chain, cf: ClosedForm, target: FloatArray, refine: tuple[int
     B = target.shape[0]
     geom = _geom6(chain, cf)
     tg = _ik._pack(target, False)
-    q = np.empty((B, 8, 6))
-    keep = np.empty((B, 8))
-    marg = np.empty((B, 8, 3))
-    pe = np.empty((B, 8))
-    re = np.empty((B, 8))
     if refine is None:
         cap, iters, tol = None, 0, 0.0
     else:
         cap, (iters, tol) = _fast.kernels(chain).cap, refine
     frame = len(chain.frame_names) - 1
-    _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6(
-        geom, tg, cap, frame, int(iters), 1e-12, float(tol), DUPLICATE_TOL, q, keep, marg, pe, re, i0, i1))
+    return _kernel_candidates(B, 8, 6, lambda *out: _fast._ck.closed6(
+        geom, tg, cap, frame, int(iters), 1e-12, float(tol), DUPLICATE_TOL, *out))
+
+
+def _kernel_candidates(B: int, K: int, n: int, kernel: Any,
+                       ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """The outputs of a closed-form kernel with K candidate columns of n joints per target,
+    `kernel(q, keep, marg, pe, re, i0, i1)` run over the B targets in pieces (`_run_pieces`):
+    q (B, K, n), keep (B, K) as booleans, margins (B, K, 3), position and rotation residuals
+    (B, K)."""
+    q = np.empty((B, K, n))
+    keep = np.empty((B, K))
+    marg = np.empty((B, K, 3))
+    pe = np.empty((B, K))
+    re = np.empty((B, K))
+    _ik._run_pieces(B, lambda i0, i1: kernel(q, keep, marg, pe, re, i0, i1))
     return q, keep > 0.5, marg, pe, re
 
 
@@ -1079,14 +1088,8 @@ def _closed6_cal(chain: Chain, cf: ClosedForm, target: FloatArray, ref: FloatArr
     tg = _ik._pack(target, False)
     cap = _fast.kernels(chain).cap
     frame = len(chain.frame_names) - 1
-    q = np.empty((B, K, 6))
-    keep = np.empty((B, K))
-    marg = np.empty((B, K, 3))
-    pe = np.empty((B, K))
-    re = np.empty((B, K))
-    _ik._run_pieces(B, lambda i0, i1: _fast._ck.closed6_cal(
-        geom, tg, cap, frame, params, S, shifts, ref_c, lo_c, hi_c, per, q, keep, marg, pe, re, i0, i1))
-    return q, keep > 0.5, marg, pe, re
+    return _kernel_candidates(B, K, 6, lambda *out: _fast._ck.closed6_cal(
+        geom, tg, cap, frame, params, S, shifts, ref_c, lo_c, hi_c, per, *out))
 
 
 def _srs_kernel(chain: Chain) -> bool:
@@ -1127,14 +1130,7 @@ def _srs7(chain: Chain, cf: ClosedForm, target: FloatArray, psi: FloatArray, tol
     ps = np.ascontiguousarray(psi, dtype=np.float64)
     cap = _fast.kernels(chain).cap
     frame = len(chain.frame_names) - 1
-    q = np.empty((B, K, 7))
-    keep = np.empty((B, K))
-    marg = np.empty((B, K, 3))
-    pe = np.empty((B, K))
-    re = np.empty((B, K))
-    _ik._run_pieces(B, lambda i0, i1: _fast._ck.srs7(
-        geom, tg, ps, cap, frame, params, shifts, q, keep, marg, pe, re, i0, i1))
-    return q, keep > 0.5, marg, pe, re
+    return _kernel_candidates(B, K, 7, lambda *out: _fast._ck.srs7(geom, tg, ps, cap, frame, params, shifts, *out))
 
 
 def _gather6(chain: Chain, q: FloatArray, keep: np.ndarray, marg: FloatArray, pe: FloatArray, re: FloatArray,
