@@ -299,6 +299,21 @@ static void rel_buf(kc_buf *b) {
     if (b->is_view) PyBuffer_Release(&b->view);
 }
 
+/* The float64 buffers args[idx[j]], j < n, into b[j] (writable where bit j of `writable` is
+ * set), for the kernels that take float64 only. Returns 0 with all n held; 1 when one cannot be
+ * had (a Python error is set) and 2 when one is float32 (the caller names the mismatch), with
+ * none held. */
+static int get_f64_bufs(PyObject *const *args, const int *idx, int n, unsigned long writable, kc_buf *b) {
+    for (int j = 0; j < n; j++) {
+        int f32 = 0;
+        if (get_buf(args[idx[j]], &b[j], (int)((writable >> j) & 1ul)) < 0 || (f32 = b[j].f32)) {
+            for (int i = 0; i < j + f32; i++) rel_buf(&b[i]);
+            return f32 ? 2 : 1;
+        }
+    }
+    return 0;
+}
+
 /* ------------------------------------------------------------------ inverse kinematics */
 /* Levenberg-Marquardt per target (scalar code; see kinchain/kinematics/ik.py for the method,
  * which the numpy path there implements for whole batches): the same error, damping,
@@ -569,12 +584,9 @@ static PyObject *py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs) 
         return NULL;
     }
     kc_buf b[8];
-    int got = 0, bad = 0;
     const int idx[8] = {3, 4, 5, 6, 7, 12, 13, 8};
-    for (; got < 8; got++) {
-        if (get_buf(args[idx[got]], &b[got], got == 5 || got == 6) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, 8, (1ul << 5) | (1ul << 6), b);
+    const int got = bad ? 0 : 8;
     Py_ssize_t dof = c->dof, tw = P.posonly ? 3 : 12;
     if (!bad) {
         Py_ssize_t B = b[1].len / 8 / dof;
@@ -678,12 +690,9 @@ static PyObject *py_ik_null(PyObject *self, PyObject *const *args, Py_ssize_t na
         return NULL;
     }
     kc_buf b[7];
-    int got = 0, bad = 0;
     const int idx[7] = {3, 4, 5, 6, 7, 8, 13};
-    for (; got < 7; got++) {
-        if (get_buf(args[idx[got]], &b[got], got == 1 || got == 6) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, 7, (1ul << 1) | (1ul << 6), b);
+    const int got = bad ? 0 : 7;
     const Py_ssize_t dof = c->dof, tw = P.posonly ? 3 : 12;
     if (!bad) {
         Py_ssize_t B = b[1].len / 8 / dof;

@@ -545,6 +545,19 @@ static void cf_one(const cf_geom *g, const ik_prob *Pr, const double *T, Py_ssiz
     cf_dedupe(q, keep, 8, 6, dup);
 }
 
+/* The 6R geometry vector of `_geom6` (57 float64: W, P (6 x 3 each), point_a, point_b, M⁻¹ (12),
+ * kind, arm, ROOT_SLACK) into g. */
+static void cf_geom6_unpack(const double *gp, cf_geom *g) {
+    memcpy(g->W, gp, sizeof(double) * 18);
+    memcpy(g->P, gp + 18, sizeof(double) * 18);
+    memcpy(g->a, gp + 36, sizeof g->a);
+    memcpy(g->b, gp + 39, sizeof g->b);
+    memcpy(g->Minv, gp + 42, sizeof g->Minv);
+    g->kind = (int)gp[54];
+    g->arm = (int)gp[55];
+    g->slack = gp[56];
+}
+
 /* closed6(geom, targets, cap or None, frame, iters, rtol, tol, dup, q_out (B x 48), keep_out (B x 8),
  * marg_out (B x 24), pe_out (B x 8), re_out (B x 8), i0, i1); geom: W (18), P (18), point_a (3),
  * point_b (3), M⁻¹ (12: R row-major, p), kind, arm, ROOT_SLACK; targets B x 12 (R row-major, p). */
@@ -580,11 +593,8 @@ static PyObject *py_closed6(PyObject *self, PyObject *const *args, Py_ssize_t na
     }
     kc_buf b[7];
     const int idx[7] = {0, 1, 8, 9, 10, 11, 12};
-    int got = 0, bad = 0;
-    for (; got < 7; got++) {
-        if (get_buf(args[idx[got]], &b[got], got >= 2) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, 7, ~0ul << 2, b);
+    const int got = bad ? 0 : 7;
     if (!bad) {
         Py_ssize_t B = b[1].len / 8 / 12;
         if (b[0].len / 8 != 57 || b[2].len / 8 != B * 48 || b[3].len / 8 != B * 8 || b[4].len / 8 != B * 24 ||
@@ -598,14 +608,7 @@ static PyObject *py_closed6(PyObject *self, PyObject *const *args, Py_ssize_t na
     }
     const double *gp = (const double *)b[0].buf;
     cf_geom g;
-    memcpy(g.W, gp, sizeof(double) * 18);
-    memcpy(g.P, gp + 18, sizeof(double) * 18);
-    memcpy(g.a, gp + 36, sizeof g.a);
-    memcpy(g.b, gp + 39, sizeof g.b);
-    memcpy(g.Minv, gp + 42, sizeof g.Minv);
-    g.kind = (int)gp[54];
-    g.arm = (int)gp[55];
-    g.slack = gp[56];
+    cf_geom6_unpack(gp, &g);
     const double *T = (const double *)b[1].buf;
     double *Q = (double *)b[2].buf, *K = (double *)b[3].buf, *M = (double *)b[4].buf;
     double *PE = (double *)b[5].buf, *RE = (double *)b[6].buf;
@@ -786,11 +789,8 @@ static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_
     }
     kc_buf b[14];
     const int idx[14] = {0, 1, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
-    int got = 0, bad = 0;
-    for (; got < 14; got++) {
-        if (get_buf(args[idx[got]], &b[got], got >= 9) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, 14, ~0ul << 9, b);
+    const int got = bad ? 0 : 14;
     Py_ssize_t B = 0, K = 0, nseed = 0, nshift = 0;
     if (!bad) {
         B = b[1].len / 8 / 12;
@@ -810,14 +810,7 @@ static PyObject *py_closed6_cal(PyObject *self, PyObject *const *args, Py_ssize_
     }
     const double *gp = (const double *)b[0].buf, *pr = (const double *)b[2].buf;
     cf_geom g;
-    memcpy(g.W, gp, sizeof(double) * 18);
-    memcpy(g.P, gp + 18, sizeof(double) * 18);
-    memcpy(g.a, gp + 36, sizeof g.a);
-    memcpy(g.b, gp + 39, sizeof g.b);
-    memcpy(g.Minv, gp + 42, sizeof g.Minv);
-    g.kind = (int)gp[54];
-    g.arm = (int)gp[55];
-    g.slack = gp[56];
+    cf_geom6_unpack(gp, &g);
     cf_cal C;
     C.iters = (Py_ssize_t)pr[0];
     C.rtol = pr[1];
@@ -1095,11 +1088,8 @@ static PyObject *py_srs7(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     kc_buf b[11];
     const int idx[11] = {0, 1, 2, 5, 6, 7, 8, 9, 10, 11};
-    int got = 0, bad = 0;
-    for (; got < 10; got++) {
-        if (get_buf(args[idx[got]], &b[got], got >= 5) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, 10, ~0ul << 5, b);
+    const int got = bad ? 0 : 10;
     Py_ssize_t B = 0, K = 0, nshift = 0;
     if (!bad) {
         B = b[1].len / 8 / 12;
@@ -1268,11 +1258,8 @@ static PyObject *py_closed6_gather(PyObject *self, PyObject *const *args, Py_ssi
     const int nb = kmax > 0 ? 14 : 9;
     kc_buf b[14];
     const int idx[14] = {0, 1, 2, 3, 4, 5, 6, 7, 9, 11, 12, 13, 14, 15};
-    int got = 0, bad = 0;
-    for (; got < nb; got++) {
-        if (get_buf(args[idx[got]], &b[got], got >= 8) < 0) { bad = 1; break; }
-        if (b[got].f32) { bad = 2; got++; break; }
-    }
+    int bad = get_f64_bufs(args, idx, nb, ~0ul << 8, b);
+    const int got = bad ? 0 : nb;
     Py_ssize_t B = 0, K = 0;
     int dof = 0;
     if (!bad) {
