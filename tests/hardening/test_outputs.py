@@ -166,7 +166,10 @@ def test_plot_output_checked_before_work(tmp_path, capsys):
 # The child sets Python's own Ctrl-C handler (what a process started from a terminal has): one
 # started with SIGINT ignored (a shell's background job, or a parent that ignores it) inherits
 # that, Python then installs no handler, and the SIGINT case waited out the 60 s sleep (seen once
-# in a full run).
+# in a full run). It sleeps in short steps: the kernel may hand a process's signal to any of its
+# threads (numpy's OpenBLAS starts some at import), and then only the thread that got it wakes;
+# Python runs the handler in the main thread when that next runs bytecode, so one 60 s sleep
+# outlasted the test's timeout (seen again, for SIGINT, in a full run).
 SLOW_WRITER = """
 import argparse, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -177,7 +180,8 @@ def slow(args):
     with atomic_output(sys.argv[1]) as tmp:
         tmp.write_text("partial")
         print("ready", flush=True)
-        time.sleep(60)
+        for _ in range(600):
+            time.sleep(0.1)
     return 0
 
 with cli._signals_unwind():
