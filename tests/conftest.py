@@ -7,6 +7,7 @@ so a skip there would hide a missing install step.
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 from collections.abc import Generator
 from typing import Any
@@ -21,6 +22,28 @@ import pytest
 # the default TIAGo calibration 3.3 s against 21 s. A value the caller set is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+
+
+def _xla_compiles_fast() -> None:
+    """XLA's older elemental CPU emitters (``--xla_cpu_use_fusion_emitters=false``) for the JAX
+    tests: they compile many small functions once each, and XLA's compile is most of their time.
+    Measured with jaxlib 0.10.2 (tests/test_autodiff.py and test_gravity.py in one process): 67 s
+    with the default emitters, 56 s with these; the jitted Hessian of the mimic chain compiles
+    in 1.2 s instead of 2.1 s, with the same values to the tests' tolerances. XLA aborts the
+    process on a flag it does not know, so only the jaxlib line it was measured with gets it;
+    set before JAX starts its backend (at the first computation, after this file loads)."""
+    try:
+        version = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        return
+    flag = "--xla_cpu_use_fusion_emitters=false"
+    flags = os.environ.get("XLA_FLAGS", "")
+    if version.split(".")[:2] == ["0", "10"] and "xla_cpu_use_fusion_emitters" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
+
+
+_xla_compiles_fast()
 
 from kc_helpers import batch_shape, regime  # noqa: E402, F401  (fixtures, re-exported for pytest)
 

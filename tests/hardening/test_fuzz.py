@@ -1,11 +1,12 @@
 """Mutation fuzzing of the readers: mutated URDF, TOML and YAML texts either load or raise
-`KinchainError` (one line, bounded); no other exception escapes. Fixed seed and a small time
-budget per format (the budget bounds the run, it is not an assertion)."""
+`KinchainError` (one line, bounded); no other exception escapes. A fixed seed and a fixed
+number of mutated texts per format: every run, on any machine, tries the same texts (a time
+budget, as before, tried 4,000-6,000 in 2 s here and fewer on a slower machine, so a failure
+found on one machine was not always tried on another)."""
 
 from __future__ import annotations
 
 import random
-import time
 import warnings
 from pathlib import Path
 
@@ -19,7 +20,8 @@ from kinchain.description import dumps_description, loads_description
 
 DATA = Path(__file__).parent.parent / "urdf" / "data"
 
-BUDGET_S = 2.0
+#: Mutated texts per format (~0.7 s each on the 2-core development machine).
+CASES = 2000
 TOKENS = [
     "<", ">", "/>", '"', "'", "=", "[", "]", "{", "}", ",", ":", "&", "*a", "&a ", "- ", "\n",
     "\t", "#", "0", "-1", "1e308", "nan", "inf", "1_0", "9" * 40, "\x00", "\x1b[2J", "é", "]]",
@@ -43,11 +45,9 @@ def _mutate(rng: random.Random, text: str) -> str:
     return text
 
 
-def _run(seeds: list[str], load, seed: int) -> int:
+def _run(seeds: list[str], load, seed: int) -> None:
     rng = random.Random(seed)
-    deadline = time.monotonic() + BUDGET_S
-    n = 0
-    while time.monotonic() < deadline:
+    for _ in range(CASES):
         text = _mutate(rng, rng.choice(seeds))
         try:
             with warnings.catch_warnings():
@@ -56,8 +56,6 @@ def _run(seeds: list[str], load, seed: int) -> int:
         except KinchainError as exc:
             msg = str(exc)
             assert "\n" not in msg and len(msg) <= MAX_MESSAGE_CHARS, msg[:200]
-        n += 1
-    return n
 
 
 def test_fuzz_urdf():
@@ -71,7 +69,7 @@ def test_fuzz_urdf():
             except KinchainError:
                 pass
 
-    assert _run(seeds, load, 1) > 10
+    _run(seeds, load, 1)
 
 
 @pytest.mark.parametrize("fmt", ["toml", "yaml"])
@@ -87,4 +85,4 @@ def test_fuzz_descriptions(fmt):
         chain = model if isinstance(model, kinchain.Chain) else model.to_chain()
         chain.fk([0.2] * chain.dof)
 
-    assert _run(seeds, load, 2) > 10
+    _run(seeds, load, 2)
