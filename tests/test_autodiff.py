@@ -4,8 +4,10 @@ geometric parameters (against finite differences), jit / vmap / torch.compile on
 
 from __future__ import annotations
 
+import runpy
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,14 +17,36 @@ from kc_helpers import BATCH_SHAPES
 from kinchain import se3
 from kinchain.kinematics import autodiff, dh
 
-torch = pytest.importorskip("torch")
-jax = pytest.importorskip("jax")
-jnp = pytest.importorskip("jax.numpy")
 
-# XLA's optimisation passes are JAX's, not what these tests check (kinchain's values and
-# derivatives traced through JAX): without most of them a compile takes 0.6 s instead of 0.9-1.7
-# s here. bench/bench_autodiff.py times JAX with its default optimisations.
-jax.config.update("jax_disable_most_optimizations", True)
+class _Library:
+    """The module `name`, imported at its first use in a test (the test skips where it is
+    missing), not at collection: every xdist worker collects this file, and torch and JAX take
+    2-2.5 s each to import, but one worker runs these tests (``--dist loadgroup``, conftest)."""
+
+    def __init__(self, name: str, setup=None) -> None:
+        self._name, self._setup, self._module = name, setup, None
+
+    def __getattr__(self, attr: str):
+        if self._module is None:
+            if attr.startswith("_"):  # pytest's look-ups while it collects (fixtures, mocks)
+                raise AttributeError(attr)
+            module = pytest.importorskip(self._name)
+            if self._setup is not None:
+                self._setup(module)
+            self._module = module
+        return getattr(self._module, attr)
+
+
+def _jax_setup(jax_module) -> None:
+    # XLA's optimisation passes are JAX's, not what these tests check (kinchain's values and
+    # derivatives traced through JAX): without most of them a compile takes 0.6 s instead of
+    # 0.9-1.7 s here. bench/bench_autodiff.py times JAX with its default optimisations.
+    jax_module.config.update("jax_disable_most_optimizations", True)
+
+
+torch = _Library("torch")
+jax = _Library("jax", _jax_setup)
+jnp = _Library("jax.numpy", lambda _: jax.config)  # JAX's set-up first
 
 
 @pytest.fixture(autouse=True)
@@ -279,6 +303,16 @@ def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_modules_left_out_of_doctest_collection_have_no_examples():
+    # the root conftest.py keeps `_torch` out of --doctest-modules (it imports torch at import):
+    # an example added there would never run
+    root = Path(__file__).resolve().parent.parent
+    ignored = runpy.run_path(str(root / "conftest.py"))["collect_ignore"]
+    assert ignored == ["src/kinchain/kinematics/_torch.py"]
+    for rel in ignored:
+        assert ">>>" not in (root / rel).read_text(encoding="utf-8"), rel
 
 
 def test_bad_tensor_inputs_are_refused():
