@@ -283,6 +283,11 @@ def test_jit_vmap_and_torch_compile_on_batches():
                              dynamic=False, fullgraph=True)
     qt = torch.tensor(qs, requires_grad=True)
     T, J = compiled(qt)
+    # a second call runs the same graph: nothing that the trace read (kinchain's memos were)
+    # changed after it, here after eager calls of every kind earlier in the process
+    with torch._dynamo.config.patch(error_on_recompile=True):
+        T2, _ = compiled(torch.tensor(qs[::-1].copy(), requires_grad=True))
+    np.testing.assert_allclose(T2.detach().numpy(), small.fk(qs[::-1]), atol=1e-13)
     np.testing.assert_allclose(T.detach().numpy(), small.fk(qs), atol=1e-13)
     np.testing.assert_allclose(J.detach().numpy(), small.jacobian(qs, kind="body"), atol=1e-13)
     (g,) = torch.autograd.grad(J.sum(), qt, retain_graph=True)
@@ -291,7 +296,7 @@ def test_jit_vmap_and_torch_compile_on_batches():
     np.testing.assert_allclose(g.numpy(), np.einsum("...iab->...i", _dT_from_jacobian(small, qs)), atol=1e-12)
 
 
-def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break():
+def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break_nor_recompile():
     # the array-API namespace is found on first use; inside a compiled function that first use
     # must not call builtins.__import__ (a graph break that fullgraph=True refuses)
     code = (
@@ -300,6 +305,15 @@ def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break():
         "f = torch.compile(lambda x: chain.fk(x), backend='eager', fullgraph=True)\n"
         "q = torch.tensor([[0.3, -0.2]], dtype=torch.float64)\n"
         "assert torch.allclose(f(q), torch.from_numpy(chain.fk(q.numpy())), atol=1e-13)\n"
+        # and no second compile: the first trace, in a fresh process, left kinchain's state
+        # as it found it (memos it filled made each compiled function compile twice), also
+        # after eager calls with tensors of both libraries
+        "torch._dynamo.config.error_on_recompile = True\n"
+        "assert torch.allclose(f(2 * q), torch.from_numpy(chain.fk(2 * q.numpy())), atol=1e-13)\n"
+        "chain.fk(q), chain.fk(q.requires_grad_()), chain.jacobian(q, backend='numpy'), chain.fk([0.1, 0.2])\n"
+        "import jax.numpy as jnp\n"
+        "chain.fk(jnp.zeros(2))\n"
+        "assert torch.allclose(f(3 * q.detach()), torch.from_numpy(chain.fk(3 * q.detach().numpy())), atol=1e-13)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -63,27 +63,28 @@ __all__ = [
 _FOREIGN = ("torch", "jax", "jaxlib")
 
 
-_LIBRARY: dict[type, str] = {}  # type -> its library ("torch", "jax", "jaxlib") or "", by first use
-
-
+# No memo here (of a type's library, a namespace, the `_torch` module): what `torch.compile`
+# reads while it traces becomes a guard of the compiled graph, so a memo that was empty at the
+# first trace, or that grew after it (a new type, a new library), made every compiled function
+# of kinchain compile a second time, at its second call. A type's library is a pure function of
+# the type (its module's name), which a trace folds without a guard, and as fast as a dict look-up
+# (~0.1 µs); the namespaces and `_torch` are import statements, which a trace runs (~0.2-0.4 µs).
 def _library(t: type) -> str:
-    lib = _LIBRARY.get(t)
-    if lib is None:
-        lib = t.__module__.split(".", 1)[0]
-        lib = _LIBRARY[t] = lib if lib in _FOREIGN else ""
-    return lib
+    """The library of type `t`: "torch", "jax", "jaxlib" or "" (by its module's name)."""
+    m = t.__module__
+    if m == "torch":  # torch.Tensor: the common case first
+        return m
+    lib = m.partition(".")[0]
+    return lib if lib in _FOREIGN else ""
 
 
 def is_tensor(*xs: Any) -> bool:
     """True when any argument is a torch tensor or a JAX array (or tracer): the arrays served
-    here. Cheap (the type's module, looked at once per type; nothing is imported)."""
+    here. Cheap (the type's module's name; nothing is imported)."""
     for x in xs:
-        if _LIBRARY.get(type(x)) or _library(type(x)):
+        if _library(type(x)):
             return True
     return False
-
-
-_NS: dict[str, Any] = {}  # library -> namespace, filled on first use (no imports while tracing)
 
 
 def _compat() -> Any:
@@ -91,24 +92,22 @@ def _compat() -> Any:
 
 
 def _lib_namespace(lib: str) -> Any:
-    xp = _NS.get(lib)
-    if xp is None:
-        # import statements, which torch.compile traces (it runs them), where the first call
-        # of a process is inside a compiled function; `require`'s call of builtins.__import__
-        # it cannot trace (a graph break), so that is only for the message when one is missing
-        try:
-            import array_api_compat  # noqa: F401
+    # import statements, which torch.compile traces (it runs them), where the first call of a
+    # process is inside a compiled function; `require`'s call of builtins.__import__ it cannot
+    # trace (a graph break), so that is only for the message when one is missing
+    xp: Any
+    try:
+        import array_api_compat  # noqa: F401
 
-            if lib == "torch":
-                from array_api_compat import torch as xp
-            elif lib == "jax":
-                import jax.numpy as xp
-            else:
-                from array_api_compat import numpy as xp
-        except ImportError:
-            _compat()  # array_api_compat missing: the error that names the extra
-            raise
-        _NS[lib] = xp
+        if lib == "torch":
+            from array_api_compat import torch as xp
+        elif lib == "jax":
+            import jax.numpy as xp
+        else:
+            from array_api_compat import numpy as xp
+    except ImportError:
+        _compat()  # array_api_compat missing: the error that names the extra
+        raise
     return xp
 
 
@@ -348,10 +347,10 @@ def parameters(chain: Chain, like: Any) -> ChainParameters:
                            conv(chain.coupling_offset))
 
 
-def _cached_parameters(chain: Chain, q: Any, xp: Any) -> ChainParameters:
+def _cached_parameters(chain: Chain, q: Any) -> ChainParameters:
     """`parameters(chain, q)`, kept on the chain per torch dtype and device outside of
     `torch.compile` tracing (a host-to-device copy per call would dominate on a GPU)."""
-    if xp is not _NS.get("torch"):
+    if _library(type(q)) != "torch":
         return parameters(chain, q)
     import torch
 
@@ -370,7 +369,7 @@ def _chain_setup(chain: Chain, q: Any, params: ChainParameters | None) -> tuple[
         q = _as(xp, np.asarray(q, dtype=np.float64), _ref(*params))  # type: ignore[misc]
     q = _float_q(xp, q, chain.dof)
     if params is None:
-        P = _cached_parameters(chain, q, xp)
+        P = _cached_parameters(chain, q)
     else:
         P = ChainParameters(*(None if a is None else _as(xp, a, q) for a in params))
     _check_shape(P.screws, "params.screws", (chain.n_joints, 6))
@@ -624,19 +623,18 @@ def chain_call(chain: Chain, op: str, q: Any, j: int, kind: str, backend: str | 
     else through the array-API code above."""
     if backend is not None:
         _fast.check_backend(backend)
-    if (_LIBRARY.get(type(q)) or _library(type(q))) == "torch":
-        _torch: Any = _NS.get("_torch")
-        if _torch is None:
-            from kinchain.kinematics import _torch as _torch_module
+    if _library(type(q)) == "torch":
+        import kinchain.kinematics._torch as _torch  # (see _library: no memo of it)
 
-            _torch = _NS["_torch"] = _torch_module
         out = _torch.call(chain, op, q, j, kind, backend)  # a float CPU tensor: the compiled kernels
         if out is not None:
             return out
     xp = namespace(q)
     q = _float_q(xp, q, chain.dof)
-    if type(q).__module__.startswith("torch"):  # an integer q, now float
-        out = _NS["_torch"].call(chain, op, q, j, kind, backend)
+    if _library(type(q)) == "torch":  # an integer q, now float
+        import kinchain.kinematics._torch as _torch
+
+        out = _torch.call(chain, op, q, j, kind, backend)
         if out is not None:
             return out
     if op == "fk":
