@@ -116,7 +116,7 @@ def namespace(*xs: Any) -> Any:
     `array_api_compat.torch` for torch, `jax.numpy` (array-API compliant) for JAX. Picked by
     module name, not by `array_api_compat.array_namespace`, whose cached type lookup breaks
     `torch.compile` graphs."""
-    libs = {type(x).__module__.split(".", 1)[0] for x in xs if is_tensor(x)}
+    libs = {_library(type(x)) for x in xs} - {""}
     if libs == {"torch"}:
         return _lib_namespace("torch")
     if libs and libs <= {"jax", "jaxlib"}:
