@@ -17,6 +17,13 @@ from kinchain.calibration.result import ErrorStats, rms
 __all__ = ["Problem", "states_for"]
 
 
+def _errors(stack: _Stack) -> tuple[FloatArray, FloatArray | None]:
+    """The position error norms of every unit, and the rotation errors where all are poses."""
+    rots = [ev.rot for ev in stack.evals]
+    rot: FloatArray | None = None if any(r is None for r in rots) else np.concatenate(rots)  # type: ignore[arg-type]
+    return np.concatenate([ev.pos for ev in stack.evals]), rot
+
+
 class Problem:
     """The model's parameters and the residual blocks of every measurement type: the stacked
     residual, weights, calibration matrix and units that the one solver sees.
@@ -203,18 +210,15 @@ class Problem:
 
     def stats(self, stack: _Stack) -> ErrorStats:
         """`ErrorStats` over every unit (position error norms; rotations where all are poses)."""
-        pos = np.concatenate([ev.pos for ev in stack.evals])
-        rots = [ev.rot for ev in stack.evals]
-        return ErrorStats.of(pos, None if any(r is None for r in rots) else np.concatenate(rots))  # type: ignore[arg-type]
+        return ErrorStats.of(*_errors(stack))
 
     def rms(self, stack: _Stack) -> tuple[float, float | None]:
         """The position and rotation RMS of `stats` alone (what each solver iteration records)."""
-        rots = [ev.rot for ev in stack.evals]
-        rot = None if any(r is None for r in rots) else rms(np.concatenate(rots))  # type: ignore[arg-type]
-        return rms(np.concatenate([ev.pos for ev in stack.evals])), rot
+        pos, rot = _errors(stack)
+        return rms(pos), None if rot is None else rms(rot)
 
     def errors_by_kind(self, stack: _Stack) -> dict[str, float]:
-        return {b.kind: float(np.sqrt(np.mean(ev.pos**2))) for b, ev in zip(self.blocks, stack.evals, strict=True)}
+        return {b.kind: rms(ev.pos) for b, ev in zip(self.blocks, stack.evals, strict=True)}
 
 
 @dataclass(frozen=True, eq=False)

@@ -544,6 +544,13 @@ class _MeasuredStream:
             self._t, self._p, self._q = array.array("d"), array.array("d"), array.array("d")
 
 
+def _readers(streams: list[_MeasuredStream], topics: Sequence[str],
+             only: _MeasuredStream | None = None) -> list[list[_MeasuredStream]]:
+    """For each topic of `topics`, the streams that read its messages (of them only `only`,
+    where given)."""
+    return [[m for m in streams if m.spec.topic == topic and (only is None or m is only)] for topic in topics]
+
+
 def _rms(std: np.ndarray) -> float:
     return float(np.sqrt(np.mean(std * std)))
 
@@ -667,15 +674,13 @@ def read_bag(
                 kept = None
                 need = {specs[0].topic} if mfinder is not None else set()
                 skip.update(set(topics[1:]) - need)
-                for i, topic in enumerate(topics[1:], 1):
-                    of_topic[i] = [m for m in streams if m.spec.topic == topic and m is streams[0]] if need else []
+                of_topic[1:] = _readers(streams, topics[1:], streams[0]) if need else [[] for _ in topics[1:]]
             return add
 
         counts: list[dict[str, int]] = [{} for _ in specs]
         streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], keep(k))
                    for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
-        of_topic = [[], *([m for m in streams if m.spec.topic == topic and (kept is not None or m is streams[0])]
-                          for topic in topics[1:])]
+        of_topic = [[], *_readers(streams, topics[1:], None if kept is not None else streams[0])]
         failed: dict[str, KinchainError] = {}
         for i, t_ns, msg in bag.messages(topics, failed, defer=topics[1:], skip=skip):
             if i == 0:
@@ -734,7 +739,7 @@ def read_bag(
             streams = [_MeasuredStream(bag, s, typ, stamps, counts[k], binned(k))
                        for k, (s, typ) in enumerate(zip(specs, types, strict=True))]
             topics = list(dict.fromkeys(s.topic for s in specs))
-            of_topic = [[m for m in streams if m.spec.topic == topic] for topic in topics]
+            of_topic = _readers(streams, topics)
             failed = {}
             for i, t_ns, msg in bag.messages(topics, failed, defer=topics):
                 for m in of_topic[i]:
