@@ -47,7 +47,8 @@ ext_modules = [] if numpy is None else [
             sources=["src/kinchain/kinematics/_ckernels.c"],
             include_dirs=[numpy.get_include()],
             extra_compile_args=args,
-            depends=["src/kinchain/kinematics/_ckernels_impl.h", "src/kinchain/kinematics/_ckernels_closed.h"],
+            depends=["src/kinchain/kinematics/_ckernels_impl.h", "src/kinchain/kinematics/_ckernels_closed.h",
+                     "src/kinchain/kinematics/_ckernels_api.h"],
             optional=True,
         )
 ]

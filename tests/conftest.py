@@ -23,6 +23,12 @@ import pytest
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+# kinchain's optional torch extension (a native autograd node, built once per machine into the
+# user's cache) stays off for the suite: whether this machine's cache holds one must not change
+# what the tests exercise. tests/test_torch_extension.py builds its own and checks it against
+# the Python node that serves every call without it.
+os.environ["KINCHAIN_TORCH_EXTENSION"] = "0"
+
 
 
 def _xla_compiles_fast() -> None:

@@ -52,6 +52,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("fleet", "fleet_cmd", "calibrate and evaluate a fleet of robots from a manifest (resumable, in parallel)"),
     ("patch-urdf", "patch_urdf_cmd",
      "write a calibrated model into an existing URDF (only chain joint origins change)"),
+    ("torch-extension", "torch_extension_cmd",
+     "build (or locate) the optional torch extension: FK + backward at small batches as a native node"),
 )
 
 #: Modules of this package that register subcommands (a test may narrow it to the modules a

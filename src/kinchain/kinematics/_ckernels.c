@@ -1099,11 +1099,84 @@ static int kc_batch_shape(PyObject *shape, Py_ssize_t last, npy_intp *dims, int 
     return 0;
 }
 
+/* The pass itself, on raw memory (also kinchain's C API, `_ckernels_api.h`): for q (rows x
+ * dof, float32 if f32 else float64, C order, any alignment) writes the poses T (rows x 16, q's
+ * dtype) of frame f and the record S (rows x (9 + 6 dof), float64) of, per configuration,
+ * R_sf (row-major) and the world-aligned Jacobian J = [ω_i; ∂p/∂q_i] (6 x dof, row-major) of
+ * kc_fk_jac. Returns -1, or the flat index of the first non-finite entry of q (then nothing
+ * is written). The caller has checked f < c->k and 1 <= c->dof, c->n <= IK_MAX. */
+static Py_ssize_t kc_fkgrad_raw(const void *cv, Py_ssize_t f, const void *qv, Py_ssize_t rows, int f32, void *tv,
+                                double *sv) {
+    const chain_t *c = (const chain_t *)cv;
+    const Py_ssize_t dof = c->dof;
+    for (Py_ssize_t e = 0; e < rows * dof; e++) { /* refuse non-finite q before any output */
+        const double v = kc_load(qv, e, f32);
+        if (!((v - v) == 0.0)) return e;
+    }
+    double qbuf[IK_MAX];
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        for (Py_ssize_t j = 0; j < dof; j++) qbuf[j] = kc_load(qv, r * dof + j, f32);
+        double *s = sv + r * (9 + 6 * dof), p[3];
+        kc_fk_jac(c, f, qbuf, s, p, s + 9);
+        double t[16];
+        kc_pack(s, p, t);
+        if (f32) {
+            for (int a = 0; a < 16; a++) ((float *)tv)[16 * r + a] = (float)t[a];
+        } else {
+            memcpy((double *)tv + 16 * r, t, sizeof t);
+        }
+    }
+    return -1;
+}
+
+/* The backward of kc_fkgrad_raw (also in the C API): ∂L/∂q (rows x dof, written to ov in the
+ * dtype f32 says) for ∂L/∂T = G (rows x 16, that dtype, C order, at gv) and the record S.
+ * With Ṙ = [ω_i] R and ṗ = ∂p/∂q_i: ∂L/∂q_i = J_iᵀ g, g = (A_21 - A_12, A_02 - A_20,
+ * A_10 - A_01, G_03, G_13, G_23), A = G_R Rᵀ (G_R: the rotation block of G); accumulated in
+ * double. */
+static void kc_fkgrad_vjp_raw(Py_ssize_t dof, const double *sv, Py_ssize_t rows, const void *gv, int f32, void *ov) {
+    const Py_ssize_t width = 9 + 6 * dof;
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        double g[16];
+        for (int a = 0; a < 16; a++) g[a] = kc_load(gv, 16 * r + a, f32);
+        const double *R = sv + r * width, *J = R + 9;
+        double A[3][3];
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                A[a][b] = g[4 * a] * R[3 * b] + g[4 * a + 1] * R[3 * b + 1] + g[4 * a + 2] * R[3 * b + 2];
+        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1], g[3], g[7], g[11]};
+        for (Py_ssize_t j = 0; j < dof; j++) {
+            double acc = 0.0;
+            for (int a = 0; a < 6; a++) acc += J[a * dof + j] * v[a];
+            if (f32) ((float *)ov)[dof * r + j] = (float)acc;
+            else ((double *)ov)[dof * r + j] = acc;
+        }
+    }
+}
+
+/* The C API's chain look-up: the chain of capsule `cap` with its dof and frame count, or NULL
+ * with a Python error set (the caller holds the GIL); NULL too (ValueError) for a chain that
+ * the raw passes above do not take. */
+static const void *kc_api_chain(PyObject *cap, Py_ssize_t *dof, Py_ssize_t *frames) {
+    chain_t *c = (chain_t *)PyCapsule_GetPointer(cap, CAPSULE_NAME);
+    if (!c) return NULL;
+    if (c->dof < 1 || c->dof > IK_MAX || c->n > IK_MAX) {
+        PyErr_SetString(PyExc_ValueError, "kinchain C API: chain outside the raw passes' limits");
+        return NULL;
+    }
+    *dof = c->dof;
+    *frames = c->k;
+    return c;
+}
+
+#include "_ckernels_api.h"
+
+static const kc_api_t kc_api = {KC_API_VERSION, sizeof(kc_api_t), kc_api_chain, kc_fkgrad_raw, kc_fkgrad_vjp_raw};
+
 /* fkgrad(cap, frame, q_ptr, shape, f32) -> (T, rec), or the flat index (an int) of the first
  * non-finite entry of q (..., dof) = `shape`: poses T (..., 4, 4) of frame f as an ndarray of
  * q's dtype, and the private record rec = (S, f32, shape) that `fkgrad_vjp` contracts, S the
- * float64 array (rows, 9 + 6 dof) of, per configuration, R_sf (row-major) and the
- * world-aligned Jacobian J = [ω_i; ∂p/∂q_i] (6 x dof, row-major) of kc_fk_jac, in one pass. */
+ * float64 array (rows, 9 + 6 dof) of kc_fkgrad_raw, in one pass. */
 static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 5) {
         PyErr_SetString(PyExc_TypeError, "fkgrad expects 5 arguments");
@@ -1128,10 +1201,6 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
         PyErr_SetString(PyExc_ValueError, "fkgrad: null data");
         return NULL;
     }
-    for (Py_ssize_t e = 0; e < rows * dof; e++) { /* refuse non-finite q before any output */
-        const double v = kc_load(qv, e, f32);
-        if (!((v - v) == 0.0)) return PyLong_FromSsize_t(e);
-    }
     dims[nd - 1] = 4;
     dims[nd] = 4;
     npy_intp sdims[2] = {(npy_intp)rows, (npy_intp)(9 + 6 * dof)};
@@ -1142,20 +1211,12 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
         Py_DECREF(T);
         return NULL;
     }
-    char *tv = (char *)PyArray_DATA((PyArrayObject *)T);
-    double *sv = (double *)PyArray_DATA((PyArrayObject *)S);
-    double qbuf[IK_MAX];
-    for (Py_ssize_t r = 0; r < rows; r++) {
-        for (Py_ssize_t j = 0; j < dof; j++) qbuf[j] = kc_load(qv, r * dof + j, f32);
-        double *s = sv + r * (9 + 6 * dof), p[3];
-        kc_fk_jac(c, f, qbuf, s, p, s + 9);
-        double t[16];
-        kc_pack(s, p, t);
-        if (f32) {
-            for (int a = 0; a < 16; a++) ((float *)tv)[16 * r + a] = (float)t[a];
-        } else {
-            memcpy((double *)tv + 16 * r, t, sizeof t);
-        }
+    const Py_ssize_t bad = kc_fkgrad_raw(c, f, qv, rows, f32, PyArray_DATA((PyArrayObject *)T),
+                                         (double *)PyArray_DATA((PyArrayObject *)S));
+    if (bad >= 0) {
+        Py_DECREF(T);
+        Py_DECREF(S);
+        return PyLong_FromSsize_t(bad);
     }
     PyObject *rec = PyTuple_Pack(3, S, f32 ? Py_True : Py_False, args[3]);
     Py_DECREF(S);
@@ -1171,9 +1232,7 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
 
 /* fkgrad_vjp(rec, g_ptr) -> ∂L/∂q as an ndarray of q's shape (..., dof) and dtype (G's), for
  * ∂L/∂T = G (rows x 4 x 4, C-contiguous, at g_ptr) and the record rec = (S, f32, shape) of
- * `fkgrad`. With Ṙ = [ω_i] R and ṗ = ∂p/∂q_i: ∂L/∂q_i = J_iᵀ g, g = (A_21 - A_12,
- * A_02 - A_20, A_10 - A_01, G_03, G_13, G_23), A = G_R Rᵀ (G_R: the rotation block of G);
- * accumulated in double. */
+ * `fkgrad` (kc_fkgrad_vjp_raw). */
 static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 2 || !PyTuple_CheckExact(args[0]) || PyTuple_GET_SIZE(args[0]) != 3 ||
         !PyArray_Check(PyTuple_GET_ITEM(args[0], 0))) {
@@ -1204,24 +1263,7 @@ static PyObject *py_fkgrad_vjp(PyObject *self, PyObject *const *args, Py_ssize_t
     }
     PyObject *out = PyArray_SimpleNew(nd, dims, f32 ? NPY_FLOAT : NPY_DOUBLE);
     if (!out) return NULL;
-    const double *sv = (const double *)PyArray_DATA(Sa);
-    char *ov = (char *)PyArray_DATA((PyArrayObject *)out);
-    for (Py_ssize_t r = 0; r < rows; r++) {
-        double g[16];
-        for (int a = 0; a < 16; a++) g[a] = kc_load(gv, 16 * r + a, f32);
-        const double *R = sv + r * width, *J = R + 9;
-        double A[3][3];
-        for (int a = 0; a < 3; a++)
-            for (int b = 0; b < 3; b++)
-                A[a][b] = g[4 * a] * R[3 * b] + g[4 * a + 1] * R[3 * b + 1] + g[4 * a + 2] * R[3 * b + 2];
-        const double v[6] = {A[2][1] - A[1][2], A[0][2] - A[2][0], A[1][0] - A[0][1], g[3], g[7], g[11]};
-        for (Py_ssize_t j = 0; j < dof; j++) {
-            double acc = 0.0;
-            for (int a = 0; a < 6; a++) acc += J[a * dof + j] * v[a];
-            if (f32) ((float *)ov)[dof * r + j] = (float)acc;
-            else ((double *)ov)[dof * r + j] = acc;
-        }
-    }
+    kc_fkgrad_vjp_raw(dof, (const double *)PyArray_DATA(Sa), rows, gv, f32, PyArray_DATA((PyArrayObject *)out));
     return out;
 }
 
@@ -1275,6 +1317,13 @@ PyMODINIT_FUNC PyInit__ckernels(void) {
     kc_pick();
     PyObject *m = PyModule_Create(&moddef);
     if (m && PyModule_AddStringConstant(m, "ISA", kc_isa) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    /* the C API (`_ckernels_api.h`) for kinchain's optional torch extension */
+    PyObject *api = m ? PyCapsule_New((void *)&kc_api, KC_API_CAPSULE, NULL) : NULL;
+    if (m && (!api || PyModule_AddObject(m, "_C_API", api) < 0)) {
+        Py_XDECREF(api);
         Py_DECREF(m);
         return NULL;
     }

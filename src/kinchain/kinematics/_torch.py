@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from kinchain._validation import KinchainError, not_finite
-from kinchain.kinematics import _fast
+from kinchain.kinematics import _fast, torch_extension
 
 if TYPE_CHECKING:
     from kinchain.kinematics.chain import Chain
@@ -185,6 +185,11 @@ _grad_enabled = torch.is_grad_enabled
 _STRIDED = torch.strided
 _F64, _F32 = torch.float64, torch.float32
 
+# the native node of the optional torch extension (`torch_extension`), when built for this
+# torch: the latency case as one C++ autograd node (~12 µs less per FK + backward than
+# `_PoseOne`, the same numbers); None without it
+_NODE: Any = torch_extension._load() if _ck is not None else None
+
 
 def _setup(chain: Chain) -> tuple[Any, int, int]:
     """(kernels, dof, a bound on the elements of q that `_PoseOne` takes: q.numel() < it) of
@@ -210,6 +215,14 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
     # few configurations of a contiguous float CPU tensor, default backend, eager mode (under
     # torch.compile first: dynamo cannot trace the bool of is_neg, a graph break)
     if op == "fk" and backend is None and q.requires_grad and _grad_enabled() and _fast.ENABLED and not _compiling():
+        if _NODE is not None and not _transforms_active():  # it checks the rest of q itself
+            kern, dof, one = chain._cache.get("torch") or _setup(chain)
+            if one:
+                T = _NODE.fk(kern.cap, j, q, one)
+                if T is not None:
+                    if type(T) is int:
+                        raise not_finite("q", q.detach().numpy(), T)
+                    return T
         dt = q.dtype
         if ((dt is _F64 or dt is _F32) and q.is_cpu and q.layout is _STRIDED and q.is_contiguous()
                 and not q.is_neg() and not _transforms_active()):

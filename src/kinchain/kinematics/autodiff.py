@@ -70,12 +70,19 @@ _FOREIGN = ("torch", "jax", "jaxlib")
 # the type (its module's name), which a trace folds without a guard, and as fast as a dict look-up
 # (~0.1 µs); the namespaces and `_torch` are import statements, which a trace runs (~0.2-0.4 µs).
 def _library(t: type) -> str:
-    """The library of type `t`: "torch", "jax", "jaxlib" or "" (by its module's name)."""
+    """The library of type `t`: "torch", "jax", "jaxlib" or "" (by its module's name, or that of
+    a base class: a subclass of torch.Tensor defined anywhere is a torch tensor)."""
     m = t.__module__
     if m == "torch":  # torch.Tensor: the common case first
         return m
     lib = m.partition(".")[0]
-    return lib if lib in _FOREIGN else ""
+    if lib in _FOREIGN:
+        return lib
+    for base in t.__mro__[1:-1]:  # a user's subclass of torch.Tensor (object, last, is no tensor)
+        lib = base.__module__.partition(".")[0]
+        if lib in _FOREIGN:
+            return lib
+    return ""
 
 
 def is_tensor(*xs: Any) -> bool:
