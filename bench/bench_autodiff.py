@@ -25,7 +25,12 @@ own loss + backward and JAX's taken in interleaved rounds (the same machine stat
 appends the tables to bench/RESULTS.md between the ``bench_autodiff`` markers (replacing an
 earlier run's section).
 
-    python bench/bench_autodiff.py [--robots ur5 panda kinova] [--device cpu] [--write]
+``kinchain``'s torch extension is built first (``kinchain torch-extension build``; ~20-60 s
+once, then found built); ``--no-extension`` leaves it out. The FK + backward rows of up to 128
+configurations also time kinchain without it, in the same interleaved rounds. ``--robots``
+takes built-in names, the keys of `URDF_ARMS`, and ``PATH.urdf:TIP`` for any URDF arm.
+
+    python bench/bench_autodiff.py [--robots ur5 panda kinova arm.urdf:tool0] [--device cpu] [--write]
 """
 
 from __future__ import annotations
@@ -61,7 +66,11 @@ URDF_ARMS = {
 
 
 def robot(name: str) -> tuple[kinchain.Chain, bytes, str]:
-    """(kinchain's chain, the URDF text for pytorch_kinematics, its tip link) of `name`."""
+    """(kinchain's chain, the URDF text for pytorch_kinematics, its tip link) of `name`: a
+    built-in, a key of `URDF_ARMS`, or ``PATH.urdf:TIP`` (any URDF arm, base to link TIP)."""
+    if ".urdf:" in name:
+        file, tip = name.rsplit(":", 1)
+        return kinchain.load(file, tip=tip), Path(file).read_bytes(), tip
     if name not in URDF_ARMS:
         chain = kinchain.load(name)
         return chain, urdf_text(chain).encode(), "tool"
@@ -113,6 +122,8 @@ def best_times(fs: list, syncs: list) -> list[float]:
 def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> tuple[list[str], list[tuple]]:
     import pytorch_kinematics as pk
 
+    from kinchain.kinematics import _torch  # here: it loads the torch extension that main() built
+
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     rows = []
     for name in robots:
@@ -147,6 +158,14 @@ def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> t
                     x = q.detach().requires_grad_(True)
                     (chain.fk(x, backend=backend) * W).sum().backward()
 
+                def k_bwd_py(chain=chain, q=q, W=W):  # the same without the torch extension
+                    node = _torch._NODE
+                    _torch._NODE = None
+                    try:
+                        k_bwd(chain=chain, q=q, W=W)
+                    finally:
+                        _torch._NODE = node
+
                 def p_fk(pkc=pkc, q=q):
                     with torch.no_grad():
                         pkc.forward_kinematics(q).get_matrix()
@@ -180,11 +199,13 @@ def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> t
                 jx = jax_calls(chain, q.cpu().numpy(), W.cpu().numpy()) if device == "cpu" else {}
                 for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian (world-aligned)", k_jac, p_jac),
                                    ("Jacobian (space)", k_jac_s, p_jac_s), ("FK+backward", k_bwd, p_bwd)):
-                    tk, tp, tf, tj = best_times(
-                        [kf, pf, floor if op == "FK+backward" else None, jx.get(op)],
-                        [sync, sync, sync, lambda: None])
+                    bwd = op == "FK+backward"
+                    tk, tp, tf, tj, tn = best_times(
+                        [kf, pf, floor if bwd else None, jx.get(op),
+                         k_bwd_py if bwd and _torch._NODE is not None and B <= 128 else None],
+                        [sync, sync, sync, lambda: None, sync])
                     tx = best_time(lambda kf=kf: kf("numpy"), sync)  # far slower: apart, once
-                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj))
+                    rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj, tn))
                     print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
                           f"array-API {tx:12.1f} µs  pytorch_kinematics {tp:12.1f} µs  ratio {tp / tk:8.1f}x",
                           flush=True)
@@ -258,16 +279,13 @@ ROBOTS_LINE = ("Robots: the built-ins written out as a URDF of the same kinemati
                "kinchain's URDF reader and by pytorch_kinematics' `build_serial_chain_from_urdf` from the same file.")
 NOTES = (
     "*FK+backward at batch 1* is bounded by torch, not by the kernels. Counted with callgrind "
-    "(instructions per call, UR5, float64, 2026-12-20): torch's loss and backward on a fixed pose (the "
-    "column beside) 180k; the same with one `torch.autograd.Function` node that does nothing 237k; "
-    "a single native op instead (`torch.mm` of q with a constant) 229k; kinchain 262k (was 275k); "
-    "pytorch_kinematics 2,610k. A Python-defined autograd node therefore stays below ~11x here "
-    "(by instructions; the times give a little more), and kinchain reaches ~10x; its own share (two "
-    "kernel calls, two tensor wrappers, the checks) is ~25k. A C++ custom autograd node (a prototype, "
-    "not shipped: torch's headers and a compiler on the user's machine) costs 222k before any "
-    "kinematics, ~11.8x at best. The world-aligned Jacobian of a tensor is one pass of the vectorised kernel at every "
-    "batch size (the space columns moved to the frame's origin in the kernel); before, up to 4,096 "
-    "rows took a scalar one-thread pass and more the space Jacobian shifted in numpy."
+    "(instructions per call, UR5, float64, 2026-12-21): torch's loss and backward on a fixed pose (the "
+    "column beside) 179k; kinchain with the torch extension's native node 227k, with the Python node "
+    "268k; pytorch_kinematics 2,610k. A Python `torch.autograd.Function` that does nothing already adds "
+    "57k to torch's 179k, so no Python-defined node passes ~11x here; in time the native node gains more "
+    "than the instructions say (no GIL taken in the backward). The world-aligned Jacobian of a tensor is "
+    "one pass of the vectorised kernel at every batch size (the space columns moved to the frame's origin "
+    "in the kernel)."
 )
 
 
@@ -280,18 +298,22 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
     out += ["", f"Command: `python bench/bench_autodiff.py {' '.join(sys.argv[1:])}`. {ROBOTS_LINE}"]
     out += ["", "µs per call, best of several repeats (kinchain, pytorch_kinematics, torch's loss + backward and "
             "JAX in interleaved rounds). *kinchain*: the default path (compiled kernels on "
-            "the tensor's memory, analytic backward); *array API*: `backend=\"numpy\"`, the pure torch code "
+            "the tensor's memory, analytic backward; FK with a gradient of up to 128 configurations as the "
+            "native autograd node of the torch extension, `kinchain torch-extension build`, where it is built; "
+            "*without the extension*: the same kernels in a Python `torch.autograd.Function`); "
+            "*array API*: `backend=\"numpy\"`, the pure torch code "
             "(GPU, `torch.compile`, `torch.func`). Ratio = pytorch_kinematics / kinchain. *JAX jit*: kinchain "
             "on JAX arrays, one call of the `jax.jit`-compiled function (compiled beforehand; FK+backward is "
             "`jax.grad` of the loss).", "",
             "| robot | dtype | batch | operation | kinchain µs | array API µs | pytorch_kinematics µs | ratio "
-            "| torch's loss + backward alone µs | JAX jit µs |",
-            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|"]
-    for name, dt, B, op, tk, tx, tp, tf, tj in rows:
+            "| kinchain without the extension µs (ratio) | torch's loss + backward alone µs | JAX jit µs |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, dt, B, op, tk, tx, tp, tf, tj, tn in rows:
         fl = "" if tf != tf else f"{tf:,.1f}"
         jl = "" if tj != tj else f"{tj:,.1f}"
+        nl = "" if tn != tn else f"{tn:,.1f} ({tp / tn:,.1f}x)"
         out.append(f"| {name} | {dt} | {B:,} | {op} | {tk:,.1f} | {tx:,.1f} | {tp:,.1f} | {tp / tk:,.1f}x "
-                   f"| {fl} | {jl} |")
+                   f"| {nl} | {fl} | {jl} |")
     ratios = [r[6] / r[4] for r in rows]
     out += ["", NOTES]
     if drows:
@@ -316,7 +338,18 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1,
                     help="threads for torch's intra-op pool and for kinchain's kernels alike (default 1: "
                          "on a shared 2-core machine torch's pool spins against other work, 5x slower)")
+    ap.add_argument("--no-extension", action="store_true",
+                    help="leave kinchain's torch extension unbuilt and unused (the Python node serves FK + backward)")
     args = ap.parse_args()
+    if args.no_extension:
+        os.environ["KINCHAIN_TORCH_EXTENSION"] = "0"
+    elif os.environ.get("KINCHAIN_TORCH_EXTENSION", "") != "0":
+        from kinchain.kinematics import torch_extension
+
+        tb = time.time()
+        built = torch_extension.library_path().is_file()
+        path = torch_extension.build()  # once per torch version; then loaded by kinchain itself
+        print(f"torch extension: {path} ({'built before' if built else f'built in {time.time() - tb:.0f} s'})")
     torch.set_num_threads(args.threads)
     os.environ["KINCHAIN_NUM_THREADS"] = str(args.threads)
     if args.device.startswith("cuda") and not torch.cuda.is_available():
@@ -325,6 +358,9 @@ def main() -> None:
     t0 = time.time()
     info, rows = run(args.robots, args.device, tuple(args.batches))
     info.append(f"threads: torch.set_num_threads({args.threads}), KINCHAIN_NUM_THREADS={args.threads}")
+    from kinchain.kinematics import _torch
+
+    info.append("kinchain's torch extension: " + ("loaded" if _torch._NODE is not None else "not used"))
     drows = derivative_rows(args.robots, tuple(args.batches)) if args.device == "cpu" else None
     text = markdown(info, rows, args.device, time.time() - t0, (l0, os.getloadavg()[0]), drows)
     print(text)
