@@ -74,13 +74,14 @@ def pytest_make_collect_report(collector: pytest.Collector) -> Generator[None, A
     _fail_skip(outcome.get_result())
 
 
-#: Test files with tests of several seconds each (JAX compiling its ops, a headless browser,
+#: Test files with tests of several seconds each (JAX compiling its ops, a headless browser, a C++ compile,
 #: calibrations on the real sessions, the documented commands, the ROS bag of the real session).
 #: They go to the workers first, so that none of them starts when the rest of the suite is done
 #: (longest first: on 2 workers the suite's wall time is then about its sum / 2).
 _LONG_FIRST = (
     "tests/test_autodiff.py", "tests/test_gravity.py", "tests/test_readme_commands.py", "_browser.py",
     "tests/calibration/test_real_data.py", "tests/rosbag/test_tiago_bag.py", "tests/calibration/test_joint_terms.py",
+    "tests/test_torch_extension.py",  # its compile of the extension (~25 s)
 )
 #: The torch and JAX tests run on one worker (``--dist loadgroup``): JAX compiles every op for
 #: each shape once per process, and split over two workers the same ops were compiled twice

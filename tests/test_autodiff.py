@@ -296,6 +296,23 @@ def test_jit_vmap_and_torch_compile_on_batches():
     np.testing.assert_allclose(g.numpy(), np.einsum("...iab->...i", _dT_from_jacobian(small, qs)), atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["mixed", "mimic"])
+def test_torch_func_transforms_take_the_array_api_path(name):
+    # inside torch.func.grad / vmap / jacrev the tensors are functorch wrappers, and torch
+    # refuses kinchain's autograd.Functions there: the array-API code must serve (torch 2.13 has
+    # no are_transforms_active; a check that fell back to "never" sent them to the Functions)
+    chain = CHAINS[name]
+    q = _q(chain, (3,), seed=12)
+    qt = torch.tensor(q)
+    grad = torch.func.grad(lambda x: (chain.fk(x) ** 2).sum())(qt)
+    dT = _dT_from_jacobian(chain, q)
+    np.testing.assert_allclose(grad.numpy(), np.einsum("...iab,...ab->...i", dT, 2 * chain.fk(q)), atol=1e-12)
+    jac = torch.func.vmap(torch.func.jacrev(lambda x: chain.fk(x)))(qt)  # (3, 4, 4, dof)
+    np.testing.assert_allclose(np.moveaxis(jac.numpy(), -1, -3), dT, atol=1e-12)
+    J = torch.func.vmap(lambda x: chain.jacobian(x, kind="world"))(qt)
+    np.testing.assert_allclose(J.numpy(), chain.jacobian(q, kind="world"), atol=1e-13)
+
+
 def test_torch_compile_as_the_first_call_of_a_process_has_no_graph_break_nor_recompile():
     # the array-API namespace is found on first use; inside a compiled function that first use
     # must not call builtins.__import__ (a graph break that fullgraph=True refuses)

@@ -266,3 +266,29 @@ def test_cli(built, monkeypatch, capsys):
     assert main(["torch-extension", "status"]) == 0
     out = capsys.readouterr().out
     assert f"path: {built[1]}" in out and "built: True" in out and "disabled: True" in out
+
+
+def test_compiler_and_transforms_step_around_the_node(built, monkeypatch):
+    # torch.compile traces the array-API code (a call of the node would be a graph break, which
+    # fullgraph refuses), and torch.func transforms take it too: the same values as without
+    # the node, and no recompile at the second call
+    chain = CHAINS["mixed"]
+    q = torch.as_tensor(np.random.default_rng(4).uniform(-2, 2, (3, 3)))
+    monkeypatch.setattr(_torch, "_NODE", built[0])
+    f = torch.compile(lambda x: chain.fk(x), backend="eager", dynamic=False, fullgraph=True)
+    x = q.clone().requires_grad_(True)
+    T = f(x)
+    assert T.grad_fn is None or T.grad_fn.name() != NODE_NAME
+    with torch._dynamo.config.patch(error_on_recompile=True):
+        T2 = f(q.flip(0).contiguous().requires_grad_(True))
+    (g,) = torch.autograd.grad(T.sum(), x)
+    grad = torch.func.grad(lambda y: chain.fk(y).sum())(q)
+    jac = torch.func.vmap(torch.func.jacrev(lambda y: chain.fk(y)))(q)
+    monkeypatch.setattr(_torch, "_NODE", None)
+    y = q.clone().requires_grad_(True)
+    (g_ref,) = torch.autograd.grad(chain.fk(y).sum(), y)
+    torch.testing.assert_close(T.detach(), chain.fk(q), rtol=0, atol=1e-13)
+    torch.testing.assert_close(T2.detach(), chain.fk(q.flip(0).contiguous()), rtol=0, atol=1e-13)
+    torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-12)
+    torch.testing.assert_close(grad, g_ref, rtol=0, atol=1e-12)
+    torch.testing.assert_close(jac.sum(dim=(1, 2)), g_ref, rtol=0, atol=1e-12)

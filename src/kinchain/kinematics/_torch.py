@@ -42,7 +42,24 @@ if TYPE_CHECKING:
 
 
 _compiling = torch.compiler.is_compiling
-_transforms_active = getattr(torch._C._functorch, "are_transforms_active", lambda: False)
+
+
+def _transforms_check() -> Any:
+    """A function: is a torch.func transform (grad, vmap, jacrev, ...) active? Inside one, the
+    autograd.Functions here do not serve (torch refuses them), the array-API code does. torch
+    2.13 has no ``are_transforms_active``: its functorch level is the test there (None outside
+    every transform; forward-mode dual levels are not transforms)."""
+    f = torch._C._functorch
+    active = getattr(f, "are_transforms_active", None)
+    if active is not None:
+        return active
+    level = getattr(f, "maybe_current_level", None)
+    if level is not None:
+        return lambda: level() is not None
+    raise ImportError(f"kinchain: torch {torch.__version__} has no way to tell an active torch.func transform")
+
+
+_transforms_active = _transforms_check()
 
 
 def _g6(G: np.ndarray, T: np.ndarray) -> np.ndarray:

@@ -185,7 +185,7 @@ def _load(*, enabled: bool | None = None) -> ModuleType | None:
     except (ImportError, OSError, KinchainError) as e:
         warnings.warn(f"kinchain's torch extension did not load ({e}); the Python node serves the calls "
                       "(the same numbers, slower at small batches). Rebuild it with "
-                      "`kinchain torch-extension build`, or set KINCHAIN_TORCH_EXTENSION=0.", stacklevel=3)
+                      "`kinchain torch-extension build --force`, or set KINCHAIN_TORCH_EXTENSION=0.", stacklevel=3)
         return None
 
 
