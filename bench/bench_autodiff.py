@@ -19,8 +19,9 @@ Robots: built-in names (their kinematics written out as a URDF for pytorch_kinem
 reader and by pytorch_kinematics' ``build_serial_chain_from_urdf`` from the same file, base
 to ``j2s6s200_end_effector`` (a stand-in for an arbitrary user URDF).
 
-Times are the best of several repeats (µs per call), kinchain's, pytorch_kinematics', torch's
-own loss + backward and JAX's taken in interleaved rounds (the same machine state for all).
+Times are the best of several repeats (µs per call), kinchain's, pytorch_kinematics' and torch's
+own loss + backward taken in interleaved rounds (the same machine state for all), JAX's after
+them (its thread pool spins on after a call and slowed the next one in the rounds).
 ``--device cuda`` runs the same on a GPU (kinchain then takes its array-API path). ``--write``
 appends the tables to bench/RESULTS.md between the ``bench_autodiff`` markers (replacing an
 earlier run's section).
@@ -105,17 +106,35 @@ def best_time(f, sync, budget: float = BUDGET_S, min_reps: int = 3, warm: bool =
 
 
 ROUNDS = 4
+#: rounds for calls of a few ms or less: this shared machine runs in phases of ~1-3 s in which
+#: every call is ~1.4x slower (measured 2026-12-21: a 40 µs FK + backward at 58 µs, torch's
+#: 30 µs loss + backward at 44 µs); with 4 windows of 0.1 s a function could draw slow phases
+#: only while the next one drew a fast one, and a ratio moved by that much. 16 windows of
+#: 0.1 s spread each function over the phases (the best of each then comes from a fast one).
+ROUNDS_FAST = 16
 
 
 def best_times(fs: list, syncs: list) -> list[float]:
-    """`best_time` of each function, their repeats taken in `ROUNDS` interleaved rounds
-    (A B C A B C ...), so that the load of a shared machine falls on all of them alike and
-    the ratios compare like with like; None entries give NaN."""
+    """`best_time` of each function, their repeats taken in interleaved rounds (A B C A B C
+    ...), so that the load of a shared machine falls on all of them alike and the ratios compare
+    like with like: `ROUNDS_FAST` rounds of `BUDGET_S` / 4 each where every call takes under 5 ms,
+    else `ROUNDS` rounds of `BUDGET_S` / `ROUNDS`; None entries give NaN."""
     best = [float("inf") if f is not None else float("nan") for f in fs]
-    for r in range(ROUNDS):
+    first = []
+    for f, sync in zip(fs, syncs, strict=True):  # warm-up, and the call's cost
+        if f is not None:
+            f()
+            sync()
+            t0 = time.perf_counter()
+            f()
+            sync()
+            first.append(time.perf_counter() - t0)
+    fast = max(first, default=0.0) < 5e-3
+    rounds = ROUNDS_FAST if fast else ROUNDS
+    for _ in range(rounds):
         for i, (f, sync) in enumerate(zip(fs, syncs, strict=True)):
             if f is not None:  # the slow calls (1e5 rows) once a round: as many as before in all
-                best[i] = min(best[i], best_time(f, sync, BUDGET_S / ROUNDS, 0, warm=r == 0))
+                best[i] = min(best[i], best_time(f, sync, BUDGET_S / ROUNDS, 0, warm=False))
     return best
 
 
@@ -200,10 +219,14 @@ def run(robots: list[str], device: str, batches: tuple[int, ...] = BATCHES) -> t
                 for op, kf, pf in (("FK", k_fk, p_fk), ("Jacobian (world-aligned)", k_jac, p_jac),
                                    ("Jacobian (space)", k_jac_s, p_jac_s), ("FK+backward", k_bwd, p_bwd)):
                     bwd = op == "FK+backward"
-                    tk, tp, tf, tj, tn = best_times(
-                        [kf, pf, floor if bwd else None, jx.get(op),
+                    tk, tp, tf, tn = best_times(
+                        [kf, pf, floor if bwd else None,
                          k_bwd_py if bwd and _torch._NODE is not None and B <= 128 else None],
-                        [sync, sync, sync, lambda: None, sync])
+                        [sync, sync, sync, sync])
+                    # JAX apart, after the others: its CPU thread pool keeps spinning for a while after
+                    # each call, and in the rounds it slowed whichever call came next (up to 2x a
+                    # 40 µs kinchain call on this 2-core machine)
+                    tj = best_time(jx[op], lambda: None) if op in jx else float("nan")
                     tx = best_time(lambda kf=kf: kf("numpy"), sync)  # far slower: apart, once
                     rows.append((name, str(dtype).replace("torch.", ""), B, op, tk, tx, tp, tf, tj, tn))
                     print(f"{name:6s} {rows[-1][1]:8s} {B:>7d} {op:12s} kinchain {tk:12.1f} µs  "
@@ -296,8 +319,8 @@ def markdown(info: list[str], rows: list[tuple], device: str, wall: float, load:
            "(bench/bench_autodiff.py)", "", f"Run {now}, device `{device}`. Machine:", ""]
     out += [f"- {x}" for x in info]
     out += ["", f"Command: `python bench/bench_autodiff.py {' '.join(sys.argv[1:])}`. {ROBOTS_LINE}"]
-    out += ["", "µs per call, best of several repeats (kinchain, pytorch_kinematics, torch's loss + backward and "
-            "JAX in interleaved rounds). *kinchain*: the default path (compiled kernels on "
+    out += ["", "µs per call, best of several repeats (kinchain, pytorch_kinematics and torch's loss + backward "
+            "in interleaved rounds, JAX after them). *kinchain*: the default path (compiled kernels on "
             "the tensor's memory, analytic backward; FK with a gradient of up to 128 configurations as the "
             "native autograd node of the torch extension, `kinchain torch-extension build`, where it is built; "
             "*without the extension*: the same kernels in a Python `torch.autograd.Function`); "

@@ -22,6 +22,11 @@ Two routes for the FK of one frame with a gradient:
 - more (`_Pose`): the vectorised, threaded FK and space-Jacobian kernels, and
   ``_ckernels.posevjp`` in the backward.
 
+Where the optional torch extension is built (`kinchain.kinematics.torch_extension`), `_NODE`
+serves the first route instead: the same two C passes (through the kernels' C API) in a C++
+autograd node, which checks q itself and returns None for what it does not take; torch's cost
+of a Python-defined node (~15-20 µs of the ~55 of an FK + backward at batch 1) is then gone.
+
 The backward is first order (a ``create_graph=True`` backward raises); `torch.compile`, `torch.func`
 transforms, other devices and ``backend="numpy"`` take the array-API path of
 `kinchain.kinematics.autodiff`, which autograd differentiates to any order.

@@ -40,7 +40,7 @@ const char* const kSecondOrder =
 // The backward of the poses T(q) of one frame: ∂L/∂q from ∂L/∂T and the record S of the
 // forward pass (R and the world-aligned Jacobian per configuration; see `fkgrad_vjp`).
 struct FkPoseBackward : public torch::autograd::Node {
-  at::Tensor S;                  // (rows, 9 + 6 dof), float64
+  std::vector<double> S;         // (rows, 9 + 6 dof), row-major
   std::vector<int64_t> q_shape;  // (..., dof)
   Py_ssize_t dof = 0, rows = 0;
   bool f32 = false;
@@ -60,15 +60,20 @@ struct FkPoseBackward : public torch::autograd::Node {
     }
     const at::Tensor& G0 = grads[0];
     if (!G0.defined()) return {at::Tensor()};
+    const at::ScalarType dt = f32 ? at::kFloat : at::kDouble;
     at::Tensor G = G0;
-    if (G.layout() != c10::kStrided) G = G.to_dense();
-    if (G.is_neg()) G = G.resolve_neg();
-    G = G.to(c10::Device(c10::kCPU), f32 ? at::kFloat : at::kDouble).contiguous();
+    // the common case (a dense contiguous gradient of T's dtype on the CPU) without a copy;
+    // anything else becomes that first
+    if (!(G.layout() == c10::kStrided && G.device().is_cpu() && G.scalar_type() == dt && !G.is_neg() &&
+          G.is_contiguous())) {
+      if (G.layout() != c10::kStrided) G = G.to_dense();
+      if (G.is_neg()) G = G.resolve_neg();
+      G = G.to(c10::Device(c10::kCPU), dt).contiguous();
+    }
     TORCH_CHECK(G.numel() == 16 * rows, "kinchain: the gradient of the poses has ", G.numel(),
                 " elements, expected ", 16 * rows);
     at::Tensor out = at::empty(q_shape, G.options());
-    api->fkgrad_vjp(dof, S.const_data_ptr<double>(), rows, G.const_data_ptr(), f32 ? 1 : 0,
-                    out.mutable_data_ptr());
+    api->fkgrad_vjp(dof, S.data(), rows, G.const_data_ptr(), f32 ? 1 : 0, out.mutable_data_ptr());
     return {out};
   }
 };
@@ -120,13 +125,12 @@ PyObject* fk(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   t_shape.push_back(4);
   t_shape.push_back(4);
   at::Tensor T = at::empty(t_shape, q.options().requires_grad(false));
-  at::Tensor S = at::empty({static_cast<int64_t>(rows), static_cast<int64_t>(9 + 6 * dof)},
-                           q.options().dtype(at::kDouble).requires_grad(false));
-  const Py_ssize_t bad = api->fkgrad(chain, f, q.const_data_ptr(), rows, f32 ? 1 : 0, T.mutable_data_ptr(),
-                                     S.mutable_data_ptr<double>());
-  if (bad >= 0) return PyLong_FromSsize_t(bad);
+  // the node before the pass: it holds the record the pass writes
   auto node = c10::make_intrusive<FkPoseBackward>();
-  node->S = std::move(S);
+  node->S.resize(static_cast<size_t>(rows * (9 + 6 * dof)));
+  const Py_ssize_t bad =
+      api->fkgrad(chain, f, q.const_data_ptr(), rows, f32 ? 1 : 0, T.mutable_data_ptr(), node->S.data());
+  if (bad >= 0) return PyLong_FromSsize_t(bad);
   node->q_shape = q.sizes().vec();
   node->dof = dof;
   node->rows = rows;
