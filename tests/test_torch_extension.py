@@ -292,3 +292,23 @@ def test_compiler_and_transforms_step_around_the_node(built, monkeypatch):
     torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-12)
     torch.testing.assert_close(grad, g_ref, rtol=0, atol=1e-12)
     torch.testing.assert_close(jac.sum(dim=(1, 2)), g_ref, rtol=0, atol=1e-12)
+
+
+def test_nothing_to_load_is_quiet(monkeypatch, tmp_path, recwarn):
+    # no sources beside the module (an install without them) or no cache folder: no library can
+    # have been built, so kinchain uses the Python node without a word
+    monkeypatch.setenv("KINCHAIN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(torch_extension, "_SOURCES", (tmp_path / "missing.cpp",))
+    assert torch_extension._load(enabled=True) is None
+    monkeypatch.undo()
+    monkeypatch.delenv("KINCHAIN_CACHE_DIR", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+
+    def no_home():
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.setattr(torch_extension.Path, "home", staticmethod(no_home))
+    assert torch_extension._load(enabled=True) is None
+    with pytest.raises(KinchainError, match="KINCHAIN_CACHE_DIR"):
+        torch_extension.library_path()
+    assert not [w for w in recwarn if "torch extension" in str(w.message)]

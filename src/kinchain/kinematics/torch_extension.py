@@ -49,7 +49,13 @@ def _cache_root() -> Path:
     if env:
         return Path(env).expanduser()
     xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "kinchain"
+    if xdg:
+        return Path(xdg).expanduser() / "kinchain"
+    try:
+        home = Path.home()
+    except RuntimeError as e:  # no HOME and no passwd entry
+        raise KinchainError("no folder for kinchain's cache: set KINCHAIN_CACHE_DIR") from e
+    return home / ".cache" / "kinchain"
 
 
 def _torch() -> Any:
@@ -170,6 +176,9 @@ def _load(*, enabled: bool | None = None) -> ModuleType | None:
         return None
     try:
         path = library_path()
+    except (OSError, KinchainError):  # no sources (a build without them), no cache folder: none built
+        return None
+    try:
         if not path.is_file():
             return None
         reason = _trusted(path)
