@@ -1,6 +1,7 @@
 """The optional torch extension (`kinchain.kinematics.torch_extension`): a native autograd node
-for FK with a gradient at small batches, built here once for the module (~20 s, in its own
-cache folder) and checked against the Python node (`_torch._PoseOne`) that serves the same
+for FK with a gradient at small batches, built once for the module (~20 s, in a folder of the
+test run; or taken from this machine's cache where it is built for these sources and this
+torch) and checked against the Python node (`_torch._PoseOne`) that serves the same
 calls without it: the same poses and gradients bit for bit (both call the same C passes), the
 same errors, the same fall-backs; and the rules of building and loading it."""
 
@@ -31,7 +32,22 @@ def _compiler_available() -> bool:
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """(the loaded module, its path, the cache folder) of an extension built for this test run."""
+    """(the loaded module, its path, the cache folder) of the extension: the one this machine's
+    cache holds for these sources and this torch (built by ``kinchain torch-extension build``
+    or the benchmark: the same `build` of the same files), else one compiled here into a folder
+    of this test run (~20 s). Nothing here writes to this machine's cache."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("KINCHAIN_CACHE_DIR", raising=False)
+        try:
+            mod, path, cache = torch_extension._load(enabled=True), torch_extension.library_path(), None
+        except KinchainError:  # no cache folder here
+            mod = None
+        if mod is not None:
+            cache = path.parents[2]  # <cache>/torch-extension/<key>/<library>
+            mp.setenv("KINCHAIN_CACHE_DIR", str(cache))
+            assert torch_extension.library_path() == path
+            yield mod, path, cache
+            return
     if not _compiler_available():  # a failure in CI (KINCHAIN_REQUIRE_ALL), where one is installed
         pytest.skip("no C++ compiler ($CXX or c++) to build the torch extension")
     cache = tmp_path_factory.mktemp("kinchain-cache")
