@@ -107,15 +107,19 @@ def test_slider_moves_chain_and_pose(view_server):
             values = [float(s.get_attribute("aria-valuenow")) for s in sliders.all()]
             expected = pose_text(chain, np.array(values))
             assert "x = -3.0000 m" in expected
+            # the pose follows a slider after a round trip to the server and a redraw in
+            # Chromium's software WebGL: its first one stalls ~4 s here, and over Playwright's
+            # default 5 s on a loaded machine (a CI failure, 2026-12-21); what is checked is that
+            # it follows, not how fast
             for line in expected.splitlines():
-                sync_api.expect(pose).to_contain_text(line)
+                sync_api.expect(pose).to_contain_text(line, timeout=30_000)
             # and one step back with the arrow key: q1 = pi - step, the pose follows
             first.press("ArrowLeft")
             sync_api.expect(first).not_to_have_attribute("aria-valuenow", re.compile(r"^3\.14159"))
             values = [float(s.get_attribute("aria-valuenow")) for s in sliders.all()]
             assert values[0] < np.pi
             for line in pose_text(chain, np.array(values)).splitlines():
-                sync_api.expect(pose).to_contain_text(line)
+                sync_api.expect(pose).to_contain_text(line, timeout=30_000)
         finally:
             ctx.close()
     assert proc.poll() is None  # still serving until stopped
