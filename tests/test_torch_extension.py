@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import zlib
 
 import numpy as np
 import pytest
@@ -117,7 +118,7 @@ def _same(chain, base, monkeypatch, built, *, make=lambda q: q, loss=None, frame
 @pytest.mark.parametrize("shape", [(1,), (), (2, 3), (128,)])
 def test_native_node_equals_python_node(built, monkeypatch, robot, dtype, shape):
     chain = CHAINS[robot]
-    rng = np.random.default_rng(hash((robot, shape)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{robot}{shape}".encode()))  # the same q in every run
     q = torch.as_tensor(rng.uniform(-np.pi, np.pi, (*shape, chain.dof)), dtype=getattr(torch, dtype))
     assert _same(chain, q.requires_grad_(True), monkeypatch, built) == NODE_NAME
 
