@@ -1182,17 +1182,17 @@ static PyObject *py_fkgrad(PyObject *self, PyObject *const *args, Py_ssize_t nar
         PyErr_SetString(PyExc_TypeError, "fkgrad expects 5 arguments");
         return NULL;
     }
-    chain_t *c = (chain_t *)PyCapsule_GetPointer(args[0], CAPSULE_NAME);
+    Py_ssize_t dof, frames;
+    const void *c = kc_api_chain(args[0], &dof, &frames); /* the capsule and the passes' limits */
     if (!c) return NULL;
     const Py_ssize_t f = PyLong_AsSsize_t(args[1]);
     const void *qv = PyLong_AsVoidPtr(args[2]);
     const int f32 = PyObject_IsTrue(args[4]);
     if (PyErr_Occurred() || f32 < 0) return NULL;
-    if (f < 0 || f >= c->k || c->dof < 1 || c->dof > IK_MAX || c->n > IK_MAX) {
-        PyErr_SetString(PyExc_ValueError, "fkgrad: bad frame or chain");
+    if (f < 0 || f >= frames) {
+        PyErr_SetString(PyExc_ValueError, "fkgrad: bad frame");
         return NULL;
     }
-    const Py_ssize_t dof = c->dof;
     npy_intp dims[32];
     int nd;
     Py_ssize_t rows;

@@ -237,22 +237,21 @@ def call(chain: Chain, op: str, q: torch.Tensor, j: int, kind: str, backend: str
     # few configurations of a contiguous float CPU tensor, default backend, eager mode (under
     # torch.compile first: dynamo cannot trace the bool of is_neg, a graph break)
     if op == "fk" and backend is None and q.requires_grad and _grad_enabled() and _fast.ENABLED and not _compiling():
-        if _NODE is not None and not _transforms_active():  # it checks the rest of q itself
-            kern, dof, one = chain._cache.get("torch") or _setup(chain)
-            if one:
+        kern, dof, one = chain._cache.get("torch") or _setup(chain)
+        if one and not _transforms_active():
+            if _NODE is not None:  # the native node checks the rest of q itself
                 T = _NODE.fk(kern.cap, j, q, one)
                 if T is not None:
                     if type(T) is int:
                         raise not_finite("q", q.detach().numpy(), T)
                     return T
-        dt = q.dtype
-        if ((dt is _F64 or dt is _F32) and q.is_cpu and q.layout is _STRIDED and q.is_contiguous()
-                and not q.is_neg() and not _transforms_active()):
-            kern, dof, one = chain._cache.get("torch") or _setup(chain)
-            shape = q.shape
-            if q.numel() < one and shape and shape[-1] == dof:
-                a = (kern.cap, j, shape, dt is _F32)
-                return _PoseOne.apply(q, a) if _is_wrapped(q) else _apply_one(q, a)
+            dt = q.dtype
+            if ((dt is _F64 or dt is _F32) and q.is_cpu and q.layout is _STRIDED and q.is_contiguous()
+                    and not q.is_neg()):
+                shape = q.shape
+                if q.numel() < one and shape and shape[-1] == dof:
+                    a = (kern.cap, j, shape, dt is _F32)
+                    return _PoseOne.apply(q, a) if _is_wrapped(q) else _apply_one(q, a)
     dt = q.dtype
     if (dt is not _F64 and dt is not _F32) or not q.is_cpu or q.layout is not _STRIDED:
         return None

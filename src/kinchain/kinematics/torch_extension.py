@@ -35,6 +35,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from kinchain._atomic import write_atomic
 from kinchain._validation import KinchainError
 
 __all__ = ["build", "library_path", "status"]
@@ -136,6 +137,8 @@ def build(*, force: bool = False) -> Path:
         return target
     cxx = _compiler()
     target.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    # not `atomic_output`: a library gets its own mode (0755, never group-writable, or it would
+    # not load), and a link at its path is replaced, not written through
     fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=target.suffix, dir=target.parent)
     os.close(fd)
     try:
@@ -143,7 +146,7 @@ def build(*, force: bool = False) -> Path:
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             log = target.parent / "build.log"
-            log.write_text(" ".join(cmd) + "\n\n" + proc.stdout + proc.stderr)
+            write_atomic(log, " ".join(cmd) + "\n\n" + proc.stdout + proc.stderr)
             first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:200])
             raise KinchainError(f"the torch extension did not compile ({cxx}, exit {proc.returncode}): {first} "
                                 f"(the compiler's whole output is in {log})")
