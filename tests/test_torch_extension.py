@@ -329,3 +329,20 @@ def test_nothing_to_load_is_quiet(monkeypatch, tmp_path, recwarn):
     with pytest.raises(KinchainError, match="KINCHAIN_CACHE_DIR"):
         torch_extension.library_path()
     assert not [w for w in recwarn if "torch extension" in str(w.message)]
+
+
+@pytest.mark.parametrize("action", ["status", "build"])
+def test_cli_without_torch_is_one_line(action, tmp_path):
+    # a fresh process in which torch cannot be imported: one line on stderr, exit 2, no traceback
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "from kinchain.cli import main\n"
+            f"sys.exit(main(['torch-extension', '{action}']))\n")
+    env = {**os.environ, "KINCHAIN_CACHE_DIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "needs torch" in proc.stderr and "kinchain[torch]" in proc.stderr
+    assert not any(tmp_path.iterdir())

@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
         path = torch_extension.build(force=args.force)
         print(f"built: {path}")
         return 0
+    torch_extension.library_path()  # without torch: its one-line error, before _torch imports torch
     import kinchain.kinematics._torch  # noqa: F401  (loads the library where it can, as a first tensor call does)
 
     info = torch_extension.status()
